@@ -1,4 +1,7 @@
-//! `[coupling]` section (placeholder until the coupling issue fills it in). Optional: absent means defaults.
+//! `[coupling]`: how the beam and the lattice are coupled and marched, the prescribed rigid-body
+//! motion of the body frame (paper Eqs. 22–24), and the settings of the static, trim and flutter
+//! analyses. The section is optional: absent, a configuration can still be used for `modes`,
+//! beam-only `static` and `aero`.
 
 use super::Violations;
 use serde::Deserialize;
@@ -6,12 +9,458 @@ use serde::Deserialize;
 /// `[coupling]` as written.
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
-pub struct RawCoupling {}
+pub struct RawCoupling {
+    /// Fixed time step, s. Exactly one of `dt_s` and `dt_panel_chords` is needed for
+    /// time-marching commands.
+    pub dt_s: Option<f64>,
+    /// Time step as a fraction of the convection time of one wing panel,
+    /// dt = dt_panel_chords · Δc / V∞ (the paper's Tables 1 and 6 give it so). Keeps the wake
+    /// panels square when a flutter sweep changes the airspeed.
+    pub dt_panel_chords: Option<f64>,
+    /// Newmark numerical damping α: γ = 1/2 + α, β = (γ + 1/2)²/4. Default 0.01.
+    pub newmark_damping: Option<f64>,
+    /// Strong-coupling sub-iterations per step (0 = loosely coupled, one structural solve per
+    /// step with the loads of the previous aerodynamic solve). Default 0.
+    pub sub_iterations: Option<u32>,
+    /// Under-relaxation factor on the loads between sub-iterations and static iterations,
+    /// in (0, 1]. Default 0.7.
+    pub relaxation: Option<f64>,
+    /// Convergence tolerance of the sub-iterations and of the static aeroelastic iteration on
+    /// the change of the structural displacement, relative to the largest displacement.
+    /// Default 1e-6.
+    pub tolerance: Option<f64>,
+    /// Largest number of static aeroelastic iterations. Default 200.
+    pub static_max_iterations: Option<u32>,
+    /// Which lifting surfaces move with which beam members; a surface not listed is rigid in
+    /// the body frame.
+    #[serde(default)]
+    pub attach: Vec<RawAttach>,
+    pub motion: Option<RawMotion>,
+    pub trim: Option<RawTrim>,
+    pub flutter: Option<RawFlutter>,
+    pub simulate: Option<RawSimulate>,
+}
+
+/// `[[coupling.attach]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawAttach {
+    /// Name of the lifting surface (`[[aero.surfaces]]` name).
+    pub surface: String,
+    /// Beam members that carry it; each spanwise lattice station is attached to the nearest
+    /// point of these members' undeformed reference lines.
+    pub members: Vec<String>,
+    /// Model a half wing: stations with y < 0 follow the mirror image (about y = 0) of the
+    /// members, and their loads are not applied (symmetry carries them). Default false.
+    pub mirror: Option<bool>,
+}
+
+/// `[coupling.motion]`: prescribed rigid-body motion around the trim condition.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawMotion {
+    /// `none`, `plunge` (Eq. 22), `pitch` (Eq. 23) or `constant-incidence` (Eq. 24).
+    pub kind: String,
+    /// Circular frequency ω of the motion, rad/s.
+    pub frequency_rad_s: Option<f64>,
+    /// Plunge amplitude A_h, m (plunge, constant-incidence; also sets the pitch amplitude).
+    pub plunge_amplitude_m: Option<f64>,
+    /// Pitch amplitude A_α, deg. Default, per the paper, atan(A_h ω / V∞), which cancels the
+    /// plunge-induced incidence.
+    pub pitch_amplitude_deg: Option<f64>,
+}
+
+/// `[coupling.trim]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawTrim {
+    /// Mass not carried by the beam (a rigid tail, say), kg, added to the weight to balance.
+    pub extra_mass_kg: f64,
+    /// Name of a control surface to trim the pitching moment with (optional).
+    pub elevator: Option<String>,
+    /// Moment reference point for the pitching-moment balance, m, body frame (with an elevator).
+    pub moment_reference_m: Option<[f64; 3]>,
+    /// Lift balance tolerance, relative to the weight. Default 1e-4.
+    pub tolerance: Option<f64>,
+}
+
+/// `[coupling.flutter]`: the time-domain flutter sweep of Section VI.A.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawFlutter {
+    /// Simulated time at each speed, s.
+    pub duration_s: f64,
+    /// Initial transient discarded before fitting the growth rate, s. Default 20% of duration.
+    pub discard_s: Option<f64>,
+    /// Size of the initial perturbation: a uniform vertical velocity given to the beam nodes,
+    /// m/s. Default 0.01 m/s.
+    pub perturbation_velocity_m_s: Option<f64>,
+    /// Beam member whose last node's vertical displacement is tracked. Default: the first
+    /// member attached to the first attached surface.
+    pub member: Option<String>,
+}
+
+/// `[coupling.simulate]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSimulate {
+    /// Number of steps of `aeroplant simulate` when `--steps` is not given. Default 500.
+    pub steps: Option<u64>,
+    /// Start from the static aeroelastic equilibrium (true) or from the undeformed state with a
+    /// steady wake (false). Default true.
+    pub start_from_static: Option<bool>,
+}
+
+/// Time step choice.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TimeStep {
+    Seconds(f64),
+    PanelChords(f64),
+}
+
+/// A validated attachment of a surface to beam members.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Attach {
+    pub surface: String,
+    pub members: Vec<String>,
+    pub mirror: bool,
+}
+
+/// A validated prescribed motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Motion {
+    None,
+    /// h = A sin(ωt) (Eq. 22).
+    Plunge { amplitude_m: f64, frequency_rad_s: f64 },
+    /// α = α0 + Aα cos(ωt) (Eq. 23).
+    Pitch {
+        amplitude_rad: f64,
+        frequency_rad_s: f64,
+    },
+    /// Both, with constant effective incidence (Eq. 24).
+    ConstantIncidence {
+        plunge_amplitude_m: f64,
+        pitch_amplitude_rad: f64,
+        frequency_rad_s: f64,
+    },
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trim {
+    pub extra_mass_kg: f64,
+    pub elevator: Option<String>,
+    pub moment_reference_m: [f64; 3],
+    pub tolerance: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Flutter {
+    pub duration_s: f64,
+    pub discard_s: f64,
+    pub perturbation_velocity_m_s: f64,
+    /// Member whose last node's vertical displacement is tracked (default: first attached).
+    pub member: Option<String>,
+}
 
 /// Validated `[coupling]`.
-#[derive(Debug, Clone, Default)]
-pub struct CouplingConfig {}
+#[derive(Debug, Clone, PartialEq)]
+pub struct CouplingConfig {
+    pub time_step: Option<TimeStep>,
+    pub newmark_damping: f64,
+    pub sub_iterations: u32,
+    pub relaxation: f64,
+    pub tolerance: f64,
+    pub static_max_iterations: u32,
+    pub attach: Vec<Attach>,
+    pub motion: Motion,
+    pub trim: Option<Trim>,
+    pub flutter: Option<Flutter>,
+    pub simulate_steps: u64,
+    pub start_from_static: bool,
+}
 
-pub fn validate(_raw: Option<&RawCoupling>, _path: &str, _v: &mut Violations) -> Option<CouplingConfig> {
-    Some(CouplingConfig {})
+impl Default for CouplingConfig {
+    fn default() -> Self {
+        Self {
+            time_step: None,
+            newmark_damping: 0.01,
+            sub_iterations: 0,
+            relaxation: 0.7,
+            tolerance: 1e-6,
+            static_max_iterations: 200,
+            attach: Vec::new(),
+            motion: Motion::None,
+            trim: None,
+            flutter: None,
+            simulate_steps: 500,
+            start_from_static: true,
+        }
+    }
+}
+
+/// Validates `[coupling]`. `airspeed_m_s` (when the flight section is valid) sets the default
+/// pitch amplitude atan(A ω / V).
+pub fn validate(
+    raw: Option<&RawCoupling>,
+    path: &str,
+    v: &mut Violations,
+) -> Option<CouplingConfig> {
+    validate_with_airspeed(raw, path, v, None)
+}
+
+pub fn validate_with_airspeed(
+    raw: Option<&RawCoupling>,
+    path: &str,
+    v: &mut Violations,
+    airspeed_m_s: Option<f64>,
+) -> Option<CouplingConfig> {
+    let d = CouplingConfig::default();
+    let Some(raw) = raw else {
+        return Some(d);
+    };
+    let n = v.len();
+    let time_step = match (raw.dt_s, raw.dt_panel_chords) {
+        (Some(dt), None) => {
+            v.positive(&format!("{path}.dt_s"), dt, "seconds");
+            Some(TimeStep::Seconds(dt))
+        }
+        (None, Some(f)) => {
+            v.positive(&format!("{path}.dt_panel_chords"), f, "panel chords");
+            Some(TimeStep::PanelChords(f))
+        }
+        (Some(dt), Some(f)) => {
+            v.push(
+                format!("{path}.dt_s"),
+                format!("and {path}.dt_panel_chords are both given ({dt} s and {f}); give one"),
+            );
+            None
+        }
+        (None, None) => None,
+    };
+    let newmark_damping = raw.newmark_damping.unwrap_or(d.newmark_damping);
+    v.in_range(
+        &format!("{path}.newmark_damping"),
+        newmark_damping,
+        0.0,
+        0.5,
+        "(dimensionless)",
+    );
+    let sub_iterations = raw.sub_iterations.unwrap_or(d.sub_iterations);
+    v.count_in(
+        &format!("{path}.sub_iterations"),
+        sub_iterations as usize,
+        0,
+        100,
+    );
+    let relaxation = raw.relaxation.unwrap_or(d.relaxation);
+    if !(relaxation.is_finite() && relaxation > 0.0 && relaxation <= 1.0) {
+        v.push(
+            format!("{path}.relaxation"),
+            format!("must be in (0, 1] (got {relaxation})"),
+        );
+    }
+    let tolerance = raw.tolerance.unwrap_or(d.tolerance);
+    v.positive(&format!("{path}.tolerance"), tolerance, "(relative)");
+    let static_max_iterations = raw.static_max_iterations.unwrap_or(d.static_max_iterations);
+    v.count_in(
+        &format!("{path}.static_max_iterations"),
+        static_max_iterations as usize,
+        1,
+        100_000,
+    );
+
+    let mut attach = Vec::new();
+    for (i, a) in raw.attach.iter().enumerate() {
+        let p = format!("{path}.attach.{i}");
+        if a.members.is_empty() {
+            v.push(
+                format!("{p}.members"),
+                format!("must name at least one beam member (surface `{}`)", a.surface),
+            );
+        }
+        if raw.attach[..i].iter().any(|b| b.surface == a.surface) {
+            v.push(
+                format!("{p}.surface"),
+                format!("`{}` is attached twice", a.surface),
+            );
+        }
+        attach.push(Attach {
+            surface: a.surface.clone(),
+            members: a.members.clone(),
+            mirror: a.mirror.unwrap_or(false),
+        });
+    }
+
+    let motion = match &raw.motion {
+        None => Motion::None,
+        Some(m) => validate_motion(m, &format!("{path}.motion"), v, airspeed_m_s),
+    };
+
+    let trim = raw.trim.as_ref().map(|t| {
+        let p = format!("{path}.trim");
+        v.non_negative(&format!("{p}.extra_mass_kg"), t.extra_mass_kg, "kilograms");
+        let tolerance = t.tolerance.unwrap_or(1e-4);
+        v.positive(&format!("{p}.tolerance"), tolerance, "(relative)");
+        let moment_reference_m = t.moment_reference_m.unwrap_or([0.0; 3]);
+        v.finite_vec(&format!("{p}.moment_reference_m"), &moment_reference_m, "metres");
+        Trim {
+            extra_mass_kg: t.extra_mass_kg,
+            elevator: t.elevator.clone(),
+            moment_reference_m,
+            tolerance,
+        }
+    });
+
+    let flutter = raw.flutter.as_ref().map(|f| {
+        let p = format!("{path}.flutter");
+        v.positive(&format!("{p}.duration_s"), f.duration_s, "seconds");
+        let discard_s = f.discard_s.unwrap_or(0.2 * f.duration_s);
+        if !(discard_s.is_finite() && discard_s >= 0.0 && discard_s < f.duration_s) {
+            v.push(
+                format!("{p}.discard_s"),
+                format!(
+                    "must be a number of seconds in [0, duration_s = {}) (got {discard_s})",
+                    f.duration_s
+                ),
+            );
+        }
+        let perturbation_velocity_m_s = f.perturbation_velocity_m_s.unwrap_or(0.01);
+        v.positive(
+            &format!("{p}.perturbation_velocity_m_s"),
+            perturbation_velocity_m_s,
+            "metres per second",
+        );
+        Flutter {
+            duration_s: f.duration_s,
+            discard_s,
+            perturbation_velocity_m_s,
+            member: f.member.clone(),
+        }
+    });
+
+    let (simulate_steps, start_from_static) = match &raw.simulate {
+        None => (d.simulate_steps, d.start_from_static),
+        Some(s) => {
+            let steps = s.steps.unwrap_or(d.simulate_steps);
+            if steps == 0 {
+                v.push(
+                    format!("{path}.simulate.steps"),
+                    "must be at least 1 (got 0)",
+                );
+            }
+            (steps, s.start_from_static.unwrap_or(d.start_from_static))
+        }
+    };
+
+    (v.len() == n).then_some(CouplingConfig {
+        time_step,
+        newmark_damping,
+        sub_iterations,
+        relaxation,
+        tolerance,
+        static_max_iterations,
+        attach,
+        motion,
+        trim,
+        flutter,
+        simulate_steps,
+        start_from_static,
+    })
+}
+
+fn validate_motion(
+    m: &RawMotion,
+    p: &str,
+    v: &mut Violations,
+    airspeed_m_s: Option<f64>,
+) -> Motion {
+    let need_freq = |v: &mut Violations| -> f64 {
+        match m.frequency_rad_s {
+            Some(w) => {
+                v.positive(&format!("{p}.frequency_rad_s"), w, "radians per second");
+                w
+            }
+            None => {
+                v.push(
+                    format!("{p}.frequency_rad_s"),
+                    format!("is required for motion kind `{}` (missing)", m.kind),
+                );
+                f64::NAN
+            }
+        }
+    };
+    let need_plunge = |v: &mut Violations| -> f64 {
+        match m.plunge_amplitude_m {
+            Some(a) => {
+                v.non_negative(&format!("{p}.plunge_amplitude_m"), a, "metres");
+                a
+            }
+            None => {
+                v.push(
+                    format!("{p}.plunge_amplitude_m"),
+                    format!("is required for motion kind `{}` (missing)", m.kind),
+                );
+                f64::NAN
+            }
+        }
+    };
+    let pitch_amplitude = |v: &mut Violations, a: f64, w: f64| -> f64 {
+        match m.pitch_amplitude_deg {
+            Some(deg) => {
+                v.in_range(&format!("{p}.pitch_amplitude_deg"), deg, 0.0, 45.0, "degrees");
+                deg.to_radians()
+            }
+            None => match airspeed_m_s {
+                // Eq. (23): A_α = atan(A_h ω_h / V∞).
+                Some(u) if a.is_finite() && w.is_finite() => (a * w / u).atan(),
+                _ => {
+                    v.push(
+                        format!("{p}.pitch_amplitude_deg"),
+                        "cannot default to atan(A ω / V) without a valid plunge amplitude, frequency and [flight] airspeed",
+                    );
+                    f64::NAN
+                }
+            },
+        }
+    };
+    match m.kind.as_str() {
+        "none" => Motion::None,
+        "plunge" => Motion::Plunge {
+            amplitude_m: need_plunge(v),
+            frequency_rad_s: need_freq(v),
+        },
+        "pitch" => {
+            let w = need_freq(v);
+            let a = m.plunge_amplitude_m.unwrap_or(f64::NAN);
+            if m.pitch_amplitude_deg.is_none() && m.plunge_amplitude_m.is_none() {
+                v.push(
+                    format!("{p}.pitch_amplitude_deg"),
+                    "is required for motion kind `pitch` unless plunge_amplitude_m defines it (missing)",
+                );
+                return Motion::None;
+            }
+            Motion::Pitch {
+                amplitude_rad: pitch_amplitude(v, a, w),
+                frequency_rad_s: w,
+            }
+        }
+        "constant-incidence" => {
+            let a = need_plunge(v);
+            let w = need_freq(v);
+            Motion::ConstantIncidence {
+                plunge_amplitude_m: a,
+                pitch_amplitude_rad: pitch_amplitude(v, a, w),
+                frequency_rad_s: w,
+            }
+        }
+        other => {
+            v.push(
+                format!("{p}.kind"),
+                format!(
+                    "must be one of none, plunge, pitch, constant-incidence (got `{other}`)"
+                ),
+            );
+            Motion::None
+        }
+    }
 }

@@ -210,7 +210,12 @@ pub fn validate(raw: &RawConfig, origin: &str) -> Result<Config, ConfigError> {
         .aero
         .as_ref()
         .and_then(|a| aero::validate(a, "aero", &mut v));
-    let coupling = coupling::validate(raw.coupling.as_ref(), "coupling", &mut v);
+    let coupling = coupling::validate_with_airspeed(
+        raw.coupling.as_ref(),
+        "coupling",
+        &mut v,
+        flight.map(|f| f.airspeed_m_s),
+    );
     let server = server::validate(raw.server.as_ref(), "server", &mut v);
     if raw.aero.is_some() && raw.flight.is_none() {
         v.push("flight", "is required when an [aero] section is present (missing)");

@@ -1,5 +1,7 @@
 //! See the crate documentation.
 
+pub mod mapping;
+
 use crate::config::Config;
 use crate::plant_io::Plant;
 
