@@ -1,6 +1,8 @@
 //! See the crate documentation.
 
+pub mod flutter;
 pub mod mapping;
+pub mod vtk;
 
 use crate::config::Config;
 use crate::plant_io::Plant;
