@@ -2,6 +2,7 @@
 
 pub mod flutter;
 pub mod mapping;
+pub mod motion;
 pub mod vtk;
 
 use crate::config::Config;
