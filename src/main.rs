@@ -3,7 +3,11 @@
 use clap::{Parser, Subcommand};
 
 #[derive(Debug, Parser)]
-#[command(name = "aeroplant", version, about = "Real-time aeroelastic plant server for very flexible aircraft")]
+#[command(
+    name = "aeroplant",
+    version,
+    about = "Real-time aeroelastic plant server for very flexible aircraft"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -172,7 +172,9 @@ pub enum Stage {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum StepError {
     /// The structural Newton iterations did not converge.
-    #[error("structure did not converge in {iterations} Newton iterations (residual {residual:.3e})")]
+    #[error(
+        "structure did not converge in {iterations} Newton iterations (residual {residual:.3e})"
+    )]
     StructureDiverged { iterations: u32, residual: f64 },
     /// A non-finite value appeared at a stage boundary.
     #[error("non-finite value after stage {stage:?}")]

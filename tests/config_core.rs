@@ -63,7 +63,11 @@ fn every_violation_is_listed_at_once() {
             let paths: Vec<_> = violations.items().iter().map(|v| v.path.as_str()).collect();
             assert_eq!(
                 paths,
-                ["flight.airspeed_m_s", "flight.air_density_kg_m3", "flight.alpha_deg"]
+                [
+                    "flight.airspeed_m_s",
+                    "flight.air_density_kg_m3",
+                    "flight.alpha_deg"
+                ]
             );
         }
         other => panic!("expected Invalid, got {other}"),

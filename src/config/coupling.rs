@@ -131,7 +131,10 @@ pub struct Attach {
 pub enum Motion {
     None,
     /// h = A sin(ωt) (Eq. 22).
-    Plunge { amplitude_m: f64, frequency_rad_s: f64 },
+    Plunge {
+        amplitude_m: f64,
+        frequency_rad_s: f64,
+    },
     /// α = α0 + Aα cos(ωt) (Eq. 23).
     Pitch {
         amplitude_rad: f64,
@@ -275,7 +278,10 @@ pub fn validate_with_airspeed(
         if a.members.is_empty() {
             v.push(
                 format!("{p}.members"),
-                format!("must name at least one beam member (surface `{}`)", a.surface),
+                format!(
+                    "must name at least one beam member (surface `{}`)",
+                    a.surface
+                ),
             );
         }
         if raw.attach[..i].iter().any(|b| b.surface == a.surface) {
@@ -302,7 +308,11 @@ pub fn validate_with_airspeed(
         let tolerance = t.tolerance.unwrap_or(1e-4);
         v.positive(&format!("{p}.tolerance"), tolerance, "(relative)");
         let moment_reference_m = t.moment_reference_m.unwrap_or([0.0; 3]);
-        v.finite_vec(&format!("{p}.moment_reference_m"), &moment_reference_m, "metres");
+        v.finite_vec(
+            &format!("{p}.moment_reference_m"),
+            &moment_reference_m,
+            "metres",
+        );
         Trim {
             extra_mass_kg: t.extra_mass_kg,
             elevator: t.elevator.clone(),
@@ -407,7 +417,13 @@ fn validate_motion(
     let pitch_amplitude = |v: &mut Violations, a: f64, w: f64| -> f64 {
         match m.pitch_amplitude_deg {
             Some(deg) => {
-                v.in_range(&format!("{p}.pitch_amplitude_deg"), deg, 0.0, 45.0, "degrees");
+                v.in_range(
+                    &format!("{p}.pitch_amplitude_deg"),
+                    deg,
+                    0.0,
+                    45.0,
+                    "degrees",
+                );
                 deg.to_radians()
             }
             None => match airspeed_m_s {
@@ -456,9 +472,7 @@ fn validate_motion(
         other => {
             v.push(
                 format!("{p}.kind"),
-                format!(
-                    "must be one of none, plunge, pitch, constant-incidence (got `{other}`)"
-                ),
+                format!("must be one of none, plunge, pitch, constant-incidence (got `{other}`)"),
             );
             Motion::None
         }

@@ -31,14 +31,30 @@ pub struct Flight {
 
 pub fn validate(raw: &RawFlight, path: &str, v: &mut Violations) -> Option<Flight> {
     let n = v.len();
-    v.positive(&format!("{path}.airspeed_m_s"), raw.airspeed_m_s, "metres per second");
+    v.positive(
+        &format!("{path}.airspeed_m_s"),
+        raw.airspeed_m_s,
+        "metres per second",
+    );
     v.positive(
         &format!("{path}.air_density_kg_m3"),
         raw.air_density_kg_m3,
         "kilograms per cubic metre",
     );
-    v.in_range(&format!("{path}.alpha_deg"), raw.alpha_deg, -90.0, 90.0, "degrees");
-    v.in_range(&format!("{path}.sideslip_deg"), raw.sideslip_deg, -90.0, 90.0, "degrees");
+    v.in_range(
+        &format!("{path}.alpha_deg"),
+        raw.alpha_deg,
+        -90.0,
+        90.0,
+        "degrees",
+    );
+    v.in_range(
+        &format!("{path}.sideslip_deg"),
+        raw.sideslip_deg,
+        -90.0,
+        90.0,
+        "degrees",
+    );
     v.non_negative(
         &format!("{path}.gravity_m_s2"),
         raw.gravity_m_s2,

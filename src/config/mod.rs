@@ -94,7 +94,10 @@ impl Violations {
     pub fn finite(&mut self, path: &str, value: f64, unit: &str) -> bool {
         let ok = value.is_finite();
         if !ok {
-            self.push(path, format!("must be a finite number of {unit} (got {value})"));
+            self.push(
+                path,
+                format!("must be a finite number of {unit} (got {value})"),
+            );
         }
         ok
     }
@@ -113,7 +116,10 @@ impl Violations {
     pub fn finite_vec(&mut self, path: &str, value: &[f64], unit: &str) -> bool {
         let ok = value.iter().all(|x| x.is_finite());
         if !ok {
-            self.push(path, format!("must hold finite numbers of {unit} (got {value:?})"));
+            self.push(
+                path,
+                format!("must hold finite numbers of {unit} (got {value:?})"),
+            );
         }
         ok
     }
@@ -201,7 +207,10 @@ pub struct Config {
 /// Validates every section, reporting every violation at once.
 pub fn validate(raw: &RawConfig, origin: &str) -> Result<Config, ConfigError> {
     let mut v = Violations::new();
-    let flight = raw.flight.as_ref().and_then(|f| flight::validate(f, "flight", &mut v));
+    let flight = raw
+        .flight
+        .as_ref()
+        .and_then(|f| flight::validate(f, "flight", &mut v));
     let structure = raw
         .structure
         .as_ref()
@@ -218,7 +227,10 @@ pub fn validate(raw: &RawConfig, origin: &str) -> Result<Config, ConfigError> {
     );
     let server = server::validate(raw.server.as_ref(), "server", &mut v);
     if raw.aero.is_some() && raw.flight.is_none() {
-        v.push("flight", "is required when an [aero] section is present (missing)");
+        v.push(
+            "flight",
+            "is required when an [aero] section is present (missing)",
+        );
     }
     if !v.is_empty() {
         return Err(ConfigError::Invalid {
@@ -351,11 +363,15 @@ fn walk_and_set(
             }
             toml::Value::Array(a) => {
                 let idx: usize = seg.parse().map_err(|_| {
-                    err(format!("`{seg}` indexes an array and must be a whole number"))
+                    err(format!(
+                        "`{seg}` indexes an array and must be a whole number"
+                    ))
                 })?;
                 let len = a.len();
                 let slot = a.get_mut(idx).ok_or_else(|| {
-                    err(format!("index {idx} is out of range (the array has {len} elements)"))
+                    err(format!(
+                        "index {idx} is out of range (the array has {len} elements)"
+                    ))
                 })?;
                 if last {
                     *slot = value;
@@ -377,7 +393,9 @@ fn walk_and_set(
 fn parse_override_value(text: &str) -> toml::Value {
     let probe = format!("v = {text}");
     match toml::from_str::<toml::Table>(&probe) {
-        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(text.to_string())),
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or(toml::Value::String(text.to_string())),
         Err(_) => toml::Value::String(text.to_string()),
     }
 }

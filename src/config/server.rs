@@ -12,6 +12,10 @@ pub struct RawServer {}
 #[derive(Debug, Clone, Default)]
 pub struct ServerConfig {}
 
-pub fn validate(_raw: Option<&RawServer>, _path: &str, _v: &mut Violations) -> Option<ServerConfig> {
+pub fn validate(
+    _raw: Option<&RawServer>,
+    _path: &str,
+    _v: &mut Violations,
+) -> Option<ServerConfig> {
     Some(ServerConfig {})
 }

@@ -136,7 +136,10 @@ mod tests {
         for &(sigma, omega) in &[(-1.5, 69.0), (0.8, 22.4), (0.0, 5.0)] {
             let g = growth_rate(&damped(sigma, omega, 2e-3, 2000), 2e-3, 0.5).unwrap();
             assert!((g.growth_rate_1_s - sigma).abs() < 0.05, "{g:?} vs {sigma}");
-            assert!((g.frequency_rad_s - omega).abs() / omega < 0.01, "{g:?} vs {omega}");
+            assert!(
+                (g.frequency_rad_s - omega).abs() / omega < 0.01,
+                "{g:?} vs {omega}"
+            );
         }
     }
 
@@ -150,7 +153,11 @@ mod tests {
                 peaks: 10,
             }),
         };
-        let sweep = [mk(150.0, -2.0, 70.0), mk(160.0, -1.0, 69.0), mk(170.0, 1.0, 67.0)];
+        let sweep = [
+            mk(150.0, -2.0, 70.0),
+            mk(160.0, -1.0, 69.0),
+            mk(170.0, 1.0, 67.0),
+        ];
         let (v, w) = onset(&sweep).unwrap();
         assert!((v - 165.0).abs() < 1e-12);
         assert!((w - 68.0).abs() < 1e-12);

@@ -258,7 +258,10 @@ mod tests {
         let pts = vec![Vector3::new(0.5, -2.5, 0.0)];
         let set = AnchorSet::build(&pts, &el, &kin, true).unwrap();
         assert!(set.anchors[0].mirrored);
-        let lifted: Vec<_> = pos.iter().map(|p| p + Vector3::new(0.0, 0.0, 0.1 * p.y)).collect();
+        let lifted: Vec<_> = pos
+            .iter()
+            .map(|p| p + Vector3::new(0.0, 0.0, 0.1 * p.y))
+            .collect();
         let kin2 = NodalKinematics {
             position_a: &lifted,
             ..kin

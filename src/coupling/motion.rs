@@ -156,8 +156,15 @@ mod tests {
             frequency_rad_s: 5.0,
         };
         let (t, h) = (0.37, 1e-6);
-        let (a, b, c) = (command_at(&m, t - h), command_at(&m, t), command_at(&m, t + h));
+        let (a, b, c) = (
+            command_at(&m, t - h),
+            command_at(&m, t),
+            command_at(&m, t + h),
+        );
         assert!(((c.plunge_m - a.plunge_m) / (2.0 * h) - b.plunge_rate_m_s).abs() < 1e-6);
-        assert!(((c.pitch_rate_rad_s - a.pitch_rate_rad_s) / (2.0 * h) - b.pitch_accel_rad_s2).abs() < 1e-5);
+        assert!(
+            ((c.pitch_rate_rad_s - a.pitch_rate_rad_s) / (2.0 * h) - b.pitch_accel_rad_s2).abs()
+                < 1e-5
+        );
     }
 }

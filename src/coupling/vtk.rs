@@ -20,7 +20,10 @@ pub fn write_grid(
     cell_scalars: &[f64],
 ) -> io::Result<()> {
     let mut s = String::new();
-    let _ = writeln!(s, "# vtk DataFile Version 3.0\n{title}\nASCII\nDATASET POLYDATA");
+    let _ = writeln!(
+        s,
+        "# vtk DataFile Version 3.0\n{title}\nASCII\nDATASET POLYDATA"
+    );
     let _ = writeln!(s, "POINTS {} double", points.len());
     for p in points {
         let _ = writeln!(s, "{} {} {}", p.x, p.y, p.z);
@@ -49,7 +52,10 @@ pub fn write_grid(
 pub fn write_polylines(path: &Path, title: &str, chains: &[Vec<Vector3<f64>>]) -> io::Result<()> {
     let mut s = String::new();
     let total: usize = chains.iter().map(Vec::len).sum();
-    let _ = writeln!(s, "# vtk DataFile Version 3.0\n{title}\nASCII\nDATASET POLYDATA");
+    let _ = writeln!(
+        s,
+        "# vtk DataFile Version 3.0\n{title}\nASCII\nDATASET POLYDATA"
+    );
     let _ = writeln!(s, "POINTS {total} double");
     for p in chains.iter().flatten() {
         let _ = writeln!(s, "{} {} {}", p.x, p.y, p.z);
