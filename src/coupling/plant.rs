@@ -27,3 +27,719 @@
 //!
 //! The plant is deterministic (all linear algebra sequential, fixed order of every sum), and a
 //! [`CoupledPlant::snapshot`] restored with [`CoupledPlant::restore`] continues bit-identically.
+
+use super::mapping::{AnchorSet, NodalKinematics};
+use super::motion::{body_kinematics, command_at, BodyKinematics};
+use crate::aero::{FlowState, Uvlm};
+use crate::config::coupling::{CouplingConfig, TimeStep};
+use crate::config::flight::Flight;
+use crate::config::Config;
+use crate::plant_io::{
+    BodyState, ControlDescription, Plant, PlantDescription, PlantInputs, PlantOutputs, Stage,
+    StepError, MAX_BEAM_NODES, MAX_CONTROLS, MAX_SURFACES,
+};
+use crate::structure::{
+    Beam, BeamState, BeamStepError, BodyMotion, NodalLoads, Newmark, NewmarkOptions,
+    StaticOptions, StaticSolver,
+};
+use nalgebra::{Matrix3, Vector3};
+use std::time::Instant;
+
+/// Errors of building or initialising the coupled plant (outside the step).
+#[derive(Debug, thiserror::Error)]
+pub enum PlantError {
+    /// A section the coupled plant needs is missing or inconsistent.
+    #[error("{origin}: {message}")]
+    Config { origin: String, message: String },
+    #[error(transparent)]
+    Beam(#[from] crate::structure::BeamError),
+    #[error(transparent)]
+    Aero(#[from] crate::aero::AeroError),
+    /// The static aeroelastic iteration did not settle.
+    #[error(
+        "static aeroelastic iteration did not converge in {iterations} iterations (relative displacement change {change:.3e}, tolerance {tolerance:.1e})"
+    )]
+    StaticNotConverged {
+        iterations: u32,
+        change: f64,
+        tolerance: f64,
+    },
+    /// A step failed.
+    #[error("step {step}: {source}")]
+    Step {
+        step: u64,
+        #[source]
+        source: StepError,
+    },
+    /// Trim found no angle of attack that balances the weight.
+    #[error("trim did not converge: {message}")]
+    Trim { message: String },
+}
+
+/// A lifting surface that moves with the beam.
+#[derive(Debug, Clone)]
+struct AttachedSurface {
+    /// Index of the surface in the UVLM.
+    surface: usize,
+    grid_anchors: AnchorSet,
+    force_anchors: AnchorSet,
+    grid_a: Vec<Vector3<f64>>,
+    grid_velocity_a: Vec<Vector3<f64>>,
+}
+
+/// The structural half, when the configuration has one.
+#[derive(Debug, Clone)]
+struct StructurePart {
+    beam: Beam,
+    state: BeamState,
+    /// State at the start of the step, for strong-coupling re-solves.
+    start: BeamState,
+    newmark: Newmark,
+    statics: StaticSolver,
+    /// Aerodynamic nodal loads applied in the next structural solve.
+    loads: NodalLoads,
+    /// Scratch: loads of the latest aerodynamic solve.
+    loads_new: NodalLoads,
+    // Nodal kinematics handed to the mapping.
+    position_a: Vec<Vector3<f64>>,
+    c_a_from_b: Vec<Matrix3<f64>>,
+    velocity_a: Vec<Vector3<f64>>,
+    angular_velocity_a: Vec<Vector3<f64>>,
+}
+
+impl StructurePart {
+    fn gather(&mut self) {
+        for i in 0..self.beam.node_count() {
+            self.position_a[i] = self.state.position_a(i);
+            self.c_a_from_b[i] = self.state.c_a_from_b(i);
+            self.velocity_a[i] = self.state.velocity_a(i);
+            self.angular_velocity_a[i] = self.state.angular_velocity_a(i);
+        }
+    }
+    fn kinematics(&self) -> NodalKinematics<'_> {
+        NodalKinematics {
+            position_a: &self.position_a,
+            c_a_from_b: &self.c_a_from_b,
+            velocity_a: &self.velocity_a,
+            angular_velocity_a: &self.angular_velocity_a,
+        }
+    }
+}
+
+/// Result of a static aeroelastic solution.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StaticOutcome {
+    /// Aeroelastic (outer) iterations.
+    pub iterations: u32,
+    /// Structural Newton iterations, summed.
+    pub structural_iterations: usize,
+    /// Relative displacement change of the last iteration.
+    pub change: f64,
+}
+
+/// The coupled aeroelastic plant. Build it once with [`CoupledPlant::new`], bring it to its
+/// initial state with [`CoupledPlant::initialise`], then [`Plant::step`] it at its fixed dt.
+#[derive(Debug, Clone)]
+pub struct CoupledPlant {
+    flight: Flight,
+    coupling: CouplingConfig,
+    dt_s: f64,
+    /// Trim angle of attack α0 around which the prescribed motion is flown, rad.
+    alpha0_rad: f64,
+    structure: Option<StructurePart>,
+    uvlm: Uvlm,
+    attached: Vec<AttachedSurface>,
+    /// Per UVLM surface: the beam node whose displacement is its tip deflection.
+    tip_node: Vec<Option<usize>>,
+    description: PlantDescription,
+    step_index: u64,
+    controls_rad: [f64; MAX_CONTROLS],
+}
+
+/// The dt a configuration asks for: `dt_s`, or `dt_panel_chords · Δc / V∞` with Δc the first
+/// surface's root panel chord; one panel chord when neither is given.
+fn time_step_s(coupling: &CouplingConfig, flight: &Flight, uvlm: &Uvlm) -> f64 {
+    let (m, n) = uvlm.grid_shape(0);
+    let grid = uvlm.reference_grid_a(0);
+    // Root strip: the middle column of a mirrored surface, the first otherwise; take the
+    // longest chordwise panel edge of the first column as a robust Δc.
+    let _ = n;
+    let panel_chord = (0..m)
+        .map(|i| {
+            let cols = grid.len() / (m + 1);
+            (grid[(i + 1) * cols] - grid[i * cols]).norm()
+        })
+        .fold(0.0, f64::max);
+    match coupling.time_step {
+        Some(TimeStep::Seconds(dt)) => dt,
+        Some(TimeStep::PanelChords(f)) => f * panel_chord / flight.airspeed_m_s,
+        None => panel_chord / flight.airspeed_m_s,
+    }
+}
+
+impl CoupledPlant {
+    /// Builds the plant from a validated configuration: the beam (if any), the lattice, the
+    /// anchors of every attached surface and every buffer the step uses.
+    pub fn new(config: &Config) -> Result<Self, PlantError> {
+        let cfg_err = |message: String| PlantError::Config {
+            origin: config.origin.clone(),
+            message,
+        };
+        let flight = config
+            .flight
+            .ok_or_else(|| cfg_err("the coupled plant needs a [flight] section".into()))?;
+        let aero = config
+            .aero
+            .as_ref()
+            .ok_or_else(|| cfg_err("the coupled plant needs an [aero] section".into()))?;
+        let uvlm = Uvlm::new(aero, &flight)?;
+        if uvlm.surface_count() > MAX_SURFACES {
+            return Err(cfg_err(format!(
+                "aero.surfaces has {} surfaces; the plant reports at most {MAX_SURFACES}",
+                uvlm.surface_count()
+            )));
+        }
+        if uvlm.control_count() > MAX_CONTROLS {
+            return Err(cfg_err(format!(
+                "the surfaces define {} controls; the plant takes at most {MAX_CONTROLS}",
+                uvlm.control_count()
+            )));
+        }
+        let coupling = config.coupling.clone();
+        let dt_s = time_step_s(&coupling, &flight, &uvlm);
+
+        let mut structure = match &config.structure {
+            Some(s) => {
+                let beam = Beam::from_config(s)?;
+                let n = beam.node_count();
+                if n > MAX_BEAM_NODES {
+                    return Err(cfg_err(format!(
+                        "the beam has {n} nodes; the plant reports at most {MAX_BEAM_NODES}"
+                    )));
+                }
+                let state = BeamState::undeformed(&beam);
+                let newmark = Newmark::new(
+                    &beam,
+                    NewmarkOptions::new(dt_s, coupling.newmark_damping),
+                );
+                let statics = StaticSolver::new(&beam, StaticOptions::from(beam.static_solver_config()));
+                Some(StructurePart {
+                    start: state.clone(),
+                    state,
+                    newmark,
+                    statics,
+                    loads: NodalLoads::zeros(n),
+                    loads_new: NodalLoads::zeros(n),
+                    position_a: vec![Vector3::zeros(); n],
+                    c_a_from_b: vec![Matrix3::identity(); n],
+                    velocity_a: vec![Vector3::zeros(); n],
+                    angular_velocity_a: vec![Vector3::zeros(); n],
+                    beam,
+                })
+            }
+            None => None,
+        };
+
+        let mut attached = Vec::new();
+        let mut tip_node = vec![None; uvlm.surface_count()];
+        for (k, a) in coupling.attach.iter().enumerate() {
+            let path = format!("coupling.attach.{k}");
+            let s = (0..uvlm.surface_count())
+                .find(|&s| uvlm.surface_name(s) == a.surface)
+                .ok_or_else(|| {
+                    cfg_err(format!(
+                        "{path}.surface names `{}`, which is not an aero surface",
+                        a.surface
+                    ))
+                })?;
+            let st = structure.as_mut().ok_or_else(|| {
+                cfg_err(format!(
+                    "{path} attaches `{}` to beam members but there is no [structure]",
+                    a.surface
+                ))
+            })?;
+            st.gather();
+            let mut elements = Vec::new();
+            let mut tip: Option<usize> = None;
+            for name in &a.members {
+                let m = st.beam.member_index(name).ok_or_else(|| {
+                    cfg_err(format!(
+                        "{path}.members names `{name}`, which is not a structure member"
+                    ))
+                })?;
+                let nodes = st.beam.member_nodes(m);
+                elements.extend(nodes.windows(2).map(|w| (w[0], w[1])));
+                let last = nodes[nodes.len() - 1];
+                // The tip is the member end farthest out to starboard.
+                if tip.is_none_or(|t| {
+                    st.beam.reference_position_a(last).y > st.beam.reference_position_a(t).y
+                }) {
+                    tip = Some(last);
+                }
+            }
+            tip_node[s] = tip;
+            let grid = uvlm.reference_grid_a(s).to_vec();
+            let (m, n) = uvlm.grid_shape(s);
+            let force_points = leading_segment_midpoints(&grid, m, n);
+            let kin = st.kinematics();
+            let grid_anchors = AnchorSet::build(&grid, &elements, &kin, a.mirror)
+                .ok_or_else(|| cfg_err(format!("{path}.members carry no element")))?;
+            let force_anchors = AnchorSet::build(&force_points, &elements, &kin, a.mirror)
+                .ok_or_else(|| cfg_err(format!("{path}.members carry no element")))?;
+            attached.push(AttachedSurface {
+                surface: s,
+                grid_anchors,
+                force_anchors,
+                grid_velocity_a: vec![Vector3::zeros(); grid.len()],
+                grid_a: grid,
+            });
+        }
+
+        let controls = uvlm
+            .control_names()
+            .enumerate()
+            .map(|(c, name)| ControlDescription {
+                name: name.to_string(),
+                min_rad: -uvlm.control_limit_rad(c),
+                max_rad: uvlm.control_limit_rad(c),
+            })
+            .collect();
+        let description = PlantDescription {
+            dt_s,
+            surfaces: (0..uvlm.surface_count())
+                .map(|s| uvlm.surface_name(s).to_string())
+                .collect(),
+            controls,
+            node_count: structure.as_ref().map_or(0, |s| s.beam.node_count()),
+            max_gust_m_s: 0.5 * flight.airspeed_m_s,
+        };
+        Ok(Self {
+            alpha0_rad: flight.alpha_rad,
+            flight,
+            coupling,
+            dt_s,
+            structure,
+            uvlm,
+            attached,
+            tip_node,
+            description,
+            step_index: 0,
+            controls_rad: [0.0; MAX_CONTROLS],
+        })
+    }
+
+    /// The fixed time step, s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+    /// Steps taken since the initial state.
+    pub fn step_index(&self) -> u64 {
+        self.step_index
+    }
+    /// The trim angle of attack the motion is flown around, rad.
+    pub fn alpha0_rad(&self) -> f64 {
+        self.alpha0_rad
+    }
+    /// Sets the trim angle of attack (before [`CoupledPlant::initialise`]).
+    pub fn set_alpha0(&mut self, alpha_rad: f64) {
+        self.alpha0_rad = alpha_rad;
+    }
+    /// The aerodynamic model (read-only: wake, loads).
+    pub fn uvlm(&self) -> &Uvlm {
+        &self.uvlm
+    }
+    /// The beam and its state, when there is a structure.
+    pub fn beam(&self) -> Option<(&Beam, &BeamState)> {
+        self.structure.as_ref().map(|s| (&s.beam, &s.state))
+    }
+    /// Mutable beam state (initial conditions, e.g. a flutter perturbation).
+    pub fn beam_state_mut(&mut self) -> Option<&mut BeamState> {
+        self.structure.as_mut().map(|s| &mut s.state)
+    }
+    /// Total mass carried by the beam, kg (0 without a structure).
+    pub fn structural_mass_kg(&self) -> f64 {
+        self.structure.as_ref().map_or(0.0, |s| s.beam.total_mass_kg())
+    }
+    /// The coupling settings.
+    pub fn coupling(&self) -> &CouplingConfig {
+        &self.coupling
+    }
+    /// The flight condition.
+    pub fn flight(&self) -> &Flight {
+        &self.flight
+    }
+    /// Beam node whose displacement is surface `s`'s tip deflection.
+    pub fn tip_node(&self, s: usize) -> Option<usize> {
+        self.tip_node.get(s).copied().flatten()
+    }
+
+    fn steady_kinematics(&self) -> BodyKinematics {
+        body_kinematics(
+            self.alpha0_rad,
+            &Default::default(),
+            self.flight.airspeed_m_s,
+            self.flight.gravity_m_s2,
+        )
+    }
+
+    /// Moves every attached lattice with the beam's current state.
+    fn place_lattices(&mut self) -> Result<(), StepError> {
+        let Some(st) = self.structure.as_mut() else {
+            return Ok(());
+        };
+        st.gather();
+        for a in &mut self.attached {
+            a.grid_anchors
+                .place(&st.kinematics(), &mut a.grid_a, &mut a.grid_velocity_a);
+            self.uvlm
+                .set_grid(a.surface, &a.grid_a, &a.grid_velocity_a)
+                .map_err(|_| StepError::NonFinite {
+                    stage: Stage::Geometry,
+                })?;
+        }
+        Ok(())
+    }
+
+    /// Maps the latest panel forces to nodal loads in `loads_new`.
+    fn gather_loads(&mut self) {
+        let Some(st) = self.structure.as_mut() else {
+            return;
+        };
+        st.loads_new.clear();
+        for a in &self.attached {
+            a.force_anchors.add_loads(
+                &st.position_a,
+                self.uvlm.panel_force_points_a(a.surface),
+                self.uvlm.panel_forces_a(a.surface),
+                &mut st.loads_new.force_a,
+                &mut st.loads_new.moment_a,
+            );
+        }
+    }
+
+    /// Static aeroelastic equilibrium at the current α0: steady aerodynamics on the deformed
+    /// shape, the beam's nonlinear static solution under those loads and gravity, repeated with
+    /// under-relaxed loads (`coupling.relaxation`) until the largest displacement changes by less
+    /// than `coupling.tolerance` relative to the largest displacement. Leaves the steady wake in
+    /// place, so time marching continues from equilibrium.
+    pub fn solve_static(&mut self) -> Result<StaticOutcome, PlantError> {
+        let kin = self.steady_kinematics();
+        let flow = flow_state(&kin, 0.0, Default::default());
+        let body = BodyMotion::at_rest(kin.gravity_a);
+        let tolerance = self.coupling.tolerance;
+        let relaxation = self.coupling.relaxation;
+        let max_iterations = self.coupling.static_max_iterations;
+        let mut structural_iterations = 0;
+        let mut change = f64::INFINITY;
+        for it in 1..=max_iterations {
+            self.place_lattices()
+                .map_err(|source| PlantError::Step { step: 0, source })?;
+            self.uvlm.solve_steady(&flow, self.dt_s)?;
+            if self.structure.is_none() {
+                return Ok(StaticOutcome {
+                    iterations: 1,
+                    structural_iterations: 0,
+                    change: 0.0,
+                });
+            }
+            self.gather_loads();
+            let st = self.structure.as_mut().expect("checked above");
+            for (l, n) in st.loads.force_a.iter_mut().zip(&st.loads_new.force_a) {
+                *l = if it == 1 { *n } else { *l + (n - *l) * relaxation };
+            }
+            for (l, n) in st.loads.moment_a.iter_mut().zip(&st.loads_new.moment_a) {
+                *l = if it == 1 { *n } else { *l + (n - *l) * relaxation };
+            }
+            st.start.clone_from(&st.state);
+            let report = st.statics.solve(&st.beam, &mut st.state, &st.loads, &body)?;
+            structural_iterations += report.iterations;
+            let scale = st.state.max_displacement_m().max(1e-9);
+            change = (0..st.beam.node_count())
+                .map(|i| (st.state.position_a(i) - st.start.position_a(i)).norm())
+                .fold(0.0, f64::max)
+                / scale;
+            if change < tolerance {
+                // Final aerodynamic solution on the converged shape, and its loads for the
+                // first step.
+                self.place_lattices()
+                    .map_err(|source| PlantError::Step { step: 0, source })?;
+                self.uvlm.solve_steady(&flow, self.dt_s)?;
+                self.gather_loads();
+                let st = self.structure.as_mut().expect("checked above");
+                st.loads.clone_from(&st.loads_new);
+                return Ok(StaticOutcome {
+                    iterations: it,
+                    structural_iterations,
+                    change,
+                });
+            }
+        }
+        Err(PlantError::StaticNotConverged {
+            iterations: max_iterations,
+            change,
+            tolerance,
+        })
+    }
+
+    /// Brings the plant to its initial state: the static aeroelastic equilibrium at α0 (or,
+    /// with `start_from_static = false`, the undeformed structure under a steady wake) and
+    /// step 0.
+    pub fn initialise(&mut self) -> Result<StaticOutcome, PlantError> {
+        self.step_index = 0;
+        let outcome = if self.coupling.start_from_static {
+            self.solve_static()?
+        } else {
+            let kin = self.steady_kinematics();
+            self.place_lattices()
+                .map_err(|source| PlantError::Step { step: 0, source })?;
+            self.uvlm
+                .solve_steady(&flow_state(&kin, 0.0, Default::default()), self.dt_s)?;
+            self.gather_loads();
+            if let Some(st) = self.structure.as_mut() {
+                st.loads.clone_from(&st.loads_new);
+            }
+            StaticOutcome {
+                iterations: 0,
+                structural_iterations: 0,
+                change: 0.0,
+            }
+        };
+        if let Some(st) = self.structure.as_mut() {
+            let kin = body_kinematics(
+                self.alpha0_rad,
+                &command_at(&self.coupling.motion, 0.0),
+                self.flight.airspeed_m_s,
+                self.flight.gravity_m_s2,
+            );
+            st.newmark
+                .initialise_accelerations(&st.beam, &mut st.state, &st.loads, &beam_motion(&kin))?;
+        }
+        Ok(outcome)
+    }
+
+    /// A copy of the whole state (structure, lattice, wake, step index), to restore later.
+    pub fn snapshot(&self) -> CoupledPlant {
+        self.clone()
+    }
+
+    /// Restores a snapshot taken from this plant; the run then continues identically.
+    pub fn restore(&mut self, snapshot: &CoupledPlant) {
+        self.clone_from(snapshot);
+    }
+
+    /// Fills `out` from the current state (no allocation).
+    fn fill_outputs(&self, kin: &BodyKinematics, out: &mut PlantOutputs) {
+        out.step = self.step_index;
+        out.time_s = self.step_index as f64 * self.dt_s;
+        out.body = BodyState {
+            position_m: kin.position_g.into(),
+            velocity_m_s: (kin.c_g_from_a * kin.velocity_a).into(),
+            alpha_rad: kin.alpha_rad,
+            pitch_rate_rad_s: kin.angular_velocity_a.y,
+        };
+        let ns = self.uvlm.surface_count().min(MAX_SURFACES);
+        out.surface_count = ns;
+        for s in 0..ns {
+            let l = self.uvlm.surface_loads(s);
+            let o = &mut out.surfaces[s];
+            o.cl = l.cl;
+            o.cd_induced = l.cd_induced;
+            o.cm = l.cm;
+            o.lift_n = l.lift_n;
+            o.tip_displacement_m = match (self.tip_node[s], &self.structure) {
+                (Some(node), Some(st)) => st.state.displacement_a(node).into(),
+                _ => [0.0; 3],
+            };
+            out.wake_rows[s] = self.uvlm.wake_rows(s) as u32;
+        }
+        match &self.structure {
+            Some(st) => {
+                let nn = st.beam.node_count().min(MAX_BEAM_NODES);
+                out.node_count = nn;
+                for i in 0..nn {
+                    out.node_displacement_m[i] = st.state.displacement_a(i).into();
+                    out.node_rotation_rad[i] = st.state.crv(i).into();
+                }
+            }
+            None => out.node_count = 0,
+        }
+    }
+
+    /// Outputs of the current state without stepping (e.g. the initial state).
+    pub fn current_outputs(&self, out: &mut PlantOutputs) {
+        let cmd = command_at(&self.coupling.motion, self.step_index as f64 * self.dt_s);
+        let kin = body_kinematics(
+            self.alpha0_rad,
+            &cmd,
+            self.flight.airspeed_m_s,
+            self.flight.gravity_m_s2,
+        );
+        self.fill_outputs(&kin, out);
+    }
+}
+
+/// The UVLM's flow state for the body kinematics `kin` at time `t_s`.
+fn flow_state(kin: &BodyKinematics, t_s: f64, gust: crate::plant_io::GustCommand) -> FlowState {
+    FlowState {
+        freestream_a: kin.freestream_a,
+        body_velocity_a: kin.velocity_a,
+        body_rate_a: kin.angular_velocity_a,
+        position_g: kin.position_g,
+        c_g_from_a: kin.c_g_from_a,
+        time_s: t_s,
+        gust,
+    }
+}
+
+/// The beam's view of the body motion: inertial acceleration of the a origin in a components
+/// (`v̇_a + ω × v_a`), as [`BodyMotion`] documents.
+fn beam_motion(kin: &BodyKinematics) -> BodyMotion {
+    BodyMotion {
+        velocity_a: kin.velocity_a,
+        angular_velocity_a: kin.angular_velocity_a,
+        acceleration_a: kin.velocity_rate_a + kin.angular_velocity_a.cross(&kin.velocity_a),
+        angular_acceleration_a: kin.angular_velocity_rate_a,
+        gravity_a: kin.gravity_a,
+    }
+}
+
+/// Middle of each ring's leading segment on the undeformed grid (rings sit a quarter panel aft
+/// of the panels), index `i * n + j`.
+fn leading_segment_midpoints(grid: &[Vector3<f64>], m: usize, n: usize) -> Vec<Vector3<f64>> {
+    let cols = n + 1;
+    let mut out = Vec::with_capacity(m * n);
+    for i in 0..m {
+        for j in 0..n {
+            let a = grid[i * cols + j] * 0.75 + grid[(i + 1) * cols + j] * 0.25;
+            let b = grid[i * cols + j + 1] * 0.75 + grid[(i + 1) * cols + j + 1] * 0.25;
+            out.push((a + b) * 0.5);
+        }
+    }
+    out
+}
+
+fn structure_error(e: BeamStepError) -> StepError {
+    match e {
+        BeamStepError::NotConverged {
+            iterations,
+            residual_norm,
+        } => StepError::StructureDiverged {
+            iterations: iterations as u32,
+            residual: residual_norm,
+        },
+        BeamStepError::Singular { .. } => StepError::StructureDiverged {
+            iterations: 0,
+            residual: f64::INFINITY,
+        },
+        BeamStepError::NonFinite { .. } => StepError::NonFinite {
+            stage: Stage::Structure,
+        },
+    }
+}
+
+impl Plant for CoupledPlant {
+    fn description(&self) -> &PlantDescription {
+        &self.description
+    }
+
+    fn step(&mut self, inputs: &PlantInputs, out: &mut PlantOutputs) -> Result<(), StepError> {
+        let next = self.step_index + 1;
+        let t_s = next as f64 * self.dt_s;
+        let cmd = inputs
+            .motion
+            .unwrap_or_else(|| command_at(&self.coupling.motion, t_s));
+        let kin = body_kinematics(
+            self.alpha0_rad,
+            &cmd,
+            self.flight.airspeed_m_s,
+            self.flight.gravity_m_s2,
+        );
+        let body = beam_motion(&kin);
+
+        // Structure, under the loads of the last aerodynamic solve.
+        let t0 = Instant::now();
+        if let Some(st) = self.structure.as_mut() {
+            if self.coupling.sub_iterations > 0 {
+                st.start.clone_from(&st.state);
+            }
+            st.newmark
+                .step(&st.beam, &mut st.state, &st.loads, &body)
+                .map_err(structure_error)?;
+        }
+        let t1 = Instant::now();
+
+        // Geometry and aerodynamics at the new time.
+        self.place_lattices()?;
+        let nc = self.uvlm.control_count().min(MAX_CONTROLS);
+        self.controls_rad[..nc].copy_from_slice(&inputs.control_deflection_rad[..nc]);
+        self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
+        let flow = flow_state(&kin, t_s, inputs.gust);
+        self.uvlm.step(&flow, self.dt_s).map_err(|e| match e {
+            crate::aero::AeroStepError::Singular { .. } => StepError::AeroSingular,
+            _ => StepError::NonFinite {
+                stage: Stage::AeroSolve,
+            },
+        })?;
+        let t2 = Instant::now();
+
+        // Loads back to the beam. Strong coupling: re-solve the structure from the start of
+        // the step with the relaxed new loads, move the lattice and re-solve the aerodynamics
+        // at the same time level (the wake already shed), until the displacement settles.
+        self.gather_loads();
+        let mut aero_ns = (t2 - t1).as_nanos() as u64;
+        let mut structure_ns = (t1 - t0).as_nanos() as u64;
+        for _ in 0..self.coupling.sub_iterations {
+            let Some(st) = self.structure.as_mut() else {
+                break;
+            };
+            let relaxation = self.coupling.relaxation;
+            for (l, n) in st.loads.force_a.iter_mut().zip(&st.loads_new.force_a) {
+                *l += (n - *l) * relaxation;
+            }
+            for (l, n) in st.loads.moment_a.iter_mut().zip(&st.loads_new.moment_a) {
+                *l += (n - *l) * relaxation;
+            }
+            // `st.position_a` still holds the positions the lattice was last placed with.
+            let scale = st.state.max_displacement_m().max(1e-9);
+            let ts = Instant::now();
+            st.state.clone_from(&st.start);
+            st.newmark
+                .step(&st.beam, &mut st.state, &st.loads, &body)
+                .map_err(structure_error)?;
+            let change = (0..st.beam.node_count())
+                .map(|i| (st.state.position_a(i) - st.position_a[i]).norm())
+                .fold(0.0, f64::max)
+                / scale;
+            let ta = Instant::now();
+            structure_ns += (ta - ts).as_nanos() as u64;
+            self.place_lattices()?;
+            self.uvlm.resolve(&flow, self.dt_s).map_err(|e| match e {
+                crate::aero::AeroStepError::Singular { .. } => StepError::AeroSingular,
+                _ => StepError::NonFinite {
+                    stage: Stage::AeroSolve,
+                },
+            })?;
+            aero_ns += ta.elapsed().as_nanos() as u64;
+            self.gather_loads();
+            if change < self.coupling.tolerance {
+                break;
+            }
+        }
+        if let Some(st) = self.structure.as_mut() {
+            st.loads.clone_from(&st.loads_new);
+        }
+        self.step_index = next;
+        self.fill_outputs(&kin, out);
+        out.stage_times.structure_ns = structure_ns;
+        out.stage_times.aero_solve_ns = aero_ns;
+        out.stage_times.wake_ns = 0;
+        Ok(())
+    }
+}
+
+/// Builds and initialises the coupled plant (static equilibrium at the config's α).
+pub fn build(config: &Config) -> Result<CoupledPlant, PlantError> {
+    let mut plant = CoupledPlant::new(config)?;
+    plant.initialise()?;
+    Ok(plant)
+}
