@@ -1,1 +1,158 @@
-//! See the crate documentation.
+//! Geometrically-exact composite beam: nonlinear statics, vibration modes and implicit Newmark
+//! dynamics (Section II of the paper, Eqs. (1)–(5) and (19)).
+//!
+//! # Formulation
+//! - **Degrees of freedom** (paper Eq. 4): nodal positions `R_a` and rotations of the section
+//!   frames, the rotations written as Cartesian rotation vectors (CRV, Géradin & Cardona). The
+//!   CRV of the total rotation is singular at 2π (its tangent operator is), and the follower-moment
+//!   case rolls the tip through exactly 2π, so each Newton correction and each time step works
+//!   with the *incremental* CRV (Géradin & Cardona's updated rotation vector): a correction `δφ`
+//!   (a components) updates a nodal rotation as `C ← exp(skew(δφ)) C`, and a Newmark step's
+//!   unknown rotation is the material increment `θ` with `C_{n+1} = C_n exp(skew(θ))`. The state
+//!   keeps the rotation matrix and reports the total CRV on demand ([`BeamState::crv`]).
+//! - **Element**: 2 nodes, one Gauss point at the midpoint, as the paper. Strains from Eq. (3):
+//!   `γ = C_Baᵀ… = C_mᵀ (R_2 − R_1)/L − γ₀` and `κ = Φ/L − κ₀`, with `Φ = log(C_1ᵀ C_2)` the relative
+//!   rotation across the element and `C_m = C_1 exp(Φ/2)` the midpoint frame (the objective
+//!   interpolation of Crisfield & Jelenić, which is exactly a uniform-curvature element). The
+//!   strain energy is Eq. (2) with the full 6x6 section stiffness, integrated with the one Gauss
+//!   point ([`element`]).
+//! - **Inertia**: the section mass matrix (full 6x6, so mass-axis offsets couple translation and
+//!   rotation, Eq. (2)) is lumped at the nodes, half an element to each end, into a rigid body
+//!   per node (lumped masses add to it). Each nodal body's kinetic energy is Eq. (2) with the
+//!   inertial velocities of Eq. (3), which include the prescribed motion of the body frame `a`
+//!   (`v_a`, `ω_a` and their rates), so the inertial and gyroscopic terms of Eq. (19) come from the
+//!   Newton–Euler equations of each nodal body ([`inertia`]).
+//! - **Tangent**: the material part `L Bᵀ S B` is analytic; the geometric part (the change of the
+//!   strain–displacement matrix `B` at frozen stress resultants) and the nodal terms (inertia,
+//!   follower loads, weight with offsets) are forward differences of analytic residuals. The
+//!   frozen-stress split keeps the difference's truncation error proportional to the actual
+//!   stresses rather than to the (large) axial and shear stiffnesses, so Newton stays quadratic
+//!   in practice ([`assembly`]).
+//! - **Linear algebra**: a banded LU with partial pivoting on a node ordering found by
+//!   breadth-first search from a far node ([`banded`]); the wing's tangent has a half-bandwidth
+//!   of 11, so a factorisation costs microseconds.
+//!
+//! Why 2-noded: with 16 elements per half-span the measured HALE frequencies are within 1% (see
+//! `tests/beam_modes.rs`); the uniform-curvature 2-node element is exact for the follower-moment
+//! circle, and it keeps the element kernel small and the band narrow.
+//!
+//! # Axes
+//! The reference line runs along each section's local x (e1). The local y axis is given per
+//! member by `section_y_axis` (chordwise in a wing); z = x × y. **Flap** bending deflects along z
+//! (curvature about y, `ei_flap_n_m2` = S₅₅); **edgewise** bending deflects along y (curvature
+//! about z, `ei_edge_n_m2` = S₆₆); torsion is about x (`gj_n_m2` = S₄₄).
+//!
+//! # Frames
+//! The structure lives in the body frame `a` (crate docs). A clamped node is fixed in `a`.
+//! [`BeamState::c_a_from_b`] includes the initial orientation of the node's section frame.
+
+pub mod assembly;
+pub mod banded;
+pub mod element;
+pub mod geometry;
+pub mod inertia;
+pub mod model;
+pub mod modes;
+pub mod newmark;
+pub mod rotation;
+pub mod state;
+pub mod statics;
+
+pub use model::Beam;
+pub use modes::Mode;
+pub use newmark::{Newmark, NewmarkOptions, StepReport};
+pub use state::BeamState;
+pub use statics::{StaticOptions, StaticReport, StaticSolver};
+
+use nalgebra::Vector3;
+
+/// Errors of building and solving the beam (outside the time step).
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum BeamError {
+    /// The model cannot be built from the configuration.
+    #[error("beam model: {0}")]
+    Model(String),
+    /// Newton–Raphson did not converge.
+    #[error(
+        "static solve did not converge at load fraction {load_fraction}: {iterations} iterations, residual norm {residual_norm:e}"
+    )]
+    NotConverged {
+        iterations: usize,
+        residual_norm: f64,
+        load_fraction: f64,
+    },
+    /// The tangent matrix is singular (e.g. an unclamped structure under static load).
+    #[error("singular tangent matrix at equation {equation} (is the structure clamped?)")]
+    Singular { equation: usize },
+    /// A NaN or infinity appeared.
+    #[error("non-finite value in the {stage}")]
+    NonFinite { stage: &'static str },
+    /// The eigensolver failed.
+    #[error("eigensolver: {0}")]
+    Eigen(String),
+}
+
+/// Errors of one Newmark step: small and `Copy` (step path).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum BeamStepError {
+    /// Newton–Raphson did not converge within the iteration limit.
+    #[error("Newmark step did not converge: {iterations} iterations, residual norm {residual_norm:e}")]
+    NotConverged { iterations: usize, residual_norm: f64 },
+    /// The effective tangent matrix is singular.
+    #[error("singular effective matrix at equation {equation}")]
+    Singular { equation: usize },
+    /// A NaN or infinity appeared in the residual or the correction.
+    #[error("non-finite residual or correction at iteration {iteration}")]
+    NonFinite { iteration: usize },
+}
+
+/// Nodal loads handed over for one solve or step: dead (fixed in `a`) for its duration, one entry
+/// per node, moments about the node. Used for the aerodynamic loads.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodalLoads {
+    /// Force on each node, a components, N.
+    pub force_a: Vec<Vector3<f64>>,
+    /// Moment about each node, a components, N·m.
+    pub moment_a: Vec<Vector3<f64>>,
+}
+
+impl NodalLoads {
+    /// Zero loads on `node_count` nodes.
+    pub fn zeros(node_count: usize) -> Self {
+        Self {
+            force_a: vec![Vector3::zeros(); node_count],
+            moment_a: vec![Vector3::zeros(); node_count],
+        }
+    }
+    /// Sets every load to zero (no allocation).
+    pub fn clear(&mut self) {
+        self.force_a.iter_mut().for_each(|f| *f = Vector3::zeros());
+        self.moment_a.iter_mut().for_each(|m| *m = Vector3::zeros());
+    }
+}
+
+/// Prescribed motion of the body frame `a` and gravity, all in `a` components.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BodyMotion {
+    /// Inertial velocity of the origin of `a`, m/s.
+    pub velocity_a: Vector3<f64>,
+    /// Inertial angular velocity of `a`, rad/s.
+    pub angular_velocity_a: Vector3<f64>,
+    /// Inertial acceleration of the origin of `a` (not the derivative of the components of
+    /// `velocity_a`: that derivative is this minus `angular_velocity_a × velocity_a`), m/s².
+    pub acceleration_a: Vector3<f64>,
+    /// Angular acceleration of `a` (the same in `a` and inertial components), rad/s².
+    pub angular_acceleration_a: Vector3<f64>,
+    /// Gravitational acceleration, m/s² (e.g. `(0, 0, −9.81)` for a level frame).
+    pub gravity_a: Vector3<f64>,
+}
+
+impl BodyMotion {
+    /// A frame at rest with gravity `gravity_a`.
+    pub fn at_rest(gravity_a: Vector3<f64>) -> Self {
+        Self {
+            gravity_a,
+            ..Self::default()
+        }
+    }
+}
