@@ -10,9 +10,17 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Vibration modes of the structure about its undeformed state.
+    Modes(aeroplant::cli::beam::ModesArgs),
+    /// Nonlinear static solution of the structure under its applied loads and weight.
+    Static(aeroplant::cli::beam::StaticArgs),
+}
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    match cli.command {}
+    match cli.command {
+        Command::Modes(args) => aeroplant::cli::beam::run_modes(&args),
+        Command::Static(args) => aeroplant::cli::beam::run_static(&args),
+    }
 }

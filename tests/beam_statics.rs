@@ -1,0 +1,130 @@
+//! Nonlinear statics of a cantilever: linear tip deflection, the follower-moment circle and the
+//! behaviour of a Newton solve that cannot converge.
+
+use aeroplant::config;
+use aeroplant::structure::{Beam, BeamError, BeamState, BodyMotion, NodalLoads, StaticOptions, StaticSolver};
+use nalgebra::Vector3;
+use std::f64::consts::PI;
+
+const LENGTH_M: f64 = 10.0;
+const EI_N_M2: f64 = 1.0e6;
+
+/// A straight cantilever along +x of a, clamped at "root", with `load` appended to `[structure]`.
+fn cantilever(elements: usize, extra: &str) -> String {
+    format!(
+        r#"
+[structure]
+clamped_nodes = ["root"]
+
+[[structure.sections]]
+name = "s"
+ea_n = 1.0e10
+ga_edge_n = 1.0e10
+ga_flap_n = 1.0e10
+gj_n_m2 = 1.0e6
+ei_flap_n_m2 = {EI_N_M2}
+ei_edge_n_m2 = 4.0e6
+mass_per_length_kg_m = 1.0
+inertia_torsion_kg_m = 0.1
+inertia_flap_kg_m = 0.01
+inertia_edge_kg_m = 0.09
+mass_axis_offset_m = [0.0, 0.0]
+
+[[structure.members]]
+name = "beam"
+section = "s"
+start_node = "root"
+end_node = "tip"
+elements = {elements}
+section_y_axis = [0.0, 1.0, 0.0]
+straight_m = [[0.0, 0.0, 0.0], [{LENGTH_M}, 0.0, 0.0]]
+{extra}
+"#
+    )
+}
+
+fn solve(text: &str) -> Result<(Beam, BeamState, usize), BeamError> {
+    let cfg = config::from_str(text, "test").expect("valid config");
+    let beam = Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam");
+    let mut state = BeamState::undeformed(&beam);
+    let mut solver = StaticSolver::new(&beam, beam.static_solver_config().into());
+    let report = solver.solve(
+        &beam,
+        &mut state,
+        &NodalLoads::zeros(beam.node_count()),
+        &BodyMotion::default(),
+    )?;
+    Ok((beam, state, report.iterations))
+}
+
+/// Small tip load P on a cantilever: tip deflection P L³ / (3 EI) (REFERENCE.md, "Structures";
+/// Euler–Bernoulli theory). Within 0.5%: the 2-noded one-point element adds a relative error of
+/// about 1/(4 N²) (0.06% at N = 20) and the shear flexibility is 1e-5 of the bending one.
+#[test]
+fn small_tip_load_matches_linear_theory() {
+    let p_n = 10.0;
+    let load = format!(
+        "[[structure.loads]]\nnode = \"tip\"\nforce_n = [0.0, 0.0, {p_n}]\nmoment_n_m = [0.0, 0.0, 0.0]\nfollower = false\n"
+    );
+    let (beam, state, _) = solve(&cantilever(20, &load)).expect("converges");
+    let tip = beam.node_index("tip").expect("tip");
+    let expected = p_n * LENGTH_M.powi(3) / (3.0 * EI_N_M2);
+    let got = state.displacement_a(tip).z;
+    let rel = (got - expected).abs() / expected;
+    println!("tip deflection {got:.6e} m, linear theory {expected:.6e} m, error {:.3}%", rel * 100.0);
+    assert!(rel < 0.005, "tip deflection {got} vs {expected}");
+}
+
+/// Tip follower moment M = 2π EI / L rolls the cantilever into a full circle and its tip returns
+/// to the root (REFERENCE.md, "Structures"). Within 1% of L: the uniform-curvature element
+/// represents a constant curvature exactly, so only the load stepping's convergence matters.
+#[test]
+fn tip_follower_moment_rolls_a_full_circle() {
+    let moment = 2.0 * PI * EI_N_M2 / LENGTH_M;
+    // Bending about local y (flap): moment along y of the section, follower.
+    let load = format!(
+        "[[structure.loads]]\nnode = \"tip\"\nforce_n = [0.0, 0.0, 0.0]\nmoment_n_m = [0.0, {moment}, 0.0]\nfollower = true\n\n[structure.static_solver]\nload_steps = 20\n"
+    );
+    let (beam, state, iterations) = solve(&cantilever(40, &load)).expect("converges");
+    let tip = beam.node_index("tip").expect("tip");
+    let gap = state.position_a(tip).norm();
+    // Halfway along, the beam is at the top of the circle: diameter L/π.
+    let mid = beam.member_nodes(0)[20];
+    let height = state.position_a(mid).norm();
+    println!(
+        "tip {:?} m from the root ({:.3}% of L), mid-node {height:.4} m from the root (L/π = {:.4}), {iterations} iterations",
+        state.position_a(tip).as_slice(),
+        gap / LENGTH_M * 100.0,
+        LENGTH_M / PI
+    );
+    assert!(gap < 0.01 * LENGTH_M, "tip {gap} m from the root");
+    assert!((height - LENGTH_M / PI).abs() < 0.01 * LENGTH_M / PI);
+    // The tip section has turned through a full turn: back to its initial orientation.
+    let c = state.c_a_from_b(tip);
+    assert!((c - beam.reference_rotation(tip)).abs().max() < 0.02);
+}
+
+/// A Newton solve that cannot converge (one load step, two iterations, a large load) returns
+/// `NotConverged` with its iteration count and residual norm, and leaves the state untouched.
+#[test]
+fn non_convergence_is_an_error_not_a_panic_or_hang() {
+    let load = "[[structure.loads]]\nnode = \"tip\"\nforce_n = [0.0, 0.0, 1.0e6]\nmoment_n_m = [0.0, 0.0, 0.0]\nfollower = true\n\n[structure.static_solver]\nload_steps = 1\nmax_iterations = 2\n";
+    let cfg = config::from_str(&cantilever(10, load), "test").expect("valid config");
+    let beam = Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam");
+    let mut state = BeamState::undeformed(&beam);
+    let options: StaticOptions = beam.static_solver_config().into();
+    let mut solver = StaticSolver::new(&beam, options);
+    let err = solver
+        .solve(&beam, &mut state, &NodalLoads::zeros(beam.node_count()), &BodyMotion::default())
+        .expect_err("must not converge");
+    match err {
+        BeamError::NotConverged { iterations, residual_norm, .. } => {
+            assert_eq!(iterations, 2);
+            assert!(residual_norm > 0.0 && residual_norm.is_finite());
+            println!("{err}");
+        }
+        other => panic!("unexpected error {other}"),
+    }
+    assert_eq!(state, BeamState::undeformed(&beam));
+    let _ = Vector3::<f64>::zeros();
+}
