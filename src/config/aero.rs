@@ -1,17 +1,384 @@
-//! `[aero]` section (placeholder until the aero issue fills it in).
+//! `[aero]`: lifting surfaces, wake, vortex core and far-field cut-off of the unsteady
+//! vortex-lattice method ([`crate::aero`]). Every key is documented in `config/README.md`.
+//!
+//! Geometry is given in the body frame `a` (x aft along the free stream, y to starboard, z up).
 
 use super::Violations;
 use serde::Deserialize;
 
+/// How the wake moves after it is shed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum WakeConvection {
+    /// Convected with the free stream and the body motion only (prescribed wake).
+    #[default]
+    Frozen,
+    /// Also moved by the velocity all surfaces and wakes induce (roll-up), forward Euler.
+    Free,
+}
+
+/// Regularisation of the Biot–Savart kernel (see [`crate::aero::biot_savart`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CoreModel {
+    /// van Garrel's offset form: `(r_c |r0|)^2` added to the kernel's denominator.
+    #[default]
+    Offset,
+    /// Vatistas n = 2: factor `h^2 / sqrt(r_c^4 + h^4)`.
+    Vatistas,
+    /// Lamb–Oseen: factor `1 - exp(-1.25643 h^2 / r_c^2)`.
+    LambOseen,
+    /// Rankine: solid-body rotation inside the core, factor `min(1, h^2 / r_c^2)`.
+    Rankine,
+}
+
+/// Distribution of grid lines over the chord or the span.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Spacing {
+    /// Equal steps.
+    #[default]
+    Uniform,
+    /// Chordwise: full cosine, clustered at both edges. Spanwise: half cosine, clustered at the tip
+    /// (at both tips for a mirrored surface).
+    Cosine,
+}
+
+/// One planform station as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawStation {
+    /// Leading-edge point in the body frame a, m.
+    pub leading_edge_m: [f64; 3],
+    /// Chord, m (> 0).
+    pub chord_m: f64,
+    /// Twist, degrees, nose up positive (rotation of the chord about the local span direction).
+    pub twist_deg: f64,
+}
+
+/// A control surface as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawControl {
+    pub name: String,
+    /// Hinge line position as a fraction of the local chord from the leading edge (0 < h < 1);
+    /// snapped to the nearest chordwise grid line.
+    pub hinge_chord_fraction: f64,
+    /// Start and end of the spanwise range, as fractions of the (half-)span, 0 at the root.
+    pub span_fraction: [f64; 2],
+    /// Mirrored surfaces only: the port side deflects opposite to the starboard side (aileron).
+    #[serde(default)]
+    pub antisymmetric: bool,
+    /// Largest accepted |deflection|, degrees (default 30).
+    pub max_deflection_deg: Option<f64>,
+}
+
+/// A lifting surface as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawSurface {
+    pub name: String,
+    /// Planform stations from the root outwards (at least two).
+    pub stations: Vec<RawStation>,
+    /// Chordwise panels M (>= 1).
+    pub chordwise_panels: usize,
+    /// Spanwise panels N over the stations (per half-span when mirrored; >= 1).
+    pub spanwise_panels: usize,
+    /// Reflect the stations in the x–z plane so that one surface spans both halves
+    /// (the root station must then lie at y = 0). Default false.
+    #[serde(default)]
+    pub mirror: bool,
+    #[serde(default)]
+    pub chordwise_spacing: Spacing,
+    #[serde(default)]
+    pub spanwise_spacing: Spacing,
+    /// Pitching-moment reference point in a, m (default: quarter chord of the root station).
+    pub moment_reference_m: Option<[f64; 3]>,
+    /// Reference area, m² (default: the lattice's panel area).
+    pub reference_area_m2: Option<f64>,
+    /// Reference chord, m (default: reference area / span).
+    pub reference_chord_m: Option<f64>,
+    #[serde(default)]
+    pub controls: Vec<RawControl>,
+}
+
 /// `[aero]` as written.
 #[derive(Debug, Clone, Deserialize, Default)]
 #[serde(deny_unknown_fields)]
-pub struct RawAero {}
+pub struct RawAero {
+    #[serde(default)]
+    pub surfaces: Vec<RawSurface>,
+    /// Largest number of wake rows kept per surface (oldest dropped); >= 1.
+    pub wake_rows: Option<usize>,
+    pub wake_convection: Option<WakeConvection>,
+    /// End the wake in semi-infinite legs carrying the last row's circulation. Default false.
+    pub wake_horseshoe: Option<bool>,
+    /// Far-field cut-off, m: a vortex segment farther than this from a point does not act on it.
+    /// Default: none.
+    pub cutoff_distance_m: Option<f64>,
+    pub core_model: Option<CoreModel>,
+    /// Core radius of the bound (surface) segments, m (default 0: plain Biot–Savart).
+    pub surface_core_radius_m: Option<f64>,
+    /// Core radius of the wake segments, m (default 0).
+    pub wake_core_radius_m: Option<f64>,
+}
+
+/// A validated planform station.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Station {
+    pub leading_edge_m: [f64; 3],
+    pub chord_m: f64,
+    pub twist_rad: f64,
+}
+
+/// A validated control surface.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ControlConfig {
+    pub name: String,
+    pub hinge_chord_fraction: f64,
+    pub span_fraction: [f64; 2],
+    pub antisymmetric: bool,
+    pub max_deflection_rad: f64,
+}
+
+/// A validated lifting surface.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurfaceConfig {
+    pub name: String,
+    pub stations: Vec<Station>,
+    pub chordwise_panels: usize,
+    pub spanwise_panels: usize,
+    pub mirror: bool,
+    pub chordwise_spacing: Spacing,
+    pub spanwise_spacing: Spacing,
+    pub moment_reference_m: Option<[f64; 3]>,
+    pub reference_area_m2: Option<f64>,
+    pub reference_chord_m: Option<f64>,
+    pub controls: Vec<ControlConfig>,
+}
 
 /// Validated `[aero]`.
-#[derive(Debug, Clone, Default)]
-pub struct AeroConfig {}
+#[derive(Debug, Clone, PartialEq)]
+pub struct AeroConfig {
+    pub surfaces: Vec<SurfaceConfig>,
+    pub wake_rows: usize,
+    pub wake_convection: WakeConvection,
+    pub wake_horseshoe: bool,
+    pub cutoff_distance_m: Option<f64>,
+    pub core_model: CoreModel,
+    pub surface_core_radius_m: f64,
+    pub wake_core_radius_m: f64,
+}
 
-pub fn validate(_raw: &RawAero, _path: &str, _v: &mut Violations) -> Option<AeroConfig> {
-    Some(AeroConfig {})
+/// Default of `wake_rows`.
+pub const DEFAULT_WAKE_ROWS: usize = 40;
+/// Default of a control's `max_deflection_deg`.
+pub const DEFAULT_MAX_DEFLECTION_DEG: f64 = 30.0;
+/// Most panels per surface direction accepted (keeps the dense influence matrix sane).
+pub const MAX_PANELS_PER_DIRECTION: usize = 4096;
+/// Most wake rows accepted.
+pub const MAX_WAKE_ROWS: usize = 100_000;
+
+pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroConfig> {
+    let n0 = v.len();
+    if raw.surfaces.is_empty() {
+        v.push(
+            format!("{path}.surfaces"),
+            "must list at least one lifting surface (got none)",
+        );
+    }
+    let mut surfaces = Vec::with_capacity(raw.surfaces.len());
+    let mut names: Vec<&str> = Vec::new();
+    let mut control_names: Vec<&str> = Vec::new();
+    for (k, s) in raw.surfaces.iter().enumerate() {
+        let p = format!("{path}.surfaces.{k}");
+        if s.name.trim().is_empty() {
+            v.push(format!("{p}.name"), "must not be empty");
+        }
+        if names.contains(&s.name.as_str()) {
+            v.push(format!("{p}.name"), format!("must be unique (got `{}` twice)", s.name));
+        }
+        names.push(&s.name);
+        v.count_in(&format!("{p}.chordwise_panels"), s.chordwise_panels, 1, MAX_PANELS_PER_DIRECTION);
+        v.count_in(&format!("{p}.spanwise_panels"), s.spanwise_panels, 1, MAX_PANELS_PER_DIRECTION);
+        if s.stations.len() < 2 {
+            v.push(
+                format!("{p}.stations"),
+                format!("must hold at least two stations (got {})", s.stations.len()),
+            );
+        }
+        let mut stations = Vec::with_capacity(s.stations.len());
+        for (i, st) in s.stations.iter().enumerate() {
+            let sp = format!("{p}.stations.{i}");
+            v.finite_vec(&format!("{sp}.leading_edge_m"), &st.leading_edge_m, "metres");
+            v.positive(&format!("{sp}.chord_m"), st.chord_m, "metres");
+            v.in_range(&format!("{sp}.twist_deg"), st.twist_deg, -90.0, 90.0, "degrees");
+            stations.push(Station {
+                leading_edge_m: st.leading_edge_m,
+                chord_m: st.chord_m,
+                twist_rad: st.twist_deg.to_radians(),
+            });
+        }
+        for i in 1..s.stations.len() {
+            let a = s.stations[i - 1].leading_edge_m;
+            let b = s.stations[i].leading_edge_m;
+            let dyz = ((b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
+            if !(dyz > 0.0) {
+                v.push(
+                    format!("{p}.stations.{i}.leading_edge_m"),
+                    format!(
+                        "must be offset from the previous station across the span (y or z) (got a distance of {dyz} m)"
+                    ),
+                );
+            }
+        }
+        if s.mirror {
+            if let Some(root) = s.stations.first() {
+                if root.leading_edge_m[1].abs() > 1e-9 {
+                    v.push(
+                        format!("{p}.stations.0.leading_edge_m"),
+                        format!(
+                            "must lie at y = 0 when mirror = true (got y = {} m)",
+                            root.leading_edge_m[1]
+                        ),
+                    );
+                }
+            }
+        }
+        if let Some(r) = s.moment_reference_m {
+            v.finite_vec(&format!("{p}.moment_reference_m"), &r, "metres");
+        }
+        if let Some(a) = s.reference_area_m2 {
+            v.positive(&format!("{p}.reference_area_m2"), a, "square metres");
+        }
+        if let Some(c) = s.reference_chord_m {
+            v.positive(&format!("{p}.reference_chord_m"), c, "metres");
+        }
+        let mut controls = Vec::with_capacity(s.controls.len());
+        for (c, ctl) in s.controls.iter().enumerate() {
+            let cp = format!("{p}.controls.{c}");
+            if ctl.name.trim().is_empty() {
+                v.push(format!("{cp}.name"), "must not be empty");
+            }
+            if control_names.contains(&ctl.name.as_str()) {
+                v.push(format!("{cp}.name"), format!("must be unique (got `{}` twice)", ctl.name));
+            }
+            control_names.push(&ctl.name);
+            let h = ctl.hinge_chord_fraction;
+            if !(h.is_finite() && h > 0.0 && h < 1.0) {
+                v.push(
+                    format!("{cp}.hinge_chord_fraction"),
+                    format!("must be a fraction of the chord strictly between 0 and 1 (got {h})"),
+                );
+            }
+            let [a, b] = ctl.span_fraction;
+            if !(a.is_finite() && b.is_finite() && (0.0..=1.0).contains(&a) && (0.0..=1.0).contains(&b) && a < b) {
+                v.push(
+                    format!("{cp}.span_fraction"),
+                    format!("must be [start, end] with 0 <= start < end <= 1 (got [{a}, {b}])"),
+                );
+            }
+            if ctl.antisymmetric && !s.mirror {
+                v.push(
+                    format!("{cp}.antisymmetric"),
+                    "needs a mirrored surface (mirror = true) (got antisymmetric = true)",
+                );
+            }
+            let max_deg = ctl.max_deflection_deg.unwrap_or(DEFAULT_MAX_DEFLECTION_DEG);
+            v.in_range(&format!("{cp}.max_deflection_deg"), max_deg, 0.0, 89.0, "degrees");
+            controls.push(ControlConfig {
+                name: ctl.name.clone(),
+                hinge_chord_fraction: h,
+                span_fraction: ctl.span_fraction,
+                antisymmetric: ctl.antisymmetric,
+                max_deflection_rad: max_deg.to_radians(),
+            });
+        }
+        surfaces.push(SurfaceConfig {
+            name: s.name.clone(),
+            stations,
+            chordwise_panels: s.chordwise_panels,
+            spanwise_panels: s.spanwise_panels,
+            mirror: s.mirror,
+            chordwise_spacing: s.chordwise_spacing,
+            spanwise_spacing: s.spanwise_spacing,
+            moment_reference_m: s.moment_reference_m,
+            reference_area_m2: s.reference_area_m2,
+            reference_chord_m: s.reference_chord_m,
+            controls,
+        });
+    }
+    let wake_rows = raw.wake_rows.unwrap_or(DEFAULT_WAKE_ROWS);
+    v.count_in(&format!("{path}.wake_rows"), wake_rows, 1, MAX_WAKE_ROWS);
+    if let Some(c) = raw.cutoff_distance_m {
+        v.positive(&format!("{path}.cutoff_distance_m"), c, "metres");
+    }
+    let surface_core_radius_m = raw.surface_core_radius_m.unwrap_or(0.0);
+    v.non_negative(&format!("{path}.surface_core_radius_m"), surface_core_radius_m, "metres");
+    let wake_core_radius_m = raw.wake_core_radius_m.unwrap_or(0.0);
+    v.non_negative(&format!("{path}.wake_core_radius_m"), wake_core_radius_m, "metres");
+    (v.len() == n0).then(|| AeroConfig {
+        surfaces,
+        wake_rows,
+        wake_convection: raw.wake_convection.unwrap_or_default(),
+        wake_horseshoe: raw.wake_horseshoe.unwrap_or(false),
+        cutoff_distance_m: raw.cutoff_distance_m,
+        core_model: raw.core_model.unwrap_or_default(),
+        surface_core_radius_m,
+        wake_core_radius_m,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<AeroConfig, Violations> {
+        let raw: RawAero = toml::from_str(text).expect("schema");
+        let mut v = Violations::new();
+        validate(&raw, "aero", &mut v).ok_or(v)
+    }
+
+    #[test]
+    fn every_violation_is_reported_with_its_path() {
+        let err = parse(
+            r#"
+            wake_rows = 0
+            wake_core_radius_m = -1.0
+            [[surfaces]]
+            name = "wing"
+            chordwise_panels = 0
+            spanwise_panels = 4
+            stations = [{ leading_edge_m = [0, 0, 0], chord_m = 0.0, twist_deg = 0 }]
+            "#,
+        )
+        .unwrap_err();
+        let paths: Vec<&str> = err.items().iter().map(|x| x.path.as_str()).collect();
+        for p in [
+            "aero.wake_rows",
+            "aero.wake_core_radius_m",
+            "aero.surfaces.0.chordwise_panels",
+            "aero.surfaces.0.stations",
+            "aero.surfaces.0.stations.0.chord_m",
+        ] {
+            assert!(paths.contains(&p), "missing {p} in {err}");
+        }
+    }
+
+    #[test]
+    fn nan_core_radius_fails() {
+        let err = parse(
+            r#"
+            surface_core_radius_m = nan
+            [[surfaces]]
+            name = "wing"
+            chordwise_panels = 1
+            spanwise_panels = 1
+            stations = [{ leading_edge_m = [0, 0, 0], chord_m = 1.0, twist_deg = 0 },
+                        { leading_edge_m = [0, 1, 0], chord_m = 1.0, twist_deg = 0 }]
+            "#,
+        )
+        .unwrap_err();
+        assert_eq!(err.items()[0].path, "aero.surface_core_radius_m");
+    }
 }

@@ -1,0 +1,416 @@
+//! The Biot–Savart law for straight vortex segments (Eq. (10) of the paper) with a vortex core,
+//! evaluated over structure-of-arrays segment sets.
+//!
+//! A segment from `a` to `b` of circulation Γ induces at `p`, with `r1 = p − a`, `r2 = p − b`,
+//! `r0 = b − a`:
+//!
+//! `v = Γ/(4π) · (r1 × r2) · r0·(r1/|r1| − r2/|r2|) / |r1 × r2|²` (Katz & Plotkin Eq. 10.115),
+//!
+//! or in the equivalent form used by the offset core (Bertin & Smith; van Garrel),
+//! `v = Γ/(4π) · (|r1| + |r2|) (r1 × r2) / (|r1||r2| (|r1||r2| + r1·r2))`.
+//!
+//! Cores ([`CoreModel`]), with `h` the distance from `p` to the segment's line and `r_c` the core
+//! radius:
+//! - `Offset` (van Garrel, used by OpenFAST's free vortex wake; `../shared/REFERENCE.md`):
+//!   `(r_c |r0|)²` added to the denominator of the second form;
+//! - `Vatistas` (n = 2): the singular velocity times `h² / sqrt(r_c⁴ + h⁴)`;
+//! - `LambOseen`: times `1 − exp(−1.25643 h² / r_c²)`;
+//! - `Rankine`: times `min(1, h² / r_c²)` (solid-body rotation inside the core).
+//!
+//! All four vanish on the segment's axis, so a point on a filament (a wake crossing a surface)
+//! gets a finite velocity. With `r_c = 0` every form reduces to the plain law, and points on the
+//! axis get zero (the usual cut-off of the singularity).
+//!
+//! The evaluation loops run over segments in fixed-width lanes with independent accumulators so
+//! that the compiler vectorises them; every shared segment of a lattice is stored once with its
+//! net circulation.
+
+use crate::config::aero::CoreModel;
+
+/// 1 / (4π).
+pub const INV_FOUR_PI: f64 = 0.25 / std::f64::consts::PI;
+/// Lamb–Oseen constant α in `1 − exp(−α h²/r_c²)` (velocity peak at `h = r_c`).
+pub const LAMB_OSEEN_ALPHA: f64 = 1.25643;
+/// Width of the unrolled lanes of the evaluation loops.
+pub const LANES: usize = 4;
+/// Relative size below which a kernel denominator counts as zero (point on a filament, no core).
+const TINY: f64 = 1e-300;
+
+/// The vortex-core model and the per-segment parameter it needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Core {
+    pub model: CoreModel,
+}
+
+impl Core {
+    /// The per-segment core parameter stored with a segment of length `len_m` and core radius
+    /// `rc_m`: `(r_c |r0|)²` (offset), `r_c⁴` (Vatistas), `α / r_c²` (Lamb–Oseen; 0 for no core),
+    /// `r_c²` (Rankine).
+    pub fn parameter(&self, rc_m: f64, len_m: f64) -> f64 {
+        match self.model {
+            CoreModel::Offset => (rc_m * len_m) * (rc_m * len_m),
+            CoreModel::Vatistas => rc_m.powi(4),
+            CoreModel::LambOseen => {
+                if rc_m > 0.0 {
+                    LAMB_OSEEN_ALPHA / (rc_m * rc_m)
+                } else {
+                    0.0
+                }
+            }
+            CoreModel::Rankine => rc_m * rc_m,
+        }
+    }
+}
+
+/// A set of straight vortex segments, structure of arrays, with net circulation and core
+/// parameter per segment. Capacity is fixed at construction; `push` beyond it is a logic error
+/// reported by returning `false`.
+#[derive(Debug, Clone, Default)]
+pub struct Segments {
+    pub xa: Vec<f64>,
+    pub ya: Vec<f64>,
+    pub za: Vec<f64>,
+    pub xb: Vec<f64>,
+    pub yb: Vec<f64>,
+    pub zb: Vec<f64>,
+    /// Net circulation, m²/s.
+    pub gamma: Vec<f64>,
+    /// Core parameter ([`Core::parameter`]).
+    pub core: Vec<f64>,
+    len: usize,
+    padded: usize,
+}
+
+impl Segments {
+    /// Room for `capacity` segments (rounded up to whole lanes).
+    pub fn with_capacity(capacity: usize) -> Self {
+        let cap = capacity.div_ceil(LANES) * LANES + LANES;
+        let z = || vec![0.0; cap];
+        Self {
+            xa: z(),
+            ya: z(),
+            za: z(),
+            xb: z(),
+            yb: z(),
+            zb: z(),
+            gamma: z(),
+            core: z(),
+            len: 0,
+            padded: 0,
+        }
+    }
+    pub fn len(&self) -> usize {
+        self.len
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+    pub fn capacity(&self) -> usize {
+        self.xa.len()
+    }
+    pub fn clear(&mut self) {
+        self.len = 0;
+        self.padded = 0;
+    }
+    /// Appends a segment; returns `false` (and stores nothing) when full.
+    #[inline]
+    pub fn push(&mut self, a: [f64; 3], b: [f64; 3], gamma: f64, core: f64) -> bool {
+        let i = self.len;
+        if i >= self.xa.len() {
+            return false;
+        }
+        self.xa[i] = a[0];
+        self.ya[i] = a[1];
+        self.za[i] = a[2];
+        self.xb[i] = b[0];
+        self.yb[i] = b[1];
+        self.zb[i] = b[2];
+        self.gamma[i] = gamma;
+        self.core[i] = core;
+        self.len = i + 1;
+        true
+    }
+    /// Pads with zero-circulation segments up to a whole number of lanes, so that evaluation
+    /// loops need no remainder. Call after the last `push` and before evaluating.
+    pub fn seal(&mut self) {
+        let n = self.len.div_ceil(LANES) * LANES;
+        for i in self.len..n {
+            self.xa[i] = 0.0;
+            self.ya[i] = 0.0;
+            self.za[i] = 0.0;
+            self.xb[i] = 1.0;
+            self.yb[i] = 0.0;
+            self.zb[i] = 0.0;
+            self.gamma[i] = 0.0;
+            self.core[i] = 1.0;
+        }
+        self.padded = n;
+    }
+}
+
+/// Velocity per unit circulation (already divided by 4π) induced at `p` by the segment `a → b`
+/// with core parameter `core`; scalar reference version of the lane kernels.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn segment_velocity(model: CoreModel, p: [f64; 3], a: [f64; 3], b: [f64; 3], core: f64) -> [f64; 3] {
+    let r = kernel(
+        model, p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core,
+    );
+    [r.0 * INV_FOUR_PI, r.1 * INV_FOUR_PI, r.2 * INV_FOUR_PI]
+}
+
+/// The regularised kernel without the 1/(4π) factor.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn kernel(
+    model: CoreModel,
+    px: f64,
+    py: f64,
+    pz: f64,
+    ax: f64,
+    ay: f64,
+    az: f64,
+    bx: f64,
+    by: f64,
+    bz: f64,
+    core: f64,
+) -> (f64, f64, f64) {
+    let (r1x, r1y, r1z) = (px - ax, py - ay, pz - az);
+    let (r2x, r2y, r2z) = (px - bx, py - by, pz - bz);
+    let cx = r1y * r2z - r1z * r2y;
+    let cy = r1z * r2x - r1x * r2z;
+    let cz = r1x * r2y - r1y * r2x;
+    let n1 = (r1x * r1x + r1y * r1y + r1z * r1z).sqrt();
+    let n2 = (r2x * r2x + r2y * r2y + r2z * r2z).sqrt();
+    let f = match model {
+        CoreModel::Offset => {
+            let d = n1 * n2 * (n1 * n2 + r1x * r2x + r1y * r2y + r1z * r2z) + core;
+            if d > TINY {
+                (n1 + n2) / d
+            } else {
+                0.0
+            }
+        }
+        _ => {
+            let (r0x, r0y, r0z) = (bx - ax, by - ay, bz - az);
+            let l2 = r0x * r0x + r0y * r0y + r0z * r0z;
+            let c2 = cx * cx + cy * cy + cz * cz;
+            let i1 = 1.0 / n1.max(TINY);
+            let i2 = 1.0 / n2.max(TINY);
+            let dot = r0x * (r1x * i1 - r2x * i2) + r0y * (r1y * i1 - r2y * i2) + r0z * (r1z * i1 - r2z * i2);
+            // h² = |r1 × r2|² / |r0|²; the factor is g(h)/(h² |r0|²).
+            let h2 = c2 / l2.max(TINY);
+            let q = match model {
+                CoreModel::Vatistas => {
+                    let den = (core + h2 * h2).sqrt() * l2;
+                    if den > TINY {
+                        1.0 / den
+                    } else {
+                        0.0
+                    }
+                }
+                CoreModel::Rankine => {
+                    let den = h2.max(core) * l2;
+                    if den > TINY {
+                        1.0 / den
+                    } else {
+                        0.0
+                    }
+                }
+                _ => {
+                    // Lamb–Oseen; core = α / r_c² (0: no core).
+                    if c2 > TINY {
+                        let g = if core > 0.0 { -(-core * h2).exp_m1() } else { 1.0 };
+                        g / c2
+                    } else if core > 0.0 {
+                        core / l2.max(TINY)
+                    } else {
+                        0.0
+                    }
+                }
+            };
+            dot * q
+        }
+    };
+    (cx * f, cy * f, cz * f)
+}
+
+/// Velocity per unit circulation (divided by 4π) induced at `p` by a semi-infinite filament
+/// starting at `a` and running to infinity along the unit vector `d`:
+/// `v = (d × r1)(1 + d·r1/|r1|) / |d × r1|²` (the finite law with the far end at infinity),
+/// regularised with the same core model acting on the distance `h = |d × r1|` (the offset core
+/// becomes `h² + r_c²`).
+#[inline]
+pub fn semi_infinite_velocity(model: CoreModel, p: [f64; 3], a: [f64; 3], d: [f64; 3], rc_m: f64) -> [f64; 3] {
+    let r1 = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+    let c = [
+        d[1] * r1[2] - d[2] * r1[1],
+        d[2] * r1[0] - d[0] * r1[2],
+        d[0] * r1[1] - d[1] * r1[0],
+    ];
+    let h2 = c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
+    let n1 = (r1[0] * r1[0] + r1[1] * r1[1] + r1[2] * r1[2]).sqrt();
+    if n1 <= TINY {
+        return [0.0; 3];
+    }
+    let along = 1.0 + (d[0] * r1[0] + d[1] * r1[1] + d[2] * r1[2]) / n1;
+    let rc2 = rc_m * rc_m;
+    let q = match model {
+        CoreModel::Offset => 1.0 / (h2 + rc2).max(TINY),
+        CoreModel::Vatistas => 1.0 / (rc2 * rc2 + h2 * h2).sqrt().max(TINY),
+        CoreModel::Rankine => 1.0 / h2.max(rc2).max(TINY),
+        CoreModel::LambOseen => {
+            if rc2 > 0.0 {
+                if h2 > TINY {
+                    -(-LAMB_OSEEN_ALPHA * h2 / rc2).exp_m1() / h2
+                } else {
+                    LAMB_OSEEN_ALPHA / rc2
+                }
+            } else if h2 > TINY {
+                1.0 / h2
+            } else {
+                0.0
+            }
+        }
+    };
+    let f = along * q * INV_FOUR_PI;
+    [c[0] * f, c[1] * f, c[2] * f]
+}
+
+/// Adds to `out` the velocity that every segment of `segs` induces at `p`, m/s.
+/// Segments whose midpoint is farther than `cutoff_m` from `p` are left out (far-field
+/// cut-off, Section III of the paper); `None` evaluates all.
+#[inline]
+pub fn velocity_at(model: CoreModel, segs: &Segments, p: [f64; 3], cutoff_m: Option<f64>) -> [f64; 3] {
+    let n = segs.padded;
+    match (model, cutoff_m) {
+        (CoreModel::Offset, None) => sum_lanes::<false>(CoreModel::Offset, segs, n, p, 0.0),
+        (CoreModel::Offset, Some(c)) => sum_lanes::<true>(CoreModel::Offset, segs, n, p, c * c),
+        (CoreModel::Vatistas, None) => sum_lanes::<false>(CoreModel::Vatistas, segs, n, p, 0.0),
+        (CoreModel::Vatistas, Some(c)) => sum_lanes::<true>(CoreModel::Vatistas, segs, n, p, c * c),
+        (CoreModel::LambOseen, None) => sum_lanes::<false>(CoreModel::LambOseen, segs, n, p, 0.0),
+        (CoreModel::LambOseen, Some(c)) => sum_lanes::<true>(CoreModel::LambOseen, segs, n, p, c * c),
+        (CoreModel::Rankine, None) => sum_lanes::<false>(CoreModel::Rankine, segs, n, p, 0.0),
+        (CoreModel::Rankine, Some(c)) => sum_lanes::<true>(CoreModel::Rankine, segs, n, p, c * c),
+    }
+}
+
+/// Induced velocities at many points: `out[k] += v(points[k])`.
+pub fn add_velocities(
+    model: CoreModel,
+    segs: &Segments,
+    points: &[[f64; 3]],
+    cutoff_m: Option<f64>,
+    out: &mut [[f64; 3]],
+) {
+    for (p, o) in points.iter().zip(out.iter_mut()) {
+        let v = velocity_at(model, segs, *p, cutoff_m);
+        o[0] += v[0];
+        o[1] += v[1];
+        o[2] += v[2];
+    }
+}
+
+#[inline(always)]
+fn sum_lanes<const CUT: bool>(model: CoreModel, s: &Segments, n: usize, p: [f64; 3], cut2: f64) -> [f64; 3] {
+    let mut ax = [0.0f64; LANES];
+    let mut ay = [0.0f64; LANES];
+    let mut az = [0.0f64; LANES];
+    let chunks = n / LANES;
+    for c in 0..chunks {
+        let o = c * LANES;
+        let xa = &s.xa[o..o + LANES];
+        let ya = &s.ya[o..o + LANES];
+        let za = &s.za[o..o + LANES];
+        let xb = &s.xb[o..o + LANES];
+        let yb = &s.yb[o..o + LANES];
+        let zb = &s.zb[o..o + LANES];
+        let g = &s.gamma[o..o + LANES];
+        let k = &s.core[o..o + LANES];
+        for l in 0..LANES {
+            let (vx, vy, vz) = kernel(model, p[0], p[1], p[2], xa[l], ya[l], za[l], xb[l], yb[l], zb[l], k[l]);
+            let mut w = g[l];
+            if CUT {
+                let mx = 0.5 * (xa[l] + xb[l]) - p[0];
+                let my = 0.5 * (ya[l] + yb[l]) - p[1];
+                let mz = 0.5 * (za[l] + zb[l]) - p[2];
+                if mx * mx + my * my + mz * mz > cut2 {
+                    w = 0.0;
+                }
+            }
+            ax[l] += vx * w;
+            ay[l] += vy * w;
+            az[l] += vz * w;
+        }
+    }
+    let sx: f64 = ax.iter().sum();
+    let sy: f64 = ay.iter().sum();
+    let sz: f64 = az.iter().sum();
+    [sx * INV_FOUR_PI, sy * INV_FOUR_PI, sz * INV_FOUR_PI]
+}
+
+/// Velocity per unit circulation of each segment at `p`, written to `vx, vy, vz` (used to
+/// assemble influence matrices segment by segment).
+pub fn unit_velocities(
+    model: CoreModel,
+    segs: &Segments,
+    p: [f64; 3],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    vz: &mut [f64],
+) {
+    let n = segs.padded;
+    let s = segs;
+    for i in 0..n.min(vx.len()).min(vy.len()).min(vz.len()) {
+        let (x, y, z) = kernel(model, p[0], p[1], p[2], s.xa[i], s.ya[i], s.za[i], s.xb[i], s.yb[i], s.zb[i], s.core[i]);
+        vx[i] = x * INV_FOUR_PI;
+        vy[i] = y * INV_FOUR_PI;
+        vz[i] = z * INV_FOUR_PI;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MODELS: [CoreModel; 4] = [CoreModel::Offset, CoreModel::Vatistas, CoreModel::LambOseen, CoreModel::Rankine];
+
+    /// Infinite straight vortex at distance h: v = Γ/(2π h) (Katz & Plotkin Eq. 2.71); a long
+    /// segment approaches it, and every core model with r_c = 0 gives the plain law.
+    #[test]
+    fn long_segment_matches_infinite_line() {
+        for m in MODELS {
+            let core = Core { model: m };
+            let a = [0.0, -1e4, 0.0];
+            let b = [0.0, 1e4, 0.0];
+            let v = segment_velocity(m, [2.0, 0.0, 0.0], a, b, core.parameter(0.0, 2e4));
+            let exact = 1.0 / (2.0 * std::f64::consts::PI * 2.0);
+            assert!((v[2] + exact).abs() < 1e-7, "{m:?}: {v:?}");
+            assert!(v[0].abs() < 1e-15 && v[1].abs() < 1e-15);
+        }
+    }
+
+    /// Both kernel forms agree away from the core; on the axis they give zero.
+    #[test]
+    fn forms_agree_and_axis_is_finite() {
+        let a = [0.1, 0.2, -0.3];
+        let b = [1.3, 0.7, 0.2];
+        let p = [0.4, -0.5, 0.9];
+        let reference = segment_velocity(CoreModel::Vatistas, p, a, b, 0.0);
+        for m in MODELS {
+            let v = segment_velocity(m, p, a, b, Core { model: m }.parameter(0.0, 1.0));
+            for c in 0..3 {
+                assert!((v[c] - reference[c]).abs() < 1e-13, "{m:?}");
+            }
+            let on_axis = segment_velocity(m, [0.7, 0.45, -0.05], a, b, Core { model: m }.parameter(0.05, 1.4));
+            assert!(on_axis.iter().all(|x| x.is_finite() && x.abs() < 1e-9), "{m:?} {on_axis:?}");
+        }
+    }
+
+    /// Semi-infinite filament at its start: half the infinite line, Γ/(4π h).
+    #[test]
+    fn semi_infinite_is_half_a_line() {
+        let v = semi_infinite_velocity(CoreModel::Offset, [0.0, 0.0, 3.0], [0.0; 3], [1.0, 0.0, 0.0], 0.0);
+        assert!((v[1] + INV_FOUR_PI / 3.0).abs() < 1e-15);
+    }
+}

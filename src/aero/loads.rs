@@ -1,0 +1,125 @@
+//! Aerodynamic loads per panel and per surface.
+//!
+//! Source followed: the unsteady Bernoulli equation of the paper, Eq. (11) (Katz & Plotkin
+//! Eqs. 13.12–13.13), written in its equivalent Kutta–Joukowski segment form plus the unsteady
+//! term, as in Simpson, Palacios & Murua (2013), "Induced-drag calculations in the unsteady
+//! vortex lattice method", AIAA J. 51(7):
+//!
+//! `F_k = ρ [ ΔΓ_i (V_k × l_lead) + Σ_sides w ΔΓ_side (V_k × l_side) + (∂Γ_k/∂t) ΔA_k n_k ]`,
+//!
+//! where `ΔΓ_i = Γ_(i,j) − Γ_(i−1,j)` is the net circulation of the ring's leading (spanwise)
+//! segment, the side (chordwise) segments carry `Γ_(i,j−1) − Γ_(i,j)` and `Γ_(i,j) − Γ_(i,j+1)`
+//! and are shared half and half with the neighbour ring (a tip segment belongs wholly to its
+//! ring), and `V_k` is the velocity at the collocation point from the air (free stream, gust,
+//! body and structural motion), all wakes, all other surfaces and the own surface's chordwise
+//! segments. As in Eq. (11), the own spanwise bound vortices are left out of `V_k`; the own
+//! chordwise (trailing) segments are kept, as Katz & Plotkin's induced downwash `w_ind`
+//! (Eq. 13.14), so that the induced drag follows from the same formula. For a rectangular
+//! panel the normal component of the first term is exactly Eq. (11)'s `ρ (v·τ_i) ΔΓ_i ΔA/Δc`;
+//! on a swept panel the segment form keeps the Kutta–Joukowski lift `ρ V ΔΓ Δy` that the
+//! pressure form with non-orthogonal tangents does not. `∂Γ/∂t` is the backward difference
+//! `(Γ^(n+1) − Γ^n)/Δt` (zero in a steady solution).
+//!
+//! Forces act at the middle of each ring's leading segment (Section IV of the paper). Lift is
+//! the component along `e_L = unit(e_D × ŷ)`, drag along `e_D = unit(freestream_a)`; the
+//! pitching moment is `M·ŷ` about the surface's reference point (root quarter chord unless
+//! configured), coefficients over `q S` and `q S c` with `q = ½ ρ |freestream|²`.
+
+use super::lattice::{add, cross, scale, sub, P3};
+use super::{AeroStage, AeroStepError, FlowState, SurfaceLoads, Uvlm};
+use nalgebra::Vector3;
+
+impl Uvlm {
+    pub(crate) fn compute_loads(&mut self, flow: &FlowState, dt_s: Option<f64>) -> Result<(), AeroStepError> {
+        let rho = self.air_density_kg_m3;
+        let k = self.k_total;
+        let speed = flow.freestream_a.norm();
+        let e_d = if speed > 0.0 {
+            flow.freestream_a / speed
+        } else {
+            Vector3::x()
+        };
+        let e_l = {
+            let l = e_d.cross(&Vector3::y());
+            let ln = l.norm();
+            if ln > 0.0 {
+                l / ln
+            } else {
+                Vector3::z()
+            }
+        };
+        let q = 0.5 * rho * speed * speed;
+        let bv = &self.solver.bound_velocity;
+        let gamma = &self.gamma;
+        for (si, s) in self.surfaces.iter_mut().enumerate() {
+            let (m, n) = (s.m, s.n);
+            let w = n + 1;
+            let c = &s.rings.corner;
+            let mut force = Vector3::zeros();
+            let mut moment = Vector3::zeros();
+            let r0 = s.moment_reference_a;
+            for i in 0..m {
+                for j in 0..n {
+                    let kl = i * n + j;
+                    let kg = s.ring_offset + kl;
+                    let mut v: P3 = add(self.air_colloc[kg], self.wake_colloc[kg]);
+                    for (comp, vc) in v.iter_mut().enumerate() {
+                        let row = &bv[(kg * 3 + comp) * k..(kg * 3 + comp + 1) * k];
+                        let mut acc = [0.0f64; 4];
+                        let chunks = k / 4;
+                        for ch in 0..chunks {
+                            for l in 0..4 {
+                                acc[l] += row[ch * 4 + l] * gamma[ch * 4 + l];
+                            }
+                        }
+                        let mut sum = acc[0] + acc[1] + acc[2] + acc[3];
+                        for l in chunks * 4..k {
+                            sum += row[l] * gamma[l];
+                        }
+                        *vc += sum;
+                    }
+                    let g = gamma[kg];
+                    let g_front = if i > 0 { gamma[kg - n] } else { 0.0 };
+                    let g_left = if j > 0 { gamma[kg - 1] } else { 0.0 };
+                    let g_right = if j + 1 < n { gamma[kg + 1] } else { 0.0 };
+                    let (a, b, cc, d) = (c[i * w + j], c[i * w + j + 1], c[(i + 1) * w + j + 1], c[(i + 1) * w + j]);
+                    let w_left = if j == 0 { 1.0 } else { 0.5 };
+                    let w_right = if j + 1 == n { 1.0 } else { 0.5 };
+                    let mut f = scale(cross(v, sub(b, a)), g - g_front);
+                    f = add(f, scale(cross(v, sub(d, a)), w_left * (g_left - g)));
+                    f = add(f, scale(cross(v, sub(cc, b)), w_right * (g - g_right)));
+                    if let Some(dt) = dt_s {
+                        let dgdt = (g - self.gamma_prev[kg]) / dt;
+                        f = add(f, scale(s.rings.normal[kl], dgdt * s.rings.area[kl]));
+                    }
+                    let f = Vector3::new(f[0], f[1], f[2]) * rho;
+                    s.forces[kl] = f;
+                    force += f;
+                    let p = s.rings.force_point[kl];
+                    let arm = Vector3::new(p[0] - r0[0], p[1] - r0[1], p[2] - r0[2]);
+                    moment += arm.cross(&f);
+                }
+            }
+            if !(force.iter().all(|x| x.is_finite()) && moment.iter().all(|x| x.is_finite())) {
+                return Err(AeroStepError::NonFinite {
+                    stage: AeroStage::Loads,
+                    surface: si as u16,
+                });
+            }
+            let lift = force.dot(&e_l);
+            let drag = force.dot(&e_d);
+            let qs = q * s.reference_area_m2;
+            s.loads = SurfaceLoads {
+                lift_n: lift,
+                drag_induced_n: drag,
+                side_n: force.y,
+                cl: lift / qs,
+                cd_induced: drag / qs,
+                cm: moment.y / (qs * s.reference_chord_m),
+                force_a: force,
+                moment_a: moment,
+            };
+        }
+        Ok(())
+    }
+}
