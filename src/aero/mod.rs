@@ -24,6 +24,7 @@ pub mod gust;
 pub mod lattice;
 pub mod loads;
 pub mod non_penetration;
+mod resolve;
 pub mod wake;
 
 use crate::config::aero::{AeroConfig, CoreModel, WakeConvection};
@@ -237,7 +238,7 @@ struct BoundSegment {
 }
 
 /// The unsteady vortex-lattice model of all lifting surfaces of a configuration.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct Uvlm {
     air_density_kg_m3: f64,
     model: CoreModel,

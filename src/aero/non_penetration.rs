@@ -316,3 +316,25 @@ impl Uvlm {
         Ok(())
     }
 }
+
+/// A copy for plant snapshots: the factorisations and scratch are copied, the faer work
+/// buffer is sized afresh (it holds no state between calls).
+impl Clone for Solver {
+    fn clone(&self) -> Self {
+        let mut s = Solver::new(self.k);
+        s.aic.clone_from(&self.aic);
+        s.lu.clone_from(&self.lu);
+        s.perm.clone_from(&self.perm);
+        s.perm_inv.clone_from(&self.perm_inv);
+        s.lu_steady.clone_from(&self.lu_steady);
+        s.folded.clone_from(&self.folded);
+        s.perm_steady.clone_from(&self.perm_steady);
+        s.perm_inv_steady.clone_from(&self.perm_inv_steady);
+        s.rhs.clone_from(&self.rhs);
+        s.bound_velocity.clone_from(&self.bound_velocity);
+        s.vx.clone_from(&self.vx);
+        s.vy.clone_from(&self.vy);
+        s.vz.clone_from(&self.vz);
+        s
+    }
+}

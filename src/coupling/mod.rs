@@ -3,6 +3,7 @@
 pub mod flutter;
 pub mod mapping;
 pub mod motion;
+pub mod plant;
 pub mod vtk;
 
 use crate::config::Config;
