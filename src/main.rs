@@ -17,14 +17,24 @@ struct Cli {
 enum Command {
     /// Vibration modes of the structure about its undeformed state.
     Modes(aeroplant::cli::beam::ModesArgs),
-    /// Nonlinear static solution of the structure under its applied loads and weight.
+    /// Nonlinear static solution: of the structure under its applied loads and weight, or, when
+    /// the config has [aero], the static aeroelastic equilibrium at its angle of attack.
     Static(aeroplant::cli::beam::StaticArgs),
+    /// Angle of attack (and elevator, if named) at which lift balances weight.
+    Trim(aeroplant::cli::coupled::TrimArgs),
+    /// Time-domain flutter sweep over airspeeds (growth rate at each, onset by interpolation).
+    Flutter(aeroplant::cli::coupled::FlutterArgs),
+    /// Time-marching run with the config's prescribed motion, no IPC.
+    Simulate(aeroplant::cli::coupled::SimulateArgs),
 }
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
         Command::Modes(args) => aeroplant::cli::beam::run_modes(&args),
-        Command::Static(args) => aeroplant::cli::beam::run_static(&args),
+        Command::Static(args) => aeroplant::cli::coupled::run_static(&args),
+        Command::Trim(args) => aeroplant::cli::coupled::run_trim(&args),
+        Command::Flutter(args) => aeroplant::cli::coupled::run_flutter(&args),
+        Command::Simulate(args) => aeroplant::cli::coupled::run_simulate(&args),
     }
 }

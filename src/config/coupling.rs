@@ -76,6 +76,9 @@ pub struct RawMotion {
 pub struct RawTrim {
     /// Mass not carried by the beam (a rigid tail, say), kg, added to the weight to balance.
     pub extra_mass_kg: f64,
+    /// Where the extra mass sits, m, body frame (for the pitching-moment balance). Default: the
+    /// moment reference point.
+    pub extra_mass_position_m: Option<[f64; 3]>,
     /// Name of a control surface to trim the pitching moment with (optional).
     pub elevator: Option<String>,
     /// Moment reference point for the pitching-moment balance, m, body frame (with an elevator).
@@ -151,6 +154,7 @@ pub enum Motion {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trim {
     pub extra_mass_kg: f64,
+    pub extra_mass_position_m: [f64; 3],
     pub elevator: Option<String>,
     pub moment_reference_m: [f64; 3],
     pub tolerance: f64,
@@ -313,8 +317,15 @@ pub fn validate_with_airspeed(
             &moment_reference_m,
             "metres",
         );
+        let extra_mass_position_m = t.extra_mass_position_m.unwrap_or(moment_reference_m);
+        v.finite_vec(
+            &format!("{p}.extra_mass_position_m"),
+            &extra_mass_position_m,
+            "metres",
+        );
         Trim {
             extra_mass_kg: t.extra_mass_kg,
+            extra_mass_position_m,
             elevator: t.elevator.clone(),
             moment_reference_m,
             tolerance,

@@ -368,6 +368,54 @@ impl CoupledPlant {
     pub fn flight(&self) -> &Flight {
         &self.flight
     }
+    /// Sets the control-surface deflections (rad, in the order of the plant description) used
+    /// by the static solutions; the step takes its own from the inputs.
+    pub fn set_controls(&mut self, deflection_rad: &[f64]) {
+        let nc = self.uvlm.control_count().min(MAX_CONTROLS);
+        for (c, d) in self.controls_rad[..nc].iter_mut().enumerate() {
+            *d = deflection_rad.get(c).copied().unwrap_or(0.0);
+        }
+        self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
+    }
+
+    /// Gives every free beam node the extra velocity `velocity_a` (a flutter perturbation) and
+    /// makes the accelerations consistent with it.
+    pub fn perturb_structure(&mut self, velocity_a: Vector3<f64>) -> Result<(), PlantError> {
+        let kin = body_kinematics(
+            self.alpha0_rad,
+            &command_at(&self.coupling.motion, self.step_index as f64 * self.dt_s),
+            self.flight.airspeed_m_s,
+            self.flight.gravity_m_s2,
+        );
+        if let Some(st) = self.structure.as_mut() {
+            for i in 0..st.beam.node_count() {
+                if st.beam.is_clamped(i) {
+                    continue;
+                }
+                let v = st.state.velocity_a(i) + velocity_a;
+                let w = st.state.angular_velocity_a(i);
+                st.state.set_velocity(i, v, w);
+            }
+            st.newmark.initialise_accelerations(
+                &st.beam,
+                &mut st.state,
+                &st.loads,
+                &beam_motion(&kin),
+            )?;
+        }
+        Ok(())
+    }
+
+    /// The current lattice grid of surface `s` (undeflected): the deformed grid of an attached
+    /// surface, the reference grid of a rigid one.
+    pub fn current_grid_a(&self, s: usize) -> &[Vector3<f64>] {
+        self.attached
+            .iter()
+            .find(|a| a.surface == s)
+            .map(|a| a.grid_a.as_slice())
+            .unwrap_or_else(|| self.uvlm.reference_grid_a(s))
+    }
+
     /// Beam node whose displacement is surface `s`'s tip deflection.
     pub fn tip_node(&self, s: usize) -> Option<usize> {
         self.tip_node.get(s).copied().flatten()
