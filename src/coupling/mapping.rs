@@ -18,11 +18,25 @@
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 
+/// An element of the reference line as the mapping sees it: its two nodes and, for each, the
+/// rotation from the node's triad to the member's section frame there (identity except where a
+/// node is shared by members of different orientation, e.g. the root of two wing halves).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MappedElement {
+    pub node_1: usize,
+    pub node_2: usize,
+    pub node_to_section_1: Matrix3<f64>,
+    pub node_to_section_2: Matrix3<f64>,
+}
+
 /// Where one point hangs on the beam.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Anchor {
     pub node_1: usize,
     pub node_2: usize,
+    /// Node triad to section frame at each end (see [`MappedElement`]).
+    pub node_to_section_1: Matrix3<f64>,
+    pub node_to_section_2: Matrix3<f64>,
     /// Position along the element, 0 at `node_1`, 1 at `node_2`.
     pub t: f64,
     /// Offset of the point from the reference line, in the local section frame.
@@ -59,17 +73,16 @@ pub fn interpolate_rotation(c1: &Matrix3<f64>, c2: &Matrix3<f64>, t: f64) -> Mat
     c1 * Rotation3::new(phi * t).matrix()
 }
 
-/// Nearest point of a polyline made of the elements `(n1, n2)` to `x`.
-/// Returns `(n1, n2, t, distance)`.
+/// Nearest point of a polyline made of `elements` to `x`. Returns `(element, t, distance)`.
 fn nearest_on_elements(
     x: &Vector3<f64>,
-    elements: &[(usize, usize)],
+    elements: &[MappedElement],
     position_a: &[Vector3<f64>],
-) -> Option<(usize, usize, f64, f64)> {
-    let mut best: Option<(usize, usize, f64, f64)> = None;
-    for &(n1, n2) in elements {
-        let p1 = position_a[n1];
-        let p2 = position_a[n2];
+) -> Option<(MappedElement, f64, f64)> {
+    let mut best: Option<(MappedElement, f64, f64)> = None;
+    for e in elements {
+        let p1 = position_a[e.node_1];
+        let p2 = position_a[e.node_2];
         let d = p2 - p1;
         let len2 = d.norm_squared();
         let t = if len2 > 0.0 {
@@ -79,8 +92,8 @@ fn nearest_on_elements(
         };
         let dist = (x - (p1 + d * t)).norm();
         // Strictly smaller, so that a point on a shared node picks the first element found.
-        if best.is_none_or(|b| dist < b.3 - 1e-12) {
-            best = Some((n1, n2, t, dist));
+        if best.is_none_or(|b| dist < b.2 - 1e-12) {
+            best = Some((*e, t, dist));
         }
     }
     best
@@ -98,7 +111,7 @@ impl AnchorSet {
     /// reflection.
     pub fn build(
         points_a: &[Vector3<f64>],
-        elements: &[(usize, usize)],
+        elements: &[MappedElement],
         kin: &NodalKinematics<'_>,
         mirror: bool,
     ) -> Option<Self> {
@@ -106,12 +119,19 @@ impl AnchorSet {
         for x in points_a {
             let mirrored = mirror && x.y < 0.0;
             let xs = if mirrored { reflect(*x) } else { *x };
-            let (n1, n2, t, _) = nearest_on_elements(&xs, elements, kin.position_a)?;
+            let (e, t, _) = nearest_on_elements(&xs, elements, kin.position_a)?;
+            let (n1, n2) = (e.node_1, e.node_2);
             let p = kin.position_a[n1].lerp(&kin.position_a[n2], t);
-            let c = interpolate_rotation(&kin.c_a_from_b[n1], &kin.c_a_from_b[n2], t);
+            let c = interpolate_rotation(
+                &(kin.c_a_from_b[n1] * e.node_to_section_1),
+                &(kin.c_a_from_b[n2] * e.node_to_section_2),
+                t,
+            );
             anchors.push(Anchor {
                 node_1: n1,
                 node_2: n2,
+                node_to_section_1: e.node_to_section_1,
+                node_to_section_2: e.node_to_section_2,
                 t,
                 offset_b: c.transpose() * (xs - p),
                 mirrored,
@@ -134,7 +154,11 @@ impl AnchorSet {
             .zip(velocity_a.iter_mut())
         {
             let (n1, n2, t) = (a.node_1, a.node_2, a.t);
-            let c = interpolate_rotation(&kin.c_a_from_b[n1], &kin.c_a_from_b[n2], t);
+            let c = interpolate_rotation(
+                &(kin.c_a_from_b[n1] * a.node_to_section_1),
+                &(kin.c_a_from_b[n2] * a.node_to_section_2),
+                t,
+            );
             let arm = c * a.offset_b;
             let p = kin.position_a[n1].lerp(&kin.position_a[n2], t) + arm;
             let omega = kin.angular_velocity_a[n1].lerp(&kin.angular_velocity_a[n2], t);
@@ -179,12 +203,19 @@ impl AnchorSet {
 mod tests {
     use super::*;
 
-    fn straight_beam() -> (Vec<Vector3<f64>>, Vec<Matrix3<f64>>, Vec<(usize, usize)>) {
+    fn straight_beam() -> (Vec<Vector3<f64>>, Vec<Matrix3<f64>>, Vec<MappedElement>) {
         let pos: Vec<_> = (0..5).map(|i| Vector3::new(0.0, i as f64, 0.0)).collect();
         // Local x along +y of a, local y along -x (towards the leading edge), local z up.
         let c = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
         let rot = vec![c; 5];
-        let el = (0..4).map(|i| (i, i + 1)).collect();
+        let el = (0..4)
+            .map(|i| MappedElement {
+                node_1: i,
+                node_2: i + 1,
+                node_to_section_1: Matrix3::identity(),
+                node_to_section_2: Matrix3::identity(),
+            })
+            .collect();
         (pos, rot, el)
     }
 

@@ -28,7 +28,7 @@
 //! The plant is deterministic (all linear algebra sequential, fixed order of every sum), and a
 //! [`CoupledPlant::snapshot`] restored with [`CoupledPlant::restore`] continues bit-identically.
 
-use super::mapping::{AnchorSet, NodalKinematics};
+use super::mapping::{AnchorSet, MappedElement, NodalKinematics};
 use super::motion::{body_kinematics, command_at, BodyKinematics};
 use crate::aero::{FlowState, Uvlm};
 use crate::config::coupling::{CouplingConfig, TimeStep};
@@ -268,7 +268,14 @@ impl CoupledPlant {
                     ))
                 })?;
                 let nodes = st.beam.member_nodes(m);
-                elements.extend(nodes.windows(2).map(|w| (w[0], w[1])));
+                for k in 0..nodes.len().saturating_sub(1) {
+                    elements.push(MappedElement {
+                        node_1: nodes[k],
+                        node_2: nodes[k + 1],
+                        node_to_section_1: st.beam.member_node_to_section(m, k),
+                        node_to_section_2: st.beam.member_node_to_section(m, k + 1),
+                    });
+                }
                 let last = nodes[nodes.len() - 1];
                 // The tip is the member end farthest out to starboard.
                 if tip.is_none_or(|t| {
