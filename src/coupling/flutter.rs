@@ -5,8 +5,9 @@
 //!
 //! The growth rate σ is the least-squares slope of ln(amplitude) against time, the amplitude being
 //! half the rise or fall between successive extrema of the response (mean and linear trend
-//! removed) after an initial transient, so the least-damped mode dominates; the frequency is π
-//! over the mean spacing of successive extrema.
+//! removed) after an initial transient, so the least-damped mode dominates, down to a noise floor
+//! of 1e-4 of the largest amplitude (a well-damped response sinks into round-off); the
+//! frequency is π over the mean spacing of successive extrema.
 
 /// Growth rate and frequency of one response history.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -64,14 +65,21 @@ pub fn growth_rate(signal: &[f64], dt_s: f64, discard_s: f64) -> Option<Growth> 
     }
     // Amplitude from half the rise or fall between successive extrema, which cancels whatever
     // offset the mean removal left.
+    // A well-damped response sinks into round-off within the window: only amplitudes above
+    // NOISE_FLOOR of the largest one count, and the fit stops at the first that is not.
+    const NOISE_FLOOR: f64 = 1e-4;
+    let largest = (1..ext_t.len())
+        .map(|k| 0.5 * (ext_v[k] - ext_v[k - 1]).abs())
+        .fold(0.0, f64::max);
     let mut times = Vec::new();
     let mut logs = Vec::new();
     for k in 1..ext_t.len() {
         let amplitude = 0.5 * (ext_v[k] - ext_v[k - 1]).abs();
-        if amplitude > f64::MIN_POSITIVE {
-            times.push(0.5 * (ext_t[k] + ext_t[k - 1]));
-            logs.push(amplitude.ln());
+        if !(amplitude > NOISE_FLOOR * largest) {
+            break;
         }
+        times.push(0.5 * (ext_t[k] + ext_t[k - 1]));
+        logs.push(amplitude.ln());
     }
     if times.len() < 3 {
         return None;
