@@ -99,7 +99,8 @@ pub struct Planform {
 /// Builds the reference grid from the stations: leading edge, chord and twist are interpolated
 /// linearly in the arc length of the leading edge across the span (its y–z projection); the
 /// chord direction at a station is `cos θ x̂ − sin θ (x̂ × ŝ)` with `ŝ` the local span direction
-/// (y–z projection) and θ the twist (nose up positive).
+/// (y–z projection) and θ the twist (nose up positive; see [`up_direction`] for surfaces
+/// running to port).
 pub fn build_planform(cfg: &SurfaceConfig) -> Planform {
     let st = &cfg.stations;
     let ns = st.len();
@@ -159,7 +160,7 @@ pub fn build_planform(cfg: &SurfaceConfig) -> Planform {
     let x_hat = [1.0, 0.0, 0.0];
     for (j, &e) in eta.iter().enumerate() {
         let (le, chord, twist, s) = at(e.abs() * total);
-        let up = cross(x_hat, s);
+        let up = up_direction(s);
         let cdir = sub(scale(x_hat, twist.cos()), scale(up, twist.sin()));
         for (i, &x) in xi.iter().enumerate() {
             let mut p = add(le, scale(cdir, x * chord));
@@ -170,7 +171,7 @@ pub fn build_planform(cfg: &SurfaceConfig) -> Planform {
         }
     }
     let (le0, c0, tw0, s0) = at(0.0);
-    let up0 = cross(x_hat, s0);
+    let up0 = up_direction(s0);
     let cdir0 = sub(scale(x_hat, tw0.cos()), scale(up0, tw0.sin()));
     Planform {
         m,
@@ -180,6 +181,19 @@ pub fn build_planform(cfg: &SurfaceConfig) -> Planform {
         eta,
         span_m: if cfg.mirror { 2.0 * total } else { total },
         root_quarter_chord: add(le0, scale(cdir0, 0.25 * c0)),
+    }
+}
+
+/// The "up" side of a section whose span direction (y–z projection, unit) is `s`: `x̂ × ŝ`
+/// for a section running to starboard (or straight up), `ŝ × x̂` for one running to port, so that
+/// a surface defined to port is the mirror image of the same stations defined to starboard and
+/// positive twist is nose up on both.
+fn up_direction(s: P3) -> P3 {
+    let up = cross([1.0, 0.0, 0.0], s);
+    if s[1] < 0.0 {
+        scale(up, -1.0)
+    } else {
+        up
     }
 }
 
@@ -196,6 +210,8 @@ pub struct Rings {
     pub normal: Vec<P3>,
     /// Ring areas, m².
     pub area: Vec<f64>,
+    /// Panel areas, m².
+    pub panel_area: Vec<f64>,
     /// Midpoint of each ring's leading segment (force application point, Section IV of the paper).
     pub force_point: Vec<P3>,
 }
@@ -208,6 +224,7 @@ impl Rings {
             colloc_velocity: vec![[0.0; 3]; m * n],
             normal: vec![[0.0; 3]; m * n],
             area: vec![0.0; m * n],
+            panel_area: vec![0.0; m * n],
             force_point: vec![[0.0; 3]; m * n],
         }
     }
@@ -248,6 +265,7 @@ pub fn update_rings(m: usize, n: usize, grid: &[P3], grid_velocity: &[P3], r: &m
                 return Err(ZeroArea { i, j });
             }
             r.normal[k] = scale(nrm, 0.5 / panel_area);
+            r.panel_area[k] = panel_area;
             r.colloc[k] = lerp(lerp(a, d, 0.75), lerp(b, c, 0.75), 0.5);
             let gv = |ii: usize, jj: usize| grid_velocity[ii * w + jj];
             r.colloc_velocity[k] = lerp(

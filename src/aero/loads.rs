@@ -89,8 +89,14 @@ impl Uvlm {
                     f = add(f, scale(cross(v, sub(d, a)), w_left * (g_left - g)));
                     f = add(f, scale(cross(v, sub(cc, b)), w_right * (g - g_right)));
                     if let Some(dt) = dt_s {
-                        let dgdt = (g - self.gamma_prev[kg]) / dt;
-                        f = add(f, scale(s.rings.normal[kl], dgdt * s.rings.area[kl]));
+                        // Potential jump over the panel itself: Γ_(i−1,j) ahead of the ring's
+                        // leading segment (a quarter of the panel), Γ_(i,j) behind it.
+                        let prev = self.gamma_prev[kg];
+                        let prev_front = if i > 0 { self.gamma_prev[kg - n] } else { 0.0 };
+                        let jump_now = 0.75 * g + 0.25 * g_front;
+                        let jump_before = 0.75 * prev + 0.25 * prev_front;
+                        let dgdt = (jump_now - jump_before) / dt;
+                        f = add(f, scale(s.rings.normal[kl], dgdt * s.rings.panel_area[kl]));
                     }
                     let f = Vector3::new(f[0], f[1], f[2]) * rho;
                     s.forces[kl] = f;

@@ -227,7 +227,7 @@ struct Surface {
 
 /// A bound segment and the rings it belongs to.
 #[derive(Debug, Clone, Copy)]
-struct BoundSegment {
+pub(crate) struct BoundSegment {
     /// Ring with the segment in its positive sense (global index), or `usize::MAX`.
     plus: usize,
     /// Ring with the segment in its negative sense, or `usize::MAX`.
