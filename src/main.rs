@@ -10,9 +10,14 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Command {}
+enum Command {
+    /// Steady vortex-lattice solution of the rigid configuration (lift, induced drag, moment).
+    Aero(aeroplant::cli::aero::AeroArgs),
+}
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    match cli.command {}
+    match cli.command {
+        Command::Aero(args) => aeroplant::cli::aero::run(&args),
+    }
 }

@@ -32,7 +32,7 @@ pub const INV_FOUR_PI: f64 = 0.25 / std::f64::consts::PI;
 /// Lamb–Oseen constant α in `1 − exp(−α h²/r_c²)` (velocity peak at `h = r_c`).
 pub const LAMB_OSEEN_ALPHA: f64 = 1.25643;
 /// Width of the unrolled lanes of the evaluation loops.
-pub const LANES: usize = 4;
+pub const LANES: usize = 8;
 /// Relative size below which a kernel denominator counts as zero (point on a filament, no core).
 const TINY: f64 = 1e-300;
 
@@ -150,20 +150,27 @@ impl Segments {
 
 /// Velocity per unit circulation (already divided by 4π) induced at `p` by the segment `a → b`
 /// with core parameter `core`; scalar reference version of the lane kernels.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
+#[inline]
 pub fn segment_velocity(model: CoreModel, p: [f64; 3], a: [f64; 3], b: [f64; 3], core: f64) -> [f64; 3] {
-    let r = kernel(
-        model, p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core,
-    );
+    let r = match model {
+        CoreModel::Offset => kernel::<OFFSET>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core),
+        CoreModel::Vatistas => kernel::<VATISTAS>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core),
+        CoreModel::LambOseen => kernel::<LAMB_OSEEN>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core),
+        CoreModel::Rankine => kernel::<RANKINE>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core),
+    };
     [r.0 * INV_FOUR_PI, r.1 * INV_FOUR_PI, r.2 * INV_FOUR_PI]
 }
 
-/// The regularised kernel without the 1/(4π) factor.
+const OFFSET: u8 = 0;
+const VATISTAS: u8 = 1;
+const LAMB_OSEEN: u8 = 2;
+const RANKINE: u8 = 3;
+
+/// The regularised kernel without the 1/(4π) factor; `MODEL` is a compile-time constant so
+/// that each lane loop is specialised and branch-free.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn kernel(
-    model: CoreModel,
+fn kernel<const MODEL: u8>(
     px: f64,
     py: f64,
     pz: f64,
@@ -182,55 +189,51 @@ fn kernel(
     let cz = r1x * r2y - r1y * r2x;
     let n1 = (r1x * r1x + r1y * r1y + r1z * r1z).sqrt();
     let n2 = (r2x * r2x + r2y * r2y + r2z * r2z).sqrt();
-    let f = match model {
-        CoreModel::Offset => {
-            let d = n1 * n2 * (n1 * n2 + r1x * r2x + r1y * r2y + r1z * r2z) + core;
-            if d > TINY {
-                (n1 + n2) / d
+    let f = if MODEL == OFFSET {
+        let d = n1 * n2 * (n1 * n2 + r1x * r2x + r1y * r2y + r1z * r2z) + core;
+        let f = (n1 + n2) / d;
+        if d > TINY {
+            f
+        } else {
+            0.0
+        }
+    } else {
+        let (r0x, r0y, r0z) = (bx - ax, by - ay, bz - az);
+        let l2 = r0x * r0x + r0y * r0y + r0z * r0z;
+        let c2 = cx * cx + cy * cy + cz * cz;
+        let i1 = 1.0 / n1.max(TINY);
+        let i2 = 1.0 / n2.max(TINY);
+        let dot = r0x * (r1x * i1 - r2x * i2) + r0y * (r1y * i1 - r2y * i2) + r0z * (r1z * i1 - r2z * i2);
+        // h² = |r1 × r2|² / |r0|²; the factor is g(h)/(h² |r0|²).
+        let h2 = c2 / l2.max(TINY);
+        let q = if MODEL == VATISTAS {
+            let den = (core + h2 * h2).sqrt() * l2;
+            let q = 1.0 / den;
+            if den > TINY {
+                q
             } else {
                 0.0
             }
-        }
-        _ => {
-            let (r0x, r0y, r0z) = (bx - ax, by - ay, bz - az);
-            let l2 = r0x * r0x + r0y * r0y + r0z * r0z;
-            let c2 = cx * cx + cy * cy + cz * cz;
-            let i1 = 1.0 / n1.max(TINY);
-            let i2 = 1.0 / n2.max(TINY);
-            let dot = r0x * (r1x * i1 - r2x * i2) + r0y * (r1y * i1 - r2y * i2) + r0z * (r1z * i1 - r2z * i2);
-            // h² = |r1 × r2|² / |r0|²; the factor is g(h)/(h² |r0|²).
-            let h2 = c2 / l2.max(TINY);
-            let q = match model {
-                CoreModel::Vatistas => {
-                    let den = (core + h2 * h2).sqrt() * l2;
-                    if den > TINY {
-                        1.0 / den
-                    } else {
-                        0.0
-                    }
-                }
-                CoreModel::Rankine => {
-                    let den = h2.max(core) * l2;
-                    if den > TINY {
-                        1.0 / den
-                    } else {
-                        0.0
-                    }
-                }
-                _ => {
-                    // Lamb–Oseen; core = α / r_c² (0: no core).
-                    if c2 > TINY {
-                        let g = if core > 0.0 { -(-core * h2).exp_m1() } else { 1.0 };
-                        g / c2
-                    } else if core > 0.0 {
-                        core / l2.max(TINY)
-                    } else {
-                        0.0
-                    }
-                }
-            };
-            dot * q
-        }
+        } else if MODEL == RANKINE {
+            let den = h2.max(core) * l2;
+            let q = 1.0 / den;
+            if den > TINY {
+                q
+            } else {
+                0.0
+            }
+        } else {
+            // Lamb–Oseen; core = α / r_c² (0: no core).
+            if c2 > TINY {
+                let g = if core > 0.0 { -(-core * h2).exp_m1() } else { 1.0 };
+                g / c2
+            } else if core > 0.0 {
+                core / l2.max(TINY)
+            } else {
+                0.0
+            }
+        };
+        dot * q
     };
     (cx * f, cy * f, cz * f)
 }
@@ -277,34 +280,143 @@ pub fn semi_infinite_velocity(model: CoreModel, p: [f64; 3], a: [f64; 3], d: [f6
     [c[0] * f, c[1] * f, c[2] * f]
 }
 
-/// Adds to `out` the velocity that every segment of `segs` induces at `p`, m/s.
-/// Segments whose midpoint is farther than `cutoff_m` from `p` are left out (far-field
-/// cut-off, Section III of the paper); `None` evaluates all.
-#[inline]
+/// Velocity that every segment of `segs` induces at `p`, m/s. Segments whose midpoint is
+/// farther than `cutoff_m` from `p` are left out (far-field cut-off, Section III of the paper);
+/// `None` evaluates all. `segs` must be sealed.
 pub fn velocity_at(model: CoreModel, segs: &Segments, p: [f64; 3], cutoff_m: Option<f64>) -> [f64; 3] {
-    let n = segs.padded;
-    match (model, cutoff_m) {
-        (CoreModel::Offset, None) => sum_lanes::<false>(CoreModel::Offset, segs, n, p, 0.0),
-        (CoreModel::Offset, Some(c)) => sum_lanes::<true>(CoreModel::Offset, segs, n, p, c * c),
-        (CoreModel::Vatistas, None) => sum_lanes::<false>(CoreModel::Vatistas, segs, n, p, 0.0),
-        (CoreModel::Vatistas, Some(c)) => sum_lanes::<true>(CoreModel::Vatistas, segs, n, p, c * c),
-        (CoreModel::LambOseen, None) => sum_lanes::<false>(CoreModel::LambOseen, segs, n, p, 0.0),
-        (CoreModel::LambOseen, Some(c)) => sum_lanes::<true>(CoreModel::LambOseen, segs, n, p, c * c),
-        (CoreModel::Rankine, None) => sum_lanes::<false>(CoreModel::Rankine, segs, n, p, 0.0),
-        (CoreModel::Rankine, Some(c)) => sum_lanes::<true>(CoreModel::Rankine, segs, n, p, c * c),
+    let mut out = [[0.0; 3]];
+    add_velocities(model, segs, &[p], cutoff_m, &mut out);
+    out[0]
+}
+
+/// Induced velocities at many points: `out[k] += v(points[k])`. Uses AVX2 when the processor
+/// has it (detected at run time), the portable lane loop otherwise.
+pub fn add_velocities(model: CoreModel, segs: &Segments, points: &[[f64; 3]], cutoff_m: Option<f64>, out: &mut [[f64; 3]]) {
+    let cut2 = cutoff_m.map(|c| c * c).unwrap_or(f64::INFINITY);
+    macro_rules! go {
+        ($m:expr) => {
+            if cutoff_m.is_some() {
+                dispatch_points::<{ $m }, true>(segs, points, cut2, out)
+            } else {
+                dispatch_points::<{ $m }, false>(segs, points, cut2, out)
+            }
+        };
+    }
+    match model {
+        CoreModel::Offset => go!(OFFSET),
+        CoreModel::Vatistas => go!(VATISTAS),
+        CoreModel::LambOseen => go!(LAMB_OSEEN),
+        CoreModel::Rankine => go!(RANKINE),
     }
 }
 
-/// Induced velocities at many points: `out[k] += v(points[k])`.
-pub fn add_velocities(
-    model: CoreModel,
-    segs: &Segments,
-    points: &[[f64; 3]],
-    cutoff_m: Option<f64>,
-    out: &mut [[f64; 3]],
-) {
+#[inline(always)]
+fn dispatch_points<const MODEL: u8, const CUT: bool>(s: &Segments, points: &[[f64; 3]], cut2: f64, out: &mut [[f64; 3]]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the processor supports AVX2 and FMA (checked just above).
+            unsafe { points_avx2::<MODEL, CUT>(s, points, cut2, out) };
+            return;
+        }
+    }
+    points_lanes::<MODEL, CUT>(s, points, cut2, out)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn points_avx2<const MODEL: u8, const CUT: bool>(s: &Segments, points: &[[f64; 3]], cut2: f64, out: &mut [[f64; 3]]) {
+    if MODEL == OFFSET {
+        let n = s.padded;
+        for (p, o) in points.iter().zip(out.iter_mut()) {
+            // SAFETY: AVX2 and FMA are enabled for this function; `n` is a multiple of LANES
+            // within the arrays' length (see `Segments::seal`).
+            let v = unsafe { offset_sum_avx2::<CUT>(s, n, *p, cut2) };
+            o[0] += v[0];
+            o[1] += v[1];
+            o[2] += v[2];
+        }
+    } else {
+        points_lanes::<MODEL, CUT>(s, points, cut2, out)
+    }
+}
+
+/// The offset-core kernel summed over all segments with explicit AVX2/FMA vectors, four
+/// segments per vector, two vectors per iteration.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn offset_sum_avx2<const CUT: bool>(s: &Segments, n: usize, p: [f64; 3], cut2: f64) -> [f64; 3] {
+    use std::arch::x86_64::*;
+    debug_assert!(n % 8 == 0 && n <= s.xa.len());
+    let px = _mm256_set1_pd(p[0]);
+    let py = _mm256_set1_pd(p[1]);
+    let pz = _mm256_set1_pd(p[2]);
+    let tiny = _mm256_set1_pd(TINY);
+    let half = _mm256_set1_pd(0.5);
+    let cut = _mm256_set1_pd(cut2);
+    let mut acc = [_mm256_setzero_pd(); 6];
+    let mut i = 0;
+    while i < n {
+        for u in 0..2 {
+            let o = i + 4 * u;
+            // SAFETY: o + 4 <= n <= len of every array.
+            let (ax, ay, az, bx, by, bz, g, k) = unsafe {
+                (
+                    _mm256_loadu_pd(s.xa.as_ptr().add(o)),
+                    _mm256_loadu_pd(s.ya.as_ptr().add(o)),
+                    _mm256_loadu_pd(s.za.as_ptr().add(o)),
+                    _mm256_loadu_pd(s.xb.as_ptr().add(o)),
+                    _mm256_loadu_pd(s.yb.as_ptr().add(o)),
+                    _mm256_loadu_pd(s.zb.as_ptr().add(o)),
+                    _mm256_loadu_pd(s.gamma.as_ptr().add(o)),
+                    _mm256_loadu_pd(s.core.as_ptr().add(o)),
+                )
+            };
+            let r1x = _mm256_sub_pd(px, ax);
+            let r1y = _mm256_sub_pd(py, ay);
+            let r1z = _mm256_sub_pd(pz, az);
+            let r2x = _mm256_sub_pd(px, bx);
+            let r2y = _mm256_sub_pd(py, by);
+            let r2z = _mm256_sub_pd(pz, bz);
+            let cx = _mm256_fmsub_pd(r1y, r2z, _mm256_mul_pd(r1z, r2y));
+            let cy = _mm256_fmsub_pd(r1z, r2x, _mm256_mul_pd(r1x, r2z));
+            let cz = _mm256_fmsub_pd(r1x, r2y, _mm256_mul_pd(r1y, r2x));
+            let n1 = _mm256_sqrt_pd(_mm256_fmadd_pd(r1x, r1x, _mm256_fmadd_pd(r1y, r1y, _mm256_mul_pd(r1z, r1z))));
+            let n2 = _mm256_sqrt_pd(_mm256_fmadd_pd(r2x, r2x, _mm256_fmadd_pd(r2y, r2y, _mm256_mul_pd(r2z, r2z))));
+            let n12 = _mm256_mul_pd(n1, n2);
+            let r12 = _mm256_fmadd_pd(r1x, r2x, _mm256_fmadd_pd(r1y, r2y, _mm256_mul_pd(r1z, r2z)));
+            let d = _mm256_fmadd_pd(n12, _mm256_add_pd(n12, r12), k);
+            let mut mask = _mm256_cmp_pd::<_CMP_GT_OQ>(d, tiny);
+            if CUT {
+                let mx = _mm256_fmsub_pd(half, _mm256_add_pd(ax, bx), px);
+                let my = _mm256_fmsub_pd(half, _mm256_add_pd(ay, by), py);
+                let mz = _mm256_fmsub_pd(half, _mm256_add_pd(az, bz), pz);
+                let m2 = _mm256_fmadd_pd(mx, mx, _mm256_fmadd_pd(my, my, _mm256_mul_pd(mz, mz)));
+                mask = _mm256_and_pd(mask, _mm256_cmp_pd::<_CMP_LE_OQ>(m2, cut));
+            }
+            let f = _mm256_and_pd(mask, _mm256_div_pd(_mm256_mul_pd(_mm256_add_pd(n1, n2), g), d));
+            acc[3 * u] = _mm256_fmadd_pd(cx, f, acc[3 * u]);
+            acc[3 * u + 1] = _mm256_fmadd_pd(cy, f, acc[3 * u + 1]);
+            acc[3 * u + 2] = _mm256_fmadd_pd(cz, f, acc[3 * u + 2]);
+        }
+        i += 8;
+    }
+    let mut out = [0.0; 3];
+    for (c, o) in out.iter_mut().enumerate() {
+        let v = _mm256_add_pd(acc[c], acc[3 + c]);
+        let mut lanes = [0.0f64; 4];
+        // SAFETY: `lanes` holds four f64.
+        unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), v) };
+        *o = (lanes[0] + lanes[1] + lanes[2] + lanes[3]) * INV_FOUR_PI;
+    }
+    out
+}
+
+#[inline(always)]
+fn points_lanes<const MODEL: u8, const CUT: bool>(s: &Segments, points: &[[f64; 3]], cut2: f64, out: &mut [[f64; 3]]) {
+    let n = s.padded;
     for (p, o) in points.iter().zip(out.iter_mut()) {
-        let v = velocity_at(model, segs, *p, cutoff_m);
+        let v = sum_lanes::<MODEL, CUT>(s, n, *p, cut2);
         o[0] += v[0];
         o[1] += v[1];
         o[2] += v[2];
@@ -312,23 +424,21 @@ pub fn add_velocities(
 }
 
 #[inline(always)]
-fn sum_lanes<const CUT: bool>(model: CoreModel, s: &Segments, n: usize, p: [f64; 3], cut2: f64) -> [f64; 3] {
+fn sum_lanes<const MODEL: u8, const CUT: bool>(s: &Segments, n: usize, p: [f64; 3], cut2: f64) -> [f64; 3] {
     let mut ax = [0.0f64; LANES];
     let mut ay = [0.0f64; LANES];
     let mut az = [0.0f64; LANES];
-    let chunks = n / LANES;
-    for c in 0..chunks {
-        let o = c * LANES;
-        let xa = &s.xa[o..o + LANES];
-        let ya = &s.ya[o..o + LANES];
-        let za = &s.za[o..o + LANES];
-        let xb = &s.xb[o..o + LANES];
-        let yb = &s.yb[o..o + LANES];
-        let zb = &s.zb[o..o + LANES];
-        let g = &s.gamma[o..o + LANES];
-        let k = &s.core[o..o + LANES];
+    let xa = s.xa[..n].chunks_exact(LANES);
+    let ya = s.ya[..n].chunks_exact(LANES);
+    let za = s.za[..n].chunks_exact(LANES);
+    let xb = s.xb[..n].chunks_exact(LANES);
+    let yb = s.yb[..n].chunks_exact(LANES);
+    let zb = s.zb[..n].chunks_exact(LANES);
+    let g = s.gamma[..n].chunks_exact(LANES);
+    let k = s.core[..n].chunks_exact(LANES);
+    for (((((((xa, ya), za), xb), yb), zb), g), k) in xa.zip(ya).zip(za).zip(xb).zip(yb).zip(zb).zip(g).zip(k) {
         for l in 0..LANES {
-            let (vx, vy, vz) = kernel(model, p[0], p[1], p[2], xa[l], ya[l], za[l], xb[l], yb[l], zb[l], k[l]);
+            let (vx, vy, vz) = kernel::<MODEL>(p[0], p[1], p[2], xa[l], ya[l], za[l], xb[l], yb[l], zb[l], k[l]);
             let mut w = g[l];
             if CUT {
                 let mx = 0.5 * (xa[l] + xb[l]) - p[0];
@@ -351,18 +461,39 @@ fn sum_lanes<const CUT: bool>(model: CoreModel, s: &Segments, n: usize, p: [f64;
 
 /// Velocity per unit circulation of each segment at `p`, written to `vx, vy, vz` (used to
 /// assemble influence matrices segment by segment).
-pub fn unit_velocities(
-    model: CoreModel,
-    segs: &Segments,
-    p: [f64; 3],
-    vx: &mut [f64],
-    vy: &mut [f64],
-    vz: &mut [f64],
-) {
-    let n = segs.padded;
-    let s = segs;
-    for i in 0..n.min(vx.len()).min(vy.len()).min(vz.len()) {
-        let (x, y, z) = kernel(model, p[0], p[1], p[2], s.xa[i], s.ya[i], s.za[i], s.xb[i], s.yb[i], s.zb[i], s.core[i]);
+pub fn unit_velocities(model: CoreModel, segs: &Segments, p: [f64; 3], vx: &mut [f64], vy: &mut [f64], vz: &mut [f64]) {
+    match model {
+        CoreModel::Offset => dispatch_unit::<OFFSET>(segs, p, vx, vy, vz),
+        CoreModel::Vatistas => dispatch_unit::<VATISTAS>(segs, p, vx, vy, vz),
+        CoreModel::LambOseen => dispatch_unit::<LAMB_OSEEN>(segs, p, vx, vy, vz),
+        CoreModel::Rankine => dispatch_unit::<RANKINE>(segs, p, vx, vy, vz),
+    }
+}
+
+#[inline(always)]
+fn dispatch_unit<const MODEL: u8>(s: &Segments, p: [f64; 3], vx: &mut [f64], vy: &mut [f64], vz: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor supports AVX2 (checked just above).
+            unsafe { unit_avx2::<MODEL>(s, p, vx, vy, vz) };
+            return;
+        }
+    }
+    unit_lanes::<MODEL>(s, p, vx, vy, vz)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn unit_avx2<const MODEL: u8>(s: &Segments, p: [f64; 3], vx: &mut [f64], vy: &mut [f64], vz: &mut [f64]) {
+    unit_lanes::<MODEL>(s, p, vx, vy, vz)
+}
+
+#[inline(always)]
+fn unit_lanes<const MODEL: u8>(s: &Segments, p: [f64; 3], vx: &mut [f64], vy: &mut [f64], vz: &mut [f64]) {
+    let n = s.padded.min(vx.len()).min(vy.len()).min(vz.len());
+    for i in 0..n {
+        let (x, y, z) = kernel::<MODEL>(p[0], p[1], p[2], s.xa[i], s.ya[i], s.za[i], s.xb[i], s.yb[i], s.zb[i], s.core[i]);
         vx[i] = x * INV_FOUR_PI;
         vy[i] = y * INV_FOUR_PI;
         vz[i] = z * INV_FOUR_PI;
@@ -404,6 +535,47 @@ mod tests {
             }
             let on_axis = segment_velocity(m, [0.7, 0.45, -0.05], a, b, Core { model: m }.parameter(0.05, 1.4));
             assert!(on_axis.iter().all(|x| x.is_finite() && x.abs() < 1e-9), "{m:?} {on_axis:?}");
+        }
+    }
+
+    /// The vectorised sum over a segment set equals the scalar reference kernel summed (the
+    /// AVX2/FMA path differs by round-off only), with and without the cut-off.
+    #[test]
+    fn lane_sum_matches_scalar_reference() {
+        for m in MODELS {
+            let core = Core { model: m };
+            let mut segs = Segments::with_capacity(37);
+            let mut raw = Vec::new();
+            for i in 0..37 {
+                let t = i as f64;
+                let a = [0.3 * t.sin(), 0.1 * t, 0.2 * (0.7 * t).cos()];
+                let b = [a[0] + 0.4, a[1] + 0.1 * (t * 1.3).sin(), a[2] - 0.05];
+                let g = 1.0 + 0.1 * t;
+                let c = core.parameter(0.02, 0.4);
+                segs.push(a, b, g, c);
+                raw.push((a, b, g, c));
+            }
+            segs.seal();
+            let p = [0.5, 1.7, 0.1];
+            for cutoff in [None, Some(1.0)] {
+                let v = velocity_at(m, &segs, p, cutoff);
+                let mut r = [0.0; 3];
+                for (a, b, g, c) in &raw {
+                    let mid = [0.5 * (a[0] + b[0]) - p[0], 0.5 * (a[1] + b[1]) - p[1], 0.5 * (a[2] + b[2]) - p[2]];
+                    if let Some(cut) = cutoff {
+                        if mid[0] * mid[0] + mid[1] * mid[1] + mid[2] * mid[2] > cut * cut {
+                            continue;
+                        }
+                    }
+                    let u = segment_velocity(m, p, *a, *b, *c);
+                    for q in 0..3 {
+                        r[q] += g * u[q];
+                    }
+                }
+                for q in 0..3 {
+                    assert!((v[q] - r[q]).abs() < 1e-12 * (1.0 + r[q].abs()), "{m:?} {cutoff:?}: {v:?} vs {r:?}");
+                }
+            }
         }
     }
 

@@ -89,26 +89,9 @@ impl Uvlm {
             self.build_wake_segments(true);
             self.build_field_segments();
             let (model, cutoff, rc) = (self.model, self.cutoff_m, self.wake_core_m);
-            let cut2 = cutoff.map(|c| c * c);
-            for k in 0..np {
-                let p = self.points[k];
-                let mut v = biot_savart::velocity_at(model, &self.field_segs, p, cutoff);
-                for leg in &self.legs {
-                    if let Some(c2) = cut2 {
-                        let d = super::lattice::sub(p, leg.start);
-                        if super::lattice::dot(d, d) > c2 {
-                            continue;
-                        }
-                    }
-                    let u = biot_savart::semi_infinite_velocity(model, p, leg.start, leg.dir, rc);
-                    for c in 0..3 {
-                        v[c] += leg.gamma * u[c];
-                    }
-                }
-                for c in 0..3 {
-                    self.point_velocity[k][c] += v[c];
-                }
-            }
+            biot_savart::add_velocities(model, &self.field_segs, &self.points[..np], cutoff, &mut self.point_velocity[..np]);
+            self.add_leg_velocities(np);
+            let _ = rc;
         }
         let mut np = 0;
         for (si, s) in self.surfaces.iter_mut().enumerate() {
@@ -241,32 +224,42 @@ impl Uvlm {
         f.seal();
     }
 
-    /// Velocity induced by all wakes (and horseshoe legs) at every collocation point.
-    pub(crate) fn evaluate_wake_at_collocation(&mut self) {
+    /// Adds the horseshoe legs' velocity at `self.points[..np]` to `self.point_velocity`.
+    fn add_leg_velocities(&mut self, np: usize) {
         let (model, cutoff, rc) = (self.model, self.cutoff_m, self.wake_core_m);
         let cut2 = cutoff.map(|c| c * c);
-        for s in &self.surfaces {
-            for (k, c) in s.rings.colloc.iter().enumerate() {
-                let mut v = if self.wake_segs.is_empty() {
-                    [0.0; 3]
-                } else {
-                    biot_savart::velocity_at(model, &self.wake_segs, *c, cutoff)
-                };
-                for leg in &self.legs {
-                    if let Some(c2) = cut2 {
-                        let d = super::lattice::sub(*c, leg.start);
-                        if super::lattice::dot(d, d) > c2 {
-                            continue;
-                        }
-                    }
-                    let u = biot_savart::semi_infinite_velocity(model, *c, leg.start, leg.dir, rc);
-                    for q in 0..3 {
-                        v[q] += leg.gamma * u[q];
+        for (p, v) in self.points[..np].iter().zip(&mut self.point_velocity[..np]) {
+            for leg in &self.legs {
+                if let Some(c2) = cut2 {
+                    let d = super::lattice::sub(*p, leg.start);
+                    if super::lattice::dot(d, d) > c2 {
+                        continue;
                     }
                 }
-                self.wake_colloc[s.ring_offset + k] = v;
+                let u = biot_savart::semi_infinite_velocity(model, *p, leg.start, leg.dir, rc);
+                for q in 0..3 {
+                    v[q] += leg.gamma * u[q];
+                }
             }
         }
+    }
+
+    /// Velocity induced by all wakes (and horseshoe legs) at every collocation point.
+    pub(crate) fn evaluate_wake_at_collocation(&mut self) {
+        let mut np = 0;
+        for s in &self.surfaces {
+            for c in &s.rings.colloc {
+                self.points[np] = *c;
+                np += 1;
+            }
+        }
+        self.point_velocity[..np].fill([0.0; 3]);
+        if !self.wake_segs.is_empty() {
+            biot_savart::add_velocities(self.model, &self.wake_segs, &self.points[..np], self.cutoff_m, &mut self.point_velocity[..np]);
+        }
+        self.add_leg_velocities(np);
+        // Surfaces are stored in global ring order, so the points are too.
+        self.wake_colloc.copy_from_slice(&self.point_velocity[..np]);
     }
 
     /// Segments of wake strip `j` of surface `s` with unit circulation in every row (inner

@@ -1,0 +1,57 @@
+//! One UVLM time step of a rectangular wing, chord 1 m, AR 8, 8 x 32 panels, dt = panel chord
+//! / speed, with 40, 80 and 160 wake rows (kept full: the oldest row is dropped every step),
+//! frozen and free wake. Single thread.
+//!
+//! Run: `cargo bench --bench uvlm_step`. Reports, per case, the mean step time of the best of
+//! three runs of 100 steps (SHARPy's protocol) and the p50 / p99 / max of all 300 steps.
+//! SHARPy 2.4 on this kind of machine (2 threads): frozen 27, 40, 65 ms; free 50, 122, 386 ms.
+
+use aeroplant::aero::{FlowState, Uvlm};
+use aeroplant::config;
+use std::time::Instant;
+
+fn main() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/rect-wing-ar8.toml");
+    let sharpy_frozen = [27.0, 40.0, 65.0];
+    let sharpy_free = [50.0, 122.0, 386.0];
+    println!("case                 best-of-3 mean   p50      p99      max     SHARPy(2 thr)  speed-up");
+    for (convection, sharpy) in [("frozen", sharpy_frozen), ("free", sharpy_free)] {
+        for (c, rows) in [40usize, 80, 160].into_iter().enumerate() {
+            let overrides = vec![
+                format!("aero.wake_rows={rows}"),
+                format!("aero.wake_convection=\"{convection}\""),
+                "aero.wake_horseshoe=false".to_string(),
+            ];
+            let cfg = match config::load_with_overrides(std::path::Path::new(path), &overrides) {
+                Ok(c) => c,
+                Err(e) => panic!("{e}"),
+            };
+            let flight = cfg.flight.expect("flight");
+            let mut uvlm = Uvlm::new(cfg.aero.as_ref().expect("aero"), &flight).expect("lattice");
+            let flow = FlowState::steady(&flight);
+            let dt = 1.0 / 8.0 / flight.airspeed_m_s;
+            uvlm.solve_steady(&flow, dt).expect("steady");
+            let mut all = Vec::with_capacity(300);
+            let mut best = f64::INFINITY;
+            for _run in 0..3 {
+                let t_run = Instant::now();
+                for _ in 0..100 {
+                    let t = Instant::now();
+                    uvlm.step(&flow, dt).expect("step");
+                    all.push(t.elapsed().as_secs_f64() * 1e3);
+                }
+                best = best.min(t_run.elapsed().as_secs_f64() * 1e3 / 100.0);
+            }
+            all.sort_by(f64::total_cmp);
+            let pct = |q: f64| all[((all.len() - 1) as f64 * q).round() as usize];
+            println!(
+                "{convection:6} {rows:3} rows      {best:8.3} ms  {:7.3}  {:7.3}  {:7.3}   {:6.1} ms     {:6.1}x",
+                pct(0.5),
+                pct(0.99),
+                all[all.len() - 1],
+                sharpy[c],
+                sharpy[c] / best
+            );
+        }
+    }
+}
