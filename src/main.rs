@@ -26,6 +26,8 @@ enum Command {
     Flutter(aeroplant::cli::coupled::FlutterArgs),
     /// Time-marching run with the config's prescribed motion, no IPC.
     Simulate(aeroplant::cli::coupled::SimulateArgs),
+    /// Steady vortex-lattice solution of the rigid configuration (lift, induced drag, moment).
+    Aero(aeroplant::cli::aero::AeroArgs),
 }
 
 fn main() -> anyhow::Result<()> {
@@ -36,5 +38,6 @@ fn main() -> anyhow::Result<()> {
         Command::Trim(args) => aeroplant::cli::coupled::run_trim(&args),
         Command::Flutter(args) => aeroplant::cli::coupled::run_flutter(&args),
         Command::Simulate(args) => aeroplant::cli::coupled::run_simulate(&args),
+        Command::Aero(args) => aeroplant::cli::aero::run(&args),
     }
 }
