@@ -158,6 +158,7 @@ impl Uvlm {
         self.legs.clear();
         let core = self.core;
         let rc = self.wake_core_m;
+        let surface_rc = self.surface_core_m;
         for s in &self.surfaces {
             let (n, rows) = (s.n, s.wake.rows);
             if rows == 0 {
@@ -178,7 +179,12 @@ impl Uvlm {
                     let gam = here - before;
                     let (a, b) = (pt(r, j), pt(r, j + 1));
                     let len = norm(super::lattice::sub(b, a));
-                    segs.push(a, b, gam, core.parameter(rc, len));
+                    // Row 0's leading segment lies on the trailing segment of the last bound
+                    // ring; the two cancel in steady flow only if they are regularised alike,
+                    // so it takes the surface core, not the wake core (with a 5 cm wake core
+                    // on a 1/6 m panel the mismatch alone halved the HALE wing's lift).
+                    let seg_rc = if r == 0 { surface_rc } else { rc };
+                    segs.push(a, b, gam, core.parameter(seg_rc, len));
                 }
             }
             // Chordwise segments W(r, g) → W(r+1, g): Γ(r, g−1) − Γ(r, g).
@@ -277,11 +283,21 @@ impl Uvlm {
         segs.clear();
         let core = self.core;
         let rc = self.wake_core_m;
+        // The strip's leading segment lies on the bound trailing segment: surface core, as in
+        // `build_wake_segments`.
+        segs.push(
+            pt(0, j),
+            pt(0, j + 1),
+            1.0,
+            core.parameter(
+                self.surface_core_m,
+                norm(super::lattice::sub(pt(0, j + 1), pt(0, j))),
+            ),
+        );
         let mut push = |a: P3, b: P3, g: f64| {
             let len = norm(super::lattice::sub(b, a));
             segs.push(a, b, g, core.parameter(rc, len));
         };
-        push(pt(0, j), pt(0, j + 1), 1.0);
         for r in 0..rows {
             push(pt(r, j + 1), pt(r + 1, j + 1), 1.0);
             push(pt(r, j), pt(r + 1, j), -1.0);
