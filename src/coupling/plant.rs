@@ -536,6 +536,17 @@ impl CoupledPlant {
         })
     }
 
+    /// Steady aerodynamics at α0 on the current structural shape, the structure held: the
+    /// "full aircraft" approximation of the paper's Table 5 perturbs α this way about trim.
+    pub fn solve_steady_aero(&mut self) -> Result<(), PlantError> {
+        let kin = self.steady_kinematics();
+        self.place_lattices()
+            .map_err(|source| PlantError::Step { step: 0, source })?;
+        self.uvlm
+            .solve_steady(&flow_state(&kin, 0.0, Default::default()), self.dt_s)?;
+        Ok(())
+    }
+
     /// Brings the plant to its initial state: the static aeroelastic equilibrium at α0 (or,
     /// with `start_from_static = false`, the undeformed structure under a steady wake) and
     /// step 0.
