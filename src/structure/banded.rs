@@ -88,11 +88,15 @@ impl BandedMatrix {
                 let sik = self.slot(i, k);
                 let l = self.data[sik] / pivot;
                 self.data[sik] = l;
-                if l != 0.0 {
-                    for j in k + 1..=last_col {
-                        let skj = self.slot(k, j);
-                        let sij = self.slot(i, j);
-                        self.data[sij] -= l * self.data[skj];
+                if l != 0.0 && last_col > k {
+                    // Rows are stored column-contiguous, and row k lies before row i without
+                    // overlap ((i − k)(width − 1) ≥ kl + ku), so this is an axpy on two slices.
+                    let len = last_col - k;
+                    let rk = self.slot(k, k + 1);
+                    let ri = self.slot(i, k + 1);
+                    let (head, tail) = self.data.split_at_mut(ri);
+                    for (x, y) in tail[..len].iter_mut().zip(&head[rk..rk + len]) {
+                        *x -= l * y;
                     }
                 }
             }

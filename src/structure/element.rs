@@ -32,6 +32,10 @@ pub struct Kinematics {
     /// (γ, κ) in the midpoint section frame.
     pub strain: Vector6<f64>,
     pub b: BMatrix,
+    /// Midpoint section frame `C_m` (a from section).
+    pub cm: Matrix3<f64>,
+    /// The split `Q` of the midpoint rotation increment.
+    pub q: Matrix3<f64>,
 }
 
 /// Strains and `B` of element `e` at end positions `r` and end triads `c` (node triads; the
@@ -62,7 +66,7 @@ pub fn kinematics(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Matrix
     let mut strain = Vector6::zeros();
     strain.fixed_rows_mut::<3>(0).copy_from(&gamma);
     strain.fixed_rows_mut::<3>(3).copy_from(&kappa);
-    Kinematics { strain, b }
+    Kinematics { strain, b, cm, q }
 }
 
 /// Internal force vector `L Bᵀ S ε`.
@@ -80,8 +84,11 @@ pub fn strain_energy(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Mat
 /// Step of the forward differences of the geometric stiffness (rad, and m per metre of element).
 const GEOMETRIC_STEP: f64 = 1e-7;
 
-/// Internal forces and the tangent: `L Bᵀ S B` (analytic) plus the geometric part, the forward
-/// difference of `L B(q)ᵀ σ` at frozen stress resultants `σ = S ε` over the twelve increments.
+/// Internal forces and the tangent: `L Bᵀ S B` (analytic) plus the geometric part at frozen
+/// stress resultants `σ = S ε`. Its translational columns are analytic: `ΔR` enters `L Bᵀ σ` only
+/// through `(I − Q)ᵀ (n × ΔR)` and `Qᵀ (n × ΔR)` (`n = C_m N`, the axial and shear force in a), whose
+/// derivative is `(I − Q)ᵀ skew(n)` and `Qᵀ skew(n)`. Its rotational columns are forward
+/// differences of `L B(q)ᵀ σ` over the six rotation increments.
 pub fn forces_and_tangent(
     e: &Element,
     r1: &Vector3<f64>,
@@ -97,31 +104,30 @@ pub fn forces_and_tangent(
     *forces = k.b.transpose() * sigma * l;
     let sb = e.stiffness * k.b;
     *tangent = k.b.transpose() * sb * l;
-    for j in 0..12 {
+    // Translational geometric columns.
+    let n_a = k.cm * sigma.fixed_rows::<3>(0);
+    let q = k.q;
+    let sn = skew(&n_a);
+    let g1 = (Matrix3::identity() - q).transpose() * sn;
+    let g2 = q.transpose() * sn;
+    // d/dR2 = +, d/dR1 = −.
+    for (rows, g) in [(3usize, g1), (9usize, g2)] {
+        for (cols, sign) in [(0usize, -1.0), (6usize, 1.0)] {
+            let mut blk = tangent.fixed_view_mut::<3, 3>(rows, cols);
+            blk += g * sign;
+        }
+    }
+    for j in [3usize, 4, 5, 9, 10, 11] {
         let axis = j % 3;
         let mut d = Vector3::zeros();
-        let (mut p1, mut p2, mut q1, mut q2) = (*r1, *r2, *c1, *c2);
-        match j / 3 {
-            0 => {
-                d[axis] = GEOMETRIC_STEP * l;
-                p1 += d;
-            }
-            1 => {
-                d[axis] = GEOMETRIC_STEP;
-                q1 = exp_crv(&d) * c1;
-            }
-            2 => {
-                d[axis] = GEOMETRIC_STEP * l;
-                p2 += d;
-            }
-            _ => {
-                d[axis] = GEOMETRIC_STEP;
-                q2 = exp_crv(&d) * c2;
-            }
-        }
-        let h = d[axis];
-        let kp = kinematics(e, &p1, &p2, &q1, &q2);
-        let col = (kp.b - k.b).transpose() * sigma * (l / h);
+        d[axis] = GEOMETRIC_STEP;
+        let (q1, q2) = if j < 6 {
+            (exp_crv(&d) * c1, *c2)
+        } else {
+            (*c1, exp_crv(&d) * c2)
+        };
+        let kp = kinematics(e, r1, r2, &q1, &q2);
+        let col = (kp.b - k.b).transpose() * sigma * (l / GEOMETRIC_STEP);
         let mut t = tangent.column_mut(j);
         t += col;
     }

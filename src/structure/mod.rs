@@ -108,12 +108,26 @@ pub enum BeamStepError {
 
 /// Nodal loads handed over for one solve or step: dead (fixed in `a`) for its duration, one entry
 /// per node, moments about the node. Used for the aerodynamic loads.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct NodalLoads {
     /// Force on each node, a components, N.
     pub force_a: Vec<Vector3<f64>>,
     /// Moment about each node, a components, N·m.
     pub moment_a: Vec<Vector3<f64>>,
+}
+
+impl Clone for NodalLoads {
+    fn clone(&self) -> Self {
+        Self {
+            force_a: self.force_a.clone(),
+            moment_a: self.moment_a.clone(),
+        }
+    }
+    /// Reuses the buffers (no allocation when the sizes match).
+    fn clone_from(&mut self, source: &Self) {
+        self.force_a.clone_from(&source.force_a);
+        self.moment_a.clone_from(&source.moment_a);
+    }
 }
 
 impl NodalLoads {

@@ -236,19 +236,13 @@ impl Newmark {
         }
         let mut reference = external_norm2.sqrt();
         let mut residual_norm = f64::INFINITY;
+        let nodal = |node: usize, r: &Vector3<f64>, c: &Matrix3<f64>| {
+            let motion = coef.motion(prev, node, r, c);
+            inertial_load_a(&beam.node_mass[node], &motion, body) - external_load_a(beam, node, c, &case)
+        };
         for iteration in 0..self.options.max_iterations {
-            assemble(
-                beam,
-                &state.position_a,
-                &state.rotation,
-                Some(&mut self.tangent),
-                &mut self.residual,
-                |node, r, c| {
-                    let motion = coef.motion(prev, node, r, c);
-                    inertial_load_a(&beam.node_mass[node], &motion, body)
-                        - external_load_a(beam, node, c, &case)
-                },
-            );
+            // The residual alone first (cheap); the tangent only when another correction is needed.
+            assemble(beam, &state.position_a, &state.rotation, None, &mut self.residual, nodal);
             residual_norm = norm(&self.residual);
             if !residual_norm.is_finite() {
                 return Err(BeamStepError::NonFinite { iteration });
@@ -263,6 +257,14 @@ impl Newmark {
                     residual_norm,
                 });
             }
+            assemble(
+                beam,
+                &state.position_a,
+                &state.rotation,
+                Some(&mut self.tangent),
+                &mut self.residual,
+                nodal,
+            );
             self.tangent
                 .factor()
                 .map_err(|equation| BeamStepError::Singular { equation })?;

@@ -10,7 +10,7 @@ use nalgebra::{Matrix3, Vector3};
 /// Rotational rates are held in the section's own (material, B) axes, as the Newmark scheme on
 /// rotations uses them ([`super::newmark`]); the accessors return them in `a` components.
 /// `clone_from` reuses the buffers (no reallocation once sized).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, PartialEq)]
 pub struct BeamState {
     pub(crate) position_a: Vec<Vector3<f64>>,
     /// `c_a_from_b` of each node triad, including its initial orientation.
@@ -22,6 +22,31 @@ pub struct BeamState {
     /// Its time derivative (of the B components), B components.
     pub(crate) angular_acceleration_b: Vec<Vector3<f64>>,
     pub(crate) reference_position_a: Vec<Vector3<f64>>,
+}
+
+impl Clone for BeamState {
+    fn clone(&self) -> Self {
+        Self {
+            position_a: self.position_a.clone(),
+            rotation: self.rotation.clone(),
+            velocity_a: self.velocity_a.clone(),
+            acceleration_a: self.acceleration_a.clone(),
+            angular_velocity_b: self.angular_velocity_b.clone(),
+            angular_acceleration_b: self.angular_acceleration_b.clone(),
+            reference_position_a: self.reference_position_a.clone(),
+        }
+    }
+    /// Field by field, so that buffers of the same size are reused (no allocation): the derived
+    /// `clone_from` would build a new state and drop the old one.
+    fn clone_from(&mut self, source: &Self) {
+        self.position_a.clone_from(&source.position_a);
+        self.rotation.clone_from(&source.rotation);
+        self.velocity_a.clone_from(&source.velocity_a);
+        self.acceleration_a.clone_from(&source.acceleration_a);
+        self.angular_velocity_b.clone_from(&source.angular_velocity_b);
+        self.angular_acceleration_b.clone_from(&source.angular_acceleration_b);
+        self.reference_position_a.clone_from(&source.reference_position_a);
+    }
 }
 
 impl BeamState {

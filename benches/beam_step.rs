@@ -1,0 +1,73 @@
+//! One Newmark step of Patil's HALE wing (config/hale-wing.toml) with 20 elements (10 per
+//! half-span, the paper's Table 6 wing) and with 40 (20 per half-span), under gravity and
+//! time-varying nodal loads of the size of the wing's lift, so that every step takes real Newton
+//! iterations. Latency percentiles from an HDR histogram.
+//!
+//! Run: `cargo bench --bench beam_step`.
+
+use aeroplant::config;
+use aeroplant::structure::{Beam, BeamState, BodyMotion, NodalLoads, Newmark, NewmarkOptions, StaticSolver};
+use hdrhistogram::Histogram;
+use nalgebra::Vector3;
+use std::path::Path;
+use std::time::Instant;
+
+fn run(elements_per_half: usize) {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-wing.toml");
+    let overrides = vec![
+        format!("structure.members.0.elements={elements_per_half}"),
+        format!("structure.members.1.elements={elements_per_half}"),
+    ];
+    let cfg = config::load_with_overrides(&path, &overrides).expect("config");
+    let beam = Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam");
+    let body = BodyMotion::at_rest(Vector3::new(0.0, 0.0, -9.81));
+    let n = beam.node_count();
+    // Lift of about the weight (0.75 kg/m * 9.81 m/s^2 * 32 m), spread over the nodes.
+    let lift_per_node_n = 0.75 * 9.81 * 32.0 / n as f64;
+    let mut loads = NodalLoads::zeros(n);
+    for f in loads.force_a.iter_mut() {
+        *f = Vector3::new(0.0, 0.0, lift_per_node_n);
+    }
+    let mut state = BeamState::undeformed(&beam);
+    StaticSolver::new(&beam, Default::default())
+        .solve(&beam, &mut state, &loads, &body)
+        .expect("static trim");
+    let dt_s = 0.01;
+    let mut newmark = Newmark::new(&beam, NewmarkOptions::new(dt_s, 1e-3));
+    let mut hist = Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3).expect("histogram");
+    let mut iterations = 0usize;
+    let steps = 3000;
+    let warm_up = 200;
+    for k in 0..steps + warm_up {
+        let t = k as f64 * dt_s;
+        // A 1 Hz, 20% modulation of the lift, as a gust or a plunge would give.
+        let factor = 1.0 + 0.2 * (2.0 * std::f64::consts::PI * t).sin();
+        for f in loads.force_a.iter_mut() {
+            f.z = lift_per_node_n * factor;
+        }
+        let start = Instant::now();
+        let report = newmark.step(&beam, &mut state, &loads, &body).expect("step");
+        let ns = start.elapsed().as_nanos() as u64;
+        if k >= warm_up {
+            hist.record(ns.max(1)).expect("record");
+            iterations += report.iterations;
+        }
+    }
+    let us = |q: f64| hist.value_at_quantile(q) as f64 / 1e3;
+    println!(
+        "HALE wing, {} elements ({} nodes, {} equations): one Newmark step p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us; mean {:.2} Newton iterations a step",
+        beam.element_count(),
+        n,
+        beam.equation_count(),
+        us(0.5),
+        us(0.99),
+        us(0.999),
+        hist.max() as f64 / 1e3,
+        iterations as f64 / steps as f64
+    );
+}
+
+fn main() {
+    run(10);
+    run(20);
+}

@@ -1,0 +1,66 @@
+//! A Newmark step allocates nothing: this test binary counts every heap allocation.
+
+use aeroplant::config;
+use aeroplant::structure::{Beam, BeamState, BodyMotion, NodalLoads, Newmark, NewmarkOptions};
+use nalgebra::Vector3;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::path::Path;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+struct Counting;
+
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// The step path's rule (common rules, "Step path"): the workspace is built once in
+/// `Newmark::new`, and neither a step nor a state snapshot by `clone_from` allocates. Reference:
+/// zero allocations counted over 50 steps of the HALE wing under gravity and nodal loads with a
+/// prescribed body motion.
+#[test]
+fn newmark_step_does_not_allocate() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-wing.toml");
+    let cfg = config::load(&path).expect("config");
+    let beam = Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam");
+    let mut state = BeamState::undeformed(&beam);
+    let mut snapshot = state.clone();
+    let mut newmark = Newmark::new(&beam, NewmarkOptions::new(0.01, 1e-3));
+    let mut loads = NodalLoads::zeros(beam.node_count());
+    let body = BodyMotion {
+        velocity_a: Vector3::new(-25.0, 0.0, 0.0),
+        angular_velocity_a: Vector3::new(0.0, 0.05, 0.0),
+        acceleration_a: Vector3::new(0.0, 0.0, 0.5),
+        angular_acceleration_a: Vector3::new(0.0, 0.01, 0.0),
+        gravity_a: Vector3::new(0.0, 0.0, -9.81),
+    };
+    // Warm up (first use of every buffer).
+    newmark.step(&beam, &mut state, &loads, &body).expect("step");
+    let before = ALLOCATIONS.load(Ordering::SeqCst);
+    let mut iterations = 0;
+    for k in 0..50 {
+        loads.clear();
+        for f in loads.force_a.iter_mut() {
+            f.z = 5.0 * (1.0 + 0.1 * (k as f64 * 0.1).sin());
+        }
+        iterations += newmark.step(&beam, &mut state, &loads, &body).expect("step").iterations;
+        snapshot.clone_from(&state);
+    }
+    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    assert!(iterations > 50, "the steps must iterate ({iterations})");
+    assert_eq!(after - before, 0, "allocations during 50 steps");
+}

@@ -1,0 +1,117 @@
+//! Free vibration of an undamped cantilever by the Newmark integrator.
+
+use aeroplant::config;
+use aeroplant::structure::newmark::total_energy;
+use aeroplant::structure::{
+    modes, Beam, BeamState, BeamStepError, BodyMotion, NodalLoads, Newmark, NewmarkOptions,
+};
+use nalgebra::Vector3;
+use std::f64::consts::PI;
+
+const CANTILEVER: &str = r#"
+[structure]
+clamped_nodes = ["root"]
+
+[[structure.sections]]
+name = "s"
+ea_n = 1.0e9
+ga_edge_n = 1.0e9
+ga_flap_n = 1.0e9
+gj_n_m2 = 1.0e4
+ei_flap_n_m2 = 2.0e4
+ei_edge_n_m2 = 4.0e6
+mass_per_length_kg_m = 0.75
+inertia_torsion_kg_m = 0.1
+inertia_flap_kg_m = 0.001
+inertia_edge_kg_m = 0.099
+mass_axis_offset_m = [0.0, 0.0]
+
+[[structure.members]]
+name = "beam"
+section = "s"
+start_node = "root"
+end_node = "tip"
+elements = 16
+section_y_axis = [-1.0, 0.0, 0.0]
+straight_m = [[0.0, 0.0, 0.0], [0.0, 16.0, 0.0]]
+"#;
+
+fn beam() -> Beam {
+    let cfg = config::from_str(CANTILEVER, "test").expect("valid config");
+    Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam")
+}
+
+/// Free vibration in the first flap mode (Patil's wing section, 16 m cantilever), started with
+/// the mode's velocity field and a tip amplitude of 1 cm (linear regime). References: the modal
+/// frequency of the same model (`modes::compute`), and conservation of energy, which the
+/// undamped Newmark trapezoidal rule (damping 0: γ = ½, β = ¼) keeps for a linear system.
+/// Tolerances: period within 1% (the scheme's period elongation at 100 steps a period is
+/// (ωΔt)²/12 ≈ 0.03%); kinetic plus strain energy within 0.5% over 50 periods.
+#[test]
+fn free_vibration_period_and_energy() {
+    let beam = beam();
+    let state0 = BeamState::undeformed(&beam);
+    let mode = &modes::compute(&beam, &state0, 1).expect("modes")[0];
+    let omega = mode.frequency_rad_s;
+    let period_s = 2.0 * PI / omega;
+    let tip = beam.node_index("tip").expect("tip");
+    let scale = 0.01 / mode.shape[tip][2].abs();
+    let mut state = state0.clone();
+    for node in 0..beam.node_count() {
+        let s = mode.shape[node] * scale * omega;
+        state.set_velocity(node, Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
+    }
+    let steps_per_period = 100;
+    let dt = period_s / steps_per_period as f64;
+    let mut newmark = Newmark::new(&beam, NewmarkOptions::new(dt, 0.0));
+    let loads = NodalLoads::zeros(beam.node_count());
+    let body = BodyMotion::default();
+    newmark
+        .initialise_accelerations(&beam, &mut state, &loads, &body)
+        .expect("accelerations");
+    let e0 = total_energy(&beam, &state, &body);
+    let mut worst_drift = 0.0f64;
+    let mut crossings = Vec::new();
+    let mut z_prev = state.displacement_a(tip).z;
+    let periods = 50;
+    for n in 1..=periods * steps_per_period {
+        newmark.step(&beam, &mut state, &loads, &body).expect("step converges");
+        let z = state.displacement_a(tip).z;
+        if z_prev < 0.0 && z >= 0.0 {
+            // Upward zero crossing, linearly interpolated in the step.
+            crossings.push(((n - 1) as f64 + z_prev / (z_prev - z)) * dt);
+        }
+        z_prev = z;
+        let e = total_energy(&beam, &state, &body);
+        worst_drift = worst_drift.max((e - e0).abs() / e0);
+    }
+    let measured = (crossings[crossings.len() - 1] - crossings[0]) / (crossings.len() - 1) as f64;
+    let rel = (measured - period_s) / period_s;
+    println!(
+        "period {measured:.6} s vs modal {period_s:.6} s ({:+.4}%), {} crossings, worst energy drift {:.3e}% of {e0:.4e} J",
+        rel * 100.0,
+        crossings.len(),
+        worst_drift * 100.0
+    );
+    assert!(crossings.len() >= periods - 1);
+    assert!(rel.abs() < 0.01, "period {measured} vs {period_s}");
+    assert!(worst_drift < 0.005, "energy drift {worst_drift}");
+}
+
+/// A step that cannot converge (one Newton iteration allowed, a sudden large load) returns the
+/// small `Copy` error with its iteration count and residual, and leaves the state as it was.
+#[test]
+fn non_converged_step_is_an_error() {
+    let beam = beam();
+    let mut state = BeamState::undeformed(&beam);
+    let mut options = NewmarkOptions::new(0.01, 0.0);
+    options.max_iterations = 1;
+    let mut newmark = Newmark::new(&beam, options);
+    let mut loads = NodalLoads::zeros(beam.node_count());
+    loads.force_a[beam.node_index("tip").expect("tip")] = Vector3::new(0.0, 0.0, 1.0e4);
+    let err = newmark
+        .step(&beam, &mut state, &loads, &BodyMotion::default())
+        .expect_err("one iteration cannot converge");
+    assert!(matches!(err, BeamStepError::NotConverged { iterations: 1, residual_norm } if residual_norm > 0.0));
+    assert_eq!(state, BeamState::undeformed(&beam));
+}
