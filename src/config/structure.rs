@@ -262,7 +262,7 @@ fn check_spd(m: &Matrix6<f64>, path: &str, what: &str, v: &mut Violations) -> bo
     if asym > 1e-9 * scale {
         v.push(
             path,
-            format!("{what} must be symmetric (largest asymmetry {asym:e}, matrix {m:?})"),
+            format!("{what}must be symmetric (largest asymmetry {asym:e}, matrix {m:?})"),
         );
         return false;
     }
@@ -273,7 +273,7 @@ fn check_spd(m: &Matrix6<f64>, path: &str, what: &str, v: &mut Violations) -> bo
         v.push(
             path,
             format!(
-                "{what} must be positive definite (smallest eigenvalue {min_eig:e}; matrix {rows:?})"
+                "{what}must be positive definite (smallest eigenvalue {min_eig:e}; matrix {rows:?})"
             ),
         );
         return false;
@@ -326,7 +326,7 @@ fn validate_section(raw: &RawSection, path: &str, v: &mut Violations) -> Option<
     };
     if let Some(k) = &stiffness {
         if v.len() == n0 {
-            check_spd(k, &format!("{path}.stiffness_matrix_si"), "the stiffness matrix", v);
+            check_spd(k, &format!("{path}.stiffness_matrix_si"), "", v);
         }
     }
     // Mass.
@@ -388,12 +388,19 @@ fn validate_section(raw: &RawSection, path: &str, v: &mut Violations) -> Option<
     };
     if let Some(m) = &mass {
         if v.len() == n1 {
-            check_spd(
-                m,
-                &format!("{path}.mass_matrix_si"),
-                "the mass matrix (inertia about the mass axis must stay positive)",
-                v,
-            );
+            if raw.mass_matrix_si.is_some() {
+                check_spd(m, &format!("{path}.mass_matrix_si"), "", v);
+            } else {
+                let what = format!(
+                    "= {:?} with mass_per_length_kg_m = {}, inertia_torsion_kg_m = {}, inertia_flap_kg_m = {} and inertia_edge_kg_m = {} gives a mass matrix that (the inertia about the mass axis, the given one minus the mass times the offset squared, must stay positive) ",
+                    raw.mass_axis_offset_m.unwrap_or_default(),
+                    m[(0, 0)],
+                    m[(3, 3)],
+                    m[(4, 4)],
+                    m[(5, 5)]
+                );
+                check_spd(m, &format!("{path}.mass_axis_offset_m"), &what, v);
+            }
         }
     }
     (v.len() == n0).then(|| SectionConfig {
@@ -507,8 +514,15 @@ pub fn validate(raw: &RawStructure, path: &str, v: &mut Violations) -> Option<St
             let d = points[e + 1] - points[e];
             let len = d.norm();
             if !(len > 1e-9) {
+                let key = if m.points_m.is_some() {
+                    "points_m"
+                } else if m.arc.is_some() {
+                    "arc"
+                } else {
+                    "elements"
+                };
                 v.push(
-                    format!("{mp}.elements"),
+                    format!("{mp}.{key}"),
                     format!(
                         "gives a zero-length element {e} (length {len:e} m between {:?} and {:?})",
                         points[e].as_slice(),
@@ -620,6 +634,11 @@ pub fn validate(raw: &RawStructure, path: &str, v: &mut Violations) -> Option<St
                 );
             }
         }
+    }
+    // Node references are only checked once every member is numbered (otherwise a broken member
+    // would make every reference to its ends look wrong too).
+    if members.len() != raw.members.len() {
+        return None;
     }
     let mut clamped = Vec::new();
     for (i, c) in raw.clamped_nodes.iter().enumerate() {
