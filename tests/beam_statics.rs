@@ -126,5 +126,54 @@ fn non_convergence_is_an_error_not_a_panic_or_hang() {
         other => panic!("unexpected error {other}"),
     }
     assert_eq!(state, BeamState::undeformed(&beam));
-    let _ = Vector3::<f64>::zeros();
+}
+
+/// A quarter-circle cantilever (radius R, in the xy plane, given as an `arc`) under a small tip
+/// load P normal to its plane: tip deflection P R³ [π/(4 EI) + (3π/4 − 2)/GJ] (Castigliano with
+/// bending moment P R sin θ and torque P R (1 − cos θ); Roark's Formulas, curved beams loaded
+/// normal to their plane). Within 1%: the arc is a polygon of 32 straight elements. The section
+/// y axis stays in the plane (`[1, 1, 0]` is never tangent to this quarter), so the load bends the
+/// arc in flap (z out of the plane).
+#[test]
+fn quarter_circle_arc_under_out_of_plane_tip_load() {
+    let (radius_m, ei, gj, p_n): (f64, f64, f64, f64) = (5.0, 2.0e6, 1.0e6, 10.0);
+    let text = format!(
+        r#"
+[structure]
+clamped_nodes = ["root"]
+[[structure.sections]]
+name = "s"
+ea_n = 1.0e10
+ga_edge_n = 1.0e10
+ga_flap_n = 1.0e10
+gj_n_m2 = {gj:e}
+ei_flap_n_m2 = {ei:e}
+ei_edge_n_m2 = 1.0e8
+mass_per_length_kg_m = 1.0
+inertia_torsion_kg_m = 0.1
+inertia_flap_kg_m = 0.01
+inertia_edge_kg_m = 0.09
+mass_axis_offset_m = [0.0, 0.0]
+[[structure.members]]
+name = "arc"
+section = "s"
+start_node = "root"
+end_node = "tip"
+elements = 32
+section_y_axis = [1.0, 1.0, 0.0]
+arc = {{ start_m = [{radius_m}, 0.0, 0.0], centre_m = [0.0, 0.0, 0.0], axis = [0.0, 0.0, 1.0], angle_deg = 90.0 }}
+[[structure.loads]]
+node = "tip"
+force_n = [0.0, 0.0, {p_n}]
+moment_n_m = [0.0, 0.0, 0.0]
+follower = false
+"#
+    );
+    let (beam, state, _) = solve(&text).expect("converges");
+    let tip = beam.node_index("tip").expect("tip");
+    assert!((beam.reference_position_a(tip) - Vector3::new(0.0, radius_m, 0.0)).norm() < 1e-12);
+    let expected = p_n * radius_m.powi(3) * (PI / (4.0 * ei) + (3.0 * PI / 4.0 - 2.0) / gj);
+    let got = state.displacement_a(tip).z;
+    println!("arc tip deflection {got:.6e} m, Castigliano {expected:.6e} m");
+    assert!((got - expected).abs() < 0.01 * expected, "{got} vs {expected}");
 }
