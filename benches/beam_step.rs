@@ -12,6 +12,18 @@ use nalgebra::Vector3;
 use std::path::Path;
 use std::time::Instant;
 
+/// CPU time of this thread so far, ns (first field of `/proc/thread-self/schedstat`), so that the
+/// mean is meaningful on a shared, oversubscribed machine where wall-clock percentiles include
+/// time spent descheduled.
+fn thread_cpu_ns() -> Option<u64> {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
 fn run(elements_per_half: usize) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-wing.toml");
     let overrides = vec![
@@ -36,9 +48,14 @@ fn run(elements_per_half: usize) {
     let mut newmark = Newmark::new(&beam, NewmarkOptions::new(dt_s, 1e-3));
     let mut hist = Histogram::<u64>::new_with_bounds(1, 1_000_000_000, 3).expect("histogram");
     let mut iterations = 0usize;
+    let mut tangents = 0usize;
     let steps = 3000;
     let warm_up = 200;
+    let mut cpu_start = None;
     for k in 0..steps + warm_up {
+        if k == warm_up {
+            cpu_start = thread_cpu_ns();
+        }
         let t = k as f64 * dt_s;
         // A 1 Hz, 20% modulation of the lift, as a gust or a plunge would give.
         let factor = 1.0 + 0.2 * (2.0 * std::f64::consts::PI * t).sin();
@@ -51,11 +68,16 @@ fn run(elements_per_half: usize) {
         if k >= warm_up {
             hist.record(ns.max(1)).expect("record");
             iterations += report.iterations;
+            tangents += report.tangent_updates;
         }
     }
+    let cpu_us_per_step = match (cpu_start, thread_cpu_ns()) {
+        (Some(a), Some(b)) => format!("{:.1} us", (b - a) as f64 / steps as f64 / 1e3),
+        _ => "n/a".to_string(),
+    };
     let us = |q: f64| hist.value_at_quantile(q) as f64 / 1e3;
     println!(
-        "HALE wing, {} elements ({} nodes, {} equations): one Newmark step p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us; mean {:.2} Newton iterations a step",
+        "HALE wing, {} elements ({} nodes, {} equations): one Newmark step p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us; CPU time {} a step (mean, includes the loop's own work); {:.2} Newton iterations and {:.2} tangent updates a step",
         beam.element_count(),
         n,
         beam.equation_count(),
@@ -63,7 +85,9 @@ fn run(elements_per_half: usize) {
         us(0.99),
         us(0.999),
         hist.max() as f64 / 1e3,
-        iterations as f64 / steps as f64
+        cpu_us_per_step,
+        iterations as f64 / steps as f64,
+        tangents as f64 / steps as f64
     );
 }
 

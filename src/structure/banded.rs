@@ -105,7 +105,9 @@ impl BandedMatrix {
     }
     /// Solves `A x = b` in place after [`factor`](Self::factor).
     pub fn solve(&self, b: &mut [f64]) {
-        let (n, kl, ku) = (self.n, self.kl, self.ku);
+        let (n, kl, ku, w) = (self.n, self.kl, self.ku, self.width);
+        // Forward: the row interchanges and multipliers in the order they were made. The
+        // multiplier of row i in column k sits at slot(i, k) = i w + k + kl − i.
         for k in 0..n {
             let p = self.pivots[k];
             if p != k {
@@ -113,17 +115,23 @@ impl BandedMatrix {
             }
             let bk = b[k];
             if bk != 0.0 {
-                for i in k + 1..=(k + kl).min(n - 1) {
-                    b[i] -= self.data[self.slot(i, k)] * bk;
+                let last = (k + kl).min(n - 1);
+                for i in k + 1..=last {
+                    b[i] -= self.data[i * (w - 1) + k + kl] * bk;
                 }
             }
         }
+        // Backward: row k of U holds columns k..=k+kl+ku contiguously from slot(k, k).
         for k in (0..n).rev() {
+            let start = k * w + kl;
+            let len = (kl + ku).min(n - 1 - k);
+            let row = &self.data[start..start + len + 1];
+            let tail = &b[k + 1..k + 1 + len];
             let mut s = b[k];
-            for j in k + 1..=(k + kl + ku).min(n - 1) {
-                s -= self.data[self.slot(k, j)] * b[j];
+            for (a, x) in row[1..].iter().zip(tail) {
+                s -= a * x;
             }
-            b[k] = s / self.data[self.slot(k, k)];
+            b[k] = s / row[0];
         }
     }
 }

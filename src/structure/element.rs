@@ -16,7 +16,7 @@
 #![allow(non_snake_case)]
 
 use super::model::Element;
-use super::rotation::{exp_crv, left_jacobian, left_jacobian_inverse, log_crv, skew};
+use super::rotation::{exp_crv, half_angle_operators, log_crv, skew};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3, Vector6};
 
 /// 6x12 strain–displacement matrix.
@@ -44,10 +44,9 @@ pub fn kinematics(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Matrix
     let ce1 = c1 * e.node_to_section[0];
     let ce2 = c2 * e.node_to_section[1];
     let phi = log_crv(&(ce1.transpose() * ce2));
-    let jli = left_jacobian_inverse(&phi);
-    let half = phi * 0.5;
-    let cm = ce1 * exp_crv(&half);
-    let q = ce1 * left_jacobian(&half) * jli * ce1.transpose() * 0.5;
+    let (jli, exp_half, jl_half) = half_angle_operators(&phi);
+    let cm = ce1 * exp_half;
+    let q = ce1 * jl_half * jli * ce1.transpose() * 0.5;
     let dr = r2 - r1;
     let inv_l = 1.0 / e.length_m;
     let gamma = cm.transpose() * dr * inv_l - e.initial_force_strain;

@@ -10,6 +10,13 @@
 //! Numerical damping as SHARPy: `γ = ½ + damping`, `β = (γ + ½)² / 4`; `damping = 0` is the
 //! trapezoidal rule (no numerical dissipation, period elongation `≈ (ωΔt)²/12`).
 //!
+//! **Newton iterations**: the tangent (the stiffness of [`super::assembly`] plus the nodal inertia
+//! through the Newmark relations, `∂(inertial load)/∂(R, φ)`) is rebuilt at the first iteration of
+//! each step and again only when a correction cut the residual by less than
+//! [`NewmarkOptions::tangent_refresh_ratio`]; in between its LU factors are reused. Within a step
+//! the tangent changes little, so this converges at nearly the same iteration count as full
+//! Newton at a fraction of the cost (measured by `benches/beam_step.rs`).
+//!
 //! **Convergence test** per step: `‖r‖₂ ≤ residual_tolerance · max(‖f_ext‖₂, ‖r₀‖₂)` (the step's
 //! external loads or its predictor residual) or the largest Newton correction below
 //! `increment_tolerance` (m or rad). The workspace is built once in [`Newmark::new`]; a step does
@@ -37,6 +44,13 @@ pub struct NewmarkOptions {
     pub increment_tolerance: f64,
     /// Newton iterations per step (default 20).
     pub max_iterations: usize,
+    /// The tangent is rebuilt at each step's first iteration and again whenever a correction
+    /// reduced the residual norm by less than this factor; otherwise its factors are reused
+    /// (a safeguarded modified Newton). 0 rebuilds it every iteration (full Newton). Default 0.1.
+    pub tangent_refresh_ratio: f64,
+    /// Start each step with the previous step's tangent factors instead of rebuilding them (the
+    /// refresh test above still rebuilds them when convergence slows). Default true.
+    pub reuse_tangent_between_steps: bool,
 }
 
 impl NewmarkOptions {
@@ -48,6 +62,8 @@ impl NewmarkOptions {
             residual_tolerance: 1e-8,
             increment_tolerance: 1e-10,
             max_iterations: 20,
+            tangent_refresh_ratio: 0.1,
+            reuse_tangent_between_steps: true,
         }
     }
 }
@@ -55,7 +71,11 @@ impl NewmarkOptions {
 /// Outcome of one converged step.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepReport {
+    /// Newton corrections applied.
     pub iterations: usize,
+    /// Tangent assemblies and factorisations among them.
+    pub tangent_updates: usize,
+    /// Residual norm at the last evaluation, N and N·m.
     pub residual_norm: f64,
 }
 
@@ -68,6 +88,8 @@ pub struct Newmark {
     tangent: BandedMatrix,
     residual: Vec<f64>,
     previous: BeamState,
+    /// Whether `tangent` holds usable LU factors from an earlier iteration.
+    factors_valid: bool,
 }
 
 /// Newmark kinematics of one node from its current position and rotation.
@@ -118,6 +140,7 @@ impl Newmark {
             tangent: BandedMatrix::new(n, k, k),
             residual: vec![0.0; n],
             previous: BeamState::undeformed(beam),
+            factors_valid: false,
         }
     }
 
@@ -192,6 +215,7 @@ impl Newmark {
         self.previous.clone_from(state);
         let result = self.step_inner(beam, state, extra, body);
         if result.is_err() {
+            self.factors_valid = false;
             state.clone_from(&self.previous);
         }
         result
@@ -236,6 +260,8 @@ impl Newmark {
         }
         let mut reference = external_norm2.sqrt();
         let mut residual_norm = f64::INFINITY;
+        let mut previous_norm = f64::INFINITY;
+        let mut tangent_updates = 0;
         let nodal = |node: usize, r: &Vector3<f64>, c: &Matrix3<f64>| {
             let motion = coef.motion(prev, node, r, c);
             inertial_load_a(&beam.node_mass[node], &motion, body) - external_load_a(beam, node, c, &case)
@@ -254,20 +280,34 @@ impl Newmark {
                 self.finish(beam, state, coef);
                 return Ok(StepReport {
                     iterations: iteration,
+                    tangent_updates,
                     residual_norm,
                 });
             }
-            assemble(
-                beam,
-                &state.position_a,
-                &state.rotation,
-                Some(&mut self.tangent),
-                &mut self.residual,
-                nodal,
-            );
-            self.tangent
-                .factor()
-                .map_err(|equation| BeamStepError::Singular { equation })?;
+            // Rebuild the tangent at the step's first iteration and whenever the last correction
+            // cut the residual by less than `tangent_refresh_ratio`; otherwise reuse its factors.
+            let stale = if iteration == 0 {
+                !(self.options.reuse_tangent_between_steps && self.factors_valid)
+            } else {
+                residual_norm > self.options.tangent_refresh_ratio * previous_norm
+            };
+            if stale {
+                self.factors_valid = false;
+                assemble(
+                    beam,
+                    &state.position_a,
+                    &state.rotation,
+                    Some(&mut self.tangent),
+                    &mut self.residual,
+                    nodal,
+                );
+                self.tangent
+                    .factor()
+                    .map_err(|equation| BeamStepError::Singular { equation })?;
+                self.factors_valid = true;
+                tangent_updates += 1;
+            }
+            previous_norm = residual_norm;
             for x in self.residual.iter_mut() {
                 *x = -*x;
             }
@@ -281,6 +321,7 @@ impl Newmark {
                 self.finish(beam, state, coef);
                 return Ok(StepReport {
                     iterations: iteration + 1,
+                    tangent_updates,
                     residual_norm,
                 });
             }

@@ -106,6 +106,45 @@ pub fn left_jacobian_inverse(psi: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::identity() - k * 0.5 + k * k * b
 }
 
+/// The three operators the element needs from its relative rotation `Φ`, sharing one `sin_cos`
+/// of the half angle: `(J_L(Φ)⁻¹, exp(Φ/2), J_L(Φ/2))`. With `s = sin(θ/2)`, `c = cos(θ/2)`:
+/// on `Ψ = skew(Φ)` and `Ψ²`, `J_L(Φ)⁻¹` has `−½` and `1/θ² − c/(2θ s)`; `exp(Φ/2)` has `s/θ` and
+/// `(1 − c)/θ²`; `J_L(Φ/2)` has `2(1 − c)/θ²` and `2(θ/2 − s)/θ³`.
+#[inline]
+pub fn half_angle_operators(phi: &Vector3<f64>) -> (Matrix3<f64>, Matrix3<f64>, Matrix3<f64>) {
+    let theta2 = phi.norm_squared();
+    let theta = theta2.sqrt();
+    let (b_inv, a_exp, b_exp, a_jl, b_jl) = if theta < SMALL_ANGLE_RAD {
+        let q2 = theta2 * 0.25; // (θ/2)²
+        (
+            1.0 / 12.0 + theta2 / 720.0,
+            (1.0 - q2 / 6.0) * 0.5,
+            (0.5 - q2 / 24.0) * 0.25,
+            (0.5 - q2 / 24.0) * 0.5,
+            (1.0 / 6.0 - q2 / 120.0) * 0.25,
+        )
+    } else {
+        let (s, c) = (0.5 * theta).sin_cos();
+        let one_minus_c = 2.0 * (0.25 * theta).sin().powi(2);
+        (
+            1.0 / theta2 - c / (2.0 * theta * s),
+            s / theta,
+            one_minus_c / theta2,
+            2.0 * one_minus_c / theta2,
+            2.0 * (0.5 * theta - s) / (theta2 * theta),
+        )
+    };
+    // Coefficients above multiply Ψ and Ψ² of the full Φ (the half-angle factors are folded in).
+    let k = skew(phi);
+    let k2 = k * k;
+    let id = Matrix3::identity();
+    (
+        id - k * 0.5 + k2 * b_inv,
+        id + k * a_exp + k2 * b_exp,
+        id + k * a_jl + k2 * b_jl,
+    )
+}
+
 /// Rotation matrix whose columns are the unit vectors `x`, `y`, `z` (assumed orthonormal).
 #[inline]
 pub fn from_columns(x: &Vector3<f64>, y: &Vector3<f64>, z: &Vector3<f64>) -> Matrix3<f64> {
@@ -137,6 +176,17 @@ mod tests {
             let psi = axis * angle;
             let back = log_crv(&exp_crv(&psi));
             assert!((back - psi).norm() < 1e-7, "angle {angle}: {back:?} vs {psi:?}");
+        }
+    }
+
+    #[test]
+    fn half_angle_operators_match_the_separate_maps() {
+        for &angle in &[0.0, 1e-5, 1e-3, 0.3, 1.5, 3.0] {
+            let phi = Vector3::new(-0.2, 0.9, 0.4).normalize() * angle;
+            let (jli, e, jl) = half_angle_operators(&phi);
+            assert!(close(&jli, &left_jacobian_inverse(&phi), 1e-12), "J_L^-1 at {angle}");
+            assert!(close(&e, &exp_crv(&(phi * 0.5)), 1e-12), "exp at {angle}");
+            assert!(close(&jl, &left_jacobian(&(phi * 0.5)), 1e-12), "J_L at {angle}");
         }
     }
 
