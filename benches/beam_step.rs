@@ -6,7 +6,9 @@
 //! Run: `cargo bench --bench beam_step`.
 
 use aeroplant::config;
-use aeroplant::structure::{Beam, BeamState, BodyMotion, NodalLoads, Newmark, NewmarkOptions, StaticSolver};
+use aeroplant::structure::{
+    Beam, BeamState, BodyMotion, Newmark, NewmarkOptions, NodalLoads, StaticSolver,
+};
 use hdrhistogram::Histogram;
 use nalgebra::Vector3;
 use std::path::Path;
@@ -63,7 +65,9 @@ fn run(elements_per_half: usize) {
             f.z = lift_per_node_n * factor;
         }
         let start = Instant::now();
-        let report = newmark.step(&beam, &mut state, &loads, &body).expect("step");
+        let report = newmark
+            .step(&beam, &mut state, &loads, &body)
+            .expect("step");
         let ns = start.elapsed().as_nanos() as u64;
         if k >= warm_up {
             hist.record(ns.max(1)).expect("record");

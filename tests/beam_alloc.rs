@@ -1,7 +1,7 @@
 //! A Newmark step allocates nothing: this test binary counts every heap allocation.
 
 use aeroplant::config;
-use aeroplant::structure::{Beam, BeamState, BodyMotion, NodalLoads, Newmark, NewmarkOptions};
+use aeroplant::structure::{Beam, BeamState, BodyMotion, Newmark, NewmarkOptions, NodalLoads};
 use nalgebra::Vector3;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::Path;
@@ -49,7 +49,9 @@ fn newmark_step_does_not_allocate() {
         gravity_a: Vector3::new(0.0, 0.0, -9.81),
     };
     // Warm up (first use of every buffer).
-    newmark.step(&beam, &mut state, &loads, &body).expect("step");
+    newmark
+        .step(&beam, &mut state, &loads, &body)
+        .expect("step");
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     let mut iterations = 0;
     for k in 0..50 {
@@ -57,7 +59,10 @@ fn newmark_step_does_not_allocate() {
         for f in loads.force_a.iter_mut() {
             f.z = 5.0 * (1.0 + 0.1 * (k as f64 * 0.1).sin());
         }
-        iterations += newmark.step(&beam, &mut state, &loads, &body).expect("step").iterations;
+        iterations += newmark
+            .step(&beam, &mut state, &loads, &body)
+            .expect("step")
+            .iterations;
         snapshot.clone_from(&state);
     }
     let after = ALLOCATIONS.load(Ordering::SeqCst);

@@ -3,7 +3,7 @@
 
 use aeroplant::config;
 use aeroplant::structure::{
-    modes, Beam, BeamState, BodyMotion, NodalLoads, Newmark, NewmarkOptions, StaticOptions,
+    modes, Beam, BeamState, BodyMotion, Newmark, NewmarkOptions, NodalLoads, StaticOptions,
     StaticSolver,
 };
 use nalgebra::Vector3;
@@ -45,7 +45,12 @@ straight_m = [[0.0, 0.0, 0.0], [16.0, 0.0, 0.0]]
 fn static_state(beam: &Beam, body: &BodyMotion) -> BeamState {
     let mut state = BeamState::undeformed(beam);
     StaticSolver::new(beam, StaticOptions::default())
-        .solve(beam, &mut state, &NodalLoads::zeros(beam.node_count()), body)
+        .solve(
+            beam,
+            &mut state,
+            &NodalLoads::zeros(beam.node_count()),
+            body,
+        )
         .expect("static solve");
     state
 }
@@ -66,7 +71,11 @@ fn body_acceleration_is_equivalent_to_gravity() {
     );
     let tip = beam.node_index("tip").expect("tip");
     let (dg, da) = (g.displacement_a(tip), a.displacement_a(tip));
-    println!("tip under gravity {:?}, under acceleration {:?}", dg.as_slice(), da.as_slice());
+    println!(
+        "tip under gravity {:?}, under acceleration {:?}",
+        dg.as_slice(),
+        da.as_slice()
+    );
     assert!(dg.z < -0.1);
     assert!((dg - da).norm() < 1e-9 * dg.norm());
 }
@@ -114,7 +123,11 @@ fn spinning_cantilever_flap_frequency_follows_southwell() {
     let scale = 0.01 / mode.shape[tip][2].abs();
     for node in 0..beam.node_count() {
         let s = mode.shape[node] * scale * omega0;
-        state.set_velocity(node, Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
+        state.set_velocity(
+            node,
+            Vector3::new(s[0], s[1], s[2]),
+            Vector3::new(s[3], s[4], s[5]),
+        );
     }
     let period_guess = 2.0 * PI / expected;
     let dt = period_guess / 200.0;
@@ -126,7 +139,9 @@ fn spinning_cantilever_flap_frequency_follows_southwell() {
     let mut crossings = Vec::new();
     let mut z_prev = state.position_a(tip).z;
     for n in 1..=200 * 10 {
-        newmark.step(&beam, &mut state, &loads, &body).expect("step");
+        newmark
+            .step(&beam, &mut state, &loads, &body)
+            .expect("step");
         let z = state.position_a(tip).z;
         if z_prev < 0.0 && z >= 0.0 {
             crossings.push(((n - 1) as f64 + z_prev / (z_prev - z)) * dt);

@@ -39,8 +39,14 @@ fn errors(text: &str) -> String {
 
 fn assert_names(message: &str, key: &str, value: &str) {
     println!("{message}");
-    assert!(message.contains(key), "error does not name {key}: {message}");
-    assert!(message.contains(value), "error does not give the value {value}: {message}");
+    assert!(
+        message.contains(key),
+        "error does not name {key}: {message}"
+    );
+    assert!(
+        message.contains(value),
+        "error does not give the value {value}: {message}"
+    );
 }
 
 /// A stiffness matrix with a negative eigenvalue (EI flap −2e4).
@@ -73,7 +79,10 @@ mass_axis_offset_m = [0.0, 0.0]
 fn non_positive_definite_mass_matrix() {
     let text = format!(
         "[structure]\nclamped_nodes = [\"root\"]\n{}{MEMBER}",
-        SECTION.replace("mass_axis_offset_m = [0.0, 0.0]", "mass_axis_offset_m = [1.0, 0.0]")
+        SECTION.replace(
+            "mass_axis_offset_m = [0.0, 0.0]",
+            "mass_axis_offset_m = [1.0, 0.0]"
+        )
     );
     let e = errors(&text);
     assert_names(&e, "structure.sections.0.mass_axis_offset_m", "[1.0, 0.0]");
@@ -92,7 +101,9 @@ end_node = "tip"
 section_y_axis = [-1.0, 0.0, 0.0]
 points_m = [[0.0, 0.0, 0.0], [0.0, 8.0, 0.0], [0.0, 8.0, 0.0], [0.0, 16.0, 0.0]]
 "#;
-    let e = errors(&format!("[structure]\nclamped_nodes = [\"root\"]\n{SECTION}{member}"));
+    let e = errors(&format!(
+        "[structure]\nclamped_nodes = [\"root\"]\n{SECTION}{member}"
+    ));
     assert_names(&e, "structure.members.0.points_m", "zero-length element 1");
     assert!(e.contains("[0.0, 8.0, 0.0]"));
 }
@@ -104,7 +115,9 @@ fn member_attached_to_nothing() {
         .replace("name = \"beam\"", "name = \"stray\"")
         .replace("\"root\"", "\"a\"")
         .replace("\"tip\"", "\"b\"");
-    let e = errors(&format!("[structure]\nclamped_nodes = [\"root\"]\n{SECTION}{MEMBER}{stray}"));
+    let e = errors(&format!(
+        "[structure]\nclamped_nodes = [\"root\"]\n{SECTION}{MEMBER}{stray}"
+    ));
     assert_names(&e, "structure.members.1", "\"a\"");
     assert!(e.contains("attached to nothing"));
 }
@@ -126,7 +139,9 @@ force_n = [0.0, 0.0, 1.0]
 moment_n_m = [0.0, 0.0, 0.0]
 follower = false
 "#;
-    let e = errors(&format!("[structure]\nclamped_nodes = [\"root\"]\n{SECTION}{MEMBER}{loads}"));
+    let e = errors(&format!(
+        "[structure]\nclamped_nodes = [\"root\"]\n{SECTION}{MEMBER}{loads}"
+    ));
     assert_names(&e, "structure.loads.0.node_index", "99");
     assert_names(&e, "structure.loads.1.node", "\"nowhere\"");
     assert!(e.contains("2 violation(s)"));
@@ -138,7 +153,9 @@ fn missing_and_negative_section_properties() {
     let section = SECTION
         .replace("gj_n_m2 = 1.0e4\n", "")
         .replace("ei_flap_n_m2 = 2.0e4", "ei_flap_n_m2 = -5.0");
-    let e = errors(&format!("[structure]\nclamped_nodes = [\"root\"]\n{section}{MEMBER}"));
+    let e = errors(&format!(
+        "[structure]\nclamped_nodes = [\"root\"]\n{section}{MEMBER}"
+    ));
     assert_names(&e, "structure.sections.0.gj_n_m2", "missing");
     assert_names(&e, "structure.sections.0.ei_flap_n_m2", "-5");
 }

@@ -6,11 +6,9 @@ use aeroplant::structure::{modes, Beam, BeamState, Mode};
 use std::path::Path;
 
 fn modes_of(path: &str, overrides: &[String], count: usize) -> (Beam, Vec<Mode>) {
-    let cfg = config::load_with_overrides(
-        &Path::new(env!("CARGO_MANIFEST_DIR")).join(path),
-        overrides,
-    )
-    .expect("valid config");
+    let cfg =
+        config::load_with_overrides(&Path::new(env!("CARGO_MANIFEST_DIR")).join(path), overrides)
+            .expect("valid config");
     let beam = Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam");
     let state = BeamState::undeformed(&beam);
     let modes = modes::compute(&beam, &state, count).expect("modes");
@@ -48,7 +46,10 @@ fn kind(m: &Mode) -> Kind {
 fn nth(modes: &[Mode], k: Kind, n: usize) -> f64 {
     let mut seen: Vec<f64> = Vec::new();
     for m in modes.iter().filter(|m| kind(m) == k) {
-        if seen.last().is_none_or(|f| (m.frequency_rad_s - f).abs() > 1e-3 * f) {
+        if seen
+            .last()
+            .is_none_or(|f| (m.frequency_rad_s - f).abs() > 1e-3 * f)
+        {
             seen.push(m.frequency_rad_s);
         }
     }
@@ -68,10 +69,30 @@ fn check(name: &str, got: f64, reference: f64, tolerance: f64) {
 #[test]
 fn hale_wing_matches_analytic_frequencies() {
     let (_, modes) = modes_of("config/hale-wing.toml", &[], 12);
-    check("first flap (rad/s)", nth(&modes, Kind::Flap, 0), 2.243, 0.01);
-    check("second flap (rad/s)", nth(&modes, Kind::Flap, 1), 14.06, 0.01);
-    check("first torsion (rad/s)", nth(&modes, Kind::Torsion, 0), 31.05, 0.01);
-    check("first edgewise (rad/s)", nth(&modes, Kind::Edge, 0), 31.72, 0.01);
+    check(
+        "first flap (rad/s)",
+        nth(&modes, Kind::Flap, 0),
+        2.243,
+        0.01,
+    );
+    check(
+        "second flap (rad/s)",
+        nth(&modes, Kind::Flap, 1),
+        14.06,
+        0.01,
+    );
+    check(
+        "first torsion (rad/s)",
+        nth(&modes, Kind::Torsion, 0),
+        31.05,
+        0.01,
+    );
+    check(
+        "first edgewise (rad/s)",
+        nth(&modes, Kind::Edge, 0),
+        31.72,
+        0.01,
+    );
 }
 
 /// The stiffened HALE wing (stiffness matrix times 5, paper Section VI.C, Table 4): first bending
@@ -79,7 +100,14 @@ fn hale_wing_matches_analytic_frequencies() {
 /// override API, as `--set` does.
 #[test]
 fn stiffened_hale_wing_matches_table_4() {
-    let keys = ["ea_n", "ga_edge_n", "ga_flap_n", "gj_n_m2", "ei_flap_n_m2", "ei_edge_n_m2"];
+    let keys = [
+        "ea_n",
+        "ga_edge_n",
+        "ga_flap_n",
+        "gj_n_m2",
+        "ei_flap_n_m2",
+        "ei_edge_n_m2",
+    ];
     let base = [1.0e9, 1.0e9, 1.0e9, 1.0e4, 2.0e4, 4.0e6];
     let overrides: Vec<String> = keys
         .iter()
@@ -88,8 +116,18 @@ fn stiffened_hale_wing_matches_table_4() {
         .collect();
     let (_, modes) = modes_of("config/hale-wing.toml", &overrides, 12);
     let hz = |w: f64| w / (2.0 * std::f64::consts::PI);
-    check("first bending (Hz)", hz(nth(&modes, Kind::Flap, 0)), 0.81, 0.02);
-    check("first torsion (Hz)", hz(nth(&modes, Kind::Torsion, 0)), 11.05, 0.02);
+    check(
+        "first bending (Hz)",
+        hz(nth(&modes, Kind::Flap, 0)),
+        0.81,
+        0.02,
+    );
+    check(
+        "first torsion (Hz)",
+        hz(nth(&modes, Kind::Torsion, 0)),
+        11.05,
+        0.02,
+    );
 }
 
 /// Goland wing clamped at the root, 10 elements, centre of gravity 10% of chord aft of the

@@ -3,7 +3,7 @@
 use aeroplant::config;
 use aeroplant::structure::newmark::total_energy;
 use aeroplant::structure::{
-    modes, Beam, BeamState, BeamStepError, BodyMotion, NodalLoads, Newmark, NewmarkOptions,
+    modes, Beam, BeamState, BeamStepError, BodyMotion, Newmark, NewmarkOptions, NodalLoads,
 };
 use nalgebra::Vector3;
 use std::f64::consts::PI;
@@ -59,7 +59,11 @@ fn free_vibration_period_and_energy() {
     let mut state = state0.clone();
     for node in 0..beam.node_count() {
         let s = mode.shape[node] * scale * omega;
-        state.set_velocity(node, Vector3::new(s[0], s[1], s[2]), Vector3::new(s[3], s[4], s[5]));
+        state.set_velocity(
+            node,
+            Vector3::new(s[0], s[1], s[2]),
+            Vector3::new(s[3], s[4], s[5]),
+        );
     }
     let steps_per_period = 100;
     let dt = period_s / steps_per_period as f64;
@@ -75,7 +79,9 @@ fn free_vibration_period_and_energy() {
     let mut z_prev = state.displacement_a(tip).z;
     let periods = 50;
     for n in 1..=periods * steps_per_period {
-        newmark.step(&beam, &mut state, &loads, &body).expect("step converges");
+        newmark
+            .step(&beam, &mut state, &loads, &body)
+            .expect("step converges");
         let z = state.displacement_a(tip).z;
         if z_prev < 0.0 && z >= 0.0 {
             // Upward zero crossing, linearly interpolated in the step.
@@ -112,6 +118,8 @@ fn non_converged_step_is_an_error() {
     let err = newmark
         .step(&beam, &mut state, &loads, &BodyMotion::default())
         .expect_err("one iteration cannot converge");
-    assert!(matches!(err, BeamStepError::NotConverged { iterations: 1, residual_norm } if residual_norm > 0.0));
+    assert!(
+        matches!(err, BeamStepError::NotConverged { iterations: 1, residual_norm } if residual_norm > 0.0)
+    );
     assert_eq!(state, BeamState::undeformed(&beam));
 }

@@ -2,7 +2,9 @@
 //! behaviour of a Newton solve that cannot converge.
 
 use aeroplant::config;
-use aeroplant::structure::{Beam, BeamError, BeamState, BodyMotion, NodalLoads, StaticOptions, StaticSolver};
+use aeroplant::structure::{
+    Beam, BeamError, BeamState, BodyMotion, NodalLoads, StaticOptions, StaticSolver,
+};
 use nalgebra::Vector3;
 use std::f64::consts::PI;
 
@@ -71,7 +73,10 @@ fn small_tip_load_matches_linear_theory() {
     let expected = p_n * LENGTH_M.powi(3) / (3.0 * EI_N_M2);
     let got = state.displacement_a(tip).z;
     let rel = (got - expected).abs() / expected;
-    println!("tip deflection {got:.6e} m, linear theory {expected:.6e} m, error {:.3}%", rel * 100.0);
+    println!(
+        "tip deflection {got:.6e} m, linear theory {expected:.6e} m, error {:.3}%",
+        rel * 100.0
+    );
     assert!(rel < 0.005, "tip deflection {got} vs {expected}");
 }
 
@@ -115,10 +120,19 @@ fn non_convergence_is_an_error_not_a_panic_or_hang() {
     let options: StaticOptions = beam.static_solver_config().into();
     let mut solver = StaticSolver::new(&beam, options);
     let err = solver
-        .solve(&beam, &mut state, &NodalLoads::zeros(beam.node_count()), &BodyMotion::default())
+        .solve(
+            &beam,
+            &mut state,
+            &NodalLoads::zeros(beam.node_count()),
+            &BodyMotion::default(),
+        )
         .expect_err("must not converge");
     match err {
-        BeamError::NotConverged { iterations, residual_norm, .. } => {
+        BeamError::NotConverged {
+            iterations,
+            residual_norm,
+            ..
+        } => {
             assert_eq!(iterations, 2);
             assert!(residual_norm > 0.0 && residual_norm.is_finite());
             println!("{err}");
@@ -175,5 +189,8 @@ follower = false
     let expected = p_n * radius_m.powi(3) * (PI / (4.0 * ei) + (3.0 * PI / 4.0 - 2.0) / gj);
     let got = state.displacement_a(tip).z;
     println!("arc tip deflection {got:.6e} m, Castigliano {expected:.6e} m");
-    assert!((got - expected).abs() < 0.01 * expected, "{got} vs {expected}");
+    assert!(
+        (got - expected).abs() < 0.01 * expected,
+        "{got} vs {expected}"
+    );
 }

@@ -50,9 +50,17 @@ pub fn run_modes(args: &ModesArgs) -> anyhow::Result<()> {
             .collect();
         println!("{}", serde_json::json!({ "modes": list }));
     } else {
-        println!("{:>4}  {:>14}  {:>14}", "mode", "frequency_hz", "frequency_rad_s");
+        println!(
+            "{:>4}  {:>14}  {:>14}",
+            "mode", "frequency_hz", "frequency_rad_s"
+        );
         for (i, m) in modes.iter().enumerate() {
-            println!("{:>4}  {:>14.6}  {:>14.6}", i + 1, m.frequency_hz, m.frequency_rad_s);
+            println!(
+                "{:>4}  {:>14.6}  {:>14.6}",
+                i + 1,
+                m.frequency_hz,
+                m.frequency_rad_s
+            );
         }
     }
     Ok(())
@@ -68,7 +76,12 @@ pub fn run_static(args: &StaticArgs) -> anyhow::Result<()> {
     let mut state = BeamState::undeformed(&beam);
     let mut solver = StaticSolver::new(&beam, beam.static_solver_config().into());
     let report = solver
-        .solve(&beam, &mut state, &NodalLoads::zeros(beam.node_count()), &body)
+        .solve(
+            &beam,
+            &mut state,
+            &NodalLoads::zeros(beam.node_count()),
+            &body,
+        )
         .with_context(|| format!("{}: static solve", config.origin))?;
     let members: Vec<(String, Vector3<f64>, Vector3<f64>)> = (0..beam.member_count())
         .map(|m| {

@@ -268,8 +268,11 @@ fn check_spd(m: &Matrix6<f64>, path: &str, what: &str, v: &mut Violations) -> bo
     }
     let sym = (m + m.transpose()) * 0.5;
     let min_eig = sym.symmetric_eigenvalues().min();
-    if !(min_eig > 1e-12 * scale) {
-        let rows: Vec<Vec<f64>> = (0..6).map(|i| (0..6).map(|j| m[(i, j)]).collect()).collect();
+    // NaN fails too.
+    if min_eig.is_nan() || min_eig <= 1e-12 * scale {
+        let rows: Vec<Vec<f64>> = (0..6)
+            .map(|i| (0..6).map(|j| m[(i, j)]).collect())
+            .collect();
         v.push(
             path,
             format!(
@@ -321,7 +324,9 @@ fn validate_section(raw: &RawSection, path: &str, v: &mut Violations) -> Option<
                     ),
                 }
             }
-            Some(Matrix6::from_diagonal(&nalgebra::Vector6::from_row_slice(&d)))
+            Some(Matrix6::from_diagonal(&nalgebra::Vector6::from_row_slice(
+                &d,
+            )))
         }
     };
     if let Some(k) = &stiffness {
@@ -332,16 +337,35 @@ fn validate_section(raw: &RawSection, path: &str, v: &mut Violations) -> Option<
     // Mass.
     let n1 = v.len();
     let conv_m = [
-        ("mass_per_length_kg_m", raw.mass_per_length_kg_m, "kilograms per metre"),
-        ("inertia_torsion_kg_m", raw.inertia_torsion_kg_m, "kilogram metres"),
-        ("inertia_flap_kg_m", raw.inertia_flap_kg_m, "kilogram metres"),
-        ("inertia_edge_kg_m", raw.inertia_edge_kg_m, "kilogram metres"),
+        (
+            "mass_per_length_kg_m",
+            raw.mass_per_length_kg_m,
+            "kilograms per metre",
+        ),
+        (
+            "inertia_torsion_kg_m",
+            raw.inertia_torsion_kg_m,
+            "kilogram metres",
+        ),
+        (
+            "inertia_flap_kg_m",
+            raw.inertia_flap_kg_m,
+            "kilogram metres",
+        ),
+        (
+            "inertia_edge_kg_m",
+            raw.inertia_edge_kg_m,
+            "kilogram metres",
+        ),
     ];
     let mass = match &raw.mass_matrix_si {
         Some(rows) => {
             for (k, val, _) in conv_m.iter() {
                 if val.is_some() {
-                    v.push(format!("{path}.{k}"), "must not be given together with mass_matrix_si");
+                    v.push(
+                        format!("{path}.{k}"),
+                        "must not be given together with mass_matrix_si",
+                    );
                 }
             }
             if raw.mass_axis_offset_m.is_some() {
@@ -472,7 +496,10 @@ pub fn validate(raw: &RawStructure, path: &str, v: &mut Violations) -> Option<St
         }
     }
     if raw.members.is_empty() {
-        v.push(format!("{path}.members"), "must hold at least one member (got none)");
+        v.push(
+            format!("{path}.members"),
+            "must hold at least one member (got none)",
+        );
     }
 
     let mut named: Vec<(String, usize)> = Vec::new();
@@ -482,12 +509,18 @@ pub fn validate(raw: &RawStructure, path: &str, v: &mut Violations) -> Option<St
     for (i, m) in raw.members.iter().enumerate() {
         let mp = format!("{path}.members.{i}");
         if raw.members[..i].iter().any(|t| t.name == m.name) {
-            v.push(format!("{mp}.name"), format!("must be unique (got \"{}\" twice)", m.name));
+            v.push(
+                format!("{mp}.name"),
+                format!("must be unique (got \"{}\" twice)", m.name),
+            );
         }
         if m.start_node == m.end_node {
             v.push(
                 format!("{mp}.end_node"),
-                format!("must differ from start_node (got \"{}\" for both)", m.end_node),
+                format!(
+                    "must differ from start_node (got \"{}\" for both)",
+                    m.end_node
+                ),
             );
         }
         let section = raw.sections.iter().position(|s| s.name == m.section);
@@ -495,14 +528,20 @@ pub fn validate(raw: &RawStructure, path: &str, v: &mut Violations) -> Option<St
             let names: Vec<&str> = raw.sections.iter().map(|s| s.name.as_str()).collect();
             v.push(
                 format!("{mp}.section"),
-                format!("must name a section (got \"{}\"; sections are {names:?})", m.section),
+                format!(
+                    "must name a section (got \"{}\"; sections are {names:?})",
+                    m.section
+                ),
             );
         }
         let y = vec3(&m.section_y_axis);
         if !(y.iter().all(|x| x.is_finite()) && y.norm() > 0.0) {
             v.push(
                 format!("{mp}.section_y_axis"),
-                format!("must be a finite non-zero vector (got {:?})", m.section_y_axis),
+                format!(
+                    "must be a finite non-zero vector (got {:?})",
+                    m.section_y_axis
+                ),
             );
         }
         let Some(points) = geometry::discretise_member(m, &mp, v) else {
@@ -513,7 +552,7 @@ pub fn validate(raw: &RawStructure, path: &str, v: &mut Violations) -> Option<St
         for e in 0..points.len() - 1 {
             let d = points[e + 1] - points[e];
             let len = d.norm();
-            if !(len > 1e-9) {
+            if len.is_nan() || len <= 1e-9 {
                 let key = if m.points_m.is_some() {
                     "points_m"
                 } else if m.arc.is_some() {
@@ -666,7 +705,10 @@ pub fn validate(raw: &RawStructure, path: &str, v: &mut Violations) -> Option<St
         {
             v.push(
                 format!("{lp}.inertia_kg_m2"),
-                format!("must be a symmetric positive semi-definite tensor (got {:?})", l.inertia_kg_m2),
+                format!(
+                    "must be a symmetric positive semi-definite tensor (got {:?})",
+                    l.inertia_kg_m2
+                ),
             );
             false
         } else {
@@ -708,7 +750,11 @@ pub fn validate(raw: &RawStructure, path: &str, v: &mut Violations) -> Option<St
             solver.max_iterations = x;
         }
         if let Some(x) = s.residual_tolerance {
-            v.positive(&format!("{sp}.residual_tolerance"), x, "(relative, dimensionless)");
+            v.positive(
+                &format!("{sp}.residual_tolerance"),
+                x,
+                "(relative, dimensionless)",
+            );
             solver.residual_tolerance = x;
         }
         if let Some(x) = s.increment_tolerance {

@@ -27,13 +27,19 @@ pub struct LoadCase<'a> {
 /// the weight (scaled by `factor`), plus the extra loads. The weight acts at the nodal body's
 /// centre of mass, so a mass offset adds the moment `(C m ξ) × g`.
 #[inline]
-pub fn external_load_a(beam: &Beam, node: usize, c: &Matrix3<f64>, case: &LoadCase) -> Vector6<f64> {
+pub fn external_load_a(
+    beam: &Beam,
+    node: usize,
+    c: &Matrix3<f64>,
+    case: &LoadCase,
+) -> Vector6<f64> {
     let nl = &beam.node_loads[node];
     let mass = beam.node_mass[node][(0, 0)];
     let first_moment_a = c * beam.first_moment_b(node);
     let mut f = (nl.dead_force_a + c * nl.follower_force_b + case.gravity_a * mass) * case.factor;
-    let mut m = (nl.dead_moment_a + c * nl.follower_moment_b + first_moment_a.cross(&case.gravity_a))
-        * case.factor;
+    let mut m =
+        (nl.dead_moment_a + c * nl.follower_moment_b + first_moment_a.cross(&case.gravity_a))
+            * case.factor;
     if let Some(extra) = case.extra {
         f += extra.force_a[node];
         m += extra.moment_a[node];
@@ -151,7 +157,12 @@ pub fn max_abs(x: &[f64]) -> f64 {
 }
 
 /// Applies a correction `(δR, δφ)` to every free node: `R += δR`, `C ← exp(skew(δφ)) C`.
-pub fn apply_correction(beam: &Beam, delta: &[f64], pos: &mut [Vector3<f64>], rot: &mut [Matrix3<f64>]) {
+pub fn apply_correction(
+    beam: &Beam,
+    delta: &[f64],
+    pos: &mut [Vector3<f64>],
+    rot: &mut [Matrix3<f64>],
+) {
     for node in 0..beam.node_count() {
         if let Some(eq) = beam.equation_of_node[node] {
             pos[node] += Vector3::new(delta[eq], delta[eq + 1], delta[eq + 2]);

@@ -73,7 +73,7 @@ impl BandedMatrix {
                     p = i;
                 }
             }
-            if !(best > 0.0) || !best.is_finite() {
+            if best == 0.0 || !best.is_finite() {
                 return Err(k);
             }
             self.pivots[k] = p;
@@ -116,8 +116,8 @@ impl BandedMatrix {
             let bk = b[k];
             if bk != 0.0 {
                 let last = (k + kl).min(n - 1);
-                for i in k + 1..=last {
-                    b[i] -= self.data[i * (w - 1) + k + kl] * bk;
+                for (i, bi) in b.iter_mut().enumerate().take(last + 1).skip(k + 1) {
+                    *bi -= self.data[i * (w - 1) + k + kl] * bk;
                 }
             }
         }
@@ -148,7 +148,9 @@ mod tests {
         let mut dense = faer::Mat::<f64>::zeros(n, n);
         let mut seed = 12345u64;
         let mut rnd = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((seed >> 33) as f64 / (1u64 << 31) as f64) - 0.5
         };
         for i in 0..n {

@@ -40,7 +40,13 @@ pub struct Kinematics {
 
 /// Strains and `B` of element `e` at end positions `r` and end triads `c` (node triads; the
 /// element's constant offsets are applied here).
-pub fn kinematics(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Matrix3<f64>, c2: &Matrix3<f64>) -> Kinematics {
+pub fn kinematics(
+    e: &Element,
+    r1: &Vector3<f64>,
+    r2: &Vector3<f64>,
+    c1: &Matrix3<f64>,
+    c2: &Matrix3<f64>,
+) -> Kinematics {
     let ce1 = c1 * e.node_to_section[0];
     let ce2 = c2 * e.node_to_section[1];
     let phi = log_crv(&(ce1.transpose() * ce2));
@@ -69,13 +75,25 @@ pub fn kinematics(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Matrix
 }
 
 /// Internal force vector `L Bᵀ S ε`.
-pub fn internal_forces(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Matrix3<f64>, c2: &Matrix3<f64>) -> ElementVector {
+pub fn internal_forces(
+    e: &Element,
+    r1: &Vector3<f64>,
+    r2: &Vector3<f64>,
+    c1: &Matrix3<f64>,
+    c2: &Matrix3<f64>,
+) -> ElementVector {
     let k = kinematics(e, r1, r2, c1, c2);
     k.b.transpose() * (e.stiffness * k.strain) * e.length_m
 }
 
 /// Strain energy `½ L εᵀ S ε`, J.
-pub fn strain_energy(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Matrix3<f64>, c2: &Matrix3<f64>) -> f64 {
+pub fn strain_energy(
+    e: &Element,
+    r1: &Vector3<f64>,
+    r2: &Vector3<f64>,
+    c1: &Matrix3<f64>,
+    c2: &Matrix3<f64>,
+) -> f64 {
     let k = kinematics(e, r1, r2, c1, c2);
     0.5 * e.length_m * k.strain.dot(&(e.stiffness * k.strain))
 }
@@ -177,10 +195,21 @@ mod tests {
         for j in 0..12 {
             let (a1, a2, b1, b2) = perturb(j, h);
             let (m1, m2, n1, n2) = perturb(j, -h);
-            let du = (strain_energy(&e, &a1, &a2, &b1, &b2) - strain_energy(&e, &m1, &m2, &n1, &n2)) / (2.0 * h);
-            assert!((du - f[j]).abs() < 1e-6 * (1.0 + f.norm()), "gradient {j}: {du} vs {}", f[j]);
-            let df = (internal_forces(&e, &a1, &a2, &b1, &b2) - internal_forces(&e, &m1, &m2, &n1, &n2)) / (2.0 * h);
-            assert!((df - k.column(j)).norm() < 1e-5 * (1.0 + k.norm()), "tangent column {j}");
+            let du = (strain_energy(&e, &a1, &a2, &b1, &b2)
+                - strain_energy(&e, &m1, &m2, &n1, &n2))
+                / (2.0 * h);
+            assert!(
+                (du - f[j]).abs() < 1e-6 * (1.0 + f.norm()),
+                "gradient {j}: {du} vs {}",
+                f[j]
+            );
+            let df = (internal_forces(&e, &a1, &a2, &b1, &b2)
+                - internal_forces(&e, &m1, &m2, &n1, &n2))
+                / (2.0 * h);
+            assert!(
+                (df - k.column(j)).norm() < 1e-5 * (1.0 + k.norm()),
+                "tangent column {j}"
+            );
         }
     }
 }

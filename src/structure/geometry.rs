@@ -53,8 +53,16 @@ fn split_elements(lengths: &[f64], elements: usize) -> Vec<usize> {
 }
 
 /// Node positions of a member from start to end, or `None` with the violations recorded.
-pub fn discretise_member(m: &RawMember, path: &str, v: &mut Violations) -> Option<Vec<Vector3<f64>>> {
-    let given = [m.straight_m.is_some(), m.arc.is_some(), m.points_m.is_some()];
+pub fn discretise_member(
+    m: &RawMember,
+    path: &str,
+    v: &mut Violations,
+) -> Option<Vec<Vector3<f64>>> {
+    let given = [
+        m.straight_m.is_some(),
+        m.arc.is_some(),
+        m.points_m.is_some(),
+    ];
     if given.iter().filter(|g| **g).count() != 1 {
         v.push(
             path,
@@ -118,7 +126,7 @@ pub fn discretise_member(m: &RawMember, path: &str, v: &mut Violations) -> Optio
         }
         let pts: Vec<Vector3<f64>> = vertices.iter().map(v3).collect();
         let lengths: Vec<f64> = pts.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
-        if let Some(s) = lengths.iter().position(|l| !(*l > 1e-9)) {
+        if let Some(s) = lengths.iter().position(|l| l.is_nan() || *l <= 1e-9) {
             v.push(
                 format!("{path}.straight_m"),
                 format!(
@@ -154,7 +162,7 @@ pub fn discretise_member(m: &RawMember, path: &str, v: &mut Violations) -> Optio
         return None;
     }
     let radius_vec = start - centre;
-    if !(axis.norm() > 0.0) || radius_vec.cross(&axis.normalize()).norm() < 1e-9 {
+    if axis.norm() == 0.0 || radius_vec.cross(&axis.normalize()).norm() < 1e-9 {
         v.push(
             format!("{path}.arc"),
             format!(
@@ -167,7 +175,10 @@ pub fn discretise_member(m: &RawMember, path: &str, v: &mut Violations) -> Optio
     if !(arc.angle_deg.is_finite() && arc.angle_deg.abs() > 0.0 && arc.angle_deg.abs() <= 360.0) {
         v.push(
             format!("{path}.arc.angle_deg"),
-            format!("must be non-zero and within ±360 degrees (got {})", arc.angle_deg),
+            format!(
+                "must be non-zero and within ±360 degrees (got {})",
+                arc.angle_deg
+            ),
         );
         return None;
     }

@@ -41,7 +41,10 @@ fn split(m: &Matrix6<f64>) -> (Matrix3<f64>, Matrix3<f64>, Matrix3<f64>, Matrix3
 pub fn inertial_velocity_b(n: &NodeMotion, body: &BodyMotion) -> (Vector3<f64>, Vector3<f64>) {
     let ct = n.rotation.transpose();
     let v_a = body.velocity_a + body.angular_velocity_a.cross(&n.position_a) + n.velocity_a;
-    (ct * v_a, n.angular_velocity_b + ct * body.angular_velocity_a)
+    (
+        ct * v_a,
+        n.angular_velocity_b + ct * body.angular_velocity_a,
+    )
 }
 
 /// Inertial force and moment about the node (a components) of a nodal body of mass `m`.
@@ -57,7 +60,8 @@ pub fn inertial_load_a(m: &Matrix6<f64>, n: &NodeMotion, body: &BodyMotion) -> V
         + omega_a.cross(&n.velocity_a)
         + n.acceleration_a;
     let vdot_b = -w.cross(&v_b) + ct * vdot_a;
-    let wdot_b = n.angular_acceleration_b - w.cross(&(ct * omega_a)) + ct * body.angular_acceleration_a;
+    let wdot_b =
+        n.angular_acceleration_b - w.cross(&(ct * omega_a)) + ct * body.angular_acceleration_a;
     let p = mvv * v_b + mvw * w_b;
     let h = mwv * v_b + mww * w_b;
     let pdot = mvv * vdot_b + mvw * wdot_b;

@@ -96,8 +96,13 @@ pub enum BeamError {
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 pub enum BeamStepError {
     /// Newton–Raphson did not converge within the iteration limit.
-    #[error("Newmark step did not converge: {iterations} iterations, residual norm {residual_norm:e}")]
-    NotConverged { iterations: usize, residual_norm: f64 },
+    #[error(
+        "Newmark step did not converge: {iterations} iterations, residual norm {residual_norm:e}"
+    )]
+    NotConverged {
+        iterations: usize,
+        residual_norm: f64,
+    },
     /// The effective tangent matrix is singular.
     #[error("singular effective matrix at equation {equation}")]
     Singular { equation: usize },

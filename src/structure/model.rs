@@ -122,7 +122,13 @@ impl Beam {
                 });
                 elem_ids.push(elements.len() - 1);
             }
-            members.push((m.name.clone(), m.nodes.clone(), elem_ids, frames, section.mass));
+            members.push((
+                m.name.clone(),
+                m.nodes.clone(),
+                elem_ids,
+                frames,
+                section.mass,
+            ));
         }
         let reference_rotation: Vec<Matrix3<f64>> = triad
             .iter()
@@ -214,7 +220,8 @@ impl Beam {
         }
         let mut half_bandwidth: usize = 5;
         for e in &elements {
-            if let (Some(a), Some(b)) = (equation_of_node[e.nodes[0]], equation_of_node[e.nodes[1]]) {
+            if let (Some(a), Some(b)) = (equation_of_node[e.nodes[0]], equation_of_node[e.nodes[1]])
+            {
                 half_bandwidth = half_bandwidth.max(a.abs_diff(b) + 5);
             }
         }
@@ -283,7 +290,10 @@ impl Beam {
     }
     /// Global index of a named node (a member end).
     pub fn node_index(&self, name: &str) -> Option<usize> {
-        self.named_nodes.iter().find(|(n, _)| n == name).map(|(_, i)| *i)
+        self.named_nodes
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, i)| *i)
     }
     /// Undeformed position of `node`, a components, m.
     pub fn reference_position_a(&self, node: usize) -> Vector3<f64> {

@@ -46,7 +46,9 @@ pub fn compute(beam: &Beam, state: &BeamState, count: usize) -> Result<Vec<Mode>
     // Block Cholesky factors of the mass, inverted.
     let mut linv = Mat::<f64>::zeros(n, n);
     for node in 0..beam.node_count() {
-        let Some(eq) = beam.equation_of_node(node) else { continue };
+        let Some(eq) = beam.equation_of_node(node) else {
+            continue;
+        };
         let c = state.rotation[node];
         let mut t = Matrix6::zeros();
         t.fixed_view_mut::<3, 3>(0, 0).copy_from(&c);
@@ -76,7 +78,9 @@ pub fn compute(beam: &Beam, state: &BeamState, count: usize) -> Result<Vec<Mode>
     let a = &linv * &kd * linv.transpose();
     let a = Mat::from_fn(n, n, |i, j| 0.5 * (a[(i, j)] + a[(j, i)]));
     if a.col_iter().any(|c| c.iter().any(|x| !x.is_finite())) {
-        return Err(BeamError::NonFinite { stage: "modal matrices" });
+        return Err(BeamError::NonFinite {
+            stage: "modal matrices",
+        });
     }
     let evd = a
         .self_adjoint_eigen(Side::Lower)
@@ -87,7 +91,11 @@ pub fn compute(beam: &Beam, state: &BeamState, count: usize) -> Result<Vec<Mode>
     let mut modes = Vec::with_capacity(count.min(n));
     for m in 0..count.min(n) {
         let lambda = s[m];
-        let omega = if lambda >= 0.0 { lambda.sqrt() } else { -(-lambda).sqrt() };
+        let omega = if lambda >= 0.0 {
+            lambda.sqrt()
+        } else {
+            -(-lambda).sqrt()
+        };
         let mut shape = vec![Vector6::zeros(); beam.node_count()];
         for (node, sh) in shape.iter_mut().enumerate() {
             if let Some(eq) = beam.equation_of_node(node) {

@@ -102,11 +102,18 @@ struct Coefficients {
 
 impl Coefficients {
     #[inline]
-    fn motion(&self, prev: &BeamState, node: usize, r: &Vector3<f64>, c: &Matrix3<f64>) -> NodeMotion {
+    fn motion(
+        &self,
+        prev: &BeamState,
+        node: usize,
+        r: &Vector3<f64>,
+        c: &Matrix3<f64>,
+    ) -> NodeMotion {
         let (dt, g, b) = (self.dt, self.gamma, self.beta);
         let u = r - prev.position_a[node];
-        let a = (u - prev.velocity_a[node] * dt - prev.acceleration_a[node] * (dt * dt * (0.5 - b)))
-            / (b * dt * dt);
+        let a =
+            (u - prev.velocity_a[node] * dt - prev.acceleration_a[node] * (dt * dt * (0.5 - b)))
+                / (b * dt * dt);
         let v = prev.velocity_a[node] + (prev.acceleration_a[node] * (1.0 - g) + a * g) * dt;
         let theta = log_crv(&(prev.rotation[node].transpose() * c));
         let alpha = (theta
@@ -169,19 +176,29 @@ impl Newmark {
             state.angular_acceleration_b[i] = Vector3::zeros();
         }
         let snapshot = state.clone();
-        assemble(beam, &snapshot.position_a, &snapshot.rotation, None, &mut self.residual, |node, r, c| {
-            let motion = NodeMotion {
-                position_a: *r,
-                rotation: *c,
-                velocity_a: snapshot.velocity_a[node],
-                acceleration_a: Vector3::zeros(),
-                angular_velocity_b: snapshot.angular_velocity_b[node],
-                angular_acceleration_b: Vector3::zeros(),
-            };
-            inertial_load_a(&beam.node_mass[node], &motion, body) - external_load_a(beam, node, c, &case)
-        });
+        assemble(
+            beam,
+            &snapshot.position_a,
+            &snapshot.rotation,
+            None,
+            &mut self.residual,
+            |node, r, c| {
+                let motion = NodeMotion {
+                    position_a: *r,
+                    rotation: *c,
+                    velocity_a: snapshot.velocity_a[node],
+                    acceleration_a: Vector3::zeros(),
+                    angular_velocity_b: snapshot.angular_velocity_b[node],
+                    angular_acceleration_b: Vector3::zeros(),
+                };
+                inertial_load_a(&beam.node_mass[node], &motion, body)
+                    - external_load_a(beam, node, c, &case)
+            },
+        );
         for node in 0..beam.node_count() {
-            let Some(eq) = beam.equation_of_node(node) else { continue };
+            let Some(eq) = beam.equation_of_node(node) else {
+                continue;
+            };
             let c = state.rotation[node];
             let m = beam.node_mass[node];
             let mut t = Matrix6::zeros();
@@ -243,8 +260,8 @@ impl Newmark {
             state.position_a[node] = prev.position_a[node]
                 + prev.velocity_a[node] * dt
                 + prev.acceleration_a[node] * (0.5 * dt * dt);
-            let theta =
-                prev.angular_velocity_b[node] * dt + prev.angular_acceleration_b[node] * (0.5 * dt * dt);
+            let theta = prev.angular_velocity_b[node] * dt
+                + prev.angular_acceleration_b[node] * (0.5 * dt * dt);
             state.rotation[node] = prev.rotation[node] * exp_crv(&theta);
         }
         let case = LoadCase {
@@ -255,7 +272,8 @@ impl Newmark {
         let mut external_norm2 = 0.0;
         for node in 0..beam.node_count() {
             if beam.equation_of_node(node).is_some() {
-                external_norm2 += external_load_a(beam, node, &state.rotation[node], &case).norm_squared();
+                external_norm2 +=
+                    external_load_a(beam, node, &state.rotation[node], &case).norm_squared();
             }
         }
         let mut reference = external_norm2.sqrt();
@@ -264,11 +282,19 @@ impl Newmark {
         let mut tangent_updates = 0;
         let nodal = |node: usize, r: &Vector3<f64>, c: &Matrix3<f64>| {
             let motion = coef.motion(prev, node, r, c);
-            inertial_load_a(&beam.node_mass[node], &motion, body) - external_load_a(beam, node, c, &case)
+            inertial_load_a(&beam.node_mass[node], &motion, body)
+                - external_load_a(beam, node, c, &case)
         };
         for iteration in 0..self.options.max_iterations {
             // The residual alone first (cheap); the tangent only when another correction is needed.
-            assemble(beam, &state.position_a, &state.rotation, None, &mut self.residual, nodal);
+            assemble(
+                beam,
+                &state.position_a,
+                &state.rotation,
+                None,
+                &mut self.residual,
+                nodal,
+            );
             residual_norm = norm(&self.residual);
             if !residual_norm.is_finite() {
                 return Err(BeamStepError::NonFinite { iteration });
@@ -316,7 +342,12 @@ impl Newmark {
             if !largest.is_finite() {
                 return Err(BeamStepError::NonFinite { iteration });
             }
-            apply_correction(beam, &self.residual, &mut state.position_a, &mut state.rotation);
+            apply_correction(
+                beam,
+                &self.residual,
+                &mut state.position_a,
+                &mut state.rotation,
+            );
             if largest <= self.options.increment_tolerance {
                 self.finish(beam, state, coef);
                 return Ok(StepReport {
@@ -338,7 +369,12 @@ impl Newmark {
             if beam.equation_of_node(node).is_none() {
                 continue;
             }
-            let m = coef.motion(&self.previous, node, &state.position_a[node], &state.rotation[node]);
+            let m = coef.motion(
+                &self.previous,
+                node,
+                &state.position_a[node],
+                &state.rotation[node],
+            );
             state.velocity_a[node] = m.velocity_a;
             state.acceleration_a[node] = m.acceleration_a;
             state.angular_velocity_b[node] = m.angular_velocity_b;

@@ -171,11 +171,23 @@ mod tests {
 
     #[test]
     fn exp_log_round_trip_over_angles() {
-        for &angle in &[0.0, 1e-6, 1e-3, 0.5, 2.0, 3.0, 3.1414, std::f64::consts::PI - 1e-6] {
+        for &angle in &[
+            0.0,
+            1e-6,
+            1e-3,
+            0.5,
+            2.0,
+            3.0,
+            3.1414,
+            std::f64::consts::PI - 1e-6,
+        ] {
             let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
             let psi = axis * angle;
             let back = log_crv(&exp_crv(&psi));
-            assert!((back - psi).norm() < 1e-7, "angle {angle}: {back:?} vs {psi:?}");
+            assert!(
+                (back - psi).norm() < 1e-7,
+                "angle {angle}: {back:?} vs {psi:?}"
+            );
         }
     }
 
@@ -184,9 +196,15 @@ mod tests {
         for &angle in &[0.0, 1e-5, 1e-3, 0.3, 1.5, 3.0] {
             let phi = Vector3::new(-0.2, 0.9, 0.4).normalize() * angle;
             let (jli, e, jl) = half_angle_operators(&phi);
-            assert!(close(&jli, &left_jacobian_inverse(&phi), 1e-12), "J_L^-1 at {angle}");
+            assert!(
+                close(&jli, &left_jacobian_inverse(&phi), 1e-12),
+                "J_L^-1 at {angle}"
+            );
             assert!(close(&e, &exp_crv(&(phi * 0.5)), 1e-12), "exp at {angle}");
-            assert!(close(&jl, &left_jacobian(&(phi * 0.5)), 1e-12), "J_L at {angle}");
+            assert!(
+                close(&jl, &left_jacobian(&(phi * 0.5)), 1e-12),
+                "J_L at {angle}"
+            );
         }
     }
 
@@ -204,6 +222,10 @@ mod tests {
             let col = jl.column(k);
             assert!((v - col).norm() < 1e-5, "column {k}");
         }
-        assert!(close(&(jl * left_jacobian_inverse(&psi)), &Matrix3::identity(), 1e-12));
+        assert!(close(
+            &(jl * left_jacobian_inverse(&psi)),
+            &Matrix3::identity(),
+            1e-12
+        ));
     }
 }

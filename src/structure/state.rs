@@ -43,9 +43,12 @@ impl Clone for BeamState {
         self.rotation.clone_from(&source.rotation);
         self.velocity_a.clone_from(&source.velocity_a);
         self.acceleration_a.clone_from(&source.acceleration_a);
-        self.angular_velocity_b.clone_from(&source.angular_velocity_b);
-        self.angular_acceleration_b.clone_from(&source.angular_acceleration_b);
-        self.reference_position_a.clone_from(&source.reference_position_a);
+        self.angular_velocity_b
+            .clone_from(&source.angular_velocity_b);
+        self.angular_acceleration_b
+            .clone_from(&source.angular_acceleration_b);
+        self.reference_position_a
+            .clone_from(&source.reference_position_a);
     }
 }
 
@@ -102,7 +105,12 @@ impl BeamState {
     }
     /// Sets the velocity of `node` relative to a (a components) and its angular velocity
     /// relative to a (a components); for initial conditions.
-    pub fn set_velocity(&mut self, node: usize, velocity_a: Vector3<f64>, angular_velocity_a: Vector3<f64>) {
+    pub fn set_velocity(
+        &mut self,
+        node: usize,
+        velocity_a: Vector3<f64>,
+        angular_velocity_a: Vector3<f64>,
+    ) {
         self.velocity_a[node] = velocity_a;
         self.angular_velocity_b[node] = self.rotation[node].transpose() * angular_velocity_a;
     }

@@ -116,7 +116,10 @@ impl StaticSolver {
         let mut total_iterations = 0;
         let mut residual_norm = 0.0;
         if beam.equation_count() == 0 {
-            return Ok(StaticReport { iterations: 0, residual_norm: 0.0 });
+            return Ok(StaticReport {
+                iterations: 0,
+                residual_norm: 0.0,
+            });
         }
         for step in 1..=steps {
             let factor = step as f64 / steps as f64;
@@ -167,9 +170,12 @@ impl StaticSolver {
                 );
                 residual_norm = norm(&self.residual);
                 if !residual_norm.is_finite() {
-                    return Err(BeamError::NonFinite { stage: "static residual" });
+                    return Err(BeamError::NonFinite {
+                        stage: "static residual",
+                    });
                 }
-                let reference_norm = *reference.get_or_insert(norm(&self.external).max(residual_norm));
+                let reference_norm =
+                    *reference.get_or_insert(norm(&self.external).max(residual_norm));
                 if residual_norm <= opts.residual_tolerance * reference_norm {
                     converged = true;
                     break;
@@ -186,9 +192,16 @@ impl StaticSolver {
                 self.tangent.solve(&mut self.residual);
                 let largest = max_abs(&self.residual);
                 if !largest.is_finite() {
-                    return Err(BeamError::NonFinite { stage: "static correction" });
+                    return Err(BeamError::NonFinite {
+                        stage: "static correction",
+                    });
                 }
-                apply_correction(beam, &self.residual, &mut state.position_a, &mut state.rotation);
+                apply_correction(
+                    beam,
+                    &self.residual,
+                    &mut state.position_a,
+                    &mut state.rotation,
+                );
                 total_iterations += 1;
                 if largest <= opts.increment_tolerance {
                     converged = true;
