@@ -40,7 +40,7 @@ pub struct NodeLoad {
 pub struct Member {
     pub name: String,
     pub nodes: Vec<usize>,
-    /// Indices into [`Beam::elements`], from start to end.
+    /// Indices into the beam's elements, from start to end.
     pub elements: Vec<usize>,
     /// For each of its nodes, the rotation from the node triad to this member's section frame.
     pub node_to_section: Vec<Matrix3<f64>>,
