@@ -521,7 +521,7 @@ impl CoupledPlant {
                 self.uvlm.solve_steady(&flow, self.dt_s)?;
                 self.gather_loads();
                 let st = self.structure.as_mut().expect("checked above");
-                st.loads.clone_from(&st.loads_new);
+                copy_loads(&mut st.loads, &st.loads_new);
                 return Ok(StaticOutcome {
                     iterations: it,
                     structural_iterations,
@@ -562,7 +562,7 @@ impl CoupledPlant {
                 .solve_steady(&flow_state(&kin, 0.0, Default::default()), self.dt_s)?;
             self.gather_loads();
             if let Some(st) = self.structure.as_mut() {
-                st.loads.clone_from(&st.loads_new);
+                copy_loads(&mut st.loads, &st.loads_new);
             }
             StaticOutcome {
                 iterations: 0,
@@ -684,6 +684,12 @@ fn leading_segment_midpoints(grid: &[Vector3<f64>], m: usize, n: usize) -> Vec<V
     out
 }
 
+/// `dst = src` without allocating (the derived `clone_from` of `NodalLoads` reallocates).
+fn copy_loads(dst: &mut NodalLoads, src: &NodalLoads) {
+    dst.force_a.copy_from_slice(&src.force_a);
+    dst.moment_a.copy_from_slice(&src.moment_a);
+}
+
 fn structure_error(e: BeamStepError) -> StepError {
     match e {
         BeamStepError::NotConverged {
@@ -792,7 +798,7 @@ impl Plant for CoupledPlant {
             }
         }
         if let Some(st) = self.structure.as_mut() {
-            st.loads.clone_from(&st.loads_new);
+            copy_loads(&mut st.loads, &st.loads_new);
         }
         self.step_index = next;
         self.fill_outputs(&kin, out);

@@ -73,7 +73,7 @@ impl BandedMatrix {
                     p = i;
                 }
             }
-            if !(best > 0.0) || !best.is_finite() {
+            if best == 0.0 || !best.is_finite() {
                 return Err(k);
             }
             self.pivots[k] = p;
@@ -88,11 +88,15 @@ impl BandedMatrix {
                 let sik = self.slot(i, k);
                 let l = self.data[sik] / pivot;
                 self.data[sik] = l;
-                if l != 0.0 {
-                    for j in k + 1..=last_col {
-                        let skj = self.slot(k, j);
-                        let sij = self.slot(i, j);
-                        self.data[sij] -= l * self.data[skj];
+                if l != 0.0 && last_col > k {
+                    // Rows are stored column-contiguous, and row k lies before row i without
+                    // overlap ((i − k)(width − 1) ≥ kl + ku), so this is an axpy on two slices.
+                    let len = last_col - k;
+                    let rk = self.slot(k, k + 1);
+                    let ri = self.slot(i, k + 1);
+                    let (head, tail) = self.data.split_at_mut(ri);
+                    for (x, y) in tail[..len].iter_mut().zip(&head[rk..rk + len]) {
+                        *x -= l * y;
                     }
                 }
             }
@@ -101,7 +105,9 @@ impl BandedMatrix {
     }
     /// Solves `A x = b` in place after [`factor`](Self::factor).
     pub fn solve(&self, b: &mut [f64]) {
-        let (n, kl, ku) = (self.n, self.kl, self.ku);
+        let (n, kl, ku, w) = (self.n, self.kl, self.ku, self.width);
+        // Forward: the row interchanges and multipliers in the order they were made. The
+        // multiplier of row i in column k sits at slot(i, k) = i w + k + kl − i.
         for k in 0..n {
             let p = self.pivots[k];
             if p != k {
@@ -109,17 +115,23 @@ impl BandedMatrix {
             }
             let bk = b[k];
             if bk != 0.0 {
-                for i in k + 1..=(k + kl).min(n - 1) {
-                    b[i] -= self.data[self.slot(i, k)] * bk;
+                let last = (k + kl).min(n - 1);
+                for (i, bi) in b.iter_mut().enumerate().take(last + 1).skip(k + 1) {
+                    *bi -= self.data[i * (w - 1) + k + kl] * bk;
                 }
             }
         }
+        // Backward: row k of U holds columns k..=k+kl+ku contiguously from slot(k, k).
         for k in (0..n).rev() {
+            let start = k * w + kl;
+            let len = (kl + ku).min(n - 1 - k);
+            let row = &self.data[start..start + len + 1];
+            let tail = &b[k + 1..k + 1 + len];
             let mut s = b[k];
-            for j in k + 1..=(k + kl + ku).min(n - 1) {
-                s -= self.data[self.slot(k, j)] * b[j];
+            for (a, x) in row[1..].iter().zip(tail) {
+                s -= a * x;
             }
-            b[k] = s / self.data[self.slot(k, k)];
+            b[k] = s / row[0];
         }
     }
 }
@@ -136,7 +148,9 @@ mod tests {
         let mut dense = faer::Mat::<f64>::zeros(n, n);
         let mut seed = 12345u64;
         let mut rnd = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((seed >> 33) as f64 / (1u64 << 31) as f64) - 0.5
         };
         for i in 0..n {

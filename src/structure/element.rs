@@ -16,7 +16,7 @@
 #![allow(non_snake_case)]
 
 use super::model::Element;
-use super::rotation::{exp_crv, left_jacobian, left_jacobian_inverse, log_crv, skew};
+use super::rotation::{exp_crv, half_angle_operators, log_crv, skew};
 use nalgebra::{Matrix3, SMatrix, SVector, Vector3, Vector6};
 
 /// 6x12 strain–displacement matrix.
@@ -32,18 +32,27 @@ pub struct Kinematics {
     /// (γ, κ) in the midpoint section frame.
     pub strain: Vector6<f64>,
     pub b: BMatrix,
+    /// Midpoint section frame `C_m` (a from section).
+    pub cm: Matrix3<f64>,
+    /// The split `Q` of the midpoint rotation increment.
+    pub q: Matrix3<f64>,
 }
 
 /// Strains and `B` of element `e` at end positions `r` and end triads `c` (node triads; the
 /// element's constant offsets are applied here).
-pub fn kinematics(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Matrix3<f64>, c2: &Matrix3<f64>) -> Kinematics {
+pub fn kinematics(
+    e: &Element,
+    r1: &Vector3<f64>,
+    r2: &Vector3<f64>,
+    c1: &Matrix3<f64>,
+    c2: &Matrix3<f64>,
+) -> Kinematics {
     let ce1 = c1 * e.node_to_section[0];
     let ce2 = c2 * e.node_to_section[1];
     let phi = log_crv(&(ce1.transpose() * ce2));
-    let jli = left_jacobian_inverse(&phi);
-    let half = phi * 0.5;
-    let cm = ce1 * exp_crv(&half);
-    let q = ce1 * left_jacobian(&half) * jli * ce1.transpose() * 0.5;
+    let (jli, exp_half, jl_half) = half_angle_operators(&phi);
+    let cm = ce1 * exp_half;
+    let q = ce1 * jl_half * jli * ce1.transpose() * 0.5;
     let dr = r2 - r1;
     let inv_l = 1.0 / e.length_m;
     let gamma = cm.transpose() * dr * inv_l - e.initial_force_strain;
@@ -62,17 +71,29 @@ pub fn kinematics(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Matrix
     let mut strain = Vector6::zeros();
     strain.fixed_rows_mut::<3>(0).copy_from(&gamma);
     strain.fixed_rows_mut::<3>(3).copy_from(&kappa);
-    Kinematics { strain, b }
+    Kinematics { strain, b, cm, q }
 }
 
 /// Internal force vector `L Bᵀ S ε`.
-pub fn internal_forces(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Matrix3<f64>, c2: &Matrix3<f64>) -> ElementVector {
+pub fn internal_forces(
+    e: &Element,
+    r1: &Vector3<f64>,
+    r2: &Vector3<f64>,
+    c1: &Matrix3<f64>,
+    c2: &Matrix3<f64>,
+) -> ElementVector {
     let k = kinematics(e, r1, r2, c1, c2);
     k.b.transpose() * (e.stiffness * k.strain) * e.length_m
 }
 
 /// Strain energy `½ L εᵀ S ε`, J.
-pub fn strain_energy(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Matrix3<f64>, c2: &Matrix3<f64>) -> f64 {
+pub fn strain_energy(
+    e: &Element,
+    r1: &Vector3<f64>,
+    r2: &Vector3<f64>,
+    c1: &Matrix3<f64>,
+    c2: &Matrix3<f64>,
+) -> f64 {
     let k = kinematics(e, r1, r2, c1, c2);
     0.5 * e.length_m * k.strain.dot(&(e.stiffness * k.strain))
 }
@@ -80,8 +101,11 @@ pub fn strain_energy(e: &Element, r1: &Vector3<f64>, r2: &Vector3<f64>, c1: &Mat
 /// Step of the forward differences of the geometric stiffness (rad, and m per metre of element).
 const GEOMETRIC_STEP: f64 = 1e-7;
 
-/// Internal forces and the tangent: `L Bᵀ S B` (analytic) plus the geometric part, the forward
-/// difference of `L B(q)ᵀ σ` at frozen stress resultants `σ = S ε` over the twelve increments.
+/// Internal forces and the tangent: `L Bᵀ S B` (analytic) plus the geometric part at frozen
+/// stress resultants `σ = S ε`. Its translational columns are analytic: `ΔR` enters `L Bᵀ σ` only
+/// through `(I − Q)ᵀ (n × ΔR)` and `Qᵀ (n × ΔR)` (`n = C_m N`, the axial and shear force in a), whose
+/// derivative is `(I − Q)ᵀ skew(n)` and `Qᵀ skew(n)`. Its rotational columns are forward
+/// differences of `L B(q)ᵀ σ` over the six rotation increments.
 pub fn forces_and_tangent(
     e: &Element,
     r1: &Vector3<f64>,
@@ -97,31 +121,30 @@ pub fn forces_and_tangent(
     *forces = k.b.transpose() * sigma * l;
     let sb = e.stiffness * k.b;
     *tangent = k.b.transpose() * sb * l;
-    for j in 0..12 {
+    // Translational geometric columns.
+    let n_a = k.cm * sigma.fixed_rows::<3>(0);
+    let q = k.q;
+    let sn = skew(&n_a);
+    let g1 = (Matrix3::identity() - q).transpose() * sn;
+    let g2 = q.transpose() * sn;
+    // d/dR2 = +, d/dR1 = −.
+    for (rows, g) in [(3usize, g1), (9usize, g2)] {
+        for (cols, sign) in [(0usize, -1.0), (6usize, 1.0)] {
+            let mut blk = tangent.fixed_view_mut::<3, 3>(rows, cols);
+            blk += g * sign;
+        }
+    }
+    for j in [3usize, 4, 5, 9, 10, 11] {
         let axis = j % 3;
         let mut d = Vector3::zeros();
-        let (mut p1, mut p2, mut q1, mut q2) = (*r1, *r2, *c1, *c2);
-        match j / 3 {
-            0 => {
-                d[axis] = GEOMETRIC_STEP * l;
-                p1 += d;
-            }
-            1 => {
-                d[axis] = GEOMETRIC_STEP;
-                q1 = exp_crv(&d) * c1;
-            }
-            2 => {
-                d[axis] = GEOMETRIC_STEP * l;
-                p2 += d;
-            }
-            _ => {
-                d[axis] = GEOMETRIC_STEP;
-                q2 = exp_crv(&d) * c2;
-            }
-        }
-        let h = d[axis];
-        let kp = kinematics(e, &p1, &p2, &q1, &q2);
-        let col = (kp.b - k.b).transpose() * sigma * (l / h);
+        d[axis] = GEOMETRIC_STEP;
+        let (q1, q2) = if j < 6 {
+            (exp_crv(&d) * c1, *c2)
+        } else {
+            (*c1, exp_crv(&d) * c2)
+        };
+        let kp = kinematics(e, r1, r2, &q1, &q2);
+        let col = (kp.b - k.b).transpose() * sigma * (l / GEOMETRIC_STEP);
         let mut t = tangent.column_mut(j);
         t += col;
     }
@@ -172,10 +195,21 @@ mod tests {
         for j in 0..12 {
             let (a1, a2, b1, b2) = perturb(j, h);
             let (m1, m2, n1, n2) = perturb(j, -h);
-            let du = (strain_energy(&e, &a1, &a2, &b1, &b2) - strain_energy(&e, &m1, &m2, &n1, &n2)) / (2.0 * h);
-            assert!((du - f[j]).abs() < 1e-6 * (1.0 + f.norm()), "gradient {j}: {du} vs {}", f[j]);
-            let df = (internal_forces(&e, &a1, &a2, &b1, &b2) - internal_forces(&e, &m1, &m2, &n1, &n2)) / (2.0 * h);
-            assert!((df - k.column(j)).norm() < 1e-5 * (1.0 + k.norm()), "tangent column {j}");
+            let du = (strain_energy(&e, &a1, &a2, &b1, &b2)
+                - strain_energy(&e, &m1, &m2, &n1, &n2))
+                / (2.0 * h);
+            assert!(
+                (du - f[j]).abs() < 1e-6 * (1.0 + f.norm()),
+                "gradient {j}: {du} vs {}",
+                f[j]
+            );
+            let df = (internal_forces(&e, &a1, &a2, &b1, &b2)
+                - internal_forces(&e, &m1, &m2, &n1, &n2))
+                / (2.0 * h);
+            assert!(
+                (df - k.column(j)).norm() < 1e-5 * (1.0 + k.norm()),
+                "tangent column {j}"
+            );
         }
     }
 }
