@@ -75,3 +75,22 @@ fn hale_wing_flutter_speed_and_frequency() {
     assert!((31.0..=35.0).contains(&v));
     assert!((20.0..=25.0).contains(&w));
 }
+
+/// The stiffened HALE aircraft (paper Table 4: flutter at 74 m/s): onset within 10%, about the
+/// undeformed wing (no gravity, zero incidence, no prescribed motion) with a 48-row wake.
+/// Measured here: 75.0 m/s at 49.4 rad/s (145 s on 2 cores).
+#[test]
+#[ignore = "about 150 s: cargo test --release --test coupled_flutter -- --ignored"]
+fn stiffened_hale_flutter_speed() {
+    let o: Vec<String> = [
+        "flight.gravity_m_s2=0",
+        "flight.alpha_deg=0",
+        "coupling.motion.kind=none",
+        "aero.wake_rows=48",
+    ]
+    .map(String::from)
+    .to_vec();
+    let (v, w) = sweep("config/hale-aircraft.toml", &o, &[66.0, 70.0, 74.0, 78.0, 82.0]);
+    eprintln!("stiffened HALE flutter: {v:.2} m/s at {w:.2} rad/s");
+    assert!((v - 74.0).abs() / 74.0 < 0.10);
+}
