@@ -1,1 +1,3 @@
-//! See the crate documentation.
+//! Aerodynamics: vectorised Biot–Savart kernels ([`simd`]) and the far-field treecode ([`treecode`]).
+pub mod simd;
+pub mod treecode;

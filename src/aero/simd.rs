@@ -1,0 +1,522 @@
+//! Vectorised Biot–Savart kernel for straight vortex segments with the offset (van Garrel) core.
+//!
+//! The induced velocity of a straight segment from `x1` to `x2` with circulation `Γ` at a point `p` is
+//! (REFERENCE.md, "Biot–Savart segment kernel with an offset core"; van Garrel 2003, as used by
+//! OpenFAST's free vortex wake):
+//!
+//! ```text
+//! v = Γ/(4π) · (|r1| + |r2|) / (|r1| |r2| (|r1| |r2| + r1·r2) + (rc |r0|)²) · (r1 × r2),
+//! r1 = p − x1,  r2 = p − x2,  r0 = x2 − x1,
+//! ```
+//!
+//! which is Katz & Plotkin Eq. 10.115 rewritten so that it needs two square roots and one division,
+//! with the regularising term `(rc |r0|)²` added to the denominator (`rc` = core radius in metres;
+//! `rc = 0` gives the singular law, Eq. (10) of the paper).
+//!
+//! Data are structure-of-arrays slices ([`SegmentSlices`], [`PointSlices`], [`VelocitySlicesMut`]) so
+//! the same buffers serve the scalar reference, the SIMD kernel and the treecode. The SIMD kernels put
+//! targets in the vector lanes and broadcast one segment at a time, so each target's sum runs over the
+//! segments in the same order as the scalar reference: results are independent of how targets are
+//! chunked or split across threads. SIMD is reached through [`pulp`] with run-time dispatch
+//! ([`pulp::Arch`] picks AVX2+FMA, SSE or scalar on x86-64, NEON on aarch64), never
+//! `target-cpu=native`.
+//!
+//! All functions *add* the induced velocity to the output (so several source sets can be summed
+//! into one buffer); clear the output first for a fresh sum.
+//!
+//! Degenerate pairs (a target on the segment or its extension, at an end point, or a zero-length
+//! segment) give exactly zero when `rc = 0` instead of a NaN: the kernel sets the factor to zero when
+//! the denominator is not positive.
+
+use pulp::{Arch, Simd, WithSimd};
+
+/// 1 / (4π).
+pub const INV_FOUR_PI: f64 = 0.25 / core::f64::consts::PI;
+
+/// Floating-point operations per target–segment pair in the vectorised part of the f64 kernel,
+/// counting a fused multiply-add as two, a square root and a division as one each: 6 subtractions
+/// for `r1`, `r2`; 10 for `|r1|²`, `|r2|²`; 2 square roots; 5 for `r1·r2`; 9 for `r1 × r2`; 4 for the
+/// denominator; 2 for `Γ (|r1| + |r2|)`; 1 division; 6 for the three accumulating FMAs. The
+/// per-segment scalar work (`rc² |r0|²`, 9 flops, shared by all lanes) and the final `1/(4π)` scaling
+/// (per target) are not counted.
+pub const FLOPS_PER_PAIR: u64 = 45;
+
+/// Segments as structure-of-arrays: segment `k` runs from `(x1[k], y1[k], z1[k])` to
+/// `(x2[k], y2[k], z2[k])` (metres) and carries circulation `gamma[k]` (m²/s), positive by the
+/// right-hand rule about the direction `x1 → x2`. All slices must have the same length.
+#[derive(Debug, Clone, Copy)]
+pub struct SegmentSlices<'a> {
+    pub x1: &'a [f64],
+    pub y1: &'a [f64],
+    pub z1: &'a [f64],
+    pub x2: &'a [f64],
+    pub y2: &'a [f64],
+    pub z2: &'a [f64],
+    pub gamma: &'a [f64],
+}
+
+impl SegmentSlices<'_> {
+    /// Number of segments (the length of the shortest slice, so a mismatch can never read out of
+    /// bounds; [`SegmentSlices::is_consistent`] tells whether the lengths agree).
+    pub fn len(&self) -> usize {
+        self.x1
+            .len()
+            .min(self.y1.len())
+            .min(self.z1.len())
+            .min(self.x2.len())
+            .min(self.y2.len())
+            .min(self.z2.len())
+            .min(self.gamma.len())
+    }
+
+    /// True when there are no segments.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// True when all seven slices have the same length.
+    pub fn is_consistent(&self) -> bool {
+        let n = self.x1.len();
+        [
+            self.y1.len(),
+            self.z1.len(),
+            self.x2.len(),
+            self.y2.len(),
+            self.z2.len(),
+            self.gamma.len(),
+        ]
+        .iter()
+        .all(|&m| m == n)
+    }
+}
+
+/// Points (metres) as structure-of-arrays.
+#[derive(Debug, Clone, Copy)]
+pub struct PointSlices<'a> {
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    pub z: &'a [f64],
+}
+
+impl PointSlices<'_> {
+    /// Number of points (shortest slice).
+    pub fn len(&self) -> usize {
+        self.x.len().min(self.y.len()).min(self.z.len())
+    }
+
+    /// True when there are no points.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
+/// Velocity output (m/s) as structure-of-arrays, one entry per target point.
+#[derive(Debug)]
+pub struct VelocitySlicesMut<'a> {
+    pub u: &'a mut [f64],
+    pub v: &'a mut [f64],
+    pub w: &'a mut [f64],
+}
+
+impl VelocitySlicesMut<'_> {
+    /// Number of entries (shortest slice).
+    pub fn len(&self) -> usize {
+        self.u.len().min(self.v.len()).min(self.w.len())
+    }
+
+    /// True when there are no entries.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Sets every component to zero.
+    pub fn fill_zero(&mut self) {
+        self.u.fill(0.0);
+        self.v.fill(0.0);
+        self.w.fill(0.0);
+    }
+}
+
+/// Scalar reference: adds to `out` the velocity induced at every target by every segment, with the
+/// offset core of radius `core_radius_m` (module docs). Plain IEEE operations, no FMA: the
+/// yardstick the vectorised kernels are tested against.
+pub fn add_velocities_scalar(
+    segments: &SegmentSlices<'_>,
+    targets: &PointSlices<'_>,
+    core_radius_m: f64,
+    out: &mut VelocitySlicesMut<'_>,
+) {
+    let n_t = targets.len().min(out.len());
+    let rc2 = core_radius_m * core_radius_m;
+    for i in 0..n_t {
+        let (px, py, pz) = (targets.x[i], targets.y[i], targets.z[i]);
+        let (mut u, mut v, mut w) = (0.0, 0.0, 0.0);
+        for k in 0..segments.len() {
+            let (du, dv, dw) = segment_velocity_scalar(segments, k, px, py, pz, rc2);
+            u += du;
+            v += dv;
+            w += dw;
+        }
+        out.u[i] += u * INV_FOUR_PI;
+        out.v[i] += v * INV_FOUR_PI;
+        out.w[i] += w * INV_FOUR_PI;
+    }
+}
+
+/// Velocity of segment `k` at `(px, py, pz)` times 4π (scalar, no FMA); `rc2` = core radius².
+#[allow(clippy::many_single_char_names)]
+#[inline]
+fn segment_velocity_scalar(
+    s: &SegmentSlices<'_>,
+    k: usize,
+    px: f64,
+    py: f64,
+    pz: f64,
+    rc2: f64,
+) -> (f64, f64, f64) {
+    let (r1x, r1y, r1z) = (px - s.x1[k], py - s.y1[k], pz - s.z1[k]);
+    let (r2x, r2y, r2z) = (px - s.x2[k], py - s.y2[k], pz - s.z2[k]);
+    let (r0x, r0y, r0z) = (s.x2[k] - s.x1[k], s.y2[k] - s.y1[k], s.z2[k] - s.z1[k]);
+    let r1 = (r1x * r1x + r1y * r1y + r1z * r1z).sqrt();
+    let r2 = (r2x * r2x + r2y * r2y + r2z * r2z).sqrt();
+    let dot = r1x * r2x + r1y * r2y + r1z * r2z;
+    let r1r2 = r1 * r2;
+    let denom = r1r2 * (r1r2 + dot) + rc2 * (r0x * r0x + r0y * r0y + r0z * r0z);
+    let f = if denom > 0.0 {
+        s.gamma[k] * (r1 + r2) / denom
+    } else {
+        0.0
+    };
+    (
+        f * (r1y * r2z - r1z * r2y),
+        f * (r1z * r2x - r1x * r2z),
+        f * (r1x * r2y - r1y * r2x),
+    )
+}
+
+/// Vectorised f64 kernel with run-time dispatch: same result as [`add_velocities_scalar`] up to
+/// rounding (FMA contraction), in the same summation order.
+pub fn add_velocities(
+    arch: Arch,
+    segments: &SegmentSlices<'_>,
+    targets: &PointSlices<'_>,
+    core_radius_m: f64,
+    out: &mut VelocitySlicesMut<'_>,
+) {
+    struct Op<'a, 'b, 'c> {
+        segments: &'a SegmentSlices<'a>,
+        targets: &'b PointSlices<'b>,
+        rc2: f64,
+        out: &'c mut VelocitySlicesMut<'c>,
+    }
+    impl WithSimd for Op<'_, '_, '_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, simd: S) {
+            let n = self.targets.len().min(self.out.len());
+            add_velocities_simd(
+                simd,
+                self.segments,
+                self.targets.x,
+                self.targets.y,
+                self.targets.z,
+                0..n,
+                self.rc2,
+                INV_FOUR_PI,
+                self.out,
+            );
+        }
+    }
+    // Reborrow `out` for the dispatch; lifetimes are unified by the struct.
+    let mut out_local = VelocitySlicesMut {
+        u: &mut *out.u,
+        v: &mut *out.v,
+        w: &mut *out.w,
+    };
+    let segs = *segments;
+    let tgts = *targets;
+    arch.dispatch(Op {
+        segments: &segs,
+        targets: &tgts,
+        rc2: core_radius_m * core_radius_m,
+        out: &mut out_local,
+    });
+}
+
+/// The lane-parallel f64 kernel, generic over the instruction set: adds `scale ×` (4π × velocity)
+/// of all `segments` at the targets with indices in `range` (into the target and output slices).
+/// `rc2` = core radius². Inlined into the caller's dispatched function (the treecode calls it with
+/// the SIMD token it already holds).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn add_velocities_simd<S: Simd>(
+    simd: S,
+    segments: &SegmentSlices<'_>,
+    tx: &[f64],
+    ty: &[f64],
+    tz: &[f64],
+    range: core::ops::Range<usize>,
+    rc2: f64,
+    scale: f64,
+    out: &mut VelocitySlicesMut<'_>,
+) {
+    let lanes = S::F64_LANES;
+    let n_s = segments.len();
+    let (x1, y1, z1) = (
+        &segments.x1[..n_s],
+        &segments.y1[..n_s],
+        &segments.z1[..n_s],
+    );
+    let (x2, y2, z2) = (
+        &segments.x2[..n_s],
+        &segments.y2[..n_s],
+        &segments.z2[..n_s],
+    );
+    let gamma = &segments.gamma[..n_s];
+    let zero = simd.splat_f64s(0.0);
+    let scale_v = simd.splat_f64s(scale);
+    let mut i = range.start;
+    while i < range.end {
+        let m = lanes.min(range.end - i);
+        let px = simd.partial_load_f64s(&tx[i..i + m]);
+        let py = simd.partial_load_f64s(&ty[i..i + m]);
+        let pz = simd.partial_load_f64s(&tz[i..i + m]);
+        let mut au = zero;
+        let mut av = zero;
+        let mut aw = zero;
+        for k in 0..n_s {
+            let (ax, ay, az) = (x1[k], y1[k], z1[k]);
+            let (bx, by, bz) = (x2[k], y2[k], z2[k]);
+            let (r0x, r0y, r0z) = (bx - ax, by - ay, bz - az);
+            let core = simd.splat_f64s(rc2 * (r0x * r0x + r0y * r0y + r0z * r0z));
+            let r1x = simd.sub_f64s(px, simd.splat_f64s(ax));
+            let r1y = simd.sub_f64s(py, simd.splat_f64s(ay));
+            let r1z = simd.sub_f64s(pz, simd.splat_f64s(az));
+            let r2x = simd.sub_f64s(px, simd.splat_f64s(bx));
+            let r2y = simd.sub_f64s(py, simd.splat_f64s(by));
+            let r2z = simd.sub_f64s(pz, simd.splat_f64s(bz));
+            let r1sq = simd.mul_add_f64s(
+                r1z,
+                r1z,
+                simd.mul_add_f64s(r1y, r1y, simd.mul_f64s(r1x, r1x)),
+            );
+            let r2sq = simd.mul_add_f64s(
+                r2z,
+                r2z,
+                simd.mul_add_f64s(r2y, r2y, simd.mul_f64s(r2x, r2x)),
+            );
+            let r1 = simd.sqrt_f64s(r1sq);
+            let r2 = simd.sqrt_f64s(r2sq);
+            let dot = simd.mul_add_f64s(
+                r1z,
+                r2z,
+                simd.mul_add_f64s(r1y, r2y, simd.mul_f64s(r1x, r2x)),
+            );
+            let r1r2 = simd.mul_f64s(r1, r2);
+            let denom = simd.mul_add_f64s(r1r2, simd.add_f64s(r1r2, dot), core);
+            let num = simd.mul_f64s(simd.splat_f64s(gamma[k]), simd.add_f64s(r1, r2));
+            let f = simd.div_f64s(num, denom);
+            let f = simd.select_f64s(simd.greater_than_f64s(denom, zero), f, zero);
+            let cx = simd.sub_f64s(simd.mul_f64s(r1y, r2z), simd.mul_f64s(r1z, r2y));
+            let cy = simd.sub_f64s(simd.mul_f64s(r1z, r2x), simd.mul_f64s(r1x, r2z));
+            let cz = simd.sub_f64s(simd.mul_f64s(r1x, r2y), simd.mul_f64s(r1y, r2x));
+            au = simd.mul_add_f64s(f, cx, au);
+            av = simd.mul_add_f64s(f, cy, av);
+            aw = simd.mul_add_f64s(f, cz, aw);
+        }
+        let ou = simd.partial_load_f64s(&out.u[i..i + m]);
+        let ov = simd.partial_load_f64s(&out.v[i..i + m]);
+        let ow = simd.partial_load_f64s(&out.w[i..i + m]);
+        simd.partial_store_f64s(&mut out.u[i..i + m], simd.mul_add_f64s(au, scale_v, ou));
+        simd.partial_store_f64s(&mut out.v[i..i + m], simd.mul_add_f64s(av, scale_v, ov));
+        simd.partial_store_f64s(&mut out.w[i..i + m], simd.mul_add_f64s(aw, scale_v, ow));
+        i += m;
+    }
+}
+
+/// Largest number of segments summed in f32 before the partial sum is added to the f64
+/// accumulator in [`add_velocities_f32`].
+pub const F32_BLOCK: usize = 64;
+
+/// Mixed-precision variant for far-field use: coordinates are shifted to a local origin (the first
+/// target of each lane group) in f64 and rounded to f32, the kernel runs in f32 (twice the lanes
+/// of f64), partial sums over blocks of at most [`F32_BLOCK`] segments are kept in f32 and then
+/// added to f64 accumulators. Intended for segments well separated from the targets (distance a
+/// few times the segment length or more), where the relative error stays near f32 rounding
+/// (~1e-6; see `tests/treecode_kernel.rs`). Close to a segment the f32 cancellation in
+/// `|r1||r2| + r1·r2` degrades it: use [`add_velocities`] there.
+pub fn add_velocities_f32(
+    arch: Arch,
+    segments: &SegmentSlices<'_>,
+    targets: &PointSlices<'_>,
+    core_radius_m: f64,
+    out: &mut VelocitySlicesMut<'_>,
+) {
+    struct Op<'a, 'b, 'c> {
+        segments: &'a SegmentSlices<'a>,
+        targets: &'b PointSlices<'b>,
+        rc2: f64,
+        out: &'c mut VelocitySlicesMut<'c>,
+    }
+    impl WithSimd for Op<'_, '_, '_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, simd: S) {
+            add_velocities_f32_simd(simd, self.segments, self.targets, self.rc2, self.out);
+        }
+    }
+    let mut out_local = VelocitySlicesMut {
+        u: &mut *out.u,
+        v: &mut *out.v,
+        w: &mut *out.w,
+    };
+    let segs = *segments;
+    let tgts = *targets;
+    arch.dispatch(Op {
+        segments: &segs,
+        targets: &tgts,
+        rc2: core_radius_m * core_radius_m,
+        out: &mut out_local,
+    });
+}
+
+/// Largest f32 lane count handled (AVX-512 has 16).
+const MAX_F32_LANES: usize = 16;
+
+#[inline(always)]
+fn add_velocities_f32_simd<S: Simd>(
+    simd: S,
+    segments: &SegmentSlices<'_>,
+    targets: &PointSlices<'_>,
+    rc2: f64,
+    out: &mut VelocitySlicesMut<'_>,
+) {
+    let lanes = S::F32_LANES.min(MAX_F32_LANES);
+    let n_t = targets.len().min(out.len());
+    let n_s = segments.len();
+    let zero = simd.splat_f32s(0.0);
+    let rc2_32 = rc2 as f32;
+    let mut local = [[0.0_f32; MAX_F32_LANES]; 3];
+    let mut i = 0;
+    while i < n_t {
+        let m = lanes.min(n_t - i);
+        // Local origin: the first target of the group.
+        let (ox, oy, oz) = (targets.x[i], targets.y[i], targets.z[i]);
+        for l in 0..m {
+            local[0][l] = (targets.x[i + l] - ox) as f32;
+            local[1][l] = (targets.y[i + l] - oy) as f32;
+            local[2][l] = (targets.z[i + l] - oz) as f32;
+        }
+        let px = simd.partial_load_f32s(&local[0][..m]);
+        let py = simd.partial_load_f32s(&local[1][..m]);
+        let pz = simd.partial_load_f32s(&local[2][..m]);
+        let mut acc = [[0.0_f64; MAX_F32_LANES]; 3];
+        let mut k0 = 0;
+        while k0 < n_s {
+            let k1 = (k0 + F32_BLOCK).min(n_s);
+            let mut au = zero;
+            let mut av = zero;
+            let mut aw = zero;
+            for k in k0..k1 {
+                let ax = (segments.x1[k] - ox) as f32;
+                let ay = (segments.y1[k] - oy) as f32;
+                let az = (segments.z1[k] - oz) as f32;
+                let bx = (segments.x2[k] - ox) as f32;
+                let by = (segments.y2[k] - oy) as f32;
+                let bz = (segments.z2[k] - oz) as f32;
+                let (r0x, r0y, r0z) = (bx - ax, by - ay, bz - az);
+                let core = simd.splat_f32s(rc2_32 * (r0x * r0x + r0y * r0y + r0z * r0z));
+                let r1x = simd.sub_f32s(px, simd.splat_f32s(ax));
+                let r1y = simd.sub_f32s(py, simd.splat_f32s(ay));
+                let r1z = simd.sub_f32s(pz, simd.splat_f32s(az));
+                let r2x = simd.sub_f32s(px, simd.splat_f32s(bx));
+                let r2y = simd.sub_f32s(py, simd.splat_f32s(by));
+                let r2z = simd.sub_f32s(pz, simd.splat_f32s(bz));
+                let r1sq = simd.mul_add_f32s(
+                    r1z,
+                    r1z,
+                    simd.mul_add_f32s(r1y, r1y, simd.mul_f32s(r1x, r1x)),
+                );
+                let r2sq = simd.mul_add_f32s(
+                    r2z,
+                    r2z,
+                    simd.mul_add_f32s(r2y, r2y, simd.mul_f32s(r2x, r2x)),
+                );
+                let r1 = simd.sqrt_f32s(r1sq);
+                let r2 = simd.sqrt_f32s(r2sq);
+                let dot = simd.mul_add_f32s(
+                    r1z,
+                    r2z,
+                    simd.mul_add_f32s(r1y, r2y, simd.mul_f32s(r1x, r2x)),
+                );
+                let r1r2 = simd.mul_f32s(r1, r2);
+                let denom = simd.mul_add_f32s(r1r2, simd.add_f32s(r1r2, dot), core);
+                let num = simd.mul_f32s(
+                    simd.splat_f32s(segments.gamma[k] as f32),
+                    simd.add_f32s(r1, r2),
+                );
+                let f = simd.div_f32s(num, denom);
+                let f = simd.select_f32s(simd.greater_than_f32s(denom, zero), f, zero);
+                let cx = simd.sub_f32s(simd.mul_f32s(r1y, r2z), simd.mul_f32s(r1z, r2y));
+                let cy = simd.sub_f32s(simd.mul_f32s(r1z, r2x), simd.mul_f32s(r1x, r2z));
+                let cz = simd.sub_f32s(simd.mul_f32s(r1x, r2y), simd.mul_f32s(r1y, r2x));
+                au = simd.mul_add_f32s(f, cx, au);
+                av = simd.mul_add_f32s(f, cy, av);
+                aw = simd.mul_add_f32s(f, cz, aw);
+            }
+            let mut block = [[0.0_f32; MAX_F32_LANES]; 3];
+            simd.partial_store_f32s(&mut block[0][..m], au);
+            simd.partial_store_f32s(&mut block[1][..m], av);
+            simd.partial_store_f32s(&mut block[2][..m], aw);
+            for c in 0..3 {
+                for l in 0..m {
+                    acc[c][l] += f64::from(block[c][l]);
+                }
+            }
+            k0 = k1;
+        }
+        for l in 0..m {
+            out.u[i + l] += acc[0][l] * INV_FOUR_PI;
+            out.v[i + l] += acc[1][l] * INV_FOUR_PI;
+            out.w[i + l] += acc[2][l] * INV_FOUR_PI;
+        }
+        i += m;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A unit-circulation segment of length 2 along x, centred at the origin, seen from (0, 1, 0):
+    /// Katz & Plotkin Eq. 2.68 gives |v| = Γ/(4π h) (cos θ1 − cos θ2) = (1/(4π)) · 2/√2, along +z
+    /// for a target on +y (right-hand rule about +x), with no core.
+    #[test]
+    fn single_segment_matches_closed_form() {
+        let seg = SegmentSlices {
+            x1: &[-1.0],
+            y1: &[0.0],
+            z1: &[0.0],
+            x2: &[1.0],
+            y2: &[0.0],
+            z2: &[0.0],
+            gamma: &[1.0],
+        };
+        let tgt = PointSlices {
+            x: &[0.0],
+            y: &[1.0],
+            z: &[0.0],
+        };
+        let (mut u, mut v, mut w) = ([0.0], [0.0], [0.0]);
+        let mut out = VelocitySlicesMut {
+            u: &mut u,
+            v: &mut v,
+            w: &mut w,
+        };
+        add_velocities_scalar(&seg, &tgt, 0.0, &mut out);
+        let expected = INV_FOUR_PI * 2.0 / 2.0_f64.sqrt();
+        assert!((w[0] - expected).abs() < 1e-15, "{} vs {expected}", w[0]);
+        assert_eq!(u[0], 0.0);
+        assert_eq!(v[0], 0.0);
+    }
+}
