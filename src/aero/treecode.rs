@@ -1,0 +1,1351 @@
+//! Barnes–Hut treecode for the velocity induced by many straight vortex segments (issue 6).
+//!
+//! # Method
+//! - **Sources are segments.** Each segment is a line vortex of circulation `Γ` from `x1` to `x2`;
+//!   its vorticity is `ω dV = Γ dl`. Segments (not rings or particles) are kept so that the near
+//!   field is the exact segment law of [`crate::aero::simd`], each shared lattice edge is one
+//!   segment carrying the difference of its two rings' circulations ([`pack_ring_lattice`]), and a
+//!   closed ring needs no special case: its monopole `Σ Γ dl` simply sums to zero.
+//! - **Tree.** A balanced binary space partition (k-d tree) over the segment midpoints: every node
+//!   is split at the median along the longest side of its midpoint bounding box, until a node holds
+//!   at most `leaf_size` segments. Median splits bound the depth by `log2(N / leaf_size) + 1` and the
+//!   node count by `4 N / (leaf_size + 1) + 1`, whatever the geometry (coincident points included),
+//!   which is what lets every buffer be sized at construction. Targets get their own k-d tree with
+//!   the same rule; its leaves are the target groups that walk the source tree together.
+//! - **Moments** about each cell's centre `c` (the centre of the bounding box of its segments' end
+//!   points), with `s = y − c`, to quadrupole order:
+//!   `M0_a = Σ Γ d_a` (monopole, `d = x2 − x1`), `M1_ja = Σ ∫ s_j ω_a = Σ Γ m_j d_a` (dipole, `m` the
+//!   midpoint relative to `c`), `M2_jka = Σ ∫ s_j s_k ω_a = Σ Γ d_a (m_j m_k + d_j d_k / 12)`
+//!   (quadrupole; the `1/12` is the exact second moment of a uniform line). Leaf moments come
+//!   from the segments, parent moments by shifting the children's (`M1' = M1 + t M0`,
+//!   `M2' = M2 + t M1 + M1 t + t t M0`, `t` = child centre − parent centre).
+//! - **Far-field expansion.** With `K(R) = R/|R|³` and `R = x − c`, the Biot–Savart law
+//!   `u = 1/(4π) ∫ ω × K(x − y) dV` (Saffman, *Vortex Dynamics*, Eq. 2.3.1) expanded in `s` gives
+//!   `4π u = M0 × K − ε_iab M1_ja ∂_j K_b + ½ ε_iab M2_jka ∂_j ∂_k K_b`, evaluated as
+//!   `4π u = (M0 × R)/R³ − A/R³ + 3 (P × R)/R⁵ − (3/(2R⁵)) (2 a(V) + tr × R) + (15/(2R⁷)) (q × R)`
+//!   with `A_i = ε_iab M1_ba`, `P_a = R_j M1_ja`, `V_ab = (M2_a R)_b`, `a(V)_i = ε_iab V_ab`,
+//!   `tr_a = M2_jja`, `q_a = R·M2_a·R` (see `far_field_simd`). The truncation error is of
+//!   octupole order, `O((b/d)³)` relative to the cell's own field.
+//! - **Acceptance criterion.** A source cell of radius `b` (largest distance of any of its segment
+//!   end points from `c`, bounded through the children and the box diagonal) is used through its
+//!   expansion for a whole target leaf when `b < θ d`, `d` the distance from `c` to the target
+//!   leaf's bounding box, so that every target of the group satisfies the classic `b/|R| < θ`.
+//!   Otherwise its children are visited; a leaf that is not accepted is summed directly with the
+//!   SIMD segment kernel and the core. The far field uses the singular kernel (no core): at
+//!   `d > b/θ` the core term `(rc r0)²` is negligible for cores much smaller than the cell.
+//!
+//! # Determinism and threads
+//! A target's velocity depends only on its target leaf's walk of the source tree, which is fixed
+//! by the two trees; threads receive contiguous runs of target leaves and never share a sum, so the
+//! result is bit-identical whatever the thread count ([`Treecode::velocities_threaded`]).
+//!
+//! # Memory
+//! [`Treecode::with_capacities`] sizes every buffer for `max_segments` and `max_targets`; after
+//! that [`Treecode::build`] and [`Treecode::velocities`] allocate nothing (tested with a counting
+//! allocator in `tests/treecode_alloc.rs`). Exceeding a capacity is an error
+//! ([`TreecodeError::CapacityExceeded`]), never a silent reallocation on the step path; grow with
+//! [`Treecode::reserve`] outside the step. [`Treecode::velocities_threaded`] spawns scoped threads,
+//! and spawning a thread allocates its stack: the allocation-free two-core path is
+//! [`Treecode::prepare_targets`] + [`Treecode::evaluate_part`] run on the caller's own persistent
+//! worker threads.
+
+use crate::aero::simd::{
+    add_velocities_simd, PointSlices, SegmentSlices, VelocitySlicesMut, INV_FOUR_PI,
+};
+use pulp::{Arch, Simd, WithSimd};
+
+/// Default leaf size (segments or targets per leaf): the direct/expansion balance measured on
+/// the wake-sheet benchmark (`benches/treecode_scaling.rs`).
+pub const DEFAULT_LEAF_SIZE: usize = 32;
+
+/// Default opening parameter θ: keeps the wake-sheet velocity error under 0.1% of the largest
+/// velocity (`tests/treecode_accuracy.rs`).
+pub const DEFAULT_THETA: f64 = 0.5;
+
+/// Which capacity was exceeded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CapacityKind {
+    Segments,
+    Targets,
+}
+
+/// Errors of the treecode. Small `Copy` values: they can be raised on the step path.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum TreecodeError {
+    /// More segments or targets than the capacity given at construction.
+    #[error("{kind:?}: {needed} exceed the capacity {capacity} given at construction")]
+    CapacityExceeded {
+        kind: CapacityKind,
+        needed: usize,
+        capacity: usize,
+    },
+    /// The seven segment slices (or three point slices) do not have the same length.
+    #[error("structure-of-arrays slices have different lengths")]
+    InconsistentLengths,
+    /// A segment end point or circulation is NaN or infinite.
+    #[error("segment {index} has a non-finite coordinate or circulation")]
+    NonFiniteSegment { index: usize },
+    /// A target coordinate is NaN or infinite.
+    #[error("target {index} has a non-finite coordinate")]
+    NonFiniteTarget { index: usize },
+    /// The output does not have one entry per target.
+    #[error("output has {got} entries for {expected} targets")]
+    OutputLength { got: usize, expected: usize },
+    /// θ outside (0, 1].
+    #[error("opening parameter theta must be in (0, 1] (got {value})")]
+    InvalidTheta { value: f64 },
+    /// Core radius negative or not finite.
+    #[error("core radius must be a finite non-negative length in metres (got {value})")]
+    InvalidCoreRadius { value: f64 },
+    /// A leaf size of zero.
+    #[error("leaf size must be at least 1")]
+    InvalidLeafSize,
+    /// `velocities` before any `build`.
+    #[error("velocities requested before the source tree was built")]
+    NotBuilt,
+}
+
+/// Work counts of one evaluation (sums of integers: independent of the thread split).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TreecodeStats {
+    /// Target–segment pairs summed directly.
+    pub near_pairs: u64,
+    /// Target–cell expansion evaluations.
+    pub far_evaluations: u64,
+}
+
+impl core::ops::AddAssign for TreecodeStats {
+    fn add_assign(&mut self, o: Self) {
+        self.near_pairs += o.near_pairs;
+        self.far_evaluations += o.far_evaluations;
+    }
+}
+
+/// Owned structure-of-arrays segment buffer (see [`SegmentSlices`] for the meaning of the fields).
+#[derive(Debug, Clone, Default)]
+pub struct SegmentBuffer {
+    pub x1: Vec<f64>,
+    pub y1: Vec<f64>,
+    pub z1: Vec<f64>,
+    pub x2: Vec<f64>,
+    pub y2: Vec<f64>,
+    pub z2: Vec<f64>,
+    pub gamma: Vec<f64>,
+}
+
+impl SegmentBuffer {
+    /// Empty buffer able to hold `n` segments without reallocating.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            x1: Vec::with_capacity(n),
+            y1: Vec::with_capacity(n),
+            z1: Vec::with_capacity(n),
+            x2: Vec::with_capacity(n),
+            y2: Vec::with_capacity(n),
+            z2: Vec::with_capacity(n),
+            gamma: Vec::with_capacity(n),
+        }
+    }
+
+    /// Segments that fit without reallocating.
+    pub fn capacity(&self) -> usize {
+        self.x1
+            .capacity()
+            .min(self.y1.capacity())
+            .min(self.z1.capacity())
+            .min(self.x2.capacity())
+            .min(self.y2.capacity())
+            .min(self.z2.capacity())
+            .min(self.gamma.capacity())
+    }
+
+    /// Number of segments held.
+    pub fn len(&self) -> usize {
+        self.x1.len()
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.x1.is_empty()
+    }
+
+    /// Removes all segments, keeping the memory.
+    pub fn clear(&mut self) {
+        self.x1.clear();
+        self.y1.clear();
+        self.z1.clear();
+        self.x2.clear();
+        self.y2.clear();
+        self.z2.clear();
+        self.gamma.clear();
+    }
+
+    /// Appends a segment from `p1` to `p2` (metres) of circulation `gamma_m2_s`. Reallocates only
+    /// past the capacity.
+    pub fn push(&mut self, p1: [f64; 3], p2: [f64; 3], gamma_m2_s: f64) {
+        self.x1.push(p1[0]);
+        self.y1.push(p1[1]);
+        self.z1.push(p1[2]);
+        self.x2.push(p2[0]);
+        self.y2.push(p2[1]);
+        self.z2.push(p2[2]);
+        self.gamma.push(gamma_m2_s);
+    }
+
+    /// Borrowed view.
+    pub fn as_slices(&self) -> SegmentSlices<'_> {
+        SegmentSlices {
+            x1: &self.x1,
+            y1: &self.y1,
+            z1: &self.z1,
+            x2: &self.x2,
+            y2: &self.y2,
+            z2: &self.z2,
+            gamma: &self.gamma,
+        }
+    }
+}
+
+/// Number of unique segments of a lattice of `rows × cols` vortex rings:
+/// `(rows + 1) cols` spanwise plus `rows (cols + 1)` chordwise/streamwise edges.
+pub fn lattice_segment_count(rows: usize, cols: usize) -> usize {
+    (rows + 1) * cols + rows * (cols + 1)
+}
+
+/// Packs a structured lattice of vortex rings into unique segments, each shared edge once with
+/// the difference of its two rings' circulations (Katz & Plotkin §12.3: a ring's edge shared with
+/// its neighbour carries `Γ_k − Γ_neighbour`).
+///
+/// `corners` holds `(rows + 1) × (cols + 1)` points, row-major: corner `(i, j)` at
+/// `i (cols + 1) + j`, `i` the streamwise row (0 at the trailing edge), `j` spanwise. Ring `(i, j)`
+/// (circulation `gamma[i cols + j]`) runs `(i, j) → (i, j+1) → (i+1, j+1) → (i+1, j) → (i, j)`.
+/// Clears `out` first; fails rather than reallocate when `out` is too small.
+pub fn pack_ring_lattice(
+    corners: &PointSlices<'_>,
+    rows: usize,
+    cols: usize,
+    gamma: &[f64],
+    out: &mut SegmentBuffer,
+) -> Result<(), TreecodeError> {
+    let needed = lattice_segment_count(rows, cols);
+    if needed > out.capacity() {
+        return Err(TreecodeError::CapacityExceeded {
+            kind: CapacityKind::Segments,
+            needed,
+            capacity: out.capacity(),
+        });
+    }
+    if corners.len() != (rows + 1) * (cols + 1) || gamma.len() != rows * cols {
+        return Err(TreecodeError::InconsistentLengths);
+    }
+    let p = |i: usize, j: usize| {
+        let k = i * (cols + 1) + j;
+        [corners.x[k], corners.y[k], corners.z[k]]
+    };
+    let g = |i: isize, j: isize| {
+        if i < 0 || j < 0 || i as usize >= rows || j as usize >= cols {
+            0.0
+        } else {
+            gamma[i as usize * cols + j as usize]
+        }
+    };
+    out.clear();
+    // Spanwise edges (i, j) → (i, j+1): forward in ring (i, j), backward in ring (i−1, j).
+    for i in 0..=rows {
+        for j in 0..cols {
+            let (ii, jj) = (i as isize, j as isize);
+            out.push(p(i, j), p(i, j + 1), g(ii, jj) - g(ii - 1, jj));
+        }
+    }
+    // Streamwise edges (i, j) → (i+1, j): forward in ring (i, j−1), backward in ring (i, j).
+    for i in 0..rows {
+        for j in 0..=cols {
+            let (ii, jj) = (i as isize, j as isize);
+            out.push(p(i, j), p(i + 1, j), g(ii, jj - 1) - g(ii, jj));
+        }
+    }
+    Ok(())
+}
+
+/// One k-d tree node: items `start..end` of the permuted order; `left == NO_CHILD` for a leaf.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    start: u32,
+    end: u32,
+    left: u32,
+    right: u32,
+    lo: [f64; 3],
+    hi: [f64; 3],
+}
+
+const NO_CHILD: u32 = u32::MAX;
+
+/// Expansion of one source cell about `centre` (see the module docs for the symbols).
+#[derive(Debug, Clone, Copy, Default)]
+struct Cell {
+    centre: [f64; 3],
+    radius: f64,
+    /// `M0_a`.
+    m0: [f64; 3],
+    /// `M1_ja` as `m1[j][a]`.
+    m1: [[f64; 3]; 3],
+    /// `M2_jka` as `m2[a][jk]`, jk in xx, xy, xz, yy, yz, zz.
+    m2: [[f64; 6]; 3],
+    /// `A_i = ε_iab M1_ba`.
+    anti: [f64; 3],
+    /// `tr_a = M2_jja`.
+    trace: [f64; 3],
+}
+
+/// Node-count bound for `n` items and leaves of at most `leaf` items (median splits).
+fn node_bound(n: usize, leaf: usize) -> usize {
+    4 * n / (leaf + 1) + 2
+}
+
+/// Builds a median-split k-d tree over `keys` (permuting `perm`), pushing nodes in pre-order.
+/// Returns the index of the node made. Recursion depth is `log2(n / leaf) + 1`.
+fn build_kd(
+    nodes: &mut Vec<Node>,
+    perm: &mut [u32],
+    keys: [&[f64]; 3],
+    start: usize,
+    end: usize,
+    leaf: usize,
+) -> u32 {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for &p in &perm[start..end] {
+        for d in 0..3 {
+            let v = keys[d][p as usize];
+            lo[d] = lo[d].min(v);
+            hi[d] = hi[d].max(v);
+        }
+    }
+    let index = nodes.len() as u32;
+    nodes.push(Node {
+        start: start as u32,
+        end: end as u32,
+        left: NO_CHILD,
+        right: NO_CHILD,
+        lo,
+        hi,
+    });
+    if end - start > leaf {
+        let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
+        let dim = if ext[0] >= ext[1] && ext[0] >= ext[2] {
+            0
+        } else if ext[1] >= ext[2] {
+            1
+        } else {
+            2
+        };
+        let key = keys[dim];
+        let half = (end - start) / 2;
+        perm[start..end].select_nth_unstable_by(half, |&a, &b| {
+            key[a as usize]
+                .total_cmp(&key[b as usize])
+                .then(a.cmp(&b))
+        });
+        let mid = start + half;
+        let left = build_kd(nodes, perm, keys, start, mid, leaf);
+        let right = build_kd(nodes, perm, keys, mid, end, leaf);
+        let node = &mut nodes[index as usize];
+        node.left = left;
+        node.right = right;
+    }
+    index
+}
+
+/// The source side: segments in tree order, nodes and their expansions.
+#[derive(Debug)]
+struct SourceTree {
+    segs: SegmentBuffer,
+    key: [Vec<f64>; 3],
+    perm: Vec<u32>,
+    nodes: Vec<Node>,
+    cells: Vec<Cell>,
+    built: bool,
+}
+
+/// The target side: targets in tree order and the leaves (groups) of their tree.
+#[derive(Debug)]
+struct TargetTree {
+    pts: [Vec<f64>; 3],
+    perm: Vec<u32>,
+    nodes: Vec<Node>,
+    leaves: Vec<u32>,
+}
+
+/// Barnes–Hut treecode over vortex segments (module docs). Build once per step with
+/// [`Treecode::build`], then evaluate any number of target sets.
+#[derive(Debug)]
+pub struct Treecode {
+    arch: Arch,
+    leaf_size: usize,
+    max_segments: usize,
+    max_targets: usize,
+    src: SourceTree,
+    tgt: TargetTree,
+    out_sorted: [Vec<f64>; 3],
+}
+
+impl Treecode {
+    /// Treecode for up to `max_segments` segments and as many targets, `leaf_size` items per
+    /// leaf (values below 1 are raised to 1; [`DEFAULT_LEAF_SIZE`] is a good choice).
+    pub fn with_capacity(max_segments: usize, leaf_size: usize) -> Self {
+        Self::with_capacities(max_segments, max_segments, leaf_size)
+    }
+
+    /// Treecode for up to `max_segments` sources and `max_targets` targets. All memory is
+    /// allocated here.
+    pub fn with_capacities(max_segments: usize, max_targets: usize, leaf_size: usize) -> Self {
+        let leaf_size = leaf_size.max(1);
+        let mut tc = Self {
+            arch: Arch::new(),
+            leaf_size,
+            max_segments: 0,
+            max_targets: 0,
+            src: SourceTree {
+                segs: SegmentBuffer::default(),
+                key: [Vec::new(), Vec::new(), Vec::new()],
+                perm: Vec::new(),
+                nodes: Vec::new(),
+                cells: Vec::new(),
+                built: false,
+            },
+            tgt: TargetTree {
+                pts: [Vec::new(), Vec::new(), Vec::new()],
+                perm: Vec::new(),
+                nodes: Vec::new(),
+                leaves: Vec::new(),
+            },
+            out_sorted: [Vec::new(), Vec::new(), Vec::new()],
+        };
+        tc.reserve(max_segments, max_targets);
+        tc
+    }
+
+    /// Grows the capacities to at least the given counts (allocates: call outside the step path).
+    pub fn reserve(&mut self, max_segments: usize, max_targets: usize) {
+        let leaf = self.leaf_size;
+        if max_segments > self.max_segments {
+            let n = max_segments;
+            let nb = node_bound(n, leaf);
+            let s = &mut self.src;
+            let grow = |v: &mut Vec<f64>| v.reserve(n.saturating_sub(v.len()));
+            grow(&mut s.segs.x1);
+            grow(&mut s.segs.y1);
+            grow(&mut s.segs.z1);
+            grow(&mut s.segs.x2);
+            grow(&mut s.segs.y2);
+            grow(&mut s.segs.z2);
+            grow(&mut s.segs.gamma);
+            for k in &mut s.key {
+                grow(k);
+            }
+            s.perm.reserve(n.saturating_sub(s.perm.len()));
+            s.nodes.reserve(nb.saturating_sub(s.nodes.len()));
+            s.cells.reserve(nb.saturating_sub(s.cells.len()));
+            self.max_segments = n;
+        }
+        if max_targets > self.max_targets {
+            let n = max_targets;
+            let nb = node_bound(n, leaf);
+            let t = &mut self.tgt;
+            for k in t.pts.iter_mut().chain(self.out_sorted.iter_mut()) {
+                k.reserve(n.saturating_sub(k.len()));
+            }
+            t.perm.reserve(n.saturating_sub(t.perm.len()));
+            t.nodes.reserve(nb.saturating_sub(t.nodes.len()));
+            t.leaves.reserve(nb.saturating_sub(t.leaves.len()));
+            self.max_targets = n;
+        }
+    }
+
+    /// Capacity for segments.
+    pub fn max_segments(&self) -> usize {
+        self.max_segments
+    }
+
+    /// Capacity for targets.
+    pub fn max_targets(&self) -> usize {
+        self.max_targets
+    }
+
+    /// Items per leaf.
+    pub fn leaf_size(&self) -> usize {
+        self.leaf_size
+    }
+
+    /// Number of source nodes of the last build.
+    pub fn source_node_count(&self) -> usize {
+        self.src.nodes.len()
+    }
+
+    /// Builds the source tree and the expansions of every cell from `segments` (copied, in tree
+    /// order). Allocation-free within the capacity.
+    pub fn build(&mut self, segments: &SegmentSlices<'_>) -> Result<(), TreecodeError> {
+        if !segments.is_consistent() {
+            return Err(TreecodeError::InconsistentLengths);
+        }
+        let n = segments.len();
+        if n > self.max_segments {
+            return Err(TreecodeError::CapacityExceeded {
+                kind: CapacityKind::Segments,
+                needed: n,
+                capacity: self.max_segments,
+            });
+        }
+        for k in 0..n {
+            let ok = segments.x1[k].is_finite()
+                && segments.y1[k].is_finite()
+                && segments.z1[k].is_finite()
+                && segments.x2[k].is_finite()
+                && segments.y2[k].is_finite()
+                && segments.z2[k].is_finite()
+                && segments.gamma[k].is_finite();
+            if !ok {
+                return Err(TreecodeError::NonFiniteSegment { index: k });
+            }
+        }
+        let s = &mut self.src;
+        s.built = false;
+        s.perm.clear();
+        s.perm.extend(0..n as u32);
+        for d in 0..3 {
+            s.key[d].clear();
+        }
+        for k in 0..n {
+            s.key[0].push(0.5 * (segments.x1[k] + segments.x2[k]));
+            s.key[1].push(0.5 * (segments.y1[k] + segments.y2[k]));
+            s.key[2].push(0.5 * (segments.z1[k] + segments.z2[k]));
+        }
+        s.nodes.clear();
+        s.cells.clear();
+        if n > 0 {
+            let [kx, ky, kz] = &s.key;
+            build_kd(
+                &mut s.nodes,
+                &mut s.perm,
+                [kx, ky, kz],
+                0,
+                n,
+                self.leaf_size,
+            );
+        }
+        // Segments in tree order.
+        s.segs.clear();
+        for &p in &s.perm {
+            let p = p as usize;
+            s.segs.push(
+                [segments.x1[p], segments.y1[p], segments.z1[p]],
+                [segments.x2[p], segments.y2[p], segments.z2[p]],
+                segments.gamma[p],
+            );
+        }
+        // Expansions, children before parents (pre-order reversed).
+        s.cells.resize(s.nodes.len(), Cell::default());
+        for ni in (0..s.nodes.len()).rev() {
+            let node = s.nodes[ni];
+            let cell = if node.left == NO_CHILD {
+                leaf_cell(&s.segs, node.start as usize, node.end as usize)
+            } else {
+                parent_cell(
+                    &s.cells[node.left as usize],
+                    &s.cells[node.right as usize],
+                )
+            };
+            s.cells[ni] = cell;
+        }
+        s.built = true;
+        Ok(())
+    }
+
+    /// Velocities (m/s) induced by the built segments at `targets`, written (not added) to `out`.
+    /// `theta` is the opening parameter (module docs), `core_radius_m` the offset core of the near
+    /// field. Single thread; allocation-free within the capacity.
+    pub fn velocities(
+        &mut self,
+        targets: &PointSlices<'_>,
+        theta: f64,
+        core_radius_m: f64,
+        out: &mut VelocitySlicesMut<'_>,
+    ) -> Result<TreecodeStats, TreecodeError> {
+        self.velocities_threaded(targets, theta, core_radius_m, out, 1)
+    }
+
+    /// As [`Treecode::velocities`], with the target groups split into `n_threads` contiguous
+    /// parts run on scoped threads (the calling thread runs the first part). Bit-identical to the
+    /// single-thread result for any `n_threads`. Spawning allocates; see the module docs.
+    pub fn velocities_threaded(
+        &mut self,
+        targets: &PointSlices<'_>,
+        theta: f64,
+        core_radius_m: f64,
+        out: &mut VelocitySlicesMut<'_>,
+        n_threads: usize,
+    ) -> Result<TreecodeStats, TreecodeError> {
+        self.prepare_targets(targets, out.len())?;
+        check_knobs(theta, core_radius_m)?;
+        let n_parts = n_threads.max(1);
+        let mut stats = TreecodeStats::default();
+        {
+            let arch = self.arch;
+            let src = &self.src;
+            let tgt = &self.tgt;
+            let [ou, ov, ow] = &mut self.out_sorted;
+            if n_parts == 1 {
+                stats = evaluate_range(
+                    arch,
+                    src,
+                    tgt,
+                    0..tgt.leaves.len(),
+                    theta,
+                    core_radius_m,
+                    ou,
+                    ov,
+                    ow,
+                );
+            } else {
+                std::thread::scope(|scope| {
+                    let mut handles_stats = TreecodeStats::default();
+                    let mut rest_u: &mut [f64] = ou;
+                    let mut rest_v: &mut [f64] = ov;
+                    let mut rest_w: &mut [f64] = ow;
+                    let mut first: Option<(core::ops::Range<usize>, _, _, _)> = None;
+                    let mut handles = [const { None }; 8];
+                    let mut consumed = 0usize;
+                    for part in 0..n_parts {
+                        let leaves = part_leaves(tgt, part, n_parts);
+                        let n_t = targets_in(tgt, &leaves);
+                        let (u, ru) = core::mem::take(&mut rest_u).split_at_mut(n_t);
+                        let (v, rv) = core::mem::take(&mut rest_v).split_at_mut(n_t);
+                        let (w, rw) = core::mem::take(&mut rest_w).split_at_mut(n_t);
+                        rest_u = ru;
+                        rest_v = rv;
+                        rest_w = rw;
+                        consumed += n_t;
+                        if part == 0 {
+                            first = Some((leaves, u, v, w));
+                        } else if part - 1 < handles.len() {
+                            handles[part - 1] = Some(scope.spawn(move || {
+                                evaluate_range(
+                                    arch,
+                                    src,
+                                    tgt,
+                                    leaves,
+                                    theta,
+                                    core_radius_m,
+                                    u,
+                                    v,
+                                    w,
+                                )
+                            }));
+                        } else {
+                            // More parts than spawn slots: run inline (same arithmetic).
+                            handles_stats += evaluate_range(
+                                arch,
+                                src,
+                                tgt,
+                                leaves,
+                                theta,
+                                core_radius_m,
+                                u,
+                                v,
+                                w,
+                            );
+                        }
+                    }
+                    debug_assert_eq!(consumed, tgt.pts[0].len());
+                    if let Some((leaves, u, v, w)) = first {
+                        handles_stats += evaluate_range(
+                            arch,
+                            src,
+                            tgt,
+                            leaves,
+                            theta,
+                            core_radius_m,
+                            u,
+                            v,
+                            w,
+                        );
+                    }
+                    for h in handles.iter_mut().filter_map(Option::take) {
+                        // A panic in a worker is a bug in this module; report no work for it.
+                        handles_stats += h.join().unwrap_or_default();
+                    }
+                    stats = handles_stats;
+                });
+            }
+        }
+        self.scatter(out);
+        Ok(stats)
+    }
+
+    /// First half of an evaluation for callers with their own threads: copies `targets` into tree
+    /// order and builds the target tree. `out_len` is the length of the output the caller will
+    /// pass to [`Treecode::finish`] (checked here).
+    pub fn prepare_targets(
+        &mut self,
+        targets: &PointSlices<'_>,
+        out_len: usize,
+    ) -> Result<(), TreecodeError> {
+        if !self.src.built {
+            return Err(TreecodeError::NotBuilt);
+        }
+        if targets.x.len() != targets.y.len() || targets.x.len() != targets.z.len() {
+            return Err(TreecodeError::InconsistentLengths);
+        }
+        let n = targets.len();
+        if n > self.max_targets {
+            return Err(TreecodeError::CapacityExceeded {
+                kind: CapacityKind::Targets,
+                needed: n,
+                capacity: self.max_targets,
+            });
+        }
+        if out_len != n {
+            return Err(TreecodeError::OutputLength {
+                got: out_len,
+                expected: n,
+            });
+        }
+        for i in 0..n {
+            if !(targets.x[i].is_finite() && targets.y[i].is_finite() && targets.z[i].is_finite())
+            {
+                return Err(TreecodeError::NonFiniteTarget { index: i });
+            }
+        }
+        let t = &mut self.tgt;
+        t.perm.clear();
+        t.perm.extend(0..n as u32);
+        t.nodes.clear();
+        t.leaves.clear();
+        if n > 0 {
+            build_kd(
+                &mut t.nodes,
+                &mut t.perm,
+                [targets.x, targets.y, targets.z],
+                0,
+                n,
+                self.leaf_size,
+            );
+        }
+        for (ni, node) in t.nodes.iter().enumerate() {
+            if node.left == NO_CHILD {
+                t.leaves.push(ni as u32);
+            }
+        }
+        // Pre-order visits leaves left to right, so the leaves tile 0..n in order.
+        for d in 0..3 {
+            t.pts[d].clear();
+        }
+        let src = [targets.x, targets.y, targets.z];
+        for &p in &t.perm {
+            for d in 0..3 {
+                t.pts[d].push(src[d][p as usize]);
+            }
+        }
+        for v in &mut self.out_sorted {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+        Ok(())
+    }
+
+    /// Number of target groups (leaves) of the prepared targets.
+    pub fn target_group_count(&self) -> usize {
+        self.tgt.leaves.len()
+    }
+
+    /// Evaluates part `part` of `n_parts` of the prepared targets into the internal sorted
+    /// output. Takes `&self` for the trees and the part's own output slices, so parts can run on
+    /// any threads; returns the part's work counts. Use [`Treecode::split_outputs`] to get the
+    /// disjoint output slices and [`Treecode::finish`] afterwards.
+    #[allow(clippy::too_many_arguments)]
+    pub fn evaluate_part(
+        &self,
+        part: usize,
+        n_parts: usize,
+        theta: f64,
+        core_radius_m: f64,
+        out: PartOutput<'_>,
+    ) -> Result<TreecodeStats, TreecodeError> {
+        check_knobs(theta, core_radius_m)?;
+        let leaves = part_leaves(&self.tgt, part, n_parts.max(1));
+        let n_t = targets_in(&self.tgt, &leaves);
+        if out.u.len() != n_t || out.v.len() != n_t || out.w.len() != n_t {
+            return Err(TreecodeError::OutputLength {
+                got: out.u.len(),
+                expected: n_t,
+            });
+        }
+        Ok(evaluate_range(
+            self.arch,
+            &self.src,
+            &self.tgt,
+            leaves,
+            theta,
+            core_radius_m,
+            out.u,
+            out.v,
+            out.w,
+        ))
+    }
+
+    /// Number of targets in part `part` of `n_parts` of the prepared targets.
+    pub fn part_len(&self, part: usize, n_parts: usize) -> usize {
+        targets_in(&self.tgt, &part_leaves(&self.tgt, part, n_parts.max(1)))
+    }
+
+    /// Writes the internal sorted output into `out` in the caller's target order.
+    pub fn finish(&self, out: &mut VelocitySlicesMut<'_>) {
+        self.scatter(out);
+    }
+
+    fn scatter(&self, out: &mut VelocitySlicesMut<'_>) {
+        let [ou, ov, ow] = &self.out_sorted;
+        for (i, &p) in self.tgt.perm.iter().enumerate() {
+            let p = p as usize;
+            out.u[p] = ou[i];
+            out.v[p] = ov[i];
+            out.w[p] = ow[i];
+        }
+    }
+}
+
+/// Output slices of one part (contiguous, in tree order) for [`Treecode::evaluate_part`].
+#[derive(Debug)]
+pub struct PartOutput<'a> {
+    pub u: &'a mut [f64],
+    pub v: &'a mut [f64],
+    pub w: &'a mut [f64],
+}
+
+impl Treecode {
+    /// Splits the internal sorted output into two disjoint parts (for two threads), returning
+    /// the trees' read-only view alongside: `(view, part0, part1)`.
+    pub fn split_outputs_two(&mut self) -> (TreecodeView<'_>, PartOutput<'_>, PartOutput<'_>) {
+        let n0 = self.part_len(0, 2);
+        let [ou, ov, ow] = &mut self.out_sorted;
+        let (u0, u1) = ou.split_at_mut(n0);
+        let (v0, v1) = ov.split_at_mut(n0);
+        let (w0, w1) = ow.split_at_mut(n0);
+        (
+            TreecodeView {
+                arch: self.arch,
+                src: &self.src,
+                tgt: &self.tgt,
+            },
+            PartOutput {
+                u: u0,
+                v: v0,
+                w: w0,
+            },
+            PartOutput {
+                u: u1,
+                v: v1,
+                w: w1,
+            },
+        )
+    }
+}
+
+/// Read-only view of the built trees, shareable between threads while the outputs are borrowed.
+#[derive(Debug, Clone, Copy)]
+pub struct TreecodeView<'a> {
+    arch: Arch,
+    src: &'a SourceTree,
+    tgt: &'a TargetTree,
+}
+
+impl TreecodeView<'_> {
+    /// Evaluates part `part` of `n_parts` (see [`Treecode::evaluate_part`]).
+    pub fn evaluate_part(
+        &self,
+        part: usize,
+        n_parts: usize,
+        theta: f64,
+        core_radius_m: f64,
+        out: PartOutput<'_>,
+    ) -> Result<TreecodeStats, TreecodeError> {
+        check_knobs(theta, core_radius_m)?;
+        let leaves = part_leaves(self.tgt, part, n_parts.max(1));
+        let n_t = targets_in(self.tgt, &leaves);
+        if out.u.len() != n_t || out.v.len() != n_t || out.w.len() != n_t {
+            return Err(TreecodeError::OutputLength {
+                got: out.u.len(),
+                expected: n_t,
+            });
+        }
+        Ok(evaluate_range(
+            self.arch,
+            self.src,
+            self.tgt,
+            leaves,
+            theta,
+            core_radius_m,
+            out.u,
+            out.v,
+            out.w,
+        ))
+    }
+}
+
+fn check_knobs(theta: f64, core_radius_m: f64) -> Result<(), TreecodeError> {
+    if !(theta > 0.0 && theta <= 1.0) {
+        return Err(TreecodeError::InvalidTheta { value: theta });
+    }
+    if !(core_radius_m.is_finite() && core_radius_m >= 0.0) {
+        return Err(TreecodeError::InvalidCoreRadius {
+            value: core_radius_m,
+        });
+    }
+    Ok(())
+}
+
+/// Target leaves of part `part` of `n_parts`: contiguous runs holding about equal numbers of
+/// targets (split by cumulative count, so it depends only on the target tree).
+fn part_leaves(t: &TargetTree, part: usize, n_parts: usize) -> core::ops::Range<usize> {
+    let n = t.pts[0].len();
+    let bound = |p: usize| -> usize {
+        if p == 0 {
+            return 0;
+        }
+        if p >= n_parts {
+            return t.leaves.len();
+        }
+        let target = n * p / n_parts;
+        // First leaf whose start is at or past `target`.
+        t.leaves
+            .partition_point(|&li| (t.nodes[li as usize].start as usize) < target)
+    };
+    bound(part)..bound(part + 1)
+}
+
+fn targets_in(t: &TargetTree, leaves: &core::ops::Range<usize>) -> usize {
+    if leaves.is_empty() {
+        return 0;
+    }
+    let first = t.nodes[t.leaves[leaves.start] as usize].start as usize;
+    let last = t.nodes[t.leaves[leaves.end - 1] as usize].end as usize;
+    last - first
+}
+
+/// Moments of the segments `start..end` about their end-point box centre.
+fn leaf_cell(s: &SegmentBuffer, start: usize, end: usize) -> Cell {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for k in start..end {
+        let a = [s.x1[k], s.y1[k], s.z1[k]];
+        let b = [s.x2[k], s.y2[k], s.z2[k]];
+        for d in 0..3 {
+            lo[d] = lo[d].min(a[d]).min(b[d]);
+            hi[d] = hi[d].max(a[d]).max(b[d]);
+        }
+    }
+    let c = [
+        0.5 * (lo[0] + hi[0]),
+        0.5 * (lo[1] + hi[1]),
+        0.5 * (lo[2] + hi[2]),
+    ];
+    let mut cell = Cell {
+        centre: c,
+        ..Cell::default()
+    };
+    let mut r2max: f64 = 0.0;
+    for k in start..end {
+        let a = [s.x1[k] - c[0], s.y1[k] - c[1], s.z1[k] - c[2]];
+        let b = [s.x2[k] - c[0], s.y2[k] - c[1], s.z2[k] - c[2]];
+        r2max = r2max
+            .max(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+            .max(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
+        let g = s.gamma[k];
+        let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let m = [
+            0.5 * (a[0] + b[0]),
+            0.5 * (a[1] + b[1]),
+            0.5 * (a[2] + b[2]),
+        ];
+        for ax in 0..3 {
+            let gd = g * d[ax];
+            cell.m0[ax] += gd;
+            for j in 0..3 {
+                cell.m1[j][ax] += gd * m[j];
+            }
+            let mut q = 0;
+            for j in 0..3 {
+                for kk in j..3 {
+                    cell.m2[ax][q] += gd * (m[j] * m[kk] + d[j] * d[kk] / 12.0);
+                    q += 1;
+                }
+            }
+        }
+    }
+    cell.radius = r2max.sqrt();
+    finish_cell(&mut cell);
+    cell
+}
+
+/// Parent expansion from its two children by shifting their moments to the parent centre.
+fn parent_cell(l: &Cell, r: &Cell) -> Cell {
+    // Parent centre: centre of the union of the children's spheres' boxes.
+    let mut lo = [0.0; 3];
+    let mut hi = [0.0; 3];
+    for d in 0..3 {
+        lo[d] = (l.centre[d] - l.radius).min(r.centre[d] - r.radius);
+        hi[d] = (l.centre[d] + l.radius).max(r.centre[d] + r.radius);
+    }
+    let c = [
+        0.5 * (lo[0] + hi[0]),
+        0.5 * (lo[1] + hi[1]),
+        0.5 * (lo[2] + hi[2]),
+    ];
+    let mut cell = Cell {
+        centre: c,
+        ..Cell::default()
+    };
+    let mut radius: f64 = 0.0;
+    for ch in [l, r] {
+        let t = [
+            ch.centre[0] - c[0],
+            ch.centre[1] - c[1],
+            ch.centre[2] - c[2],
+        ];
+        radius = radius.max((t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt() + ch.radius);
+        for a in 0..3 {
+            cell.m0[a] += ch.m0[a];
+            for j in 0..3 {
+                cell.m1[j][a] += ch.m1[j][a] + t[j] * ch.m0[a];
+            }
+            let mut q = 0;
+            for j in 0..3 {
+                for k in j..3 {
+                    cell.m2[a][q] += ch.m2[a][q]
+                        + t[j] * ch.m1[k][a]
+                        + t[k] * ch.m1[j][a]
+                        + t[j] * t[k] * ch.m0[a];
+                    q += 1;
+                }
+            }
+        }
+    }
+    cell.radius = radius;
+    finish_cell(&mut cell);
+    cell
+}
+
+fn finish_cell(c: &mut Cell) {
+    let m1 = &c.m1;
+    c.anti = [
+        m1[2][1] - m1[1][2],
+        m1[0][2] - m1[2][0],
+        m1[1][0] - m1[0][1],
+    ];
+    for a in 0..3 {
+        c.trace[a] = c.m2[a][0] + c.m2[a][3] + c.m2[a][5];
+    }
+}
+
+/// Distance from `c` to the box `[lo, hi]` (zero inside).
+#[inline(always)]
+fn box_distance(c: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
+    let mut d2 = 0.0;
+    for d in 0..3 {
+        let e = (lo[d] - c[d]).max(c[d] - hi[d]).max(0.0);
+        d2 += e * e;
+    }
+    d2.sqrt()
+}
+
+/// Walks the source tree for every target leaf in `leaves`, writing the velocities of their
+/// targets into `ou`, `ov`, `ow` (indexed from the first target of the first leaf).
+#[allow(clippy::too_many_arguments)]
+fn evaluate_range(
+    arch: Arch,
+    src: &SourceTree,
+    tgt: &TargetTree,
+    leaves: core::ops::Range<usize>,
+    theta: f64,
+    core_radius_m: f64,
+    ou: &mut [f64],
+    ov: &mut [f64],
+    ow: &mut [f64],
+) -> TreecodeStats {
+    struct Op<'a> {
+        src: &'a SourceTree,
+        tgt: &'a TargetTree,
+        leaves: core::ops::Range<usize>,
+        theta: f64,
+        rc2: f64,
+        ou: &'a mut [f64],
+        ov: &'a mut [f64],
+        ow: &'a mut [f64],
+    }
+    impl WithSimd for Op<'_> {
+        type Output = TreecodeStats;
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, simd: S) -> TreecodeStats {
+            walk(simd, self)
+        }
+    }
+    #[inline(always)]
+    fn walk<S: Simd>(simd: S, op: Op<'_>) -> TreecodeStats {
+        let mut stats = TreecodeStats::default();
+        let Op {
+            src,
+            tgt,
+            leaves,
+            theta,
+            rc2,
+            ou,
+            ov,
+            ow,
+        } = op;
+        if leaves.is_empty() || src.nodes.is_empty() {
+            ou.fill(0.0);
+            ov.fill(0.0);
+            ow.fill(0.0);
+            return stats;
+        }
+        let base = tgt.nodes[tgt.leaves[leaves.start] as usize].start as usize;
+        let tx = &tgt.pts[0][base..base + ou.len()];
+        let ty = &tgt.pts[1][base..base + ou.len()];
+        let tz = &tgt.pts[2][base..base + ou.len()];
+        let mut out = VelocitySlicesMut {
+            u: ou,
+            v: ov,
+            w: ow,
+        };
+        let mut stack = [0u32; 128];
+        for li in leaves {
+            let leaf = tgt.nodes[tgt.leaves[li] as usize];
+            let range = leaf.start as usize - base..leaf.end as usize - base;
+            let n_t = range.len() as u64;
+            for i in range.clone() {
+                out.u[i] = 0.0;
+                out.v[i] = 0.0;
+                out.w[i] = 0.0;
+            }
+            let mut sp = 1;
+            stack[0] = 0;
+            while sp > 0 {
+                sp -= 1;
+                let ni = stack[sp] as usize;
+                let cell = &src.cells[ni];
+                let node = &src.nodes[ni];
+                let d = box_distance(&cell.centre, &leaf.lo, &leaf.hi);
+                if cell.radius < theta * d {
+                    far_field_simd(simd, cell, tx, ty, tz, range.clone(), &mut out);
+                    stats.far_evaluations += n_t;
+                } else if node.left == NO_CHILD || sp + 2 > stack.len() {
+                    let (a, b) = (node.start as usize, node.end as usize);
+                    let s = &src.segs;
+                    let segs = SegmentSlices {
+                        x1: &s.x1[a..b],
+                        y1: &s.y1[a..b],
+                        z1: &s.z1[a..b],
+                        x2: &s.x2[a..b],
+                        y2: &s.y2[a..b],
+                        z2: &s.z2[a..b],
+                        gamma: &s.gamma[a..b],
+                    };
+                    add_velocities_simd(simd, &segs, tx, ty, tz, range.clone(), rc2, 1.0, &mut out);
+                    stats.near_pairs += n_t * (b - a) as u64;
+                } else {
+                    stack[sp] = node.right;
+                    stack[sp + 1] = node.left;
+                    sp += 2;
+                }
+            }
+            for i in range {
+                out.u[i] *= INV_FOUR_PI;
+                out.v[i] *= INV_FOUR_PI;
+                out.w[i] *= INV_FOUR_PI;
+            }
+        }
+        stats
+    }
+    arch.dispatch(Op {
+        src,
+        tgt,
+        leaves,
+        theta,
+        rc2: core_radius_m * core_radius_m,
+        ou,
+        ov,
+        ow,
+    })
+}
+
+/// Adds 4π × the quadrupole-order far field of `cell` (module docs) at targets `range`.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn far_field_simd<S: Simd>(
+    simd: S,
+    cell: &Cell,
+    tx: &[f64],
+    ty: &[f64],
+    tz: &[f64],
+    range: core::ops::Range<usize>,
+    out: &mut VelocitySlicesMut<'_>,
+) {
+    let lanes = S::F64_LANES;
+    let sp = |x: f64| simd.splat_f64s(x);
+    let (cx, cy, cz) = (sp(cell.centre[0]), sp(cell.centre[1]), sp(cell.centre[2]));
+    let one = sp(1.0);
+    let three = sp(3.0);
+    let mut i = range.start;
+    while i < range.end {
+        let m = lanes.min(range.end - i);
+        let rx = simd.sub_f64s(simd.partial_load_f64s(&tx[i..i + m]), cx);
+        let ry = simd.sub_f64s(simd.partial_load_f64s(&ty[i..i + m]), cy);
+        let rz = simd.sub_f64s(simd.partial_load_f64s(&tz[i..i + m]), cz);
+        let r2 = simd.mul_add_f64s(rz, rz, simd.mul_add_f64s(ry, ry, simd.mul_f64s(rx, rx)));
+        let inv_r = simd.div_f64s(one, simd.sqrt_f64s(r2));
+        let inv_r2 = simd.mul_f64s(inv_r, inv_r);
+        let inv_r3 = simd.mul_f64s(inv_r2, inv_r);
+        let inv_r5 = simd.mul_f64s(inv_r3, inv_r2);
+        let inv_r7 = simd.mul_f64s(inv_r5, inv_r2);
+        let cross = |ax: S::f64s, ay: S::f64s, az: S::f64s| {
+            (
+                simd.sub_f64s(simd.mul_f64s(ay, rz), simd.mul_f64s(az, ry)),
+                simd.sub_f64s(simd.mul_f64s(az, rx), simd.mul_f64s(ax, rz)),
+                simd.sub_f64s(simd.mul_f64s(ax, ry), simd.mul_f64s(ay, rx)),
+            )
+        };
+        // Monopole minus antisymmetric dipole: (M0 × R − A) / R³ ... (A has no R).
+        let (m0x, m0y, m0z) = cross(sp(cell.m0[0]), sp(cell.m0[1]), sp(cell.m0[2]));
+        let mut ux = simd.mul_f64s(simd.sub_f64s(m0x, sp(cell.anti[0])), inv_r3);
+        let mut uy = simd.mul_f64s(simd.sub_f64s(m0y, sp(cell.anti[1])), inv_r3);
+        let mut uz = simd.mul_f64s(simd.sub_f64s(m0z, sp(cell.anti[2])), inv_r3);
+        // Dipole: + 3 (P × R) / R⁵, P_a = R_j M1_ja.
+        let pa = |a: usize| {
+            simd.mul_add_f64s(
+                rz,
+                sp(cell.m1[2][a]),
+                simd.mul_add_f64s(ry, sp(cell.m1[1][a]), simd.mul_f64s(rx, sp(cell.m1[0][a]))),
+            )
+        };
+        let (px, py, pz) = (pa(0), pa(1), pa(2));
+        let (pcx, pcy, pcz) = cross(px, py, pz);
+        let c5 = simd.mul_f64s(three, inv_r5);
+        ux = simd.mul_add_f64s(pcx, c5, ux);
+        uy = simd.mul_add_f64s(pcy, c5, uy);
+        uz = simd.mul_add_f64s(pcz, c5, uz);
+        // Quadrupole: V_a = M2_a R (vector over b), q_a = R · V_a.
+        let mv = |a: usize| {
+            let q = &cell.m2[a];
+            let vx = simd.mul_add_f64s(
+                rz,
+                sp(q[2]),
+                simd.mul_add_f64s(ry, sp(q[1]), simd.mul_f64s(rx, sp(q[0]))),
+            );
+            let vy = simd.mul_add_f64s(
+                rz,
+                sp(q[4]),
+                simd.mul_add_f64s(ry, sp(q[3]), simd.mul_f64s(rx, sp(q[1]))),
+            );
+            let vz = simd.mul_add_f64s(
+                rz,
+                sp(q[5]),
+                simd.mul_add_f64s(ry, sp(q[4]), simd.mul_f64s(rx, sp(q[2]))),
+            );
+            let qa = simd.mul_add_f64s(rz, vz, simd.mul_add_f64s(ry, vy, simd.mul_f64s(rx, vx)));
+            (vx, vy, vz, qa)
+        };
+        let (vxx, vxy, vxz, qx) = mv(0);
+        let (vyx, vyy, vyz, qy) = mv(1);
+        let (vzx, vzy, vzz, qz) = mv(2);
+        let _ = (vxx, vyy, vzz);
+        // a(V)_i = ε_iab V_ab with V_ab = (M2_a R)_b.
+        let avx = simd.sub_f64s(vyz, vzy);
+        let avy = simd.sub_f64s(vzx, vxz);
+        let avz = simd.sub_f64s(vxy, vyx);
+        let (tcx, tcy, tcz) = cross(sp(cell.trace[0]), sp(cell.trace[1]), sp(cell.trace[2]));
+        let (qcx, qcy, qcz) = cross(qx, qy, qz);
+        let two = sp(2.0);
+        let k5 = simd.mul_f64s(sp(-1.5), inv_r5);
+        let k7 = simd.mul_f64s(sp(7.5), inv_r7);
+        ux = simd.mul_add_f64s(simd.mul_add_f64s(two, avx, tcx), k5, ux);
+        uy = simd.mul_add_f64s(simd.mul_add_f64s(two, avy, tcy), k5, uy);
+        uz = simd.mul_add_f64s(simd.mul_add_f64s(two, avz, tcz), k5, uz);
+        ux = simd.mul_add_f64s(qcx, k7, ux);
+        uy = simd.mul_add_f64s(qcy, k7, uy);
+        uz = simd.mul_add_f64s(qcz, k7, uz);
+        let ou = simd.partial_load_f64s(&out.u[i..i + m]);
+        let ov = simd.partial_load_f64s(&out.v[i..i + m]);
+        let ow = simd.partial_load_f64s(&out.w[i..i + m]);
+        simd.partial_store_f64s(&mut out.u[i..i + m], simd.add_f64s(ou, ux));
+        simd.partial_store_f64s(&mut out.v[i..i + m], simd.add_f64s(ov, uy));
+        simd.partial_store_f64s(&mut out.w[i..i + m], simd.add_f64s(ow, uz));
+        i += m;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::aero::simd::add_velocities_scalar;
+
+    /// Far field of one segment against the exact segment law: the quadrupole expansion leaves
+    /// an octupole-order error, so the relative error must fall by about 2³ = 8 each time the
+    /// distance doubles (Taylor remainder of the expansion in the module docs).
+    #[test]
+    fn expansion_error_is_third_order() {
+        let mut buf = SegmentBuffer::with_capacity(3);
+        buf.push([-0.3, 0.1, 0.0], [0.4, -0.2, 0.15], 1.3);
+        buf.push([0.4, -0.2, 0.15], [0.1, 0.3, -0.2], -0.7);
+        buf.push([0.1, 0.3, -0.2], [-0.2, -0.1, 0.3], 0.4);
+        let cell = leaf_cell(&buf, 0, 3);
+        let dir = [0.48, 0.6, -0.64];
+        let mut errs = [0.0; 3];
+        for (e, dist) in errs.iter_mut().zip([4.0, 8.0, 16.0]) {
+            let p = [
+                cell.centre[0] + dist * dir[0],
+                cell.centre[1] + dist * dir[1],
+                cell.centre[2] + dist * dir[2],
+            ];
+            let (mut u, mut v, mut w) = ([0.0], [0.0], [0.0]);
+            let mut out = VelocitySlicesMut {
+                u: &mut u,
+                v: &mut v,
+                w: &mut w,
+            };
+            let tgt = PointSlices {
+                x: &[p[0]],
+                y: &[p[1]],
+                z: &[p[2]],
+            };
+            add_velocities_scalar(&buf.as_slices(), &tgt, 0.0, &mut out);
+            let exact = [u[0], v[0], w[0]];
+            let (mut fu, mut fv, mut fw) = ([0.0], [0.0], [0.0]);
+            let mut fout = VelocitySlicesMut {
+                u: &mut fu,
+                v: &mut fv,
+                w: &mut fw,
+            };
+            far_field_simd(
+                pulp::Scalar::new(),
+                &cell,
+                &[p[0]],
+                &[p[1]],
+                &[p[2]],
+                0..1,
+                &mut fout,
+            );
+            let far = [fu[0] * INV_FOUR_PI, fv[0] * INV_FOUR_PI, fw[0] * INV_FOUR_PI];
+            let n = (exact[0].powi(2) + exact[1].powi(2) + exact[2].powi(2)).sqrt();
+            let d = ((far[0] - exact[0]).powi(2)
+                + (far[1] - exact[1]).powi(2)
+                + (far[2] - exact[2]).powi(2))
+            .sqrt();
+            *e = d / n;
+        }
+        eprintln!("expansion errors {errs:?}");
+        let r1 = errs[0] / errs[1];
+        let r2 = errs[1] / errs[2];
+        assert!(errs[0] < 1e-2, "{errs:?}");
+        assert!(r1 > 6.0 && r2 > 6.5, "ratios {r1} {r2} errs {errs:?}");
+    }
+}
