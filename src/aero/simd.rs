@@ -383,6 +383,7 @@ pub fn add_velocities_f32(
 /// Largest f32 lane count handled (AVX-512 has 16).
 const MAX_F32_LANES: usize = 16;
 
+/// Standalone driver: one lane group at a time, so the local origin is always a nearby target.
 #[inline(always)]
 fn add_velocities_f32_simd<S: Simd>(
     simd: S,
@@ -393,45 +394,91 @@ fn add_velocities_f32_simd<S: Simd>(
 ) {
     let lanes = S::F32_LANES.min(MAX_F32_LANES);
     let n_t = targets.len().min(out.len());
-    let n_s = segments.len();
-    let zero = simd.splat_f32s(0.0);
-    let rc2_32 = rc2 as f32;
-    let mut local = [[0.0_f32; MAX_F32_LANES]; 3];
     let mut i = 0;
     while i < n_t {
         let m = lanes.min(n_t - i);
-        // Local origin: the first target of the group.
-        let (ox, oy, oz) = (targets.x[i], targets.y[i], targets.z[i]);
-        for l in 0..m {
-            local[0][l] = (targets.x[i + l] - ox) as f32;
-            local[1][l] = (targets.y[i + l] - oy) as f32;
-            local[2][l] = (targets.z[i + l] - oz) as f32;
+        add_velocities_f32_range_simd(
+            simd,
+            segments,
+            targets.x,
+            targets.y,
+            targets.z,
+            i..i + m,
+            rc2,
+            INV_FOUR_PI,
+            out,
+        );
+        i += m;
+    }
+}
+
+/// Mixed-precision kernel over the targets `range`: coordinates relative to the first target of
+/// the range (f64 subtraction, then rounded to f32), f32 arithmetic over blocks of at most
+/// [`F32_BLOCK`] segments, each block's partial sums added to the f64 output times `scale`. The
+/// targets of `range` should be close together (a treecode leaf, or one lane group).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
+    simd: S,
+    segments: &SegmentSlices<'_>,
+    tx: &[f64],
+    ty: &[f64],
+    tz: &[f64],
+    range: core::ops::Range<usize>,
+    rc2: f64,
+    scale: f64,
+    out: &mut VelocitySlicesMut<'_>,
+) {
+    if range.is_empty() {
+        return;
+    }
+    let lanes = S::F32_LANES.min(MAX_F32_LANES);
+    let n_s = segments.len();
+    let zero = simd.splat_f32s(0.0);
+    let (ox, oy, oz) = (tx[range.start], ty[range.start], tz[range.start]);
+    let mut sa = [[0.0_f32; F32_BLOCK]; 3];
+    let mut sb = [[0.0_f32; F32_BLOCK]; 3];
+    let mut sg = [0.0_f32; F32_BLOCK];
+    let mut sc = [0.0_f32; F32_BLOCK];
+    let mut local = [[0.0_f32; MAX_F32_LANES]; 3];
+    let mut block = [[0.0_f32; MAX_F32_LANES]; 3];
+    let mut k0 = 0;
+    while k0 < n_s {
+        let k1 = (k0 + F32_BLOCK).min(n_s);
+        for k in k0..k1 {
+            let q = k - k0;
+            let a = [segments.x1[k] - ox, segments.y1[k] - oy, segments.z1[k] - oz];
+            let b = [segments.x2[k] - ox, segments.y2[k] - oy, segments.z2[k] - oz];
+            for d in 0..3 {
+                sa[d][q] = a[d] as f32;
+                sb[d][q] = b[d] as f32;
+            }
+            let r0 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            sc[q] = (rc2 * (r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2])) as f32;
+            sg[q] = segments.gamma[k] as f32;
         }
-        let px = simd.partial_load_f32s(&local[0][..m]);
-        let py = simd.partial_load_f32s(&local[1][..m]);
-        let pz = simd.partial_load_f32s(&local[2][..m]);
-        let mut acc = [[0.0_f64; MAX_F32_LANES]; 3];
-        let mut k0 = 0;
-        while k0 < n_s {
-            let k1 = (k0 + F32_BLOCK).min(n_s);
+        let mut i = range.start;
+        while i < range.end {
+            let m = lanes.min(range.end - i);
+            for l in 0..m {
+                local[0][l] = (tx[i + l] - ox) as f32;
+                local[1][l] = (ty[i + l] - oy) as f32;
+                local[2][l] = (tz[i + l] - oz) as f32;
+            }
+            let px = simd.partial_load_f32s(&local[0][..m]);
+            let py = simd.partial_load_f32s(&local[1][..m]);
+            let pz = simd.partial_load_f32s(&local[2][..m]);
             let mut au = zero;
             let mut av = zero;
             let mut aw = zero;
-            for k in k0..k1 {
-                let ax = (segments.x1[k] - ox) as f32;
-                let ay = (segments.y1[k] - oy) as f32;
-                let az = (segments.z1[k] - oz) as f32;
-                let bx = (segments.x2[k] - ox) as f32;
-                let by = (segments.y2[k] - oy) as f32;
-                let bz = (segments.z2[k] - oz) as f32;
-                let (r0x, r0y, r0z) = (bx - ax, by - ay, bz - az);
-                let core = simd.splat_f32s(rc2_32 * (r0x * r0x + r0y * r0y + r0z * r0z));
-                let r1x = simd.sub_f32s(px, simd.splat_f32s(ax));
-                let r1y = simd.sub_f32s(py, simd.splat_f32s(ay));
-                let r1z = simd.sub_f32s(pz, simd.splat_f32s(az));
-                let r2x = simd.sub_f32s(px, simd.splat_f32s(bx));
-                let r2y = simd.sub_f32s(py, simd.splat_f32s(by));
-                let r2z = simd.sub_f32s(pz, simd.splat_f32s(bz));
+            for q in 0..k1 - k0 {
+                let core = simd.splat_f32s(sc[q]);
+                let r1x = simd.sub_f32s(px, simd.splat_f32s(sa[0][q]));
+                let r1y = simd.sub_f32s(py, simd.splat_f32s(sa[1][q]));
+                let r1z = simd.sub_f32s(pz, simd.splat_f32s(sa[2][q]));
+                let r2x = simd.sub_f32s(px, simd.splat_f32s(sb[0][q]));
+                let r2y = simd.sub_f32s(py, simd.splat_f32s(sb[1][q]));
+                let r2z = simd.sub_f32s(pz, simd.splat_f32s(sb[2][q]));
                 let r1sq = simd.mul_add_f32s(
                     r1z,
                     r1z,
@@ -451,10 +498,7 @@ fn add_velocities_f32_simd<S: Simd>(
                 );
                 let r1r2 = simd.mul_f32s(r1, r2);
                 let denom = simd.mul_add_f32s(r1r2, simd.add_f32s(r1r2, dot), core);
-                let num = simd.mul_f32s(
-                    simd.splat_f32s(segments.gamma[k] as f32),
-                    simd.add_f32s(r1, r2),
-                );
+                let num = simd.mul_f32s(simd.splat_f32s(sg[q]), simd.add_f32s(r1, r2));
                 let f = simd.div_f32s(num, denom);
                 let f = simd.select_f32s(simd.greater_than_f32s(denom, zero), f, zero);
                 let cx = simd.sub_f32s(simd.mul_f32s(r1y, r2z), simd.mul_f32s(r1z, r2y));
@@ -464,23 +508,17 @@ fn add_velocities_f32_simd<S: Simd>(
                 av = simd.mul_add_f32s(f, cy, av);
                 aw = simd.mul_add_f32s(f, cz, aw);
             }
-            let mut block = [[0.0_f32; MAX_F32_LANES]; 3];
             simd.partial_store_f32s(&mut block[0][..m], au);
             simd.partial_store_f32s(&mut block[1][..m], av);
             simd.partial_store_f32s(&mut block[2][..m], aw);
-            for c in 0..3 {
-                for l in 0..m {
-                    acc[c][l] += f64::from(block[c][l]);
-                }
+            for l in 0..m {
+                out.u[i + l] += f64::from(block[0][l]) * scale;
+                out.v[i + l] += f64::from(block[1][l]) * scale;
+                out.w[i + l] += f64::from(block[2][l]) * scale;
             }
-            k0 = k1;
+            i += m;
         }
-        for l in 0..m {
-            out.u[i + l] += acc[0][l] * INV_FOUR_PI;
-            out.v[i + l] += acc[1][l] * INV_FOUR_PI;
-            out.w[i + l] += acc[2][l] * INV_FOUR_PI;
-        }
-        i += m;
+        k0 = k1;
     }
 }
 

@@ -50,7 +50,8 @@
 //! worker threads.
 
 use crate::aero::simd::{
-    add_velocities_simd, PointSlices, SegmentSlices, VelocitySlicesMut, INV_FOUR_PI,
+    add_velocities_f32_range_simd, add_velocities_simd, PointSlices, SegmentSlices,
+    VelocitySlicesMut, INV_FOUR_PI,
 };
 use pulp::{Arch, Simd, WithSimd};
 
@@ -61,6 +62,13 @@ pub const DEFAULT_LEAF_SIZE: usize = 32;
 /// Default opening parameter θ: keeps the wake-sheet velocity error under 0.1% of the largest
 /// velocity (`tests/treecode_accuracy.rs`).
 pub const DEFAULT_THETA: f64 = 0.5;
+
+/// Default opening parameter of the mixed-precision near field: a source leaf that fails the
+/// θ test but has `b < θ_f32 d` is summed directly in f32 with f64 accumulation
+/// ([`crate::aero::simd::add_velocities_f32`]). At `θ_f32 = 0.5` every target is at least `b`
+/// from every point of the leaf's segments, so the f32 cancellation of a near-collinear target
+/// cannot occur and the relative error stays near f32 rounding. 0 turns it off.
+pub const DEFAULT_F32_THETA: f64 = 0.5;
 
 /// Which capacity was exceeded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -108,8 +116,10 @@ pub enum TreecodeError {
 /// Work counts of one evaluation (sums of integers: independent of the thread split).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct TreecodeStats {
-    /// Target–segment pairs summed directly.
+    /// Target–segment pairs summed directly in f64.
     pub near_pairs: u64,
+    /// Target–segment pairs summed directly in mixed f32/f64 precision.
+    pub near_pairs_f32: u64,
     /// Target–cell expansion evaluations.
     pub far_evaluations: u64,
 }
@@ -117,6 +127,7 @@ pub struct TreecodeStats {
 impl core::ops::AddAssign for TreecodeStats {
     fn add_assign(&mut self, o: Self) {
         self.near_pairs += o.near_pairs;
+        self.near_pairs_f32 += o.near_pairs_f32;
         self.far_evaluations += o.far_evaluations;
     }
 }
@@ -267,6 +278,47 @@ pub fn pack_ring_lattice(
     Ok(())
 }
 
+/// Packs a structured lattice of vortex rings (layout as [`pack_ring_lattice`]) as four segments
+/// per ring, in ring order `(i, j)` row-major, each carrying the ring's own circulation: the
+/// input of [`Treecode::build_grouped`] with `group_len = 4`. Shared edges appear twice (once
+/// per ring), which doubles the near-field work against [`pack_ring_lattice`] but keeps every
+/// tree cell closed (zero monopole). Clears `out` first; fails rather than reallocate.
+pub fn pack_rings(
+    corners: &PointSlices<'_>,
+    rows: usize,
+    cols: usize,
+    gamma: &[f64],
+    out: &mut SegmentBuffer,
+) -> Result<(), TreecodeError> {
+    let needed = 4 * rows * cols;
+    if needed > out.capacity() {
+        return Err(TreecodeError::CapacityExceeded {
+            kind: CapacityKind::Segments,
+            needed,
+            capacity: out.capacity(),
+        });
+    }
+    if corners.len() != (rows + 1) * (cols + 1) || gamma.len() != rows * cols {
+        return Err(TreecodeError::InconsistentLengths);
+    }
+    let p = |i: usize, j: usize| {
+        let k = i * (cols + 1) + j;
+        [corners.x[k], corners.y[k], corners.z[k]]
+    };
+    out.clear();
+    for i in 0..rows {
+        for j in 0..cols {
+            let g = gamma[i * cols + j];
+            let (a, b, c, d) = (p(i, j), p(i, j + 1), p(i + 1, j + 1), p(i + 1, j));
+            out.push(a, b, g);
+            out.push(b, c, g);
+            out.push(c, d, g);
+            out.push(d, a, g);
+        }
+    }
+    Ok(())
+}
+
 /// One k-d tree node: items `start..end` of the permuted order; `left == NO_CHILD` for a leaf.
 #[derive(Debug, Clone, Copy)]
 struct Node {
@@ -283,6 +335,9 @@ const NO_CHILD: u32 = u32::MAX;
 /// Expansion of one source cell about `centre` (see the module docs for the symbols).
 #[derive(Debug, Clone, Copy, Default)]
 struct Cell {
+    /// Bounding box of the cell's segment end points.
+    lo: [f64; 3],
+    hi: [f64; 3],
     centre: [f64; 3],
     radius: f64,
     /// `M0_a`.
@@ -297,9 +352,20 @@ struct Cell {
     trace: [f64; 3],
 }
 
-/// Node-count bound for `n` items and leaves of at most `leaf` items (median splits).
+/// Node-count bound for `n` items and leaves of at most `leaf` items: median splits of a node
+/// of more than `leaf` items leave at least `⌊(leaf + 1)/2⌋` in each child, so there are at most
+/// `n / ⌊(leaf + 1)/2⌋` leaves and twice as many nodes.
 fn node_bound(n: usize, leaf: usize) -> usize {
-    4 * n / (leaf + 1) + 2
+    2 * n.div_ceil(((leaf + 1) / 2).max(1)) + 2
+}
+
+/// Source node capacity reserved for `n` segments: enough for groups of 1 to 4 segments
+/// ([`Treecode::build_grouped`]); longer groups may report `CapacityExceeded`.
+fn source_node_bound(n: usize, leaf: usize) -> usize {
+    (1..=4)
+        .map(|g| node_bound(n / g, (leaf / g).max(1)))
+        .max()
+        .unwrap_or(2)
 }
 
 /// Builds a median-split k-d tree over `keys` (permuting `perm`), pushing nodes in pre-order.
@@ -384,6 +450,7 @@ pub struct Treecode {
     leaf_size: usize,
     max_segments: usize,
     max_targets: usize,
+    f32_theta: f64,
     src: SourceTree,
     tgt: TargetTree,
     out_sorted: [Vec<f64>; 3],
@@ -405,6 +472,7 @@ impl Treecode {
             leaf_size,
             max_segments: 0,
             max_targets: 0,
+            f32_theta: DEFAULT_F32_THETA,
             src: SourceTree {
                 segs: SegmentBuffer::default(),
                 key: [Vec::new(), Vec::new(), Vec::new()],
@@ -430,7 +498,7 @@ impl Treecode {
         let leaf = self.leaf_size;
         if max_segments > self.max_segments {
             let n = max_segments;
-            let nb = node_bound(n, leaf);
+            let nb = source_node_bound(n, leaf);
             let s = &mut self.src;
             let grow = |v: &mut Vec<f64>| v.reserve(n.saturating_sub(v.len()));
             grow(&mut s.segs.x1);
@@ -462,6 +530,21 @@ impl Treecode {
         }
     }
 
+    /// Sets the mixed-precision near-field parameter `θ_f32` ([`DEFAULT_F32_THETA`]); values
+    /// outside `[0, 1]` or NaN turn the f32 path off (all direct sums in f64).
+    pub fn set_f32_theta(&mut self, f32_theta: f64) {
+        self.f32_theta = if (0.0..=1.0).contains(&f32_theta) {
+            f32_theta
+        } else {
+            0.0
+        };
+    }
+
+    /// The mixed-precision near-field parameter in use.
+    pub fn f32_theta(&self) -> f64 {
+        self.f32_theta
+    }
+
     /// Capacity for segments.
     pub fn max_segments(&self) -> usize {
         self.max_segments
@@ -482,10 +565,26 @@ impl Treecode {
         self.src.nodes.len()
     }
 
-    /// Builds the source tree and the expansions of every cell from `segments` (copied, in tree
-    /// order). Allocation-free within the capacity.
+    /// Builds the source tree and the expansions of every cell from free segments (copied, in tree
+    /// order). Allocation-free within the capacity. Same as [`Treecode::build_grouped`] with
+    /// groups of one.
     pub fn build(&mut self, segments: &SegmentSlices<'_>) -> Result<(), TreecodeError> {
-        if !segments.is_consistent() {
+        self.build_grouped(segments, 1)
+    }
+
+    /// Builds the source tree over groups of `group_len` consecutive segments that stay together
+    /// in one leaf: `group_len = 4` with [`pack_rings`] keeps every vortex ring whole, so every
+    /// cell's monopole `Σ Γ dl` is exactly zero and its far field starts at the dipole (the ring's
+    /// `Γ × vector area`), which is what keeps the expansion accurate on a wake sheet
+    /// (`tests/treecode_accuracy.rs` compares the two packings). The tree is built over the group
+    /// centroids with `max(1, leaf_size / group_len)` groups per leaf. Allocation-free within the
+    /// capacity.
+    pub fn build_grouped(
+        &mut self,
+        segments: &SegmentSlices<'_>,
+        group_len: usize,
+    ) -> Result<(), TreecodeError> {
+        if !segments.is_consistent() || group_len == 0 || segments.len() % group_len != 0 {
             return Err(TreecodeError::InconsistentLengths);
         }
         let n = segments.len();
@@ -508,40 +607,63 @@ impl Treecode {
                 return Err(TreecodeError::NonFiniteSegment { index: k });
             }
         }
+        let g = group_len;
+        let n_groups = n / g;
+        let leaf_groups = (self.leaf_size / g).max(1);
         let s = &mut self.src;
+        if node_bound(n_groups, leaf_groups) > s.nodes.capacity() {
+            return Err(TreecodeError::CapacityExceeded {
+                kind: CapacityKind::Segments,
+                needed: n,
+                capacity: self.max_segments,
+            });
+        }
         s.built = false;
         s.perm.clear();
-        s.perm.extend(0..n as u32);
+        s.perm.extend(0..n_groups as u32);
         for d in 0..3 {
             s.key[d].clear();
         }
-        for k in 0..n {
-            s.key[0].push(0.5 * (segments.x1[k] + segments.x2[k]));
-            s.key[1].push(0.5 * (segments.y1[k] + segments.y2[k]));
-            s.key[2].push(0.5 * (segments.z1[k] + segments.z2[k]));
+        let inv = 0.5 / g as f64;
+        for q in 0..n_groups {
+            let (mut kx, mut ky, mut kz) = (0.0, 0.0, 0.0);
+            for k in q * g..(q + 1) * g {
+                kx += segments.x1[k] + segments.x2[k];
+                ky += segments.y1[k] + segments.y2[k];
+                kz += segments.z1[k] + segments.z2[k];
+            }
+            s.key[0].push(kx * inv);
+            s.key[1].push(ky * inv);
+            s.key[2].push(kz * inv);
         }
         s.nodes.clear();
         s.cells.clear();
-        if n > 0 {
+        if n_groups > 0 {
             let [kx, ky, kz] = &s.key;
             build_kd(
                 &mut s.nodes,
                 &mut s.perm,
                 [kx, ky, kz],
                 0,
-                n,
-                self.leaf_size,
+                n_groups,
+                leaf_groups,
             );
         }
-        // Segments in tree order.
+        // Node ranges from groups to segments.
+        for node in &mut s.nodes {
+            node.start *= g as u32;
+            node.end *= g as u32;
+        }
+        // Segments in tree order, each group's segments in their given order.
         s.segs.clear();
-        for &p in &s.perm {
-            let p = p as usize;
-            s.segs.push(
-                [segments.x1[p], segments.y1[p], segments.z1[p]],
-                [segments.x2[p], segments.y2[p], segments.z2[p]],
-                segments.gamma[p],
-            );
+        for &q in &s.perm {
+            for k in q as usize * g..(q as usize + 1) * g {
+                s.segs.push(
+                    [segments.x1[k], segments.y1[k], segments.z1[k]],
+                    [segments.x2[k], segments.y2[k], segments.z2[k]],
+                    segments.gamma[k],
+                );
+            }
         }
         // Expansions, children before parents (pre-order reversed).
         s.cells.resize(s.nodes.len(), Cell::default());
@@ -591,6 +713,7 @@ impl Treecode {
         let mut stats = TreecodeStats::default();
         {
             let arch = self.arch;
+            let f32_theta = self.f32_theta;
             let src = &self.src;
             let tgt = &self.tgt;
             let [ou, ov, ow] = &mut self.out_sorted;
@@ -600,7 +723,7 @@ impl Treecode {
                     src,
                     tgt,
                     0..tgt.leaves.len(),
-                    theta,
+                    (theta, f32_theta),
                     core_radius_m,
                     ou,
                     ov,
@@ -634,7 +757,7 @@ impl Treecode {
                                     src,
                                     tgt,
                                     leaves,
-                                    theta,
+                                    (theta, f32_theta),
                                     core_radius_m,
                                     u,
                                     v,
@@ -648,7 +771,7 @@ impl Treecode {
                                 src,
                                 tgt,
                                 leaves,
-                                theta,
+                                (theta, f32_theta),
                                 core_radius_m,
                                 u,
                                 v,
@@ -663,7 +786,7 @@ impl Treecode {
                             src,
                             tgt,
                             leaves,
-                            theta,
+                            (theta, f32_theta),
                             core_radius_m,
                             u,
                             v,
@@ -785,7 +908,7 @@ impl Treecode {
             &self.src,
             &self.tgt,
             leaves,
-            theta,
+            (theta, self.f32_theta),
             core_radius_m,
             out.u,
             out.v,
@@ -834,6 +957,7 @@ impl Treecode {
         (
             TreecodeView {
                 arch: self.arch,
+                f32_theta: self.f32_theta,
                 src: &self.src,
                 tgt: &self.tgt,
             },
@@ -855,6 +979,7 @@ impl Treecode {
 #[derive(Debug, Clone, Copy)]
 pub struct TreecodeView<'a> {
     arch: Arch,
+    f32_theta: f64,
     src: &'a SourceTree,
     tgt: &'a TargetTree,
 }
@@ -883,7 +1008,7 @@ impl TreecodeView<'_> {
             self.src,
             self.tgt,
             leaves,
-            theta,
+            (theta, self.f32_theta),
             core_radius_m,
             out.u,
             out.v,
@@ -950,6 +1075,8 @@ fn leaf_cell(s: &SegmentBuffer, start: usize, end: usize) -> Cell {
         0.5 * (lo[2] + hi[2]),
     ];
     let mut cell = Cell {
+        lo,
+        hi,
         centre: c,
         ..Cell::default()
     };
@@ -989,12 +1116,12 @@ fn leaf_cell(s: &SegmentBuffer, start: usize, end: usize) -> Cell {
 
 /// Parent expansion from its two children by shifting their moments to the parent centre.
 fn parent_cell(l: &Cell, r: &Cell) -> Cell {
-    // Parent centre: centre of the union of the children's spheres' boxes.
+    // Parent centre: centre of the union of the children's end-point boxes.
     let mut lo = [0.0; 3];
     let mut hi = [0.0; 3];
     for d in 0..3 {
-        lo[d] = (l.centre[d] - l.radius).min(r.centre[d] - r.radius);
-        hi[d] = (l.centre[d] + l.radius).max(r.centre[d] + r.radius);
+        lo[d] = l.lo[d].min(r.lo[d]);
+        hi[d] = l.hi[d].max(r.hi[d]);
     }
     let c = [
         0.5 * (lo[0] + hi[0]),
@@ -1002,6 +1129,8 @@ fn parent_cell(l: &Cell, r: &Cell) -> Cell {
         0.5 * (lo[2] + hi[2]),
     ];
     let mut cell = Cell {
+        lo,
+        hi,
         centre: c,
         ..Cell::default()
     };
@@ -1030,7 +1159,10 @@ fn parent_cell(l: &Cell, r: &Cell) -> Cell {
             }
         }
     }
-    cell.radius = radius;
+    // Every end point lies in the box, so half its diagonal bounds the radius too.
+    let half_diag = 0.5
+        * ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2)).sqrt();
+    cell.radius = radius.min(half_diag);
     finish_cell(&mut cell);
     cell
 }
@@ -1066,7 +1198,7 @@ fn evaluate_range(
     src: &SourceTree,
     tgt: &TargetTree,
     leaves: core::ops::Range<usize>,
-    theta: f64,
+    (theta, f32_theta): (f64, f64),
     core_radius_m: f64,
     ou: &mut [f64],
     ov: &mut [f64],
@@ -1077,6 +1209,7 @@ fn evaluate_range(
         tgt: &'a TargetTree,
         leaves: core::ops::Range<usize>,
         theta: f64,
+        f32_theta: f64,
         rc2: f64,
         ou: &'a mut [f64],
         ov: &'a mut [f64],
@@ -1097,6 +1230,7 @@ fn evaluate_range(
             tgt,
             leaves,
             theta,
+            f32_theta,
             rc2,
             ou,
             ov,
@@ -1150,8 +1284,33 @@ fn evaluate_range(
                         z2: &s.z2[a..b],
                         gamma: &s.gamma[a..b],
                     };
-                    add_velocities_simd(simd, &segs, tx, ty, tz, range.clone(), rc2, 1.0, &mut out);
-                    stats.near_pairs += n_t * (b - a) as u64;
+                    if cell.radius < f32_theta * d {
+                        add_velocities_f32_range_simd(
+                            simd,
+                            &segs,
+                            tx,
+                            ty,
+                            tz,
+                            range.clone(),
+                            rc2,
+                            1.0,
+                            &mut out,
+                        );
+                        stats.near_pairs_f32 += n_t * (b - a) as u64;
+                    } else {
+                        add_velocities_simd(
+                            simd,
+                            &segs,
+                            tx,
+                            ty,
+                            tz,
+                            range.clone(),
+                            rc2,
+                            1.0,
+                            &mut out,
+                        );
+                        stats.near_pairs += n_t * (b - a) as u64;
+                    }
                 } else {
                     stack[sp] = node.right;
                     stack[sp + 1] = node.left;
@@ -1171,6 +1330,7 @@ fn evaluate_range(
         tgt,
         leaves,
         theta,
+        f32_theta,
         rc2: core_radius_m * core_radius_m,
         ou,
         ov,
@@ -1178,7 +1338,46 @@ fn evaluate_range(
     })
 }
 
-/// Adds 4π × the quadrupole-order far field of `cell` (module docs) at targets `range`.
+/// `a × b` lane-wise.
+#[inline(always)]
+fn cross_simd<S: Simd>(
+    simd: S,
+    a: (S::f64s, S::f64s, S::f64s),
+    b: (S::f64s, S::f64s, S::f64s),
+) -> (S::f64s, S::f64s, S::f64s) {
+    (
+        simd.sub_f64s(simd.mul_f64s(a.1, b.2), simd.mul_f64s(a.2, b.1)),
+        simd.sub_f64s(simd.mul_f64s(a.2, b.0), simd.mul_f64s(a.0, b.2)),
+        simd.sub_f64s(simd.mul_f64s(a.0, b.1), simd.mul_f64s(a.1, b.0)),
+    )
+}
+
+/// `r · (c0, c1, c2)` lane-wise with broadcast coefficients.
+#[inline(always)]
+fn dot_splat<S: Simd>(simd: S, r: (S::f64s, S::f64s, S::f64s), c: [f64; 3]) -> S::f64s {
+    simd.mul_add_f64s(
+        r.2,
+        simd.splat_f64s(c[2]),
+        simd.mul_add_f64s(
+            r.1,
+            simd.splat_f64s(c[1]),
+            simd.mul_f64s(r.0, simd.splat_f64s(c[0])),
+        ),
+    )
+}
+
+#[inline(always)]
+fn splat3<S: Simd>(simd: S, c: [f64; 3]) -> (S::f64s, S::f64s, S::f64s) {
+    (
+        simd.splat_f64s(c[0]),
+        simd.splat_f64s(c[1]),
+        simd.splat_f64s(c[2]),
+    )
+}
+
+/// Adds 4π × the quadrupole-order far field of `cell` (module docs) at targets `range`:
+/// `(M0 × R − A)/R³ + 3 (P × R)/R⁵ − (3/(2R⁵)) (2 a(V) + tr × R) + (15/(2R⁷)) (q × R)`.
+/// About 170 flops per target.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn far_field_simd<S: Simd>(
@@ -1191,88 +1390,85 @@ fn far_field_simd<S: Simd>(
     out: &mut VelocitySlicesMut<'_>,
 ) {
     let lanes = S::F64_LANES;
-    let sp = |x: f64| simd.splat_f64s(x);
-    let (cx, cy, cz) = (sp(cell.centre[0]), sp(cell.centre[1]), sp(cell.centre[2]));
-    let one = sp(1.0);
-    let three = sp(3.0);
+    let (cx, cy, cz) = splat3(simd, cell.centre);
+    let one = simd.splat_f64s(1.0);
+    let m0 = splat3(simd, cell.m0);
+    let anti = splat3(simd, cell.anti);
+    let trace = splat3(simd, cell.trace);
+    let m1 = &cell.m1;
+    let m1_col = |a: usize| [m1[0][a], m1[1][a], m1[2][a]];
+    let (m1x, m1y, m1z) = (m1_col(0), m1_col(1), m1_col(2));
+    let q_rows = |a: usize| {
+        let q = &cell.m2[a];
+        ([q[0], q[1], q[2]], [q[1], q[3], q[4]], [q[2], q[4], q[5]])
+    };
+    let (qx, qy, qz) = (q_rows(0), q_rows(1), q_rows(2));
     let mut i = range.start;
     while i < range.end {
         let m = lanes.min(range.end - i);
         let rx = simd.sub_f64s(simd.partial_load_f64s(&tx[i..i + m]), cx);
         let ry = simd.sub_f64s(simd.partial_load_f64s(&ty[i..i + m]), cy);
         let rz = simd.sub_f64s(simd.partial_load_f64s(&tz[i..i + m]), cz);
+        let r = (rx, ry, rz);
         let r2 = simd.mul_add_f64s(rz, rz, simd.mul_add_f64s(ry, ry, simd.mul_f64s(rx, rx)));
         let inv_r = simd.div_f64s(one, simd.sqrt_f64s(r2));
         let inv_r2 = simd.mul_f64s(inv_r, inv_r);
         let inv_r3 = simd.mul_f64s(inv_r2, inv_r);
         let inv_r5 = simd.mul_f64s(inv_r3, inv_r2);
         let inv_r7 = simd.mul_f64s(inv_r5, inv_r2);
-        let cross = |ax: S::f64s, ay: S::f64s, az: S::f64s| {
-            (
-                simd.sub_f64s(simd.mul_f64s(ay, rz), simd.mul_f64s(az, ry)),
-                simd.sub_f64s(simd.mul_f64s(az, rx), simd.mul_f64s(ax, rz)),
-                simd.sub_f64s(simd.mul_f64s(ax, ry), simd.mul_f64s(ay, rx)),
-            )
-        };
-        // Monopole minus antisymmetric dipole: (M0 × R − A) / R³ ... (A has no R).
-        let (m0x, m0y, m0z) = cross(sp(cell.m0[0]), sp(cell.m0[1]), sp(cell.m0[2]));
-        let mut ux = simd.mul_f64s(simd.sub_f64s(m0x, sp(cell.anti[0])), inv_r3);
-        let mut uy = simd.mul_f64s(simd.sub_f64s(m0y, sp(cell.anti[1])), inv_r3);
-        let mut uz = simd.mul_f64s(simd.sub_f64s(m0z, sp(cell.anti[2])), inv_r3);
-        // Dipole: + 3 (P × R) / R⁵, P_a = R_j M1_ja.
-        let pa = |a: usize| {
-            simd.mul_add_f64s(
-                rz,
-                sp(cell.m1[2][a]),
-                simd.mul_add_f64s(ry, sp(cell.m1[1][a]), simd.mul_f64s(rx, sp(cell.m1[0][a]))),
-            )
-        };
-        let (px, py, pz) = (pa(0), pa(1), pa(2));
-        let (pcx, pcy, pcz) = cross(px, py, pz);
-        let c5 = simd.mul_f64s(three, inv_r5);
-        ux = simd.mul_add_f64s(pcx, c5, ux);
-        uy = simd.mul_add_f64s(pcy, c5, uy);
-        uz = simd.mul_add_f64s(pcz, c5, uz);
-        // Quadrupole: V_a = M2_a R (vector over b), q_a = R · V_a.
-        let mv = |a: usize| {
-            let q = &cell.m2[a];
-            let vx = simd.mul_add_f64s(
-                rz,
-                sp(q[2]),
-                simd.mul_add_f64s(ry, sp(q[1]), simd.mul_f64s(rx, sp(q[0]))),
-            );
-            let vy = simd.mul_add_f64s(
-                rz,
-                sp(q[4]),
-                simd.mul_add_f64s(ry, sp(q[3]), simd.mul_f64s(rx, sp(q[1]))),
-            );
-            let vz = simd.mul_add_f64s(
-                rz,
-                sp(q[5]),
-                simd.mul_add_f64s(ry, sp(q[4]), simd.mul_f64s(rx, sp(q[2]))),
-            );
-            let qa = simd.mul_add_f64s(rz, vz, simd.mul_add_f64s(ry, vy, simd.mul_f64s(rx, vx)));
-            (vx, vy, vz, qa)
-        };
-        let (vxx, vxy, vxz, qx) = mv(0);
-        let (vyx, vyy, vyz, qy) = mv(1);
-        let (vzx, vzy, vzz, qz) = mv(2);
-        let _ = (vxx, vyy, vzz);
-        // a(V)_i = ε_iab V_ab with V_ab = (M2_a R)_b.
-        let avx = simd.sub_f64s(vyz, vzy);
-        let avy = simd.sub_f64s(vzx, vxz);
-        let avz = simd.sub_f64s(vxy, vyx);
-        let (tcx, tcy, tcz) = cross(sp(cell.trace[0]), sp(cell.trace[1]), sp(cell.trace[2]));
-        let (qcx, qcy, qcz) = cross(qx, qy, qz);
-        let two = sp(2.0);
-        let k5 = simd.mul_f64s(sp(-1.5), inv_r5);
-        let k7 = simd.mul_f64s(sp(7.5), inv_r7);
-        ux = simd.mul_add_f64s(simd.mul_add_f64s(two, avx, tcx), k5, ux);
-        uy = simd.mul_add_f64s(simd.mul_add_f64s(two, avy, tcy), k5, uy);
-        uz = simd.mul_add_f64s(simd.mul_add_f64s(two, avz, tcz), k5, uz);
-        ux = simd.mul_add_f64s(qcx, k7, ux);
-        uy = simd.mul_add_f64s(qcy, k7, uy);
-        uz = simd.mul_add_f64s(qcz, k7, uz);
+        // Monopole and antisymmetric dipole: (M0 × R − A) / R³.
+        let mc = cross_simd(simd, m0, r);
+        let mut ux = simd.mul_f64s(simd.sub_f64s(mc.0, anti.0), inv_r3);
+        let mut uy = simd.mul_f64s(simd.sub_f64s(mc.1, anti.1), inv_r3);
+        let mut uz = simd.mul_f64s(simd.sub_f64s(mc.2, anti.2), inv_r3);
+        // Dipole: + 3 (P × R) / R⁵ with P_a = R_j M1_ja.
+        let p = (
+            dot_splat(simd, r, m1x),
+            dot_splat(simd, r, m1y),
+            dot_splat(simd, r, m1z),
+        );
+        let pc = cross_simd(simd, p, r);
+        let c5 = simd.mul_f64s(simd.splat_f64s(3.0), inv_r5);
+        ux = simd.mul_add_f64s(pc.0, c5, ux);
+        uy = simd.mul_add_f64s(pc.1, c5, uy);
+        uz = simd.mul_add_f64s(pc.2, c5, uz);
+        // Quadrupole: V_a = M2_a R, q_a = R · V_a, a(V)_i = ε_iab (V_a)_b.
+        let vx = (
+            dot_splat(simd, r, qx.0),
+            dot_splat(simd, r, qx.1),
+            dot_splat(simd, r, qx.2),
+        );
+        let vy = (
+            dot_splat(simd, r, qy.0),
+            dot_splat(simd, r, qy.1),
+            dot_splat(simd, r, qy.2),
+        );
+        let vz = (
+            dot_splat(simd, r, qz.0),
+            dot_splat(simd, r, qz.1),
+            dot_splat(simd, r, qz.2),
+        );
+        let q = (
+            simd.mul_add_f64s(rz, vx.2, simd.mul_add_f64s(ry, vx.1, simd.mul_f64s(rx, vx.0))),
+            simd.mul_add_f64s(rz, vy.2, simd.mul_add_f64s(ry, vy.1, simd.mul_f64s(rx, vy.0))),
+            simd.mul_add_f64s(rz, vz.2, simd.mul_add_f64s(ry, vz.1, simd.mul_f64s(rx, vz.0))),
+        );
+        let av = (
+            simd.sub_f64s(vy.2, vz.1),
+            simd.sub_f64s(vz.0, vx.2),
+            simd.sub_f64s(vx.1, vy.0),
+        );
+        let tc = cross_simd(simd, trace, r);
+        let qc = cross_simd(simd, q, r);
+        let two = simd.splat_f64s(2.0);
+        let k5 = simd.mul_f64s(simd.splat_f64s(-1.5), inv_r5);
+        let k7 = simd.mul_f64s(simd.splat_f64s(7.5), inv_r7);
+        ux = simd.mul_add_f64s(simd.mul_add_f64s(two, av.0, tc.0), k5, ux);
+        uy = simd.mul_add_f64s(simd.mul_add_f64s(two, av.1, tc.1), k5, uy);
+        uz = simd.mul_add_f64s(simd.mul_add_f64s(two, av.2, tc.2), k5, uz);
+        ux = simd.mul_add_f64s(qc.0, k7, ux);
+        uy = simd.mul_add_f64s(qc.1, k7, uy);
+        uz = simd.mul_add_f64s(qc.2, k7, uz);
         let ou = simd.partial_load_f64s(&out.u[i..i + m]);
         let ov = simd.partial_load_f64s(&out.v[i..i + m]);
         let ow = simd.partial_load_f64s(&out.w[i..i + m]);
@@ -1280,6 +1476,99 @@ fn far_field_simd<S: Simd>(
         simd.partial_store_f64s(&mut out.v[i..i + m], simd.add_f64s(ov, uy));
         simd.partial_store_f64s(&mut out.w[i..i + m], simd.add_f64s(ow, uz));
         i += m;
+    }
+}
+
+/// A synthetic rolled-up wake behind a rectangular wing, for tests and benchmarks of the
+/// treecode (not a physical solution: a prescribed shape with the features that stress a
+/// treecode). `rows × cols` rings, rows of length `row_length_m` shed from a trailing edge of span
+/// `span_m` along `y` at `x = 0`. The sheet descends slowly and its outer 45% of each semi-span
+/// rolls up about a tip-vortex centre at 78% of the semi-span (the centroid of an elliptic load,
+/// π/4), with a winding angle growing downstream and like `ρ^-1.5` towards the centre (a
+/// Kaden-type spiral), so the far sheet holds tightly wound, stretched segments. Ring
+/// circulations follow an elliptic span load modulated along the wake (as shed by an unsteady
+/// wing), so spanwise and streamwise edges both carry circulation.
+#[derive(Debug, Clone)]
+pub struct SyntheticWake {
+    pub rows: usize,
+    pub cols: usize,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub z: Vec<f64>,
+    pub gamma: Vec<f64>,
+}
+
+impl SyntheticWake {
+    /// Builds the wake described in the type docs.
+    pub fn rolled_up(rows: usize, cols: usize, span_m: f64, row_length_m: f64) -> Self {
+        let semi = 0.5 * span_m;
+        let y_c = core::f64::consts::FRAC_PI_4 * semi;
+        let n = (rows + 1) * (cols + 1);
+        let (mut x, mut y, mut z) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
+        for i in 0..=rows {
+            let xi = i as f64 * row_length_m;
+            let wind = 3.0 * (1.0 - (-xi / (2.0 * semi)).exp());
+            let z_c = -0.02 * xi;
+            for j in 0..=cols {
+                let y0 = -semi + span_m * j as f64 / cols as f64;
+                let s = y0.abs() / semi;
+                let sign = if y0 < 0.0 { -1.0 } else { 1.0 };
+                let blend = ((s - 0.45) / 0.1).clamp(0.0, 1.0);
+                let blend = blend * blend * (3.0 - 2.0 * blend);
+                let r = y0.abs() - y_c;
+                let rho = r.abs() + 0.02 * semi;
+                let phi = (blend * wind * (0.1 * semi / rho).powf(1.5))
+                    .min(6.0 * core::f64::consts::PI);
+                x.push(xi);
+                y.push(sign * (y_c + r * phi.cos()));
+                z.push(z_c + r * phi.sin());
+            }
+        }
+        let mut gamma = Vec::with_capacity(rows * cols);
+        for i in 0..rows {
+            for j in 0..cols {
+                let yc = -semi + span_m * (j as f64 + 0.5) / cols as f64;
+                let e = (1.0 - (yc / semi).powi(2)).max(0.0).sqrt();
+                gamma.push(e * (1.0 + 0.2 * (0.15 * i as f64).sin()));
+            }
+        }
+        Self {
+            rows,
+            cols,
+            x,
+            y,
+            z,
+            gamma,
+        }
+    }
+
+    /// The corner points as slices.
+    pub fn corners(&self) -> PointSlices<'_> {
+        PointSlices {
+            x: &self.x,
+            y: &self.y,
+            z: &self.z,
+        }
+    }
+
+    /// The wake packed as four segments per ring ([`pack_rings`]).
+    pub fn ring_segments(&self) -> SegmentBuffer {
+        let mut buf = SegmentBuffer::with_capacity(4 * self.rows * self.cols);
+        // The capacity and lengths are right by construction.
+        let _ = pack_rings(&self.corners(), self.rows, self.cols, &self.gamma, &mut buf);
+        buf
+    }
+
+    /// The wake packed into unique segments ([`pack_ring_lattice`]).
+    pub fn segments(&self) -> SegmentBuffer {
+        let mut buf = SegmentBuffer::with_capacity(lattice_segment_count(self.rows, self.cols));
+        // The capacity and lengths are right by construction.
+        let _ = pack_ring_lattice(&self.corners(), self.rows, self.cols, &self.gamma, &mut buf);
+        buf
     }
 }
 

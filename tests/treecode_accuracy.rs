@@ -1,0 +1,274 @@
+//! Treecode against the direct sum (issue 6: "at the default setting the induced velocities differ
+//! by at most 0.1% of the largest").
+//!
+//! The reference is the direct O(N M) sum of the same offset-core segment kernel
+//! (`aero::simd::add_velocities`, itself checked against the scalar law and closed forms in
+//! `tests/treecode_kernel.rs`). The treecode's far field is a truncated Taylor series, so its
+//! error is a property of θ and the geometry; the cases are the two named in the issue brief: a
+//! rolled-up wake sheet of 32 spanwise × 160 rows of rings (the UVLM benchmark's wake, 8 × 32
+//! wing, chord 1 m, aspect ratio 8, row length = panel chord 0.125 m) and a random cloud.
+
+use aeroplant::aero::simd::{add_velocities, PointSlices, SegmentSlices, VelocitySlicesMut};
+use aeroplant::aero::treecode::{
+    SegmentBuffer, SyntheticWake, Treecode, TreecodeError, DEFAULT_LEAF_SIZE, DEFAULT_THETA,
+};
+
+struct Vel {
+    u: Vec<f64>,
+    v: Vec<f64>,
+    w: Vec<f64>,
+}
+
+impl Vel {
+    fn zeros(n: usize) -> Self {
+        Self {
+            u: vec![0.0; n],
+            v: vec![0.0; n],
+            w: vec![0.0; n],
+        }
+    }
+    fn view(&mut self) -> VelocitySlicesMut<'_> {
+        VelocitySlicesMut {
+            u: &mut self.u,
+            v: &mut self.v,
+            w: &mut self.w,
+        }
+    }
+    /// Largest |a − b| over points divided by the largest |b|.
+    fn error_vs(&self, reference: &Vel) -> f64 {
+        let mut max_d: f64 = 0.0;
+        let mut max_v: f64 = 0.0;
+        for i in 0..self.u.len() {
+            let d = (self.u[i] - reference.u[i]).powi(2)
+                + (self.v[i] - reference.v[i]).powi(2)
+                + (self.w[i] - reference.w[i]).powi(2);
+            let v = reference.u[i].powi(2) + reference.v[i].powi(2) + reference.w[i].powi(2);
+            max_d = max_d.max(d.sqrt());
+            max_v = max_v.max(v.sqrt());
+        }
+        max_d / max_v
+    }
+}
+
+fn direct(segs: &SegmentSlices<'_>, targets: &PointSlices<'_>, rc: f64) -> Vel {
+    let mut out = Vel::zeros(targets.len());
+    add_velocities(pulp::Arch::new(), segs, targets, rc, &mut out.view());
+    out
+}
+
+fn tree(segs: &SegmentSlices<'_>, targets: &PointSlices<'_>, theta: f64, rc: f64) -> Vel {
+    tree_grouped(segs, 1, targets, theta, rc)
+}
+
+fn tree_grouped(
+    segs: &SegmentSlices<'_>,
+    group_len: usize,
+    targets: &PointSlices<'_>,
+    theta: f64,
+    rc: f64,
+) -> Vel {
+    let mut tc = Treecode::with_capacities(segs.len(), targets.len(), DEFAULT_LEAF_SIZE);
+    tc.build_grouped(segs, group_len).expect("build");
+    let mut out = Vel::zeros(targets.len());
+    tc.velocities(targets, theta, rc, &mut out.view())
+        .expect("velocities");
+    out
+}
+
+/// Wake of the UVLM benchmark: 8 x 32 wing, span 8 m, 160 rows of 0.125 m. Core 10% of the
+/// spanwise panel width (0.025 m), targets at the wake's own corners (wake-on-wake roll-up).
+fn wake_case() -> (SyntheticWake, SegmentBuffer) {
+    let wake = SyntheticWake::rolled_up(160, 32, 8.0, 0.125);
+    let segs = wake.segments();
+    (wake, segs)
+}
+
+const WAKE_CORE_M: f64 = 0.025;
+
+/// Deterministic xorshift generator (no dependency needed for a test cloud).
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 << 13;
+        self.0 ^= self.0 >> 7;
+        self.0 ^= self.0 << 17;
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Random cloud: 4,000 segments of length up to 0.1 in a unit cube with circulations in
+/// [−1, 1], seen by 3,000 random targets in a 1.2 cube around it.
+fn cloud_case() -> (SegmentBuffer, [Vec<f64>; 3]) {
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let mut segs = SegmentBuffer::with_capacity(4000);
+    for _ in 0..4000 {
+        let a = [rng.next(), rng.next(), rng.next()];
+        let b = [
+            a[0] + 0.1 * (rng.next() - 0.5),
+            a[1] + 0.1 * (rng.next() - 0.5),
+            a[2] + 0.1 * (rng.next() - 0.5),
+        ];
+        segs.push(a, b, 2.0 * rng.next() - 1.0);
+    }
+    let mut t = [Vec::new(), Vec::new(), Vec::new()];
+    for _ in 0..3000 {
+        for c in &mut t {
+            c.push(1.2 * rng.next() - 0.1);
+        }
+    }
+    (segs, t)
+}
+
+/// Issue 6 criterion on the rolled-up wake sheet: at the default θ the treecode's wake-on-wake
+/// velocities differ from the direct sum by at most 0.1% of the largest velocity.
+#[test]
+fn wake_sheet_default_theta_within_tenth_of_percent() {
+    let (wake, segs) = wake_case();
+    let targets = wake.corners();
+    let reference = direct(&segs.as_slices(), &targets, WAKE_CORE_M);
+    let approx = tree(&segs.as_slices(), &targets, DEFAULT_THETA, WAKE_CORE_M);
+    let err = approx.error_vs(&reference);
+    eprintln!("wake sheet: theta {DEFAULT_THETA}, max error / max |v| = {err:.3e}");
+    assert!(err <= 1e-3, "error {err:.3e} exceeds 0.1% of the largest velocity");
+}
+
+/// Same criterion on a random cloud of segments (no structure for the tree to exploit).
+#[test]
+fn random_cloud_default_theta_within_tenth_of_percent() {
+    let (segs, t) = cloud_case();
+    let targets = PointSlices {
+        x: &t[0],
+        y: &t[1],
+        z: &t[2],
+    };
+    let reference = direct(&segs.as_slices(), &targets, 0.005);
+    let approx = tree(&segs.as_slices(), &targets, DEFAULT_THETA, 0.005);
+    let err = approx.error_vs(&reference);
+    eprintln!("random cloud: theta {DEFAULT_THETA}, max error / max |v| = {err:.3e}");
+    assert!(err <= 1e-3, "error {err:.3e}");
+}
+
+/// The error of a quadrupole-order expansion scales like θ³ (octupole remainder): it must fall
+/// monotonically as θ decreases, by at least a factor 10 from θ = 0.8 to θ = 0.3.
+#[test]
+fn wake_sheet_error_falls_with_theta() {
+    let (wake, segs) = wake_case();
+    let targets = wake.corners();
+    let reference = direct(&segs.as_slices(), &targets, WAKE_CORE_M);
+    let thetas = [0.8, 0.6, 0.45, 0.3];
+    let errs: Vec<f64> = thetas
+        .iter()
+        .map(|&th| {
+            tree(&segs.as_slices(), &targets, th, WAKE_CORE_M).error_vs(&reference)
+        })
+        .collect();
+    eprintln!("theta {thetas:?} -> error {errs:?}");
+    for k in 1..errs.len() {
+        assert!(errs[k] < errs[k - 1], "not decreasing: {errs:?}");
+    }
+    assert!(errs[0] / errs[3] > 10.0, "{errs:?}");
+}
+
+/// Bad input gives errors, not NaN: non-finite segments, too many segments, invalid θ and core.
+#[test]
+fn bad_input_is_reported() {
+    let mut tc = Treecode::with_capacity(2, DEFAULT_LEAF_SIZE);
+    let mut segs = SegmentBuffer::with_capacity(3);
+    segs.push([0.0; 3], [1.0, 0.0, 0.0], 1.0);
+    segs.push([0.0; 3], [f64::NAN, 0.0, 0.0], 1.0);
+    assert_eq!(
+        tc.build(&segs.as_slices()),
+        Err(TreecodeError::NonFiniteSegment { index: 1 })
+    );
+    segs.push([0.0; 3], [1.0, 0.0, 0.0], 1.0);
+    assert!(matches!(
+        tc.build(&segs.as_slices()),
+        Err(TreecodeError::CapacityExceeded { needed: 3, .. })
+    ));
+    let mut ok = SegmentBuffer::with_capacity(1);
+    ok.push([0.0; 3], [1.0, 0.0, 0.0], 1.0);
+    let t = PointSlices {
+        x: &[0.0],
+        y: &[1.0],
+        z: &[0.0],
+    };
+    let mut out = Vel::zeros(1);
+    assert_eq!(
+        tc.velocities(&t, 0.5, 0.0, &mut out.view()),
+        Err(TreecodeError::NotBuilt)
+    );
+    tc.build(&ok.as_slices()).expect("build");
+    assert!(matches!(
+        tc.velocities(&t, f64::NAN, 0.0, &mut out.view()),
+        Err(TreecodeError::InvalidTheta { .. })
+    ));
+    assert!(matches!(
+        tc.velocities(&t, 0.5, -1.0, &mut out.view()),
+        Err(TreecodeError::InvalidCoreRadius { .. })
+    ));
+    tc.velocities(&t, 0.5, 0.0, &mut out.view()).expect("ok");
+    assert!(out.w[0].is_finite() && out.w[0] > 0.0);
+}
+
+#[test]
+#[ignore]
+fn scratch_sweep() {
+    let (wake, segs) = wake_case();
+    let targets = wake.corners();
+    let reference = direct(&segs.as_slices(), &targets, WAKE_CORE_M);
+    let rings = wake.ring_segments();
+    for th in [0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.05] {
+        let e = tree(&segs.as_slices(), &targets, th, WAKE_CORE_M).error_vs(&reference);
+        let e4 = tree_grouped(&rings.as_slices(), 4, &targets, th, WAKE_CORE_M).error_vs(&reference);
+        eprintln!("wake theta {th} err {e:.3e} rings {e4:.3e}");
+    }
+    let (segs, t) = cloud_case();
+    let targets = PointSlices { x: &t[0], y: &t[1], z: &t[2] };
+    let reference = direct(&segs.as_slices(), &targets, 0.005);
+    for th in [0.5, 0.3, 0.2, 0.1, 0.05] {
+        let e = tree(&segs.as_slices(), &targets, th, 0.005).error_vs(&reference);
+        eprintln!("cloud theta {th} err {e:.3e}");
+    }
+}
+
+#[test]
+#[ignore]
+fn scratch_where() {
+    let (wake, segs) = wake_case();
+    let targets = wake.corners();
+    let reference = direct(&segs.as_slices(), &targets, WAKE_CORE_M);
+    let a = tree(&segs.as_slices(), &targets, 0.5, WAKE_CORE_M);
+    let mut errs: Vec<(f64, usize)> = (0..a.u.len()).map(|i| (((a.u[i]-reference.u[i]).powi(2)+(a.v[i]-reference.v[i]).powi(2)+(a.w[i]-reference.w[i]).powi(2)).sqrt(), i)).collect();
+    errs.sort_by(|x, y| y.0.total_cmp(&x.0));
+    let vmax = (0..a.u.len()).map(|i| (reference.u[i].powi(2)+reference.v[i].powi(2)+reference.w[i].powi(2)).sqrt()).fold(0.0, f64::max);
+    eprintln!("vmax {vmax}");
+    for &(e, i) in errs.iter().take(10) {
+        let vi = (reference.u[i].powi(2)+reference.v[i].powi(2)+reference.w[i].powi(2)).sqrt();
+        eprintln!("err {e:.3e} at {i} row {} col {} p=({:.3},{:.3},{:.3}) |v|={vi:.3}", i/33, i%33, targets.x[i], targets.y[i], targets.z[i]);
+    }
+    let mut sg: Vec<f64> = segs.gamma.iter().map(|g| g.abs()).collect();
+    sg.sort_by(|a,b| b.total_cmp(a));
+    eprintln!("largest seg gammas {:?}", &sg[..5]);
+}
+
+#[test]
+#[ignore]
+fn scratch_time() {
+    let (wake, segs) = wake_case();
+    let targets = wake.corners();
+    let t0 = std::time::Instant::now();
+    let reference = direct(&segs.as_slices(), &targets, WAKE_CORE_M);
+    eprintln!("direct {:?}", t0.elapsed());
+    for (leaf, f32t) in [(16, 0.0), (32, 0.0), (32, 0.5), (64, 0.0), (64, 0.5)] {
+        let mut tc = Treecode::with_capacities(segs.len(), targets.len(), leaf);
+        tc.set_f32_theta(f32t);
+        for th in [0.4, 0.3, 0.25, 0.2] {
+            let mut out = Vel::zeros(targets.len());
+            let t0 = std::time::Instant::now();
+            tc.build(&segs.as_slices()).unwrap();
+            let st = tc.velocities(&targets, th, WAKE_CORE_M, &mut out.view()).unwrap();
+            let el = t0.elapsed();
+            eprintln!("f32 {f32t} leaf {leaf} theta {th} {:?} err {:.3e} {st:?}", el, out.error_vs(&reference));
+        }
+    }
+}
