@@ -169,6 +169,31 @@ fn wake_sheet_error_falls_with_theta() {
     assert!(errs[0] / errs[3] > 10.0, "{errs:?}");
 }
 
+/// The mixed-precision near field (f32 arithmetic, f64 accumulation, for source leaves with
+/// `b < θ_f32 d`, default 0.5) changes the wake-sheet velocities by less than 1e-5 of the largest
+/// against the all-f64 near field (f32 rounding, 1.2e-7, amplified by cancellation in the sums;
+/// the measured value is printed).
+#[test]
+fn mixed_precision_near_field_keeps_accuracy() {
+    let (wake, segs) = wake_case();
+    let targets = wake.corners();
+    let mut tc = Treecode::with_capacities(segs.len(), targets.len(), DEFAULT_LEAF_SIZE);
+    tc.build(&segs.as_slices()).expect("build");
+    let mut mixed = Vel::zeros(targets.len());
+    let st = tc
+        .velocities(&targets, DEFAULT_THETA, WAKE_CORE_M, &mut mixed.view())
+        .expect("mixed");
+    tc.set_f32_theta(0.0);
+    let mut full = Vel::zeros(targets.len());
+    let st64 = tc
+        .velocities(&targets, DEFAULT_THETA, WAKE_CORE_M, &mut full.view())
+        .expect("f64");
+    assert!(st.near_pairs_f32 > 0 && st64.near_pairs_f32 == 0);
+    let d = mixed.error_vs(&full);
+    eprintln!("mixed vs f64 near field: {d:.3e} of max |v| ({st:?})");
+    assert!(d < 1e-5, "{d:.3e}");
+}
+
 /// Bad input gives errors, not NaN: non-finite segments, too many segments, invalid θ and core.
 #[test]
 fn bad_input_is_reported() {

@@ -25,10 +25,19 @@
 //! into one buffer); clear the output first for a fresh sum.
 //!
 //! Degenerate pairs (a target on the segment or its extension, at an end point, or a zero-length
-//! segment) give exactly zero when `rc = 0` instead of a NaN: the kernel sets the factor to zero when
-//! the denominator is not positive.
+//! segment) give exactly zero when `rc = 0` instead of a NaN or rounding noise: the kernel sets the
+//! factor to zero when the denominator is below [`DEGENERATE_RATIO`] `× (|r1| |r2|)²` (the target
+//! lies within about 1e-6 rad of the segment, between its ends). With a core the denominator is at
+//! least `(rc |r0|)²` and the cut-off only acts at the end points, where `r1 × r2 = 0` anyway.
 
 use pulp::{Arch, Simd, WithSimd};
+
+/// Relative denominator below which a pair is treated as degenerate (f64 kernels).
+pub const DEGENERATE_RATIO: f64 = 1e-12;
+
+/// Relative degenerate threshold of the f32 kernel (about f32 epsilon: below it the f32
+/// denominator is rounding noise).
+pub const DEGENERATE_RATIO_F32: f32 = 1e-7;
 
 /// 1 / (4π).
 pub const INV_FOUR_PI: f64 = 0.25 / core::f64::consts::PI;
@@ -182,7 +191,7 @@ fn segment_velocity_scalar(
     let dot = r1x * r2x + r1y * r2y + r1z * r2z;
     let r1r2 = r1 * r2;
     let denom = r1r2 * (r1r2 + dot) + rc2 * (r0x * r0x + r0y * r0y + r0z * r0z);
-    let f = if denom > 0.0 {
+    let f = if denom > DEGENERATE_RATIO * r1r2 * r1r2 {
         s.gamma[k] * (r1 + r2) / denom
     } else {
         0.0
@@ -274,6 +283,7 @@ pub(crate) fn add_velocities_simd<S: Simd>(
     );
     let gamma = &segments.gamma[..n_s];
     let zero = simd.splat_f64s(0.0);
+    let degenerate = simd.splat_f64s(DEGENERATE_RATIO);
     let scale_v = simd.splat_f64s(scale);
     let mut i = range.start;
     while i < range.end {
@@ -316,7 +326,8 @@ pub(crate) fn add_velocities_simd<S: Simd>(
             let denom = simd.mul_add_f64s(r1r2, simd.add_f64s(r1r2, dot), core);
             let num = simd.mul_f64s(simd.splat_f64s(gamma[k]), simd.add_f64s(r1, r2));
             let f = simd.div_f64s(num, denom);
-            let f = simd.select_f64s(simd.greater_than_f64s(denom, zero), f, zero);
+            let cut = simd.mul_f64s(simd.mul_f64s(r1r2, r1r2), degenerate);
+            let f = simd.select_f64s(simd.greater_than_f64s(denom, cut), f, zero);
             let cx = simd.sub_f64s(simd.mul_f64s(r1y, r2z), simd.mul_f64s(r1z, r2y));
             let cy = simd.sub_f64s(simd.mul_f64s(r1z, r2x), simd.mul_f64s(r1x, r2z));
             let cz = simd.sub_f64s(simd.mul_f64s(r1x, r2y), simd.mul_f64s(r1y, r2x));
@@ -435,6 +446,7 @@ pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
     let lanes = S::F32_LANES.min(MAX_F32_LANES);
     let n_s = segments.len();
     let zero = simd.splat_f32s(0.0);
+    let degenerate = simd.splat_f32s(DEGENERATE_RATIO_F32);
     let (ox, oy, oz) = (tx[range.start], ty[range.start], tz[range.start]);
     let mut sa = [[0.0_f32; F32_BLOCK]; 3];
     let mut sb = [[0.0_f32; F32_BLOCK]; 3];
@@ -500,7 +512,8 @@ pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
                 let denom = simd.mul_add_f32s(r1r2, simd.add_f32s(r1r2, dot), core);
                 let num = simd.mul_f32s(simd.splat_f32s(sg[q]), simd.add_f32s(r1, r2));
                 let f = simd.div_f32s(num, denom);
-                let f = simd.select_f32s(simd.greater_than_f32s(denom, zero), f, zero);
+                let cut = simd.mul_f32s(simd.mul_f32s(r1r2, r1r2), degenerate);
+                let f = simd.select_f32s(simd.greater_than_f32s(denom, cut), f, zero);
                 let cx = simd.sub_f32s(simd.mul_f32s(r1y, r2z), simd.mul_f32s(r1z, r2y));
                 let cy = simd.sub_f32s(simd.mul_f32s(r1z, r2x), simd.mul_f32s(r1x, r2z));
                 let cz = simd.sub_f32s(simd.mul_f32s(r1x, r2y), simd.mul_f32s(r1y, r2x));

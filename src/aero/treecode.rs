@@ -61,7 +61,7 @@ pub const DEFAULT_LEAF_SIZE: usize = 32;
 
 /// Default opening parameter θ: keeps the wake-sheet velocity error under 0.1% of the largest
 /// velocity (`tests/treecode_accuracy.rs`).
-pub const DEFAULT_THETA: f64 = 0.5;
+pub const DEFAULT_THETA: f64 = 0.25;
 
 /// Default opening parameter of the mixed-precision near field: a source leaf that fails the
 /// θ test but has `b < θ_f32 d` is summed directly in f32 with f64 accumulation

@@ -1,0 +1,62 @@
+//! Thread-count independence (issue 6: "results identical whatever the thread count"): every
+//! target's sum is done by one thread in an order fixed by the trees, so the velocities must be
+//! bit-for-bit the same for 1, 2, 3 and 5 threads and through the caller-threaded API.
+
+use aeroplant::aero::simd::VelocitySlicesMut;
+use aeroplant::aero::treecode::{SyntheticWake, Treecode, DEFAULT_LEAF_SIZE, DEFAULT_THETA};
+
+fn run(tc: &mut Treecode, wake: &SyntheticWake, threads: usize) -> [Vec<f64>; 3] {
+    let n = wake.x.len();
+    let (mut u, mut v, mut w) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut out = VelocitySlicesMut {
+        u: &mut u,
+        v: &mut v,
+        w: &mut w,
+    };
+    tc.velocities_threaded(&wake.corners(), DEFAULT_THETA, 0.025, &mut out, threads)
+        .expect("velocities");
+    [u, v, w]
+}
+
+fn bits(a: &[Vec<f64>; 3]) -> Vec<u64> {
+    a.iter().flat_map(|c| c.iter().map(|x| x.to_bits())).collect()
+}
+
+/// 1 thread is the reference; 2, 3 and 5 threads and the `split_outputs_two` path (the
+/// allocation-free one for persistent workers) must reproduce its bits exactly.
+#[test]
+fn velocities_bit_identical_for_any_thread_count() {
+    let wake = SyntheticWake::rolled_up(60, 32, 8.0, 0.125);
+    let segs = wake.segments();
+    let mut tc = Treecode::with_capacities(segs.len(), wake.x.len(), DEFAULT_LEAF_SIZE);
+    tc.build(&segs.as_slices()).expect("build");
+    let reference = bits(&run(&mut tc, &wake, 1));
+    assert!(reference.iter().any(|&b| b != 0));
+    for threads in [2, 3, 5] {
+        assert_eq!(bits(&run(&mut tc, &wake, threads)), reference, "{threads} threads");
+    }
+
+    // Caller-managed threads: prepare, split the outputs, evaluate both halves, finish.
+    let n = wake.x.len();
+    tc.prepare_targets(&wake.corners(), n).expect("prepare");
+    {
+        let (view, p0, p1) = tc.split_outputs_two();
+        std::thread::scope(|s| {
+            let h = s.spawn(move || view.evaluate_part(1, 2, DEFAULT_THETA, 0.025, p1));
+            view.evaluate_part(0, 2, DEFAULT_THETA, 0.025, p0)
+                .expect("part 0");
+            h.join().expect("join").expect("part 1");
+        });
+    }
+    let (mut u, mut v, mut w) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    tc.finish(&mut VelocitySlicesMut {
+        u: &mut u,
+        v: &mut v,
+        w: &mut w,
+    });
+    assert_eq!(bits(&[u, v, w]), reference, "split_outputs_two path");
+
+    // Rebuilding from the same input reproduces the same bits (determinism across steps).
+    tc.build(&segs.as_slices()).expect("rebuild");
+    assert_eq!(bits(&run(&mut tc, &wake, 2)), reference, "after rebuild");
+}
