@@ -352,7 +352,9 @@ pub const F32_BLOCK: usize = 64;
 /// Mixed-precision variant for far-field use: coordinates are shifted to a local origin (the first
 /// target of each lane group) in f64 and rounded to f32, the kernel runs in f32 (twice the lanes
 /// of f64), partial sums over blocks of at most [`F32_BLOCK`] segments are kept in f32 and then
-/// added to f64 accumulators. Intended for segments well separated from the targets (distance a
+/// added to f64 accumulators. Runs of [`F32_TARGET_RUN`] consecutive targets share the origin, so
+/// pass targets in a spatially coherent order (as a treecode leaf or a lattice row gives them).
+/// Intended for segments well separated from the targets (distance a
 /// few times the segment length or more), where the relative error stays near f32 rounding
 /// (~1e-6; see `tests/treecode_kernel.rs`). Close to a segment the f32 cancellation in
 /// `|r1||r2| + r1·r2` degrades it: use [`add_velocities`] there.
@@ -391,10 +393,15 @@ pub fn add_velocities_f32(
     });
 }
 
+/// Targets sharing one local origin in [`add_velocities_f32`].
+pub const F32_TARGET_RUN: usize = 64;
+
 /// Largest f32 lane count handled (AVX-512 has 16).
 const MAX_F32_LANES: usize = 16;
 
-/// Standalone driver: one lane group at a time, so the local origin is always a nearby target.
+/// Standalone driver: runs of [`F32_TARGET_RUN`] targets share one local origin (their first
+/// target), so the per-segment f64 → f32 conversion is amortised over several lane groups while
+/// the origin stays within the targets' own neighbourhood.
 #[inline(always)]
 fn add_velocities_f32_simd<S: Simd>(
     simd: S,
@@ -403,11 +410,10 @@ fn add_velocities_f32_simd<S: Simd>(
     rc2: f64,
     out: &mut VelocitySlicesMut<'_>,
 ) {
-    let lanes = S::F32_LANES.min(MAX_F32_LANES);
     let n_t = targets.len().min(out.len());
     let mut i = 0;
     while i < n_t {
-        let m = lanes.min(n_t - i);
+        let m = F32_TARGET_RUN.min(n_t - i);
         add_velocities_f32_range_simd(
             simd,
             segments,
