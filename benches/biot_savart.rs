@@ -97,7 +97,11 @@ fn main() {
     let lanes_used = if avx2 && fma { 4.0 } else { 2.0 };
     let ghz = mhz / 1000.0;
     let peak_used = ghz * 2.0 * lanes_used * 2.0;
-    let peak_512 = if avx512 { ghz * 2.0 * 8.0 * 2.0 } else { peak_used };
+    let peak_512 = if avx512 {
+        ghz * 2.0 * 8.0 * 2.0
+    } else {
+        peak_used
+    };
     println!("CPU: {model}, {mhz:.0} MHz nominal; avx2 {avx2}, fma {fma}, avx512f {avx512}");
     println!(
         "pulp dispatch: {} f64 lanes (pulp's default x86-v3 level; AVX-512 would need its x86-v4 feature)",

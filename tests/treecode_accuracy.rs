@@ -129,7 +129,10 @@ fn wake_sheet_default_theta_within_tenth_of_percent() {
     let approx = tree(&segs.as_slices(), &targets, DEFAULT_THETA, WAKE_CORE_M);
     let err = approx.error_vs(&reference);
     eprintln!("wake sheet: theta {DEFAULT_THETA}, max error / max |v| = {err:.3e}");
-    assert!(err <= 1e-3, "error {err:.3e} exceeds 0.1% of the largest velocity");
+    assert!(
+        err <= 1e-3,
+        "error {err:.3e} exceeds 0.1% of the largest velocity"
+    );
 }
 
 /// Same criterion on a random cloud of segments (no structure for the tree to exploit).
@@ -158,9 +161,7 @@ fn wake_sheet_error_falls_with_theta() {
     let thetas = [0.8, 0.6, 0.45, 0.3];
     let errs: Vec<f64> = thetas
         .iter()
-        .map(|&th| {
-            tree(&segs.as_slices(), &targets, th, WAKE_CORE_M).error_vs(&reference)
-        })
+        .map(|&th| tree(&segs.as_slices(), &targets, th, WAKE_CORE_M).error_vs(&reference))
         .collect();
     eprintln!("theta {thetas:?} -> error {errs:?}");
     for k in 1..errs.len() {
@@ -169,29 +170,52 @@ fn wake_sheet_error_falls_with_theta() {
     assert!(errs[0] / errs[3] > 10.0, "{errs:?}");
 }
 
-/// The mixed-precision near field (f32 arithmetic, f64 accumulation, for source leaves with
-/// `b < θ_f32 d`, default 0.5) changes the wake-sheet velocities by less than 1e-5 of the largest
-/// against the all-f64 near field (f32 rounding, 1.2e-7, amplified by cancellation in the sums;
-/// the measured value is printed).
+/// The default mixed precision (f32 far-field expansions and f32 direct sums for source leaves
+/// with `b < θ_f32 d`, both with f64 accumulation) changes the wake-sheet velocities by less
+/// than 1e-5 of the largest against f64 throughout (f32 rounding, 6e-8, amplified by
+/// cancellation in the sums; the measured value is printed), with and without a core.
 #[test]
-fn mixed_precision_near_field_keeps_accuracy() {
+fn mixed_precision_keeps_accuracy() {
     let (wake, segs) = wake_case();
     let targets = wake.corners();
-    let mut tc = Treecode::with_capacities(segs.len(), targets.len(), DEFAULT_LEAF_SIZE);
-    tc.build(&segs.as_slices()).expect("build");
-    let mut mixed = Vel::zeros(targets.len());
-    let st = tc
-        .velocities(&targets, DEFAULT_THETA, WAKE_CORE_M, &mut mixed.view())
-        .expect("mixed");
-    tc.set_f32_theta(0.0);
-    let mut full = Vel::zeros(targets.len());
-    let st64 = tc
-        .velocities(&targets, DEFAULT_THETA, WAKE_CORE_M, &mut full.view())
-        .expect("f64");
-    assert!(st.near_pairs_f32 > 0 && st64.near_pairs_f32 == 0);
-    let d = mixed.error_vs(&full);
-    eprintln!("mixed vs f64 near field: {d:.3e} of max |v| ({st:?})");
-    assert!(d < 1e-5, "{d:.3e}");
+    for core_m in [WAKE_CORE_M, 0.0] {
+        let mut tc = Treecode::with_capacities(segs.len(), targets.len(), DEFAULT_LEAF_SIZE);
+        tc.build(&segs.as_slices()).expect("build");
+        let mut mixed = Vel::zeros(targets.len());
+        let st = tc
+            .velocities(&targets, DEFAULT_THETA, core_m, &mut mixed.view())
+            .expect("mixed");
+        tc.set_f32_theta(0.0);
+        tc.set_f32_far_field(false);
+        let mut full = Vel::zeros(targets.len());
+        let st64 = tc
+            .velocities(&targets, DEFAULT_THETA, core_m, &mut full.view())
+            .expect("f64");
+        assert!(st.near_pairs_f32 > 0 && st64.near_pairs_f32 == 0);
+        let d = mixed.error_vs(&full);
+        eprintln!("core {core_m}: mixed vs f64: {d:.3e} of max |v| ({st:?})");
+        assert!(d < 1e-5, "{d:.3e}");
+    }
+}
+
+/// Why the source packing is unique segments, not whole rings: with four segments per ring
+/// (`build_grouped(.., 4)`, every cell closed, zero monopole) each shared edge appears twice
+/// with the full ring circulation, and the two copies cancel only in the exact sum, not in two
+/// different cells' truncated expansions; unique segments carry only the small difference of
+/// neighbouring circulations. At θ = 0.5 and 0.25 the ring packing's error must be larger.
+#[test]
+fn unique_segments_beat_ring_packing() {
+    let (wake, segs) = wake_case();
+    let rings = wake.ring_segments();
+    let targets = wake.corners();
+    let reference = direct(&segs.as_slices(), &targets, WAKE_CORE_M);
+    for theta in [0.5, DEFAULT_THETA] {
+        let e_seg = tree(&segs.as_slices(), &targets, theta, WAKE_CORE_M).error_vs(&reference);
+        let e_ring =
+            tree_grouped(&rings.as_slices(), 4, &targets, theta, WAKE_CORE_M).error_vs(&reference);
+        eprintln!("theta {theta}: unique segments {e_seg:.3e}, rings {e_ring:.3e}");
+        assert!(e_seg < e_ring);
+    }
 }
 
 /// Bad input gives errors, not NaN: non-finite segments, too many segments, invalid θ and core.
@@ -233,67 +257,4 @@ fn bad_input_is_reported() {
     ));
     tc.velocities(&t, 0.5, 0.0, &mut out.view()).expect("ok");
     assert!(out.w[0].is_finite() && out.w[0] > 0.0);
-}
-
-#[test]
-#[ignore]
-fn scratch_sweep() {
-    let (wake, segs) = wake_case();
-    let targets = wake.corners();
-    let reference = direct(&segs.as_slices(), &targets, WAKE_CORE_M);
-    let rings = wake.ring_segments();
-    for th in [0.7, 0.6, 0.5, 0.4, 0.3, 0.2, 0.1, 0.05] {
-        let e = tree(&segs.as_slices(), &targets, th, WAKE_CORE_M).error_vs(&reference);
-        let e4 = tree_grouped(&rings.as_slices(), 4, &targets, th, WAKE_CORE_M).error_vs(&reference);
-        eprintln!("wake theta {th} err {e:.3e} rings {e4:.3e}");
-    }
-    let (segs, t) = cloud_case();
-    let targets = PointSlices { x: &t[0], y: &t[1], z: &t[2] };
-    let reference = direct(&segs.as_slices(), &targets, 0.005);
-    for th in [0.5, 0.3, 0.2, 0.1, 0.05] {
-        let e = tree(&segs.as_slices(), &targets, th, 0.005).error_vs(&reference);
-        eprintln!("cloud theta {th} err {e:.3e}");
-    }
-}
-
-#[test]
-#[ignore]
-fn scratch_where() {
-    let (wake, segs) = wake_case();
-    let targets = wake.corners();
-    let reference = direct(&segs.as_slices(), &targets, WAKE_CORE_M);
-    let a = tree(&segs.as_slices(), &targets, 0.5, WAKE_CORE_M);
-    let mut errs: Vec<(f64, usize)> = (0..a.u.len()).map(|i| (((a.u[i]-reference.u[i]).powi(2)+(a.v[i]-reference.v[i]).powi(2)+(a.w[i]-reference.w[i]).powi(2)).sqrt(), i)).collect();
-    errs.sort_by(|x, y| y.0.total_cmp(&x.0));
-    let vmax = (0..a.u.len()).map(|i| (reference.u[i].powi(2)+reference.v[i].powi(2)+reference.w[i].powi(2)).sqrt()).fold(0.0, f64::max);
-    eprintln!("vmax {vmax}");
-    for &(e, i) in errs.iter().take(10) {
-        let vi = (reference.u[i].powi(2)+reference.v[i].powi(2)+reference.w[i].powi(2)).sqrt();
-        eprintln!("err {e:.3e} at {i} row {} col {} p=({:.3},{:.3},{:.3}) |v|={vi:.3}", i/33, i%33, targets.x[i], targets.y[i], targets.z[i]);
-    }
-    let mut sg: Vec<f64> = segs.gamma.iter().map(|g| g.abs()).collect();
-    sg.sort_by(|a,b| b.total_cmp(a));
-    eprintln!("largest seg gammas {:?}", &sg[..5]);
-}
-
-#[test]
-#[ignore]
-fn scratch_time() {
-    let (wake, segs) = wake_case();
-    let targets = wake.corners();
-    let t0 = std::time::Instant::now();
-    let reference = direct(&segs.as_slices(), &targets, WAKE_CORE_M);
-    eprintln!("direct {:?}", t0.elapsed());
-    for (leaf, f32t) in [(16, 0.0), (32, 0.0), (32, 0.5), (64, 0.0), (64, 0.5)] {
-        let mut tc = Treecode::with_capacities(segs.len(), targets.len(), leaf);
-        tc.set_f32_theta(f32t);
-        for th in [0.4, 0.3, 0.25, 0.2] {
-            let mut out = Vel::zeros(targets.len());
-            let t0 = std::time::Instant::now();
-            tc.build(&segs.as_slices()).unwrap();
-            let st = tc.velocities(&targets, th, WAKE_CORE_M, &mut out.view()).unwrap();
-            let el = t0.elapsed();
-            eprintln!("f32 {f32t} leaf {leaf} theta {th} {:?} err {:.3e} {st:?}", el, out.error_vs(&reference));
-        }
-    }
 }

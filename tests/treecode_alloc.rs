@@ -54,7 +54,13 @@ fn build_and_velocities_allocate_nothing() {
     let mut tc = Treecode::with_capacities(max_s, max_t, DEFAULT_LEAF_SIZE);
     let mut outs: Vec<[Vec<f64>; 3]> = wakes
         .iter()
-        .map(|w| [vec![0.0; w.x.len()], vec![0.0; w.x.len()], vec![0.0; w.x.len()]])
+        .map(|w| {
+            [
+                vec![0.0; w.x.len()],
+                vec![0.0; w.x.len()],
+                vec![0.0; w.x.len()],
+            ]
+        })
         .collect();
 
     COUNTING.with(|c| c.set(true));

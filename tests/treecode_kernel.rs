@@ -162,7 +162,13 @@ fn closed_forms() {
         z: &[0.0],
     };
     let mut out = Vel::zeros(1);
-    add_velocities(pulp::Arch::new(), &segs.as_slices(), &t, 0.0, &mut out.view());
+    add_velocities(
+        pulp::Arch::new(),
+        &segs.as_slices(),
+        &t,
+        0.0,
+        &mut out.view(),
+    );
     let expected = 2.0 / (2.0 * PI * h);
     assert!(
         (out.w[0] - expected).abs() / expected < 1e-6,
@@ -187,7 +193,13 @@ fn closed_forms() {
         z: &[0.0],
     };
     let mut out = Vel::zeros(1);
-    add_velocities(pulp::Arch::new(), &ring.as_slices(), &t, 0.0, &mut out.view());
+    add_velocities(
+        pulp::Arch::new(),
+        &ring.as_slices(),
+        &t,
+        0.0,
+        &mut out.view(),
+    );
     let expected = 2.0 * 2.0_f64.sqrt() * 1.5 / (PI * a);
     assert!((out.w[0] - expected).abs() < 1e-13 * expected);
     assert!(out.u[0].abs() < 1e-15 && out.v[0].abs() < 1e-15);
@@ -206,7 +218,13 @@ fn degenerate_pairs_are_finite_and_zero() {
     };
     for core_m in [0.0, 0.1] {
         let mut out = Vel::zeros(4);
-        add_velocities(pulp::Arch::new(), &segs.as_slices(), &t, core_m, &mut out.view());
+        add_velocities(
+            pulp::Arch::new(),
+            &segs.as_slices(),
+            &t,
+            core_m,
+            &mut out.view(),
+        );
         for i in 0..4 {
             assert_eq!(out.norm(i), 0.0, "core {core_m}, target {i}");
         }

@@ -19,7 +19,9 @@ fn run(tc: &mut Treecode, wake: &SyntheticWake, threads: usize) -> [Vec<f64>; 3]
 }
 
 fn bits(a: &[Vec<f64>; 3]) -> Vec<u64> {
-    a.iter().flat_map(|c| c.iter().map(|x| x.to_bits())).collect()
+    a.iter()
+        .flat_map(|c| c.iter().map(|x| x.to_bits()))
+        .collect()
 }
 
 /// 1 thread is the reference; 2, 3 and 5 threads and the `split_outputs_two` path (the
@@ -33,7 +35,11 @@ fn velocities_bit_identical_for_any_thread_count() {
     let reference = bits(&run(&mut tc, &wake, 1));
     assert!(reference.iter().any(|&b| b != 0));
     for threads in [2, 3, 5] {
-        assert_eq!(bits(&run(&mut tc, &wake, threads)), reference, "{threads} threads");
+        assert_eq!(
+            bits(&run(&mut tc, &wake, threads)),
+            reference,
+            "{threads} threads"
+        );
     }
 
     // Caller-managed threads: prepare, split the outputs, evaluate both halves, finish.

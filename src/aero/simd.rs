@@ -465,8 +465,16 @@ pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
         let k1 = (k0 + F32_BLOCK).min(n_s);
         for k in k0..k1 {
             let q = k - k0;
-            let a = [segments.x1[k] - ox, segments.y1[k] - oy, segments.z1[k] - oz];
-            let b = [segments.x2[k] - ox, segments.y2[k] - oy, segments.z2[k] - oz];
+            let a = [
+                segments.x1[k] - ox,
+                segments.y1[k] - oy,
+                segments.z1[k] - oz,
+            ];
+            let b = [
+                segments.x2[k] - ox,
+                segments.y2[k] - oy,
+                segments.z2[k] - oz,
+            ];
             for d in 0..3 {
                 sa[d][q] = a[d] as f32;
                 sb[d][q] = b[d] as f32;

@@ -70,6 +70,12 @@ pub const DEFAULT_THETA: f64 = 0.25;
 /// cannot occur and the relative error stays near f32 rounding. 0 turns it off.
 pub const DEFAULT_F32_THETA: f64 = 0.5;
 
+/// Default precision of the far-field expansions: f32 arithmetic on coordinates relative to the
+/// target leaf, partial sums over 16 cells added into the f64 result (issue 6: "f32 arithmetic
+/// allowed for far-field terms with f64 accumulation where it keeps results within tolerance";
+/// `tests/treecode_accuracy.rs` checks it changes the velocities by < 1e-5 of the largest).
+pub const DEFAULT_F32_FAR_FIELD: bool = true;
+
 /// Which capacity was exceeded.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum CapacityKind {
@@ -352,6 +358,45 @@ struct Cell {
     trace: [f64; 3],
 }
 
+/// The moments of a [`Cell`] rounded to f32 for the mixed-precision far field.
+#[derive(Debug, Clone, Copy, Default)]
+struct CellF32 {
+    m0: [f32; 3],
+    m1: [[f32; 3]; 3],
+    m2: [[f32; 6]; 3],
+    anti: [f32; 3],
+    trace: [f32; 3],
+}
+
+impl CellF32 {
+    fn from_cell(c: &Cell) -> Self {
+        let v3 = |a: [f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32];
+        let v6 = |a: [f64; 6]| {
+            [
+                a[0] as f32,
+                a[1] as f32,
+                a[2] as f32,
+                a[3] as f32,
+                a[4] as f32,
+                a[5] as f32,
+            ]
+        };
+        Self {
+            m0: v3(c.m0),
+            m1: [v3(c.m1[0]), v3(c.m1[1]), v3(c.m1[2])],
+            m2: [v6(c.m2[0]), v6(c.m2[1]), v6(c.m2[2])],
+            anti: v3(c.anti),
+            trace: v3(c.trace),
+        }
+    }
+}
+
+/// Largest target leaf handled by the f32 far field (larger leaves use the f64 far field).
+const F32_FAR_MAX_LEAF: usize = 256;
+
+/// Far-field cells summed in f32 before the partial sums are added into the f64 output.
+const F32_FAR_FLUSH: usize = 16;
+
 /// Node-count bound for `n` items and leaves of at most `leaf` items: median splits of a node
 /// of more than `leaf` items leave at least `⌊(leaf + 1)/2⌋` in each child, so there are at most
 /// `n / ⌊(leaf + 1)/2⌋` leaves and twice as many nodes.
@@ -408,9 +453,7 @@ fn build_kd(
         let key = keys[dim];
         let half = (end - start) / 2;
         perm[start..end].select_nth_unstable_by(half, |&a, &b| {
-            key[a as usize]
-                .total_cmp(&key[b as usize])
-                .then(a.cmp(&b))
+            key[a as usize].total_cmp(&key[b as usize]).then(a.cmp(&b))
         });
         let mid = start + half;
         let left = build_kd(nodes, perm, keys, start, mid, leaf);
@@ -430,6 +473,7 @@ struct SourceTree {
     perm: Vec<u32>,
     nodes: Vec<Node>,
     cells: Vec<Cell>,
+    cells32: Vec<CellF32>,
     built: bool,
 }
 
@@ -451,6 +495,7 @@ pub struct Treecode {
     max_segments: usize,
     max_targets: usize,
     f32_theta: f64,
+    f32_far: bool,
     src: SourceTree,
     tgt: TargetTree,
     out_sorted: [Vec<f64>; 3],
@@ -473,12 +518,14 @@ impl Treecode {
             max_segments: 0,
             max_targets: 0,
             f32_theta: DEFAULT_F32_THETA,
+            f32_far: DEFAULT_F32_FAR_FIELD,
             src: SourceTree {
                 segs: SegmentBuffer::default(),
                 key: [Vec::new(), Vec::new(), Vec::new()],
                 perm: Vec::new(),
                 nodes: Vec::new(),
                 cells: Vec::new(),
+                cells32: Vec::new(),
                 built: false,
             },
             tgt: TargetTree {
@@ -514,6 +561,7 @@ impl Treecode {
             s.perm.reserve(n.saturating_sub(s.perm.len()));
             s.nodes.reserve(nb.saturating_sub(s.nodes.len()));
             s.cells.reserve(nb.saturating_sub(s.cells.len()));
+            s.cells32.reserve(nb.saturating_sub(s.cells32.len()));
             self.max_segments = n;
         }
         if max_targets > self.max_targets {
@@ -530,14 +578,22 @@ impl Treecode {
         }
     }
 
-    /// Sets the mixed-precision near-field parameter `θ_f32` ([`DEFAULT_F32_THETA`]); values
-    /// outside `[0, 1]` or NaN turn the f32 path off (all direct sums in f64).
+    /// Sets the mixed-precision near-field parameter `θ_f32` ([`DEFAULT_F32_THETA`]): source
+    /// leaves with `b < θ_f32 d` are summed in f32. Infinity sends every leaf not overlapping the
+    /// target group to f32; 0, a negative value or NaN turns the f32 path off.
     pub fn set_f32_theta(&mut self, f32_theta: f64) {
-        self.f32_theta = if (0.0..=1.0).contains(&f32_theta) {
-            f32_theta
-        } else {
-            0.0
-        };
+        self.f32_theta = if f32_theta >= 0.0 { f32_theta } else { 0.0 };
+    }
+
+    /// Chooses f32 arithmetic for the far-field expansions (partial sums over
+    /// `F32_FAR_FLUSH` = 16 cells added into f64), or f64 throughout.
+    pub fn set_f32_far_field(&mut self, on: bool) {
+        self.f32_far = on;
+    }
+
+    /// Whether the far field runs in f32.
+    pub fn f32_far_field(&self) -> bool {
+        self.f32_far
     }
 
     /// The mixed-precision near-field parameter in use.
@@ -638,6 +694,7 @@ impl Treecode {
         }
         s.nodes.clear();
         s.cells.clear();
+        s.cells32.clear();
         if n_groups > 0 {
             let [kx, ky, kz] = &s.key;
             build_kd(
@@ -672,12 +729,13 @@ impl Treecode {
             let cell = if node.left == NO_CHILD {
                 leaf_cell(&s.segs, node.start as usize, node.end as usize)
             } else {
-                parent_cell(
-                    &s.cells[node.left as usize],
-                    &s.cells[node.right as usize],
-                )
+                parent_cell(&s.cells[node.left as usize], &s.cells[node.right as usize])
             };
             s.cells[ni] = cell;
+        }
+        s.cells32.clear();
+        for c in &s.cells {
+            s.cells32.push(CellF32::from_cell(c));
         }
         s.built = true;
         Ok(())
@@ -714,6 +772,7 @@ impl Treecode {
         {
             let arch = self.arch;
             let f32_theta = self.f32_theta;
+            let f32_far = self.f32_far;
             let src = &self.src;
             let tgt = &self.tgt;
             let [ou, ov, ow] = &mut self.out_sorted;
@@ -723,7 +782,7 @@ impl Treecode {
                     src,
                     tgt,
                     0..tgt.leaves.len(),
-                    (theta, f32_theta),
+                    (theta, f32_theta, f32_far),
                     core_radius_m,
                     ou,
                     ov,
@@ -757,7 +816,7 @@ impl Treecode {
                                     src,
                                     tgt,
                                     leaves,
-                                    (theta, f32_theta),
+                                    (theta, f32_theta, f32_far),
                                     core_radius_m,
                                     u,
                                     v,
@@ -771,7 +830,7 @@ impl Treecode {
                                 src,
                                 tgt,
                                 leaves,
-                                (theta, f32_theta),
+                                (theta, f32_theta, f32_far),
                                 core_radius_m,
                                 u,
                                 v,
@@ -786,7 +845,7 @@ impl Treecode {
                             src,
                             tgt,
                             leaves,
-                            (theta, f32_theta),
+                            (theta, f32_theta, f32_far),
                             core_radius_m,
                             u,
                             v,
@@ -834,8 +893,7 @@ impl Treecode {
             });
         }
         for i in 0..n {
-            if !(targets.x[i].is_finite() && targets.y[i].is_finite() && targets.z[i].is_finite())
-            {
+            if !(targets.x[i].is_finite() && targets.y[i].is_finite() && targets.z[i].is_finite()) {
                 return Err(TreecodeError::NonFiniteTarget { index: i });
             }
         }
@@ -908,7 +966,7 @@ impl Treecode {
             &self.src,
             &self.tgt,
             leaves,
-            (theta, self.f32_theta),
+            (theta, self.f32_theta, self.f32_far),
             core_radius_m,
             out.u,
             out.v,
@@ -958,6 +1016,7 @@ impl Treecode {
             TreecodeView {
                 arch: self.arch,
                 f32_theta: self.f32_theta,
+                f32_far: self.f32_far,
                 src: &self.src,
                 tgt: &self.tgt,
             },
@@ -980,6 +1039,7 @@ impl Treecode {
 pub struct TreecodeView<'a> {
     arch: Arch,
     f32_theta: f64,
+    f32_far: bool,
     src: &'a SourceTree,
     tgt: &'a TargetTree,
 }
@@ -1008,7 +1068,7 @@ impl TreecodeView<'_> {
             self.src,
             self.tgt,
             leaves,
-            (theta, self.f32_theta),
+            (theta, self.f32_theta, self.f32_far),
             core_radius_m,
             out.u,
             out.v,
@@ -1160,8 +1220,8 @@ fn parent_cell(l: &Cell, r: &Cell) -> Cell {
         }
     }
     // Every end point lies in the box, so half its diagonal bounds the radius too.
-    let half_diag = 0.5
-        * ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2)).sqrt();
+    let half_diag =
+        0.5 * ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2)).sqrt();
     cell.radius = radius.min(half_diag);
     finish_cell(&mut cell);
     cell
@@ -1198,7 +1258,7 @@ fn evaluate_range(
     src: &SourceTree,
     tgt: &TargetTree,
     leaves: core::ops::Range<usize>,
-    (theta, f32_theta): (f64, f64),
+    (theta, f32_theta, f32_far): (f64, f64, bool),
     core_radius_m: f64,
     ou: &mut [f64],
     ov: &mut [f64],
@@ -1210,6 +1270,7 @@ fn evaluate_range(
         leaves: core::ops::Range<usize>,
         theta: f64,
         f32_theta: f64,
+        f32_far: bool,
         rc2: f64,
         ou: &'a mut [f64],
         ov: &'a mut [f64],
@@ -1231,6 +1292,7 @@ fn evaluate_range(
             leaves,
             theta,
             f32_theta,
+            f32_far,
             rc2,
             ou,
             ov,
@@ -1252,6 +1314,8 @@ fn evaluate_range(
             w: ow,
         };
         let mut stack = [0u32; 128];
+        let mut loc32 = [[0.0_f32; F32_FAR_MAX_LEAF]; 3];
+        let mut acc32 = [[0.0_f32; F32_FAR_MAX_LEAF]; 3];
         for li in leaves {
             let leaf = tgt.nodes[tgt.leaves[li] as usize];
             let range = leaf.start as usize - base..leaf.end as usize - base;
@@ -1261,6 +1325,21 @@ fn evaluate_range(
                 out.v[i] = 0.0;
                 out.w[i] = 0.0;
             }
+            let len = range.len();
+            let use32 = f32_far && len <= F32_FAR_MAX_LEAF;
+            let origin = [tx[range.start], ty[range.start], tz[range.start]];
+            if use32 {
+                for l in 0..len {
+                    let i = range.start + l;
+                    loc32[0][l] = (tx[i] - origin[0]) as f32;
+                    loc32[1][l] = (ty[i] - origin[1]) as f32;
+                    loc32[2][l] = (tz[i] - origin[2]) as f32;
+                    acc32[0][l] = 0.0;
+                    acc32[1][l] = 0.0;
+                    acc32[2][l] = 0.0;
+                }
+            }
+            let mut pending = 0usize;
             let mut sp = 1;
             stack[0] = 0;
             while sp > 0 {
@@ -1270,7 +1349,30 @@ fn evaluate_range(
                 let node = &src.nodes[ni];
                 let d = box_distance(&cell.centre, &leaf.lo, &leaf.hi);
                 if cell.radius < theta * d {
-                    far_field_simd(simd, cell, tx, ty, tz, range.clone(), &mut out);
+                    if use32 {
+                        let rel = [
+                            (cell.centre[0] - origin[0]) as f32,
+                            (cell.centre[1] - origin[1]) as f32,
+                            (cell.centre[2] - origin[2]) as f32,
+                        ];
+                        far_field_f32_simd(
+                            simd,
+                            &src.cells32[ni],
+                            rel,
+                            &loc32[0],
+                            &loc32[1],
+                            &loc32[2],
+                            0..len,
+                            &mut acc32,
+                        );
+                        pending += 1;
+                        if pending == F32_FAR_FLUSH {
+                            flush_f32(&mut acc32, &mut out, range.start, len);
+                            pending = 0;
+                        }
+                    } else {
+                        far_field_simd(simd, cell, tx, ty, tz, range.clone(), &mut out);
+                    }
                     stats.far_evaluations += n_t;
                 } else if node.left == NO_CHILD || sp + 2 > stack.len() {
                     let (a, b) = (node.start as usize, node.end as usize);
@@ -1317,6 +1419,9 @@ fn evaluate_range(
                     sp += 2;
                 }
             }
+            if pending > 0 {
+                flush_f32(&mut acc32, &mut out, range.start, len);
+            }
             for i in range {
                 out.u[i] *= INV_FOUR_PI;
                 out.v[i] *= INV_FOUR_PI;
@@ -1331,6 +1436,7 @@ fn evaluate_range(
         leaves,
         theta,
         f32_theta,
+        f32_far,
         rc2: core_radius_m * core_radius_m,
         ou,
         ov,
@@ -1373,6 +1479,24 @@ fn splat3<S: Simd>(simd: S, c: [f64; 3]) -> (S::f64s, S::f64s, S::f64s) {
         simd.splat_f64s(c[1]),
         simd.splat_f64s(c[2]),
     )
+}
+
+/// Adds the f32 far-field partial sums of a leaf into the f64 output and clears them.
+#[inline(always)]
+fn flush_f32(
+    acc: &mut [[f32; F32_FAR_MAX_LEAF]; 3],
+    out: &mut VelocitySlicesMut<'_>,
+    start: usize,
+    len: usize,
+) {
+    for l in 0..len {
+        out.u[start + l] += f64::from(acc[0][l]);
+        out.v[start + l] += f64::from(acc[1][l]);
+        out.w[start + l] += f64::from(acc[2][l]);
+        acc[0][l] = 0.0;
+        acc[1][l] = 0.0;
+        acc[2][l] = 0.0;
+    }
 }
 
 /// Adds 4π × the quadrupole-order far field of `cell` (module docs) at targets `range`:
@@ -1449,9 +1573,21 @@ fn far_field_simd<S: Simd>(
             dot_splat(simd, r, qz.2),
         );
         let q = (
-            simd.mul_add_f64s(rz, vx.2, simd.mul_add_f64s(ry, vx.1, simd.mul_f64s(rx, vx.0))),
-            simd.mul_add_f64s(rz, vy.2, simd.mul_add_f64s(ry, vy.1, simd.mul_f64s(rx, vy.0))),
-            simd.mul_add_f64s(rz, vz.2, simd.mul_add_f64s(ry, vz.1, simd.mul_f64s(rx, vz.0))),
+            simd.mul_add_f64s(
+                rz,
+                vx.2,
+                simd.mul_add_f64s(ry, vx.1, simd.mul_f64s(rx, vx.0)),
+            ),
+            simd.mul_add_f64s(
+                rz,
+                vy.2,
+                simd.mul_add_f64s(ry, vy.1, simd.mul_f64s(rx, vy.0)),
+            ),
+            simd.mul_add_f64s(
+                rz,
+                vz.2,
+                simd.mul_add_f64s(ry, vz.1, simd.mul_f64s(rx, vz.0)),
+            ),
         );
         let av = (
             simd.sub_f64s(vy.2, vz.1),
@@ -1475,6 +1611,163 @@ fn far_field_simd<S: Simd>(
         simd.partial_store_f64s(&mut out.u[i..i + m], simd.add_f64s(ou, ux));
         simd.partial_store_f64s(&mut out.v[i..i + m], simd.add_f64s(ov, uy));
         simd.partial_store_f64s(&mut out.w[i..i + m], simd.add_f64s(ow, uz));
+        i += m;
+    }
+}
+
+/// `a × b` lane-wise.
+#[inline(always)]
+fn cross_simd32<S: Simd>(
+    simd: S,
+    a: (S::f32s, S::f32s, S::f32s),
+    b: (S::f32s, S::f32s, S::f32s),
+) -> (S::f32s, S::f32s, S::f32s) {
+    (
+        simd.sub_f32s(simd.mul_f32s(a.1, b.2), simd.mul_f32s(a.2, b.1)),
+        simd.sub_f32s(simd.mul_f32s(a.2, b.0), simd.mul_f32s(a.0, b.2)),
+        simd.sub_f32s(simd.mul_f32s(a.0, b.1), simd.mul_f32s(a.1, b.0)),
+    )
+}
+
+/// `r · (c0, c1, c2)` lane-wise with broadcast coefficients.
+#[inline(always)]
+fn dot_splat32<S: Simd>(simd: S, r: (S::f32s, S::f32s, S::f32s), c: [f32; 3]) -> S::f32s {
+    simd.mul_add_f32s(
+        r.2,
+        simd.splat_f32s(c[2]),
+        simd.mul_add_f32s(
+            r.1,
+            simd.splat_f32s(c[1]),
+            simd.mul_f32s(r.0, simd.splat_f32s(c[0])),
+        ),
+    )
+}
+
+#[inline(always)]
+fn splat3_32<S: Simd>(simd: S, c: [f32; 3]) -> (S::f32s, S::f32s, S::f32s) {
+    (
+        simd.splat_f32s(c[0]),
+        simd.splat_f32s(c[1]),
+        simd.splat_f32s(c[2]),
+    )
+}
+
+/// f32 twin of `far_field_simd`: adds 4π × the far field of `cell` to the f32 accumulators
+/// `out` at f32 target coordinates relative to the target leaf's origin, the cell centre given
+/// relative to the same origin (`centre_rel`). The caller adds the f32 sums into f64 every few
+/// cells (`F32_FAR_FLUSH`). Same expansion:
+/// `(M0 × R − A)/R³ + 3 (P × R)/R⁵ − (3/(2R⁵)) (2 a(V) + tr × R) + (15/(2R⁷)) (q × R)`.
+/// About 170 flops per target.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn far_field_f32_simd<S: Simd>(
+    simd: S,
+    cell: &CellF32,
+    centre_rel: [f32; 3],
+    tx: &[f32],
+    ty: &[f32],
+    tz: &[f32],
+    range: core::ops::Range<usize>,
+    out: &mut [[f32; F32_FAR_MAX_LEAF]; 3],
+) {
+    let lanes = S::F32_LANES;
+    let (cx, cy, cz) = splat3_32(simd, centre_rel);
+    let one = simd.splat_f32s(1.0);
+    let m0 = splat3_32(simd, cell.m0);
+    let anti = splat3_32(simd, cell.anti);
+    let trace = splat3_32(simd, cell.trace);
+    let m1 = &cell.m1;
+    let m1_col = |a: usize| [m1[0][a], m1[1][a], m1[2][a]];
+    let (m1x, m1y, m1z) = (m1_col(0), m1_col(1), m1_col(2));
+    let q_rows = |a: usize| {
+        let q = &cell.m2[a];
+        ([q[0], q[1], q[2]], [q[1], q[3], q[4]], [q[2], q[4], q[5]])
+    };
+    let (qx, qy, qz) = (q_rows(0), q_rows(1), q_rows(2));
+    let mut i = range.start;
+    while i < range.end {
+        let m = lanes.min(range.end - i);
+        let rx = simd.sub_f32s(simd.partial_load_f32s(&tx[i..i + m]), cx);
+        let ry = simd.sub_f32s(simd.partial_load_f32s(&ty[i..i + m]), cy);
+        let rz = simd.sub_f32s(simd.partial_load_f32s(&tz[i..i + m]), cz);
+        let r = (rx, ry, rz);
+        let r2 = simd.mul_add_f32s(rz, rz, simd.mul_add_f32s(ry, ry, simd.mul_f32s(rx, rx)));
+        let inv_r = simd.div_f32s(one, simd.sqrt_f32s(r2));
+        let inv_r2 = simd.mul_f32s(inv_r, inv_r);
+        let inv_r3 = simd.mul_f32s(inv_r2, inv_r);
+        let inv_r5 = simd.mul_f32s(inv_r3, inv_r2);
+        let inv_r7 = simd.mul_f32s(inv_r5, inv_r2);
+        // Monopole and antisymmetric dipole: (M0 × R − A) / R³.
+        let mc = cross_simd32(simd, m0, r);
+        let mut ux = simd.mul_f32s(simd.sub_f32s(mc.0, anti.0), inv_r3);
+        let mut uy = simd.mul_f32s(simd.sub_f32s(mc.1, anti.1), inv_r3);
+        let mut uz = simd.mul_f32s(simd.sub_f32s(mc.2, anti.2), inv_r3);
+        // Dipole: + 3 (P × R) / R⁵ with P_a = R_j M1_ja.
+        let p = (
+            dot_splat32(simd, r, m1x),
+            dot_splat32(simd, r, m1y),
+            dot_splat32(simd, r, m1z),
+        );
+        let pc = cross_simd32(simd, p, r);
+        let c5 = simd.mul_f32s(simd.splat_f32s(3.0), inv_r5);
+        ux = simd.mul_add_f32s(pc.0, c5, ux);
+        uy = simd.mul_add_f32s(pc.1, c5, uy);
+        uz = simd.mul_add_f32s(pc.2, c5, uz);
+        // Quadrupole: V_a = M2_a R, q_a = R · V_a, a(V)_i = ε_iab (V_a)_b.
+        let vx = (
+            dot_splat32(simd, r, qx.0),
+            dot_splat32(simd, r, qx.1),
+            dot_splat32(simd, r, qx.2),
+        );
+        let vy = (
+            dot_splat32(simd, r, qy.0),
+            dot_splat32(simd, r, qy.1),
+            dot_splat32(simd, r, qy.2),
+        );
+        let vz = (
+            dot_splat32(simd, r, qz.0),
+            dot_splat32(simd, r, qz.1),
+            dot_splat32(simd, r, qz.2),
+        );
+        let q = (
+            simd.mul_add_f32s(
+                rz,
+                vx.2,
+                simd.mul_add_f32s(ry, vx.1, simd.mul_f32s(rx, vx.0)),
+            ),
+            simd.mul_add_f32s(
+                rz,
+                vy.2,
+                simd.mul_add_f32s(ry, vy.1, simd.mul_f32s(rx, vy.0)),
+            ),
+            simd.mul_add_f32s(
+                rz,
+                vz.2,
+                simd.mul_add_f32s(ry, vz.1, simd.mul_f32s(rx, vz.0)),
+            ),
+        );
+        let av = (
+            simd.sub_f32s(vy.2, vz.1),
+            simd.sub_f32s(vz.0, vx.2),
+            simd.sub_f32s(vx.1, vy.0),
+        );
+        let tc = cross_simd32(simd, trace, r);
+        let qc = cross_simd32(simd, q, r);
+        let two = simd.splat_f32s(2.0);
+        let k5 = simd.mul_f32s(simd.splat_f32s(-1.5), inv_r5);
+        let k7 = simd.mul_f32s(simd.splat_f32s(7.5), inv_r7);
+        ux = simd.mul_add_f32s(simd.mul_add_f32s(two, av.0, tc.0), k5, ux);
+        uy = simd.mul_add_f32s(simd.mul_add_f32s(two, av.1, tc.1), k5, uy);
+        uz = simd.mul_add_f32s(simd.mul_add_f32s(two, av.2, tc.2), k5, uz);
+        ux = simd.mul_add_f32s(qc.0, k7, ux);
+        uy = simd.mul_add_f32s(qc.1, k7, uy);
+        uz = simd.mul_add_f32s(qc.2, k7, uz);
+        let ou = simd.partial_load_f32s(&out[0][i..i + m]);
+        let ov = simd.partial_load_f32s(&out[1][i..i + m]);
+        let ow = simd.partial_load_f32s(&out[2][i..i + m]);
+        simd.partial_store_f32s(&mut out[0][i..i + m], simd.add_f32s(ou, ux));
+        simd.partial_store_f32s(&mut out[1][i..i + m], simd.add_f32s(ov, uy));
+        simd.partial_store_f32s(&mut out[2][i..i + m], simd.add_f32s(ow, uz));
         i += m;
     }
 }
@@ -1521,8 +1814,8 @@ impl SyntheticWake {
                 let blend = blend * blend * (3.0 - 2.0 * blend);
                 let r = y0.abs() - y_c;
                 let rho = r.abs() + 0.02 * semi;
-                let phi = (blend * wind * (0.1 * semi / rho).powf(1.5))
-                    .min(6.0 * core::f64::consts::PI);
+                let phi =
+                    (blend * wind * (0.1 * semi / rho).powf(1.5)).min(6.0 * core::f64::consts::PI);
                 x.push(xi);
                 y.push(sign * (y_c + r * phi.cos()));
                 z.push(z_c + r * phi.sin());
@@ -1623,7 +1916,11 @@ mod tests {
                 0..1,
                 &mut fout,
             );
-            let far = [fu[0] * INV_FOUR_PI, fv[0] * INV_FOUR_PI, fw[0] * INV_FOUR_PI];
+            let far = [
+                fu[0] * INV_FOUR_PI,
+                fv[0] * INV_FOUR_PI,
+                fw[0] * INV_FOUR_PI,
+            ];
             let n = (exact[0].powi(2) + exact[1].powi(2) + exact[2].powi(2)).sqrt();
             let d = ((far[0] - exact[0]).powi(2)
                 + (far[1] - exact[1]).powi(2)
