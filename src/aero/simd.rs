@@ -30,6 +30,9 @@
 //! lies within about 1e-6 rad of the segment, between its ends). With a core the denominator is at
 //! least `(rc |r0|)²` and the cut-off only acts at the end points, where `r1 × r2 = 0` anyway.
 
+// Kernels index several coupled arrays with one counter; iterator chains would obscure them.
+#![allow(clippy::needless_range_loop)]
+
 use pulp::{Arch, Simd, WithSimd};
 
 /// Relative denominator below which a pair is treated as degenerate (f64 kernels).

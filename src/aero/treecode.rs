@@ -1,15 +1,20 @@
 //! Barnes–Hut treecode for the velocity induced by many straight vortex segments (issue 6).
 //!
 //! # Method
-//! - **Sources are segments.** Each segment is a line vortex of circulation `Γ` from `x1` to `x2`;
-//!   its vorticity is `ω dV = Γ dl`. Segments (not rings or particles) are kept so that the near
-//!   field is the exact segment law of [`crate::aero::simd`], each shared lattice edge is one
-//!   segment carrying the difference of its two rings' circulations ([`pack_ring_lattice`]), and a
-//!   closed ring needs no special case: its monopole `Σ Γ dl` simply sums to zero.
+//! - **Sources are unique segments.** Each segment is a line vortex of circulation `Γ` from `x1`
+//!   to `x2`; its vorticity is `ω dV = Γ dl`. Segments (not rings or particles) are kept so that
+//!   the near field is the exact segment law of [`crate::aero::simd`] and each shared lattice edge
+//!   is evaluated once, carrying the difference of its two rings' circulations
+//!   ([`pack_ring_lattice`]). This is also the more accurate packing: keeping rings whole
+//!   ([`pack_rings`] + [`Treecode::build_grouped`], zero monopole per cell) was tried and is
+//!   worse, because each shared edge then appears twice with the full ring circulation and the
+//!   two copies cancel only in an exact sum, not across two cells' truncated expansions; on the
+//!   32 × 160 wake sheet the ring packing's error is 8× (θ = 0.5) to 16× (θ = 0.25) larger
+//!   (`tests/treecode_accuracy.rs`, `unique_segments_beat_ring_packing`).
 //! - **Tree.** A balanced binary space partition (k-d tree) over the segment midpoints: every node
 //!   is split at the median along the longest side of its midpoint bounding box, until a node holds
 //!   at most `leaf_size` segments. Median splits bound the depth by `log2(N / leaf_size) + 1` and the
-//!   node count by `4 N / (leaf_size + 1) + 1`, whatever the geometry (coincident points included),
+//!   node count by `2 ⌈N / ⌈leaf_size/2⌉⌉`, whatever the geometry (coincident points included),
 //!   which is what lets every buffer be sized at construction. Targets get their own k-d tree with
 //!   the same rule; its leaves are the target groups that walk the source tree together.
 //! - **Moments** about each cell's centre `c` (the centre of the bounding box of its segments' end
@@ -34,6 +39,26 @@
 //!   SIMD segment kernel and the core. The far field uses the singular kernel (no core): at
 //!   `d > b/θ` the core term `(rc r0)²` is negligible for cores much smaller than the cell.
 //!
+//! # Precision
+//! Issue 6 allows f32 for far-field terms with f64 accumulation where results stay within
+//! tolerance. By default ([`DEFAULT_F32_FAR_FIELD`], [`DEFAULT_F32_THETA`]):
+//! - far-field expansions run in f32 on coordinates relative to the target leaf's first target
+//!   (the subtraction done in f64), their partial sums over 16 cells added into the f64 result;
+//! - source leaves that fail the θ test but satisfy `b < 0.5 d` (every target at least `b` from
+//!   every point of the leaf's segments) are summed directly in f32 with f64 block accumulation;
+//! - the remaining near field (adjacent and overlapping leaves) is summed in f64.
+//! Against f64 throughout this changes the wake-sheet velocities by 1.4e-8 of the largest
+//! (with the core) and 1.6e-8 (without), far below the 3e-4 truncation error at the default θ.
+//!
+//! # Accuracy and defaults
+//! Error = largest |treecode − direct| over all targets / largest |direct|. Rolled-up wake sheet
+//! ([`SyntheticWake`], 32 × 160 rings, 10,432 segments, 5,313 targets, core 0.025 m):
+//! θ = 0.5: 7.1e-3, 0.4: 1.7e-3, 0.3: 1.0e-3, **0.25 (default): 3.0e-4**, 0.2: 2.2e-4,
+//! 0.1: 8.9e-6, 0.05: 6.0e-7 (about θ³, the octupole remainder). Random cloud (4,000 segments):
+//! 2.1e-3 at θ = 0.5, 1.0e-4 at 0.25. The issue's criterion (0.1% of the largest velocity) needs
+//! θ ≤ 0.3 on the wake sheet; the default 0.25 keeps a 3× margin. Leaf size 32 was the fastest
+//! at that accuracy among 16–96.
+//!
 //! # Determinism and threads
 //! A target's velocity depends only on its target leaf's walk of the source tree, which is fixed
 //! by the two trees; threads receive contiguous runs of target leaves and never share a sum, so the
@@ -49,18 +74,21 @@
 //! [`Treecode::prepare_targets`] + [`Treecode::evaluate_part`] run on the caller's own persistent
 //! worker threads.
 
+// Kernels index several coupled arrays with one counter; iterator chains would obscure them.
+#![allow(clippy::needless_range_loop)]
+
 use crate::aero::simd::{
     add_velocities_f32_range_simd, add_velocities_simd, PointSlices, SegmentSlices,
     VelocitySlicesMut, INV_FOUR_PI,
 };
 use pulp::{Arch, Simd, WithSimd};
 
-/// Default leaf size (segments or targets per leaf): the direct/expansion balance measured on
-/// the wake-sheet benchmark (`benches/treecode_scaling.rs`).
+/// Default leaf size (segments or targets per leaf): the fastest of 16, 24, 32, 48, 64 and 96 at
+/// equal accuracy on the 32 × 160 wake sheet (module docs).
 pub const DEFAULT_LEAF_SIZE: usize = 32;
 
-/// Default opening parameter θ: keeps the wake-sheet velocity error under 0.1% of the largest
-/// velocity (`tests/treecode_accuracy.rs`).
+/// Default opening parameter θ: the wake-sheet velocity error is 3.0e-4 of the largest velocity,
+/// a 3× margin on issue 6's 0.1% (`tests/treecode_accuracy.rs`; module docs for the θ table).
 pub const DEFAULT_THETA: f64 = 0.25;
 
 /// Default opening parameter of the mixed-precision near field: a source leaf that fails the
@@ -401,7 +429,7 @@ const F32_FAR_FLUSH: usize = 16;
 /// of more than `leaf` items leave at least `⌊(leaf + 1)/2⌋` in each child, so there are at most
 /// `n / ⌊(leaf + 1)/2⌋` leaves and twice as many nodes.
 fn node_bound(n: usize, leaf: usize) -> usize {
-    2 * n.div_ceil(((leaf + 1) / 2).max(1)) + 2
+    2 * n.div_ceil(leaf.div_ceil(2).max(1)) + 2
 }
 
 /// Source node capacity reserved for `n` segments: enough for groups of 1 to 4 segments
@@ -640,7 +668,8 @@ impl Treecode {
         segments: &SegmentSlices<'_>,
         group_len: usize,
     ) -> Result<(), TreecodeError> {
-        if !segments.is_consistent() || group_len == 0 || segments.len() % group_len != 0 {
+        if !segments.is_consistent() || group_len == 0 || !segments.len().is_multiple_of(group_len)
+        {
             return Err(TreecodeError::InconsistentLengths);
         }
         let n = segments.len();
