@@ -59,6 +59,13 @@
 //! θ ≤ 0.3 on the wake sheet; the default 0.25 keeps a 3× margin. Leaf size 32 was the fastest
 //! at that accuracy among 16–96.
 //!
+//! # Segments that do not belong in the tree
+//! A cell's radius is set by its longest segment, so one very long segment (the legs of a
+//! semi-infinite horseshoe closing the wake, a far-field cut-off segment) makes its leaf and all
+//! its ancestors fail every acceptance test and the treecode degrades towards the direct sum.
+//! Keep such segments out of [`Treecode::build`] and add their velocity with
+//! [`crate::aero::simd::add_velocities`] (there are only `cols + 1` of them).
+//!
 //! # Determinism and threads
 //! A target's velocity depends only on its target leaf's walk of the source tree, which is fixed
 //! by the two trees; threads receive contiguous runs of target leaves and never share a sum, so the
@@ -264,7 +271,8 @@ pub fn lattice_segment_count(rows: usize, cols: usize) -> usize {
 /// `corners` holds `(rows + 1) × (cols + 1)` points, row-major: corner `(i, j)` at
 /// `i (cols + 1) + j`, `i` the streamwise row (0 at the trailing edge), `j` spanwise. Ring `(i, j)`
 /// (circulation `gamma[i cols + j]`) runs `(i, j) → (i, j+1) → (i+1, j+1) → (i+1, j) → (i, j)`.
-/// Clears `out` first; fails rather than reallocate when `out` is too small.
+/// Clears `out` first; fails rather than reallocate when `out` is too small. Use
+/// [`append_ring_lattice`] to put several lattices (wing and tail wakes) in one buffer.
 pub fn pack_ring_lattice(
     corners: &PointSlices<'_>,
     rows: usize,
@@ -272,7 +280,20 @@ pub fn pack_ring_lattice(
     gamma: &[f64],
     out: &mut SegmentBuffer,
 ) -> Result<(), TreecodeError> {
-    let needed = lattice_segment_count(rows, cols);
+    out.clear();
+    append_ring_lattice(corners, rows, cols, gamma, out)
+}
+
+/// As [`pack_ring_lattice`], appending to what `out` already holds (no clear). Fails, leaving
+/// `out` unchanged, rather than reallocate.
+pub fn append_ring_lattice(
+    corners: &PointSlices<'_>,
+    rows: usize,
+    cols: usize,
+    gamma: &[f64],
+    out: &mut SegmentBuffer,
+) -> Result<(), TreecodeError> {
+    let needed = out.len() + lattice_segment_count(rows, cols);
     if needed > out.capacity() {
         return Err(TreecodeError::CapacityExceeded {
             kind: CapacityKind::Segments,
@@ -294,7 +315,6 @@ pub fn pack_ring_lattice(
             gamma[i as usize * cols + j as usize]
         }
     };
-    out.clear();
     // Spanwise edges (i, j) → (i, j+1): forward in ring (i, j), backward in ring (i−1, j).
     for i in 0..=rows {
         for j in 0..cols {
