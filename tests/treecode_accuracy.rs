@@ -258,3 +258,89 @@ fn bad_input_is_reported() {
     tc.velocities(&t, 0.5, 0.0, &mut out.view()).expect("ok");
     assert!(out.w[0].is_finite() && out.w[0] > 0.0);
 }
+
+/// Per-segment offset-core terms (`build_with_core_params`, the UVLM's storage): with the terms
+/// `rc² |r0|²` of one radius the result is bit-identical to `build` with that radius; with two
+/// radii (the sheet's spanwise and streamwise edges, 0.01 m and 0.05 m) the treecode agrees with
+/// the direct sum of the two segment sets, each with its own radius, within 0.1% of the largest
+/// velocity.
+#[test]
+fn per_segment_core_parameters() {
+    let wake = SyntheticWake::rolled_up(80, 32, 8.0, 0.125);
+    let segs = wake.segments();
+    let targets = wake.corners();
+    let n = segs.len();
+    let len2 = |k: usize| {
+        let (dx, dy, dz) = (
+            segs.x2[k] - segs.x1[k],
+            segs.y2[k] - segs.y1[k],
+            segs.z2[k] - segs.z1[k],
+        );
+        dx * dx + dy * dy + dz * dz
+    };
+    let rc2 = WAKE_CORE_M * WAKE_CORE_M;
+    let uniform: Vec<f64> = (0..n).map(|k| rc2 * len2(k)).collect();
+    let mut tc = Treecode::with_capacities(n, targets.len(), DEFAULT_LEAF_SIZE);
+    tc.build(&segs.as_slices()).expect("build");
+    let mut a = Vel::zeros(targets.len());
+    tc.velocities(&targets, DEFAULT_THETA, WAKE_CORE_M, &mut a.view())
+        .expect("a");
+    tc.build_with_core_params(&segs.as_slices(), &uniform)
+        .expect("build params");
+    let mut b = Vel::zeros(targets.len());
+    tc.velocities(&targets, DEFAULT_THETA, 123.0, &mut b.view())
+        .expect("b");
+    assert!(a
+        .u
+        .iter()
+        .zip(&b.u)
+        .all(|(x, y)| x.to_bits() == y.to_bits()));
+    assert!(a
+        .w
+        .iter()
+        .zip(&b.w)
+        .all(|(x, y)| x.to_bits() == y.to_bits()));
+
+    // Two radii: spanwise edges come first in the packing ((rows + 1) * cols of them).
+    let n_span = 81 * 32;
+    let rcs = |k: usize| if k < n_span { 0.01 } else { 0.05 };
+    let mixed: Vec<f64> = (0..n).map(|k| rcs(k) * rcs(k) * len2(k)).collect();
+    tc.build_with_core_params(&segs.as_slices(), &mixed)
+        .expect("mixed");
+    let mut c = Vel::zeros(targets.len());
+    tc.velocities(&targets, DEFAULT_THETA, 0.0, &mut c.view())
+        .expect("c");
+    let split = |lo: usize, hi: usize| SegmentSlices {
+        x1: &segs.x1[lo..hi],
+        y1: &segs.y1[lo..hi],
+        z1: &segs.z1[lo..hi],
+        x2: &segs.x2[lo..hi],
+        y2: &segs.y2[lo..hi],
+        z2: &segs.z2[lo..hi],
+        gamma: &segs.gamma[lo..hi],
+    };
+    let mut reference = Vel::zeros(targets.len());
+    let arch = pulp::Arch::new();
+    add_velocities(
+        arch,
+        &split(0, n_span),
+        &targets,
+        0.01,
+        &mut reference.view(),
+    );
+    add_velocities(
+        arch,
+        &split(n_span, n),
+        &targets,
+        0.05,
+        &mut reference.view(),
+    );
+    let err = c.error_vs(&reference);
+    eprintln!("two core radii: error {err:.3e}");
+    assert!(err <= 1e-3, "{err:.3e}");
+    let bad = vec![-1.0; n];
+    assert_eq!(
+        tc.build_with_core_params(&segs.as_slices(), &bad),
+        Err(TreecodeError::InvalidCoreParameter { index: 0 })
+    );
+}

@@ -42,6 +42,27 @@ pub const DEGENERATE_RATIO: f64 = 1e-12;
 /// denominator is rounding noise).
 pub const DEGENERATE_RATIO_F32: f32 = 1e-7;
 
+/// The regularising term `(rc |r0|)²` of the offset core, per segment.
+#[derive(Debug, Clone, Copy)]
+pub enum CoreTerm<'a> {
+    /// One core radius for every segment: the term is `rc2 |r0|²` (`rc2` = radius², m²).
+    Radius { rc2: f64 },
+    /// A stored term per segment, `param[k]` = `(rc_k |r0_k|)²` in m⁴ (the offset-core
+    /// parameter of the UVLM's segment sets), indexed like the segment slices.
+    PerSegment { param: &'a [f64] },
+}
+
+impl CoreTerm<'_> {
+    /// The term for segment `k` of squared length `r0_sq`.
+    #[inline(always)]
+    pub fn value(&self, k: usize, r0_sq: f64) -> f64 {
+        match self {
+            CoreTerm::Radius { rc2 } => rc2 * r0_sq,
+            CoreTerm::PerSegment { param } => param[k],
+        }
+    }
+}
+
 /// 1 / (4π).
 pub const INV_FOUR_PI: f64 = 0.25 / core::f64::consts::PI;
 
@@ -233,7 +254,7 @@ pub fn add_velocities(
                 self.targets.y,
                 self.targets.z,
                 0..n,
-                self.rc2,
+                CoreTerm::Radius { rc2: self.rc2 },
                 INV_FOUR_PI,
                 self.out,
             );
@@ -256,8 +277,8 @@ pub fn add_velocities(
 }
 
 /// The lane-parallel f64 kernel, generic over the instruction set: adds `scale ×` (4π × velocity)
-/// of all `segments` at the targets with indices in `range` (into the target and output slices).
-/// `rc2` = core radius². Inlined into the caller's dispatched function (the treecode calls it with
+/// of all `segments` at the targets with indices in `range` (into the target and output slices),
+/// with the offset-core term `core`. Inlined into the caller's dispatched function (the treecode calls it with
 /// the SIMD token it already holds).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
@@ -268,7 +289,7 @@ pub(crate) fn add_velocities_simd<S: Simd>(
     ty: &[f64],
     tz: &[f64],
     range: core::ops::Range<usize>,
-    rc2: f64,
+    core_term: CoreTerm<'_>,
     scale: f64,
     out: &mut VelocitySlicesMut<'_>,
 ) {
@@ -301,7 +322,7 @@ pub(crate) fn add_velocities_simd<S: Simd>(
             let (ax, ay, az) = (x1[k], y1[k], z1[k]);
             let (bx, by, bz) = (x2[k], y2[k], z2[k]);
             let (r0x, r0y, r0z) = (bx - ax, by - ay, bz - az);
-            let core = simd.splat_f64s(rc2 * (r0x * r0x + r0y * r0y + r0z * r0z));
+            let core = simd.splat_f64s(core_term.value(k, r0x * r0x + r0y * r0y + r0z * r0z));
             let r1x = simd.sub_f64s(px, simd.splat_f64s(ax));
             let r1y = simd.sub_f64s(py, simd.splat_f64s(ay));
             let r1z = simd.sub_f64s(pz, simd.splat_f64s(az));
@@ -424,7 +445,7 @@ fn add_velocities_f32_simd<S: Simd>(
             targets.y,
             targets.z,
             i..i + m,
-            rc2,
+            CoreTerm::Radius { rc2 },
             INV_FOUR_PI,
             out,
         );
@@ -445,7 +466,7 @@ pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
     ty: &[f64],
     tz: &[f64],
     range: core::ops::Range<usize>,
-    rc2: f64,
+    core_term: CoreTerm<'_>,
     scale: f64,
     out: &mut VelocitySlicesMut<'_>,
 ) {
@@ -483,7 +504,7 @@ pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
                 sb[d][q] = b[d] as f32;
             }
             let r0 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-            sc[q] = (rc2 * (r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2])) as f32;
+            sc[q] = core_term.value(k, r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2]) as f32;
             sg[q] = segments.gamma[k] as f32;
         }
         let mut i = range.start;

@@ -85,7 +85,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::aero::simd::{
-    add_velocities_f32_range_simd, add_velocities_simd, PointSlices, SegmentSlices,
+    add_velocities_f32_range_simd, add_velocities_simd, CoreTerm, PointSlices, SegmentSlices,
     VelocitySlicesMut, INV_FOUR_PI,
 };
 use pulp::{Arch, Simd, WithSimd};
@@ -140,6 +140,9 @@ pub enum TreecodeError {
     /// The output does not have one entry per target.
     #[error("output has {got} entries for {expected} targets")]
     OutputLength { got: usize, expected: usize },
+    /// A per-segment core parameter is negative or not finite.
+    #[error("core parameter of segment {index} must be finite and non-negative")]
+    InvalidCoreParameter { index: usize },
     /// θ outside (0, 1].
     #[error("opening parameter theta must be in (0, 1] (got {value})")]
     InvalidTheta { value: f64 },
@@ -522,6 +525,9 @@ struct SourceTree {
     nodes: Vec<Node>,
     cells: Vec<Cell>,
     cells32: Vec<CellF32>,
+    /// Per-segment offset-core terms in tree order, when given at build.
+    core_param: Vec<f64>,
+    per_segment_core: bool,
     built: bool,
 }
 
@@ -574,6 +580,8 @@ impl Treecode {
                 nodes: Vec::new(),
                 cells: Vec::new(),
                 cells32: Vec::new(),
+                core_param: Vec::new(),
+                per_segment_core: false,
                 built: false,
             },
             tgt: TargetTree {
@@ -603,6 +611,7 @@ impl Treecode {
             grow(&mut s.segs.y2);
             grow(&mut s.segs.z2);
             grow(&mut s.segs.gamma);
+            grow(&mut s.core_param);
             for k in &mut s.key {
                 grow(k);
             }
@@ -688,6 +697,36 @@ impl Treecode {
         segments: &SegmentSlices<'_>,
         group_len: usize,
     ) -> Result<(), TreecodeError> {
+        self.build_impl(segments, group_len, None)
+    }
+
+    /// As [`Treecode::build`], with one offset-core term per segment, `core_param[k]` =
+    /// `(rc_k |r0_k|)²` (m⁴; the van Garrel core with a radius of its own per segment, as the
+    /// UVLM stores it). The near field then ignores the `core_radius_m` argument of
+    /// [`Treecode::velocities`]; the far field is core-free either way.
+    pub fn build_with_core_params(
+        &mut self,
+        segments: &SegmentSlices<'_>,
+        core_param: &[f64],
+    ) -> Result<(), TreecodeError> {
+        if core_param.len() != segments.len() {
+            return Err(TreecodeError::InconsistentLengths);
+        }
+        if let Some(index) = core_param
+            .iter()
+            .position(|c| !(c.is_finite() && *c >= 0.0))
+        {
+            return Err(TreecodeError::InvalidCoreParameter { index });
+        }
+        self.build_impl(segments, 1, Some(core_param))
+    }
+
+    fn build_impl(
+        &mut self,
+        segments: &SegmentSlices<'_>,
+        group_len: usize,
+        core_param: Option<&[f64]>,
+    ) -> Result<(), TreecodeError> {
         if !segments.is_consistent() || group_len == 0 || !segments.len().is_multiple_of(group_len)
         {
             return Err(TreecodeError::InconsistentLengths);
@@ -762,8 +801,13 @@ impl Treecode {
         }
         // Segments in tree order, each group's segments in their given order.
         s.segs.clear();
+        s.core_param.clear();
+        s.per_segment_core = core_param.is_some();
         for &q in &s.perm {
             for k in q as usize * g..(q as usize + 1) * g {
+                if let Some(c) = core_param {
+                    s.core_param.push(c[k]);
+                }
                 s.segs.push(
                     [segments.x1[k], segments.y1[k], segments.z1[k]],
                     [segments.x2[k], segments.y2[k], segments.z2[k]],
@@ -902,8 +946,12 @@ impl Treecode {
                         );
                     }
                     for h in handles.iter_mut().filter_map(Option::take) {
-                        // A panic in a worker is a bug in this module; report no work for it.
-                        handles_stats += h.join().unwrap_or_default();
+                        // A worker panics only through a bug in this module; pass it on rather
+                        // than return a part of the output unwritten.
+                        match h.join() {
+                            Ok(part_stats) => handles_stats += part_stats,
+                            Err(payload) => std::panic::resume_unwind(payload),
+                        }
                     }
                     stats = handles_stats;
                 });
@@ -1435,6 +1483,13 @@ fn evaluate_range(
                         z2: &s.z2[a..b],
                         gamma: &s.gamma[a..b],
                     };
+                    let core_term = if src.per_segment_core {
+                        CoreTerm::PerSegment {
+                            param: &src.core_param[a..b],
+                        }
+                    } else {
+                        CoreTerm::Radius { rc2 }
+                    };
                     if cell.radius < f32_theta * d {
                         add_velocities_f32_range_simd(
                             simd,
@@ -1443,7 +1498,7 @@ fn evaluate_range(
                             ty,
                             tz,
                             range.clone(),
-                            rc2,
+                            core_term,
                             1.0,
                             &mut out,
                         );
@@ -1456,7 +1511,7 @@ fn evaluate_range(
                             ty,
                             tz,
                             range.clone(),
-                            rc2,
+                            core_term,
                             1.0,
                             &mut out,
                         );
