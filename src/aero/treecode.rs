@@ -47,6 +47,7 @@
 //! - source leaves that fail the θ test but satisfy `b < 0.5 d` (every target at least `b` from
 //!   every point of the leaf's segments) are summed directly in f32 with f64 block accumulation;
 //! - the remaining near field (adjacent and overlapping leaves) is summed in f64.
+//!
 //! Against f64 throughout this changes the wake-sheet velocities by 1.4e-8 of the largest
 //! (with the core) and 1.6e-8 (without), far below the 3e-4 truncation error at the default θ.
 //!
@@ -78,8 +79,9 @@
 //! ([`TreecodeError::CapacityExceeded`]), never a silent reallocation on the step path; grow with
 //! [`Treecode::reserve`] outside the step. [`Treecode::velocities_threaded`] spawns scoped threads,
 //! and spawning a thread allocates its stack: the allocation-free two-core path is
-//! [`Treecode::prepare_targets`] + [`Treecode::evaluate_part`] run on the caller's own persistent
-//! worker threads.
+//! [`Treecode::prepare_targets`], [`Treecode::split_outputs_two`], [`TreecodeView::evaluate_part`]
+//! for parts 0 and 1 on the caller's own persistent worker threads, then [`Treecode::finish`]
+//! (`tests/treecode_threads.rs` and `tests/treecode_alloc.rs` run this sequence).
 
 // Kernels index several coupled arrays with one counter; iterator chains would obscure them.
 #![allow(clippy::needless_range_loop)]
@@ -1036,41 +1038,6 @@ impl Treecode {
         self.tgt.leaves.len()
     }
 
-    /// Evaluates part `part` of `n_parts` of the prepared targets into the internal sorted
-    /// output. Takes `&self` for the trees and the part's own output slices, so parts can run on
-    /// any threads; returns the part's work counts. Use [`Treecode::split_outputs`] to get the
-    /// disjoint output slices and [`Treecode::finish`] afterwards.
-    #[allow(clippy::too_many_arguments)]
-    pub fn evaluate_part(
-        &self,
-        part: usize,
-        n_parts: usize,
-        theta: f64,
-        core_radius_m: f64,
-        out: PartOutput<'_>,
-    ) -> Result<TreecodeStats, TreecodeError> {
-        check_knobs(theta, core_radius_m)?;
-        let leaves = part_leaves(&self.tgt, part, n_parts.max(1));
-        let n_t = targets_in(&self.tgt, &leaves);
-        if out.u.len() != n_t || out.v.len() != n_t || out.w.len() != n_t {
-            return Err(TreecodeError::OutputLength {
-                got: out.u.len(),
-                expected: n_t,
-            });
-        }
-        Ok(evaluate_range(
-            self.arch,
-            &self.src,
-            &self.tgt,
-            leaves,
-            (theta, self.f32_theta, self.f32_far),
-            core_radius_m,
-            out.u,
-            out.v,
-            out.w,
-        ))
-    }
-
     /// Number of targets in part `part` of `n_parts` of the prepared targets.
     pub fn part_len(&self, part: usize, n_parts: usize) -> usize {
         targets_in(&self.tgt, &part_leaves(&self.tgt, part, n_parts.max(1)))
@@ -1092,7 +1059,7 @@ impl Treecode {
     }
 }
 
-/// Output slices of one part (contiguous, in tree order) for [`Treecode::evaluate_part`].
+/// Output slices of one part (contiguous, in tree order) for [`TreecodeView::evaluate_part`].
 #[derive(Debug)]
 pub struct PartOutput<'a> {
     pub u: &'a mut [f64],
@@ -1142,7 +1109,9 @@ pub struct TreecodeView<'a> {
 }
 
 impl TreecodeView<'_> {
-    /// Evaluates part `part` of `n_parts` (see [`Treecode::evaluate_part`]).
+    /// Evaluates part `part` of `n_parts` of the prepared targets into `out` (the part's slices
+    /// from [`Treecode::split_outputs_two`]); takes `&self`, so the two parts can run on two
+    /// threads at once. Returns the part's work counts.
     pub fn evaluate_part(
         &self,
         part: usize,
