@@ -13,7 +13,7 @@
 
 use aeroplant::aero::simd::{add_velocities, VelocitySlicesMut};
 use aeroplant::aero::treecode::{
-    SyntheticWake, Treecode, DEFAULT_F32_THETA, DEFAULT_LEAF_SIZE, DEFAULT_THETA,
+    SyntheticWake, Treecode, TreecodeStats, DEFAULT_F32_THETA, DEFAULT_LEAF_SIZE, DEFAULT_THETA,
 };
 use std::time::Instant;
 
@@ -75,11 +75,39 @@ fn tree_time(
     reps: usize,
     out: &mut Out,
 ) -> f64 {
-    best_of(reps, || {
+    tree_time_stats(tc, wake, segs, theta, threads, reps, out).0
+}
+
+fn tree_time_stats(
+    tc: &mut Treecode,
+    wake: &SyntheticWake,
+    segs: &aeroplant::aero::treecode::SegmentBuffer,
+    theta: f64,
+    threads: usize,
+    reps: usize,
+    out: &mut Out,
+) -> (f64, TreecodeStats) {
+    let mut stats = TreecodeStats::default();
+    let t = best_of(reps, || {
         tc.build(&segs.as_slices()).expect("build");
-        tc.velocities_threaded(&wake.corners(), theta, CORE_M, &mut out.view(), threads)
+        stats = tc
+            .velocities_threaded(&wake.corners(), theta, CORE_M, &mut out.view(), threads)
             .expect("velocities");
-    })
+    });
+    (t, stats)
+}
+
+/// Least-squares slope of y against x.
+fn slope(points: &[(f64, f64)]) -> f64 {
+    let m = points.len() as f64;
+    let (sx, sy) = points
+        .iter()
+        .fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (mx, my) = (sx / m, sy / m);
+    let (sxy, sxx) = points.iter().fold((0.0, 0.0), |a, p| {
+        (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.0 - mx).powi(2))
+    });
+    sxy / sxx
 }
 
 fn main() {
@@ -124,9 +152,10 @@ fn main() {
     }
 
     // Part 2: scaling with wake size.
-    println!("\n| rings | segments | targets | direct s | treecode s (1 thr) | treecode s (2 thr) | speed-up (1 thr) | error | treecode ns / (N log2 N) |");
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    println!("\n| rings | segments | targets | direct s | treecode s (1 thr) | treecode s (2 thr) | speed-up (1 thr) | error | treecode ns / (N log2 N) | interactions / (N log2 N) |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     let mut fit: Vec<(f64, f64)> = Vec::new();
+    let mut fit_work: Vec<(f64, f64)> = Vec::new();
     let mut c_direct = 0.0;
     for rings in [1_000, 2_000, 5_000, 10_000, 20_000, 50_000, 100_000] {
         let rows = rings / 32;
@@ -137,7 +166,10 @@ fn main() {
         let reps = if n_rings <= 10_000 { 5 } else { 2 };
         let mut tc = Treecode::with_capacities(segs.len(), n_t, DEFAULT_LEAF_SIZE);
         let mut out = Out::new(n_t);
-        let t_tree = tree_time(&mut tc, &wake, &segs, DEFAULT_THETA, 1, reps, &mut out);
+        let (t_tree, stats) =
+            tree_time_stats(&mut tc, &wake, &segs, DEFAULT_THETA, 1, reps, &mut out);
+        // Interactions: direct pairs (f64 and f32) plus expansion evaluations, each counted once.
+        let work = (stats.near_pairs + stats.near_pairs_f32 + stats.far_evaluations) as f64;
         let mut out2 = Out::new(n_t);
         let t_tree2 = tree_time(&mut tc, &wake, &segs, DEFAULT_THETA, 2, reps, &mut out2);
         let (direct_s, direct_note, err) = if n_rings <= DIRECT_MAX_RINGS {
@@ -163,22 +195,20 @@ fn main() {
         };
         let n = n_rings as f64;
         fit.push((n.ln(), t_tree.ln()));
+        fit_work.push((n.ln(), work.ln()));
         println!(
-            "| {n_rings} | {} | {n_t} | {direct_s:.3}{direct_note} | {t_tree:.4} | {t_tree2:.4} | {:.0} | {err} | {:.1} |",
+            "| {n_rings} | {} | {n_t} | {direct_s:.3}{direct_note} | {t_tree:.4} | {t_tree2:.4} | {:.0} | {err} | {:.1} | {:.1} |",
             segs.len(),
             direct_s / t_tree,
-            t_tree * 1e9 / (n * n.log2())
+            t_tree * 1e9 / (n * n.log2()),
+            work / (n * n.log2())
         );
     }
-    let m = fit.len() as f64;
-    let (sx, sy) = fit.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
-    let (mx, my) = (sx / m, sy / m);
-    let (sxy, sxx) = fit.iter().fold((0.0, 0.0), |a, p| {
-        (a.0 + (p.0 - mx) * (p.1 - my), a.1 + (p.0 - mx).powi(2))
-    });
-    let slope = sxy / sxx;
     let nlogn_slope = 1.0 + 1.0 / (1e3f64.sqrt() * 1e5f64.sqrt()).ln();
     println!(
-        "\nfitted growth exponent of the treecode time: {slope:.2} (N log N over this range: {nlogn_slope:.2}; direct: 2)"
+        "\nfitted growth exponent: treecode time {:.2}, treecode interaction count {:.2} (N log N over this range: {nlogn_slope:.2}; direct: 2)",
+        slope(&fit),
+        slope(&fit_work)
     );
+    println!("(times are wall-clock on a shared 2-core machine: read the interaction-count exponent as the load-independent one)");
 }
