@@ -344,3 +344,32 @@ fn per_segment_core_parameters() {
         Err(TreecodeError::InvalidCoreParameter { index: 0 })
     );
 }
+
+/// Empty inputs are not errors: no segments give zero velocity, no targets give no output.
+#[test]
+fn empty_inputs() {
+    let mut tc = Treecode::with_capacity(8, DEFAULT_LEAF_SIZE);
+    let none = SegmentBuffer::with_capacity(0);
+    tc.build(&none.as_slices()).expect("empty build");
+    let t = PointSlices {
+        x: &[0.0, 1.0],
+        y: &[0.0, 0.0],
+        z: &[0.0, 0.5],
+    };
+    let mut out = Vel::zeros(2);
+    out.u[0] = 7.0;
+    tc.velocities(&t, DEFAULT_THETA, 0.0, &mut out.view())
+        .expect("no sources");
+    assert!(out.u.iter().chain(&out.v).chain(&out.w).all(|&x| x == 0.0));
+    let mut one = SegmentBuffer::with_capacity(1);
+    one.push([0.0; 3], [1.0, 0.0, 0.0], 1.0);
+    tc.build(&one.as_slices()).expect("build");
+    let empty = PointSlices {
+        x: &[],
+        y: &[],
+        z: &[],
+    };
+    let mut out0 = Vel::zeros(0);
+    tc.velocities(&empty, DEFAULT_THETA, 0.0, &mut out0.view())
+        .expect("no targets");
+}

@@ -104,7 +104,10 @@ pub const DEFAULT_THETA: f64 = 0.25;
 /// θ test but has `b < θ_f32 d` is summed directly in f32 with f64 accumulation
 /// ([`crate::aero::simd::add_velocities_f32`]). At `θ_f32 = 0.5` every target is at least `b`
 /// from every point of the leaf's segments, so the f32 cancellation of a near-collinear target
-/// cannot occur and the relative error stays near f32 rounding. 0 turns it off.
+/// cannot occur and the relative error stays near f32 rounding. 0 turns it off. Measured on the
+/// 32 × 160 wake sheet against f64 throughout: 1.4e-8 of the largest velocity at 0.5, 1.9e-8 at
+/// 1.0 (about 8% faster); infinity (every non-overlapping leaf in f32) gives 1.1e-7 with the
+/// 0.025 m core but 7.4e-5 without one, which is why the default stays at the provable 0.5.
 pub const DEFAULT_F32_THETA: f64 = 0.5;
 
 /// Default precision of the far-field expansions: f32 arithmetic on coordinates relative to the
