@@ -25,6 +25,8 @@ pub mod lattice;
 pub mod loads;
 pub mod non_penetration;
 mod resolve;
+pub mod simd;
+pub mod treecode;
 pub mod wake;
 
 use crate::config::aero::{AeroConfig, CoreModel, WakeConvection};

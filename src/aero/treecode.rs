@@ -1,0 +1,2013 @@
+//! Barnes–Hut treecode for the velocity induced by many straight vortex segments (issue 6).
+//!
+//! # Method
+//! - **Sources are unique segments.** Each segment is a line vortex of circulation `Γ` from `x1`
+//!   to `x2`; its vorticity is `ω dV = Γ dl`. Segments (not rings or particles) are kept so that
+//!   the near field is the exact segment law of [`crate::aero::simd`] and each shared lattice edge
+//!   is evaluated once, carrying the difference of its two rings' circulations
+//!   ([`pack_ring_lattice`]). This is also the more accurate packing: keeping rings whole
+//!   ([`pack_rings`] + [`Treecode::build_grouped`], zero monopole per cell) was tried and is
+//!   worse, because each shared edge then appears twice with the full ring circulation and the
+//!   two copies cancel only in an exact sum, not across two cells' truncated expansions; on the
+//!   32 × 160 wake sheet the ring packing's error is 8× (θ = 0.5) to 16× (θ = 0.25) larger
+//!   (`tests/treecode_accuracy.rs`, `unique_segments_beat_ring_packing`).
+//! - **Tree.** A balanced binary space partition (k-d tree) over the segment midpoints: every node
+//!   is split at the median along the longest side of its midpoint bounding box, until a node holds
+//!   at most `leaf_size` segments. Median splits bound the depth by `log2(N / leaf_size) + 1` and the
+//!   node count by `2 ⌈N / ⌈leaf_size/2⌉⌉`, whatever the geometry (coincident points included),
+//!   which is what lets every buffer be sized at construction. Targets get their own k-d tree with
+//!   the same rule; its leaves are the target groups that walk the source tree together.
+//! - **Moments** about each cell's centre `c` (the centre of the bounding box of its segments' end
+//!   points), with `s = y − c`, to quadrupole order:
+//!   `M0_a = Σ Γ d_a` (monopole, `d = x2 − x1`), `M1_ja = Σ ∫ s_j ω_a = Σ Γ m_j d_a` (dipole, `m` the
+//!   midpoint relative to `c`), `M2_jka = Σ ∫ s_j s_k ω_a = Σ Γ d_a (m_j m_k + d_j d_k / 12)`
+//!   (quadrupole; the `1/12` is the exact second moment of a uniform line). Leaf moments come
+//!   from the segments, parent moments by shifting the children's (`M1' = M1 + t M0`,
+//!   `M2' = M2 + t M1 + M1 t + t t M0`, `t` = child centre − parent centre).
+//! - **Far-field expansion.** With `K(R) = R/|R|³` and `R = x − c`, the Biot–Savart law
+//!   `u = 1/(4π) ∫ ω × K(x − y) dV` (Saffman, *Vortex Dynamics*, Eq. 2.3.1) expanded in `s` gives
+//!   `4π u = M0 × K − ε_iab M1_ja ∂_j K_b + ½ ε_iab M2_jka ∂_j ∂_k K_b`, evaluated as
+//!   `4π u = (M0 × R)/R³ − A/R³ + 3 (P × R)/R⁵ − (3/(2R⁵)) (2 a(V) + tr × R) + (15/(2R⁷)) (q × R)`
+//!   with `A_i = ε_iab M1_ba`, `P_a = R_j M1_ja`, `V_ab = (M2_a R)_b`, `a(V)_i = ε_iab V_ab`,
+//!   `tr_a = M2_jja`, `q_a = R·M2_a·R` (see `far_field_simd`). The truncation error is of
+//!   octupole order, `O((b/d)³)` relative to the cell's own field.
+//! - **Acceptance criterion.** A source cell of radius `b` (largest distance of any of its segment
+//!   end points from `c`, bounded through the children and the box diagonal) is used through its
+//!   expansion for a whole target leaf when `b < θ d`, `d` the distance from `c` to the target
+//!   leaf's bounding box, so that every target of the group satisfies the classic `b/|R| < θ`.
+//!   Otherwise its children are visited; a leaf that is not accepted is summed directly with the
+//!   SIMD segment kernel and the core. The far field uses the singular kernel (no core): at
+//!   `d > b/θ` the core term `(rc r0)²` is negligible for cores much smaller than the cell.
+//!
+//! # Precision
+//! Issue 6 allows f32 for far-field terms with f64 accumulation where results stay within
+//! tolerance. By default ([`DEFAULT_F32_FAR_FIELD`], [`DEFAULT_F32_THETA`]):
+//! - far-field expansions run in f32 on coordinates relative to the target leaf's first target
+//!   (the subtraction done in f64), their partial sums over 16 cells added into the f64 result;
+//! - source leaves that fail the θ test but satisfy `b < 0.5 d` (every target at least `b` from
+//!   every point of the leaf's segments) are summed directly in f32 with f64 block accumulation;
+//! - the remaining near field (adjacent and overlapping leaves) is summed in f64.
+//!
+//! Against f64 throughout this changes the wake-sheet velocities by 1.4e-8 of the largest
+//! (with the core) and 1.6e-8 (without), far below the 3e-4 truncation error at the default θ.
+//!
+//! # Accuracy and defaults
+//! Error = largest |treecode − direct| over all targets / largest |direct|. Rolled-up wake sheet
+//! ([`SyntheticWake`], 32 × 160 rings, 10,432 segments, 5,313 targets, core 0.025 m):
+//! θ = 0.5: 7.1e-3, 0.4: 1.7e-3, 0.3: 1.0e-3, **0.25 (default): 3.0e-4**, 0.2: 2.2e-4,
+//! 0.1: 8.9e-6, 0.05: 6.0e-7 (about θ³, the octupole remainder). Random cloud (4,000 segments):
+//! 2.1e-3 at θ = 0.5, 1.0e-4 at 0.25. The issue's criterion (0.1% of the largest velocity) needs
+//! θ ≤ 0.3 on the wake sheet; the default 0.25 keeps a 3× margin. Leaf size 32 was the fastest
+//! at that accuracy among 16–96.
+//!
+//! # Segments that do not belong in the tree
+//! A cell's radius is set by its longest segment, so one very long segment (the legs of a
+//! semi-infinite horseshoe closing the wake, a far-field cut-off segment) makes its leaf and all
+//! its ancestors fail every acceptance test and the treecode degrades towards the direct sum.
+//! Keep such segments out of [`Treecode::build`] and add their velocity with
+//! [`crate::aero::simd::add_velocities`] (there are only `cols + 1` of them).
+//!
+//! # Determinism and threads
+//! A target's velocity depends only on its target leaf's walk of the source tree, which is fixed
+//! by the two trees; threads receive contiguous runs of target leaves and never share a sum, so the
+//! result is bit-identical whatever the thread count ([`Treecode::velocities_threaded`]).
+//!
+//! # Memory
+//! [`Treecode::with_capacities`] sizes every buffer for `max_segments` and `max_targets`; after
+//! that [`Treecode::build`] and [`Treecode::velocities`] allocate nothing (tested with a counting
+//! allocator in `tests/treecode_alloc.rs`). Exceeding a capacity is an error
+//! ([`TreecodeError::CapacityExceeded`]), never a silent reallocation on the step path; grow with
+//! [`Treecode::reserve`] outside the step. [`Treecode::velocities_threaded`] spawns scoped threads,
+//! and spawning a thread allocates its stack: the allocation-free two-core path is
+//! [`Treecode::prepare_targets`], [`Treecode::split_outputs_two`], [`TreecodeView::evaluate_part`]
+//! for parts 0 and 1 on the caller's own persistent worker threads, then [`Treecode::finish`]
+//! (`tests/treecode_threads.rs` and `tests/treecode_alloc.rs` run this sequence).
+
+// Kernels index several coupled arrays with one counter; iterator chains would obscure them.
+#![allow(clippy::needless_range_loop)]
+
+use crate::aero::simd::{
+    add_velocities_f32_range_simd, add_velocities_simd, CoreTerm, PointSlices, SegmentSlices,
+    VelocitySlicesMut, INV_FOUR_PI,
+};
+use pulp::{Arch, Simd, WithSimd};
+
+/// Default leaf size (segments or targets per leaf): the fastest of 16, 24, 32, 48, 64 and 96 at
+/// equal accuracy on the 32 × 160 wake sheet (module docs).
+pub const DEFAULT_LEAF_SIZE: usize = 32;
+
+/// Default opening parameter θ: the wake-sheet velocity error is 3.0e-4 of the largest velocity,
+/// a 3× margin on issue 6's 0.1% (`tests/treecode_accuracy.rs`; module docs for the θ table).
+pub const DEFAULT_THETA: f64 = 0.25;
+
+/// Default opening parameter of the mixed-precision near field: a source leaf that fails the
+/// θ test but has `b < θ_f32 d` is summed directly in f32 with f64 accumulation
+/// ([`crate::aero::simd::add_velocities_f32`]). At `θ_f32 = 0.5` every target is at least `b`
+/// from every point of the leaf's segments, so the f32 cancellation of a near-collinear target
+/// cannot occur and the relative error stays near f32 rounding. 0 turns it off. Measured on the
+/// 32 × 160 wake sheet against f64 throughout: 1.4e-8 of the largest velocity at 0.5, 1.9e-8 at
+/// 1.0 (about 8% faster); infinity (every non-overlapping leaf in f32) gives 1.1e-7 with the
+/// 0.025 m core but 7.4e-5 without one, which is why the default stays at the provable 0.5.
+pub const DEFAULT_F32_THETA: f64 = 0.5;
+
+/// Default precision of the far-field expansions: f32 arithmetic on coordinates relative to the
+/// target leaf, partial sums over 16 cells added into the f64 result (issue 6: "f32 arithmetic
+/// allowed for far-field terms with f64 accumulation where it keeps results within tolerance";
+/// `tests/treecode_accuracy.rs` checks it changes the velocities by < 1e-5 of the largest).
+pub const DEFAULT_F32_FAR_FIELD: bool = true;
+
+/// Which capacity was exceeded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CapacityKind {
+    Segments,
+    Targets,
+}
+
+/// Errors of the treecode. Small `Copy` values: they can be raised on the step path.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum TreecodeError {
+    /// More segments or targets than the capacity given at construction.
+    #[error("{kind:?}: {needed} exceed the capacity {capacity} given at construction")]
+    CapacityExceeded {
+        kind: CapacityKind,
+        needed: usize,
+        capacity: usize,
+    },
+    /// The seven segment slices (or three point slices) do not have the same length.
+    #[error("structure-of-arrays slices have different lengths")]
+    InconsistentLengths,
+    /// A segment end point or circulation is NaN or infinite.
+    #[error("segment {index} has a non-finite coordinate or circulation")]
+    NonFiniteSegment { index: usize },
+    /// A target coordinate is NaN or infinite.
+    #[error("target {index} has a non-finite coordinate")]
+    NonFiniteTarget { index: usize },
+    /// The output does not have one entry per target.
+    #[error("output has {got} entries for {expected} targets")]
+    OutputLength { got: usize, expected: usize },
+    /// A per-segment core parameter is negative or not finite.
+    #[error("core parameter of segment {index} must be finite and non-negative")]
+    InvalidCoreParameter { index: usize },
+    /// θ outside (0, 1].
+    #[error("opening parameter theta must be in (0, 1] (got {value})")]
+    InvalidTheta { value: f64 },
+    /// Core radius negative or not finite.
+    #[error("core radius must be a finite non-negative length in metres (got {value})")]
+    InvalidCoreRadius { value: f64 },
+    /// A leaf size of zero.
+    #[error("leaf size must be at least 1")]
+    InvalidLeafSize,
+    /// `velocities` before any `build`.
+    #[error("velocities requested before the source tree was built")]
+    NotBuilt,
+}
+
+/// Work counts of one evaluation (sums of integers: independent of the thread split).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TreecodeStats {
+    /// Target–segment pairs summed directly in f64.
+    pub near_pairs: u64,
+    /// Target–segment pairs summed directly in mixed f32/f64 precision.
+    pub near_pairs_f32: u64,
+    /// Target–cell expansion evaluations.
+    pub far_evaluations: u64,
+}
+
+impl core::ops::AddAssign for TreecodeStats {
+    fn add_assign(&mut self, o: Self) {
+        self.near_pairs += o.near_pairs;
+        self.near_pairs_f32 += o.near_pairs_f32;
+        self.far_evaluations += o.far_evaluations;
+    }
+}
+
+/// Owned structure-of-arrays segment buffer (see [`SegmentSlices`] for the meaning of the fields).
+#[derive(Debug, Clone, Default)]
+pub struct SegmentBuffer {
+    pub x1: Vec<f64>,
+    pub y1: Vec<f64>,
+    pub z1: Vec<f64>,
+    pub x2: Vec<f64>,
+    pub y2: Vec<f64>,
+    pub z2: Vec<f64>,
+    pub gamma: Vec<f64>,
+}
+
+impl SegmentBuffer {
+    /// Empty buffer able to hold `n` segments without reallocating.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            x1: Vec::with_capacity(n),
+            y1: Vec::with_capacity(n),
+            z1: Vec::with_capacity(n),
+            x2: Vec::with_capacity(n),
+            y2: Vec::with_capacity(n),
+            z2: Vec::with_capacity(n),
+            gamma: Vec::with_capacity(n),
+        }
+    }
+
+    /// Segments that fit without reallocating.
+    pub fn capacity(&self) -> usize {
+        self.x1
+            .capacity()
+            .min(self.y1.capacity())
+            .min(self.z1.capacity())
+            .min(self.x2.capacity())
+            .min(self.y2.capacity())
+            .min(self.z2.capacity())
+            .min(self.gamma.capacity())
+    }
+
+    /// Number of segments held.
+    pub fn len(&self) -> usize {
+        self.x1.len()
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.x1.is_empty()
+    }
+
+    /// Removes all segments, keeping the memory.
+    pub fn clear(&mut self) {
+        self.x1.clear();
+        self.y1.clear();
+        self.z1.clear();
+        self.x2.clear();
+        self.y2.clear();
+        self.z2.clear();
+        self.gamma.clear();
+    }
+
+    /// Appends a segment from `p1` to `p2` (metres) of circulation `gamma_m2_s`. Reallocates only
+    /// past the capacity.
+    pub fn push(&mut self, p1: [f64; 3], p2: [f64; 3], gamma_m2_s: f64) {
+        self.x1.push(p1[0]);
+        self.y1.push(p1[1]);
+        self.z1.push(p1[2]);
+        self.x2.push(p2[0]);
+        self.y2.push(p2[1]);
+        self.z2.push(p2[2]);
+        self.gamma.push(gamma_m2_s);
+    }
+
+    /// Borrowed view.
+    pub fn as_slices(&self) -> SegmentSlices<'_> {
+        SegmentSlices {
+            x1: &self.x1,
+            y1: &self.y1,
+            z1: &self.z1,
+            x2: &self.x2,
+            y2: &self.y2,
+            z2: &self.z2,
+            gamma: &self.gamma,
+        }
+    }
+}
+
+/// Number of unique segments of a lattice of `rows × cols` vortex rings:
+/// `(rows + 1) cols` spanwise plus `rows (cols + 1)` chordwise/streamwise edges.
+pub fn lattice_segment_count(rows: usize, cols: usize) -> usize {
+    (rows + 1) * cols + rows * (cols + 1)
+}
+
+/// Packs a structured lattice of vortex rings into unique segments, each shared edge once with
+/// the difference of its two rings' circulations (Katz & Plotkin §12.3: a ring's edge shared with
+/// its neighbour carries `Γ_k − Γ_neighbour`).
+///
+/// `corners` holds `(rows + 1) × (cols + 1)` points, row-major: corner `(i, j)` at
+/// `i (cols + 1) + j`, `i` the streamwise row (0 at the trailing edge), `j` spanwise. Ring `(i, j)`
+/// (circulation `gamma[i cols + j]`) runs `(i, j) → (i, j+1) → (i+1, j+1) → (i+1, j) → (i, j)`.
+/// Clears `out` first; fails rather than reallocate when `out` is too small. Use
+/// [`append_ring_lattice`] to put several lattices (wing and tail wakes) in one buffer.
+pub fn pack_ring_lattice(
+    corners: &PointSlices<'_>,
+    rows: usize,
+    cols: usize,
+    gamma: &[f64],
+    out: &mut SegmentBuffer,
+) -> Result<(), TreecodeError> {
+    out.clear();
+    append_ring_lattice(corners, rows, cols, gamma, out)
+}
+
+/// As [`pack_ring_lattice`], appending to what `out` already holds (no clear). Fails, leaving
+/// `out` unchanged, rather than reallocate.
+pub fn append_ring_lattice(
+    corners: &PointSlices<'_>,
+    rows: usize,
+    cols: usize,
+    gamma: &[f64],
+    out: &mut SegmentBuffer,
+) -> Result<(), TreecodeError> {
+    let needed = out.len() + lattice_segment_count(rows, cols);
+    if needed > out.capacity() {
+        return Err(TreecodeError::CapacityExceeded {
+            kind: CapacityKind::Segments,
+            needed,
+            capacity: out.capacity(),
+        });
+    }
+    if corners.len() != (rows + 1) * (cols + 1) || gamma.len() != rows * cols {
+        return Err(TreecodeError::InconsistentLengths);
+    }
+    let p = |i: usize, j: usize| {
+        let k = i * (cols + 1) + j;
+        [corners.x[k], corners.y[k], corners.z[k]]
+    };
+    let g = |i: isize, j: isize| {
+        if i < 0 || j < 0 || i as usize >= rows || j as usize >= cols {
+            0.0
+        } else {
+            gamma[i as usize * cols + j as usize]
+        }
+    };
+    // Spanwise edges (i, j) → (i, j+1): forward in ring (i, j), backward in ring (i−1, j).
+    for i in 0..=rows {
+        for j in 0..cols {
+            let (ii, jj) = (i as isize, j as isize);
+            out.push(p(i, j), p(i, j + 1), g(ii, jj) - g(ii - 1, jj));
+        }
+    }
+    // Streamwise edges (i, j) → (i+1, j): forward in ring (i, j−1), backward in ring (i, j).
+    for i in 0..rows {
+        for j in 0..=cols {
+            let (ii, jj) = (i as isize, j as isize);
+            out.push(p(i, j), p(i + 1, j), g(ii, jj - 1) - g(ii, jj));
+        }
+    }
+    Ok(())
+}
+
+/// Packs a structured lattice of vortex rings (layout as [`pack_ring_lattice`]) as four segments
+/// per ring, in ring order `(i, j)` row-major, each carrying the ring's own circulation: the
+/// input of [`Treecode::build_grouped`] with `group_len = 4`. Shared edges appear twice (once
+/// per ring), which doubles the near-field work against [`pack_ring_lattice`] but keeps every
+/// tree cell closed (zero monopole). Clears `out` first; fails rather than reallocate.
+pub fn pack_rings(
+    corners: &PointSlices<'_>,
+    rows: usize,
+    cols: usize,
+    gamma: &[f64],
+    out: &mut SegmentBuffer,
+) -> Result<(), TreecodeError> {
+    let needed = 4 * rows * cols;
+    if needed > out.capacity() {
+        return Err(TreecodeError::CapacityExceeded {
+            kind: CapacityKind::Segments,
+            needed,
+            capacity: out.capacity(),
+        });
+    }
+    if corners.len() != (rows + 1) * (cols + 1) || gamma.len() != rows * cols {
+        return Err(TreecodeError::InconsistentLengths);
+    }
+    let p = |i: usize, j: usize| {
+        let k = i * (cols + 1) + j;
+        [corners.x[k], corners.y[k], corners.z[k]]
+    };
+    out.clear();
+    for i in 0..rows {
+        for j in 0..cols {
+            let g = gamma[i * cols + j];
+            let (a, b, c, d) = (p(i, j), p(i, j + 1), p(i + 1, j + 1), p(i + 1, j));
+            out.push(a, b, g);
+            out.push(b, c, g);
+            out.push(c, d, g);
+            out.push(d, a, g);
+        }
+    }
+    Ok(())
+}
+
+/// One k-d tree node: items `start..end` of the permuted order; `left == NO_CHILD` for a leaf.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    start: u32,
+    end: u32,
+    left: u32,
+    right: u32,
+    lo: [f64; 3],
+    hi: [f64; 3],
+}
+
+const NO_CHILD: u32 = u32::MAX;
+
+/// Expansion of one source cell about `centre` (see the module docs for the symbols).
+#[derive(Debug, Clone, Copy, Default)]
+struct Cell {
+    /// Bounding box of the cell's segment end points.
+    lo: [f64; 3],
+    hi: [f64; 3],
+    centre: [f64; 3],
+    radius: f64,
+    /// `M0_a`.
+    m0: [f64; 3],
+    /// `M1_ja` as `m1[j][a]`.
+    m1: [[f64; 3]; 3],
+    /// `M2_jka` as `m2[a][jk]`, jk in xx, xy, xz, yy, yz, zz.
+    m2: [[f64; 6]; 3],
+    /// `A_i = ε_iab M1_ba`.
+    anti: [f64; 3],
+    /// `tr_a = M2_jja`.
+    trace: [f64; 3],
+}
+
+/// The moments of a [`Cell`] rounded to f32 for the mixed-precision far field.
+#[derive(Debug, Clone, Copy, Default)]
+struct CellF32 {
+    m0: [f32; 3],
+    m1: [[f32; 3]; 3],
+    m2: [[f32; 6]; 3],
+    anti: [f32; 3],
+    trace: [f32; 3],
+}
+
+impl CellF32 {
+    fn from_cell(c: &Cell) -> Self {
+        let v3 = |a: [f64; 3]| [a[0] as f32, a[1] as f32, a[2] as f32];
+        let v6 = |a: [f64; 6]| {
+            [
+                a[0] as f32,
+                a[1] as f32,
+                a[2] as f32,
+                a[3] as f32,
+                a[4] as f32,
+                a[5] as f32,
+            ]
+        };
+        Self {
+            m0: v3(c.m0),
+            m1: [v3(c.m1[0]), v3(c.m1[1]), v3(c.m1[2])],
+            m2: [v6(c.m2[0]), v6(c.m2[1]), v6(c.m2[2])],
+            anti: v3(c.anti),
+            trace: v3(c.trace),
+        }
+    }
+}
+
+/// Largest target leaf handled by the f32 far field (larger leaves use the f64 far field).
+const F32_FAR_MAX_LEAF: usize = 256;
+
+/// Far-field cells summed in f32 before the partial sums are added into the f64 output.
+const F32_FAR_FLUSH: usize = 16;
+
+/// Node-count bound for `n` items and leaves of at most `leaf` items: median splits of a node
+/// of more than `leaf` items leave at least `⌊(leaf + 1)/2⌋` in each child, so there are at most
+/// `n / ⌊(leaf + 1)/2⌋` leaves and twice as many nodes.
+fn node_bound(n: usize, leaf: usize) -> usize {
+    2 * n.div_ceil(leaf.div_ceil(2).max(1)) + 2
+}
+
+/// Source node capacity reserved for `n` segments: enough for groups of 1 to 4 segments
+/// ([`Treecode::build_grouped`]); longer groups may report `CapacityExceeded`.
+fn source_node_bound(n: usize, leaf: usize) -> usize {
+    (1..=4)
+        .map(|g| node_bound(n / g, (leaf / g).max(1)))
+        .max()
+        .unwrap_or(2)
+}
+
+/// Builds a median-split k-d tree over `keys` (permuting `perm`), pushing nodes in pre-order.
+/// Returns the index of the node made. Recursion depth is `log2(n / leaf) + 1`.
+fn build_kd(
+    nodes: &mut Vec<Node>,
+    perm: &mut [u32],
+    keys: [&[f64]; 3],
+    start: usize,
+    end: usize,
+    leaf: usize,
+) -> u32 {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for &p in &perm[start..end] {
+        for d in 0..3 {
+            let v = keys[d][p as usize];
+            lo[d] = lo[d].min(v);
+            hi[d] = hi[d].max(v);
+        }
+    }
+    let index = nodes.len() as u32;
+    nodes.push(Node {
+        start: start as u32,
+        end: end as u32,
+        left: NO_CHILD,
+        right: NO_CHILD,
+        lo,
+        hi,
+    });
+    if end - start > leaf {
+        let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
+        let dim = if ext[0] >= ext[1] && ext[0] >= ext[2] {
+            0
+        } else if ext[1] >= ext[2] {
+            1
+        } else {
+            2
+        };
+        let key = keys[dim];
+        let half = (end - start) / 2;
+        perm[start..end].select_nth_unstable_by(half, |&a, &b| {
+            key[a as usize].total_cmp(&key[b as usize]).then(a.cmp(&b))
+        });
+        let mid = start + half;
+        let left = build_kd(nodes, perm, keys, start, mid, leaf);
+        let right = build_kd(nodes, perm, keys, mid, end, leaf);
+        let node = &mut nodes[index as usize];
+        node.left = left;
+        node.right = right;
+    }
+    index
+}
+
+/// The source side: segments in tree order, nodes and their expansions.
+#[derive(Debug)]
+struct SourceTree {
+    segs: SegmentBuffer,
+    key: [Vec<f64>; 3],
+    perm: Vec<u32>,
+    nodes: Vec<Node>,
+    cells: Vec<Cell>,
+    cells32: Vec<CellF32>,
+    /// Per-segment offset-core terms in tree order, when given at build.
+    core_param: Vec<f64>,
+    per_segment_core: bool,
+    built: bool,
+}
+
+/// The target side: targets in tree order and the leaves (groups) of their tree.
+#[derive(Debug)]
+struct TargetTree {
+    pts: [Vec<f64>; 3],
+    perm: Vec<u32>,
+    nodes: Vec<Node>,
+    leaves: Vec<u32>,
+}
+
+/// Barnes–Hut treecode over vortex segments (module docs). Build once per step with
+/// [`Treecode::build`], then evaluate any number of target sets.
+#[derive(Debug)]
+pub struct Treecode {
+    arch: Arch,
+    leaf_size: usize,
+    max_segments: usize,
+    max_targets: usize,
+    f32_theta: f64,
+    f32_far: bool,
+    src: SourceTree,
+    tgt: TargetTree,
+    out_sorted: [Vec<f64>; 3],
+}
+
+impl Treecode {
+    /// Treecode for up to `max_segments` segments and as many targets, `leaf_size` items per
+    /// leaf (values below 1 are raised to 1; [`DEFAULT_LEAF_SIZE`] is a good choice).
+    pub fn with_capacity(max_segments: usize, leaf_size: usize) -> Self {
+        Self::with_capacities(max_segments, max_segments, leaf_size)
+    }
+
+    /// Treecode for up to `max_segments` sources and `max_targets` targets. All memory is
+    /// allocated here.
+    pub fn with_capacities(max_segments: usize, max_targets: usize, leaf_size: usize) -> Self {
+        let leaf_size = leaf_size.max(1);
+        let mut tc = Self {
+            arch: Arch::new(),
+            leaf_size,
+            max_segments: 0,
+            max_targets: 0,
+            f32_theta: DEFAULT_F32_THETA,
+            f32_far: DEFAULT_F32_FAR_FIELD,
+            src: SourceTree {
+                segs: SegmentBuffer::default(),
+                key: [Vec::new(), Vec::new(), Vec::new()],
+                perm: Vec::new(),
+                nodes: Vec::new(),
+                cells: Vec::new(),
+                cells32: Vec::new(),
+                core_param: Vec::new(),
+                per_segment_core: false,
+                built: false,
+            },
+            tgt: TargetTree {
+                pts: [Vec::new(), Vec::new(), Vec::new()],
+                perm: Vec::new(),
+                nodes: Vec::new(),
+                leaves: Vec::new(),
+            },
+            out_sorted: [Vec::new(), Vec::new(), Vec::new()],
+        };
+        tc.reserve(max_segments, max_targets);
+        tc
+    }
+
+    /// Grows the capacities to at least the given counts (allocates: call outside the step path).
+    pub fn reserve(&mut self, max_segments: usize, max_targets: usize) {
+        let leaf = self.leaf_size;
+        if max_segments > self.max_segments {
+            let n = max_segments;
+            let nb = source_node_bound(n, leaf);
+            let s = &mut self.src;
+            let grow = |v: &mut Vec<f64>| v.reserve(n.saturating_sub(v.len()));
+            grow(&mut s.segs.x1);
+            grow(&mut s.segs.y1);
+            grow(&mut s.segs.z1);
+            grow(&mut s.segs.x2);
+            grow(&mut s.segs.y2);
+            grow(&mut s.segs.z2);
+            grow(&mut s.segs.gamma);
+            grow(&mut s.core_param);
+            for k in &mut s.key {
+                grow(k);
+            }
+            s.perm.reserve(n.saturating_sub(s.perm.len()));
+            s.nodes.reserve(nb.saturating_sub(s.nodes.len()));
+            s.cells.reserve(nb.saturating_sub(s.cells.len()));
+            s.cells32.reserve(nb.saturating_sub(s.cells32.len()));
+            self.max_segments = n;
+        }
+        if max_targets > self.max_targets {
+            let n = max_targets;
+            let nb = node_bound(n, leaf);
+            let t = &mut self.tgt;
+            for k in t.pts.iter_mut().chain(self.out_sorted.iter_mut()) {
+                k.reserve(n.saturating_sub(k.len()));
+            }
+            t.perm.reserve(n.saturating_sub(t.perm.len()));
+            t.nodes.reserve(nb.saturating_sub(t.nodes.len()));
+            t.leaves.reserve(nb.saturating_sub(t.leaves.len()));
+            self.max_targets = n;
+        }
+    }
+
+    /// Sets the mixed-precision near-field parameter `θ_f32` ([`DEFAULT_F32_THETA`]): source
+    /// leaves with `b < θ_f32 d` are summed in f32. Infinity sends every leaf not overlapping the
+    /// target group to f32; 0, a negative value or NaN turns the f32 path off.
+    pub fn set_f32_theta(&mut self, f32_theta: f64) {
+        self.f32_theta = if f32_theta >= 0.0 { f32_theta } else { 0.0 };
+    }
+
+    /// Chooses f32 arithmetic for the far-field expansions (partial sums over
+    /// `F32_FAR_FLUSH` = 16 cells added into f64), or f64 throughout.
+    pub fn set_f32_far_field(&mut self, on: bool) {
+        self.f32_far = on;
+    }
+
+    /// Whether the far field runs in f32.
+    pub fn f32_far_field(&self) -> bool {
+        self.f32_far
+    }
+
+    /// The mixed-precision near-field parameter in use.
+    pub fn f32_theta(&self) -> f64 {
+        self.f32_theta
+    }
+
+    /// Capacity for segments.
+    pub fn max_segments(&self) -> usize {
+        self.max_segments
+    }
+
+    /// Capacity for targets.
+    pub fn max_targets(&self) -> usize {
+        self.max_targets
+    }
+
+    /// Items per leaf.
+    pub fn leaf_size(&self) -> usize {
+        self.leaf_size
+    }
+
+    /// Number of source nodes of the last build.
+    pub fn source_node_count(&self) -> usize {
+        self.src.nodes.len()
+    }
+
+    /// Builds the source tree and the expansions of every cell from free segments (copied, in tree
+    /// order). Allocation-free within the capacity. Same as [`Treecode::build_grouped`] with
+    /// groups of one.
+    pub fn build(&mut self, segments: &SegmentSlices<'_>) -> Result<(), TreecodeError> {
+        self.build_grouped(segments, 1)
+    }
+
+    /// Builds the source tree over groups of `group_len` consecutive segments that stay together
+    /// in one leaf: `group_len = 4` with [`pack_rings`] keeps every vortex ring whole, so every
+    /// cell's monopole `Σ Γ dl` is exactly zero and its far field starts at the dipole (the ring's
+    /// `Γ × vector area`), which is what keeps the expansion accurate on a wake sheet
+    /// (`tests/treecode_accuracy.rs` compares the two packings). The tree is built over the group
+    /// centroids with `max(1, leaf_size / group_len)` groups per leaf. Allocation-free within the
+    /// capacity.
+    pub fn build_grouped(
+        &mut self,
+        segments: &SegmentSlices<'_>,
+        group_len: usize,
+    ) -> Result<(), TreecodeError> {
+        self.build_impl(segments, group_len, None)
+    }
+
+    /// As [`Treecode::build`], with one offset-core term per segment, `core_param[k]` =
+    /// `(rc_k |r0_k|)²` (m⁴; the van Garrel core with a radius of its own per segment, as the
+    /// UVLM stores it). The near field then ignores the `core_radius_m` argument of
+    /// [`Treecode::velocities`]; the far field is core-free either way.
+    pub fn build_with_core_params(
+        &mut self,
+        segments: &SegmentSlices<'_>,
+        core_param: &[f64],
+    ) -> Result<(), TreecodeError> {
+        if core_param.len() != segments.len() {
+            return Err(TreecodeError::InconsistentLengths);
+        }
+        if let Some(index) = core_param
+            .iter()
+            .position(|c| !(c.is_finite() && *c >= 0.0))
+        {
+            return Err(TreecodeError::InvalidCoreParameter { index });
+        }
+        self.build_impl(segments, 1, Some(core_param))
+    }
+
+    fn build_impl(
+        &mut self,
+        segments: &SegmentSlices<'_>,
+        group_len: usize,
+        core_param: Option<&[f64]>,
+    ) -> Result<(), TreecodeError> {
+        if !segments.is_consistent() || group_len == 0 || !segments.len().is_multiple_of(group_len)
+        {
+            return Err(TreecodeError::InconsistentLengths);
+        }
+        let n = segments.len();
+        if n > self.max_segments {
+            return Err(TreecodeError::CapacityExceeded {
+                kind: CapacityKind::Segments,
+                needed: n,
+                capacity: self.max_segments,
+            });
+        }
+        for k in 0..n {
+            let ok = segments.x1[k].is_finite()
+                && segments.y1[k].is_finite()
+                && segments.z1[k].is_finite()
+                && segments.x2[k].is_finite()
+                && segments.y2[k].is_finite()
+                && segments.z2[k].is_finite()
+                && segments.gamma[k].is_finite();
+            if !ok {
+                return Err(TreecodeError::NonFiniteSegment { index: k });
+            }
+        }
+        let g = group_len;
+        let n_groups = n / g;
+        let leaf_groups = (self.leaf_size / g).max(1);
+        let s = &mut self.src;
+        if node_bound(n_groups, leaf_groups) > s.nodes.capacity() {
+            return Err(TreecodeError::CapacityExceeded {
+                kind: CapacityKind::Segments,
+                needed: n,
+                capacity: self.max_segments,
+            });
+        }
+        s.built = false;
+        s.perm.clear();
+        s.perm.extend(0..n_groups as u32);
+        for d in 0..3 {
+            s.key[d].clear();
+        }
+        let inv = 0.5 / g as f64;
+        for q in 0..n_groups {
+            let (mut kx, mut ky, mut kz) = (0.0, 0.0, 0.0);
+            for k in q * g..(q + 1) * g {
+                kx += segments.x1[k] + segments.x2[k];
+                ky += segments.y1[k] + segments.y2[k];
+                kz += segments.z1[k] + segments.z2[k];
+            }
+            s.key[0].push(kx * inv);
+            s.key[1].push(ky * inv);
+            s.key[2].push(kz * inv);
+        }
+        s.nodes.clear();
+        s.cells.clear();
+        s.cells32.clear();
+        if n_groups > 0 {
+            let [kx, ky, kz] = &s.key;
+            build_kd(
+                &mut s.nodes,
+                &mut s.perm,
+                [kx, ky, kz],
+                0,
+                n_groups,
+                leaf_groups,
+            );
+        }
+        // Node ranges from groups to segments.
+        for node in &mut s.nodes {
+            node.start *= g as u32;
+            node.end *= g as u32;
+        }
+        // Segments in tree order, each group's segments in their given order.
+        s.segs.clear();
+        s.core_param.clear();
+        s.per_segment_core = core_param.is_some();
+        for &q in &s.perm {
+            for k in q as usize * g..(q as usize + 1) * g {
+                if let Some(c) = core_param {
+                    s.core_param.push(c[k]);
+                }
+                s.segs.push(
+                    [segments.x1[k], segments.y1[k], segments.z1[k]],
+                    [segments.x2[k], segments.y2[k], segments.z2[k]],
+                    segments.gamma[k],
+                );
+            }
+        }
+        // Expansions, children before parents (pre-order reversed).
+        s.cells.resize(s.nodes.len(), Cell::default());
+        for ni in (0..s.nodes.len()).rev() {
+            let node = s.nodes[ni];
+            let cell = if node.left == NO_CHILD {
+                leaf_cell(&s.segs, node.start as usize, node.end as usize)
+            } else {
+                parent_cell(&s.cells[node.left as usize], &s.cells[node.right as usize])
+            };
+            s.cells[ni] = cell;
+        }
+        s.cells32.clear();
+        for c in &s.cells {
+            s.cells32.push(CellF32::from_cell(c));
+        }
+        s.built = true;
+        Ok(())
+    }
+
+    /// Velocities (m/s) induced by the built segments at `targets`, written (not added) to `out`.
+    /// `theta` is the opening parameter (module docs), `core_radius_m` the offset core of the near
+    /// field. Single thread; allocation-free within the capacity.
+    pub fn velocities(
+        &mut self,
+        targets: &PointSlices<'_>,
+        theta: f64,
+        core_radius_m: f64,
+        out: &mut VelocitySlicesMut<'_>,
+    ) -> Result<TreecodeStats, TreecodeError> {
+        self.velocities_threaded(targets, theta, core_radius_m, out, 1)
+    }
+
+    /// As [`Treecode::velocities`], with the target groups split into `n_threads` contiguous
+    /// parts run on scoped threads (the calling thread runs the first part). Bit-identical to the
+    /// single-thread result for any `n_threads`. Spawning allocates; see the module docs.
+    pub fn velocities_threaded(
+        &mut self,
+        targets: &PointSlices<'_>,
+        theta: f64,
+        core_radius_m: f64,
+        out: &mut VelocitySlicesMut<'_>,
+        n_threads: usize,
+    ) -> Result<TreecodeStats, TreecodeError> {
+        self.prepare_targets(targets, out.len())?;
+        check_knobs(theta, core_radius_m)?;
+        let n_parts = n_threads.max(1);
+        let mut stats = TreecodeStats::default();
+        {
+            let arch = self.arch;
+            let f32_theta = self.f32_theta;
+            let f32_far = self.f32_far;
+            let src = &self.src;
+            let tgt = &self.tgt;
+            let [ou, ov, ow] = &mut self.out_sorted;
+            if n_parts == 1 {
+                stats = evaluate_range(
+                    arch,
+                    src,
+                    tgt,
+                    0..tgt.leaves.len(),
+                    (theta, f32_theta, f32_far),
+                    core_radius_m,
+                    ou,
+                    ov,
+                    ow,
+                );
+            } else {
+                std::thread::scope(|scope| {
+                    let mut handles_stats = TreecodeStats::default();
+                    let mut rest_u: &mut [f64] = ou;
+                    let mut rest_v: &mut [f64] = ov;
+                    let mut rest_w: &mut [f64] = ow;
+                    let mut first: Option<(core::ops::Range<usize>, _, _, _)> = None;
+                    let mut handles = [const { None }; 8];
+                    let mut consumed = 0usize;
+                    for part in 0..n_parts {
+                        let leaves = part_leaves(tgt, part, n_parts);
+                        let n_t = targets_in(tgt, &leaves);
+                        let (u, ru) = core::mem::take(&mut rest_u).split_at_mut(n_t);
+                        let (v, rv) = core::mem::take(&mut rest_v).split_at_mut(n_t);
+                        let (w, rw) = core::mem::take(&mut rest_w).split_at_mut(n_t);
+                        rest_u = ru;
+                        rest_v = rv;
+                        rest_w = rw;
+                        consumed += n_t;
+                        if part == 0 {
+                            first = Some((leaves, u, v, w));
+                        } else if part - 1 < handles.len() {
+                            handles[part - 1] = Some(scope.spawn(move || {
+                                evaluate_range(
+                                    arch,
+                                    src,
+                                    tgt,
+                                    leaves,
+                                    (theta, f32_theta, f32_far),
+                                    core_radius_m,
+                                    u,
+                                    v,
+                                    w,
+                                )
+                            }));
+                        } else {
+                            // More parts than spawn slots: run inline (same arithmetic).
+                            handles_stats += evaluate_range(
+                                arch,
+                                src,
+                                tgt,
+                                leaves,
+                                (theta, f32_theta, f32_far),
+                                core_radius_m,
+                                u,
+                                v,
+                                w,
+                            );
+                        }
+                    }
+                    debug_assert_eq!(consumed, tgt.pts[0].len());
+                    if let Some((leaves, u, v, w)) = first {
+                        handles_stats += evaluate_range(
+                            arch,
+                            src,
+                            tgt,
+                            leaves,
+                            (theta, f32_theta, f32_far),
+                            core_radius_m,
+                            u,
+                            v,
+                            w,
+                        );
+                    }
+                    for h in handles.iter_mut().filter_map(Option::take) {
+                        // A worker panics only through a bug in this module; pass it on rather
+                        // than return a part of the output unwritten.
+                        match h.join() {
+                            Ok(part_stats) => handles_stats += part_stats,
+                            Err(payload) => std::panic::resume_unwind(payload),
+                        }
+                    }
+                    stats = handles_stats;
+                });
+            }
+        }
+        self.scatter(out);
+        Ok(stats)
+    }
+
+    /// First half of an evaluation for callers with their own threads: copies `targets` into tree
+    /// order and builds the target tree. `out_len` is the length of the output the caller will
+    /// pass to [`Treecode::finish`] (checked here).
+    pub fn prepare_targets(
+        &mut self,
+        targets: &PointSlices<'_>,
+        out_len: usize,
+    ) -> Result<(), TreecodeError> {
+        if !self.src.built {
+            return Err(TreecodeError::NotBuilt);
+        }
+        if targets.x.len() != targets.y.len() || targets.x.len() != targets.z.len() {
+            return Err(TreecodeError::InconsistentLengths);
+        }
+        let n = targets.len();
+        if n > self.max_targets {
+            return Err(TreecodeError::CapacityExceeded {
+                kind: CapacityKind::Targets,
+                needed: n,
+                capacity: self.max_targets,
+            });
+        }
+        if out_len != n {
+            return Err(TreecodeError::OutputLength {
+                got: out_len,
+                expected: n,
+            });
+        }
+        for i in 0..n {
+            if !(targets.x[i].is_finite() && targets.y[i].is_finite() && targets.z[i].is_finite()) {
+                return Err(TreecodeError::NonFiniteTarget { index: i });
+            }
+        }
+        let t = &mut self.tgt;
+        t.perm.clear();
+        t.perm.extend(0..n as u32);
+        t.nodes.clear();
+        t.leaves.clear();
+        if n > 0 {
+            build_kd(
+                &mut t.nodes,
+                &mut t.perm,
+                [targets.x, targets.y, targets.z],
+                0,
+                n,
+                self.leaf_size,
+            );
+        }
+        for (ni, node) in t.nodes.iter().enumerate() {
+            if node.left == NO_CHILD {
+                t.leaves.push(ni as u32);
+            }
+        }
+        // Pre-order visits leaves left to right, so the leaves tile 0..n in order.
+        for d in 0..3 {
+            t.pts[d].clear();
+        }
+        let src = [targets.x, targets.y, targets.z];
+        for &p in &t.perm {
+            for d in 0..3 {
+                t.pts[d].push(src[d][p as usize]);
+            }
+        }
+        for v in &mut self.out_sorted {
+            v.clear();
+            v.resize(n, 0.0);
+        }
+        Ok(())
+    }
+
+    /// Number of target groups (leaves) of the prepared targets.
+    pub fn target_group_count(&self) -> usize {
+        self.tgt.leaves.len()
+    }
+
+    /// Number of targets in part `part` of `n_parts` of the prepared targets.
+    pub fn part_len(&self, part: usize, n_parts: usize) -> usize {
+        targets_in(&self.tgt, &part_leaves(&self.tgt, part, n_parts.max(1)))
+    }
+
+    /// Writes the internal sorted output into `out` in the caller's target order.
+    pub fn finish(&self, out: &mut VelocitySlicesMut<'_>) {
+        self.scatter(out);
+    }
+
+    fn scatter(&self, out: &mut VelocitySlicesMut<'_>) {
+        let [ou, ov, ow] = &self.out_sorted;
+        for (i, &p) in self.tgt.perm.iter().enumerate() {
+            let p = p as usize;
+            out.u[p] = ou[i];
+            out.v[p] = ov[i];
+            out.w[p] = ow[i];
+        }
+    }
+}
+
+/// Output slices of one part (contiguous, in tree order) for [`TreecodeView::evaluate_part`].
+#[derive(Debug)]
+pub struct PartOutput<'a> {
+    pub u: &'a mut [f64],
+    pub v: &'a mut [f64],
+    pub w: &'a mut [f64],
+}
+
+impl Treecode {
+    /// Splits the internal sorted output into two disjoint parts (for two threads), returning
+    /// the trees' read-only view alongside: `(view, part0, part1)`.
+    pub fn split_outputs_two(&mut self) -> (TreecodeView<'_>, PartOutput<'_>, PartOutput<'_>) {
+        let n0 = self.part_len(0, 2);
+        let [ou, ov, ow] = &mut self.out_sorted;
+        let (u0, u1) = ou.split_at_mut(n0);
+        let (v0, v1) = ov.split_at_mut(n0);
+        let (w0, w1) = ow.split_at_mut(n0);
+        (
+            TreecodeView {
+                arch: self.arch,
+                f32_theta: self.f32_theta,
+                f32_far: self.f32_far,
+                src: &self.src,
+                tgt: &self.tgt,
+            },
+            PartOutput {
+                u: u0,
+                v: v0,
+                w: w0,
+            },
+            PartOutput {
+                u: u1,
+                v: v1,
+                w: w1,
+            },
+        )
+    }
+}
+
+/// Read-only view of the built trees, shareable between threads while the outputs are borrowed.
+#[derive(Debug, Clone, Copy)]
+pub struct TreecodeView<'a> {
+    arch: Arch,
+    f32_theta: f64,
+    f32_far: bool,
+    src: &'a SourceTree,
+    tgt: &'a TargetTree,
+}
+
+impl TreecodeView<'_> {
+    /// Evaluates part `part` of `n_parts` of the prepared targets into `out` (the part's slices
+    /// from [`Treecode::split_outputs_two`]); takes `&self`, so the two parts can run on two
+    /// threads at once. Returns the part's work counts.
+    pub fn evaluate_part(
+        &self,
+        part: usize,
+        n_parts: usize,
+        theta: f64,
+        core_radius_m: f64,
+        out: PartOutput<'_>,
+    ) -> Result<TreecodeStats, TreecodeError> {
+        check_knobs(theta, core_radius_m)?;
+        let leaves = part_leaves(self.tgt, part, n_parts.max(1));
+        let n_t = targets_in(self.tgt, &leaves);
+        if out.u.len() != n_t || out.v.len() != n_t || out.w.len() != n_t {
+            return Err(TreecodeError::OutputLength {
+                got: out.u.len(),
+                expected: n_t,
+            });
+        }
+        Ok(evaluate_range(
+            self.arch,
+            self.src,
+            self.tgt,
+            leaves,
+            (theta, self.f32_theta, self.f32_far),
+            core_radius_m,
+            out.u,
+            out.v,
+            out.w,
+        ))
+    }
+}
+
+fn check_knobs(theta: f64, core_radius_m: f64) -> Result<(), TreecodeError> {
+    if !(theta > 0.0 && theta <= 1.0) {
+        return Err(TreecodeError::InvalidTheta { value: theta });
+    }
+    if !(core_radius_m.is_finite() && core_radius_m >= 0.0) {
+        return Err(TreecodeError::InvalidCoreRadius {
+            value: core_radius_m,
+        });
+    }
+    Ok(())
+}
+
+/// Target leaves of part `part` of `n_parts`: contiguous runs holding about equal numbers of
+/// targets (split by cumulative count, so it depends only on the target tree).
+fn part_leaves(t: &TargetTree, part: usize, n_parts: usize) -> core::ops::Range<usize> {
+    let n = t.pts[0].len();
+    let bound = |p: usize| -> usize {
+        if p == 0 {
+            return 0;
+        }
+        if p >= n_parts {
+            return t.leaves.len();
+        }
+        let target = n * p / n_parts;
+        // First leaf whose start is at or past `target`.
+        t.leaves
+            .partition_point(|&li| (t.nodes[li as usize].start as usize) < target)
+    };
+    bound(part)..bound(part + 1)
+}
+
+fn targets_in(t: &TargetTree, leaves: &core::ops::Range<usize>) -> usize {
+    if leaves.is_empty() {
+        return 0;
+    }
+    let first = t.nodes[t.leaves[leaves.start] as usize].start as usize;
+    let last = t.nodes[t.leaves[leaves.end - 1] as usize].end as usize;
+    last - first
+}
+
+/// Moments of the segments `start..end` about their end-point box centre.
+fn leaf_cell(s: &SegmentBuffer, start: usize, end: usize) -> Cell {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for k in start..end {
+        let a = [s.x1[k], s.y1[k], s.z1[k]];
+        let b = [s.x2[k], s.y2[k], s.z2[k]];
+        for d in 0..3 {
+            lo[d] = lo[d].min(a[d]).min(b[d]);
+            hi[d] = hi[d].max(a[d]).max(b[d]);
+        }
+    }
+    let c = [
+        0.5 * (lo[0] + hi[0]),
+        0.5 * (lo[1] + hi[1]),
+        0.5 * (lo[2] + hi[2]),
+    ];
+    let mut cell = Cell {
+        lo,
+        hi,
+        centre: c,
+        ..Cell::default()
+    };
+    let mut r2max: f64 = 0.0;
+    for k in start..end {
+        let a = [s.x1[k] - c[0], s.y1[k] - c[1], s.z1[k] - c[2]];
+        let b = [s.x2[k] - c[0], s.y2[k] - c[1], s.z2[k] - c[2]];
+        r2max = r2max
+            .max(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+            .max(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
+        let g = s.gamma[k];
+        let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        let m = [
+            0.5 * (a[0] + b[0]),
+            0.5 * (a[1] + b[1]),
+            0.5 * (a[2] + b[2]),
+        ];
+        for ax in 0..3 {
+            let gd = g * d[ax];
+            cell.m0[ax] += gd;
+            for j in 0..3 {
+                cell.m1[j][ax] += gd * m[j];
+            }
+            let mut q = 0;
+            for j in 0..3 {
+                for kk in j..3 {
+                    cell.m2[ax][q] += gd * (m[j] * m[kk] + d[j] * d[kk] / 12.0);
+                    q += 1;
+                }
+            }
+        }
+    }
+    cell.radius = r2max.sqrt();
+    finish_cell(&mut cell);
+    cell
+}
+
+/// Parent expansion from its two children by shifting their moments to the parent centre.
+fn parent_cell(l: &Cell, r: &Cell) -> Cell {
+    // Parent centre: centre of the union of the children's end-point boxes.
+    let mut lo = [0.0; 3];
+    let mut hi = [0.0; 3];
+    for d in 0..3 {
+        lo[d] = l.lo[d].min(r.lo[d]);
+        hi[d] = l.hi[d].max(r.hi[d]);
+    }
+    let c = [
+        0.5 * (lo[0] + hi[0]),
+        0.5 * (lo[1] + hi[1]),
+        0.5 * (lo[2] + hi[2]),
+    ];
+    let mut cell = Cell {
+        lo,
+        hi,
+        centre: c,
+        ..Cell::default()
+    };
+    let mut radius: f64 = 0.0;
+    for ch in [l, r] {
+        let t = [
+            ch.centre[0] - c[0],
+            ch.centre[1] - c[1],
+            ch.centre[2] - c[2],
+        ];
+        radius = radius.max((t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt() + ch.radius);
+        for a in 0..3 {
+            cell.m0[a] += ch.m0[a];
+            for j in 0..3 {
+                cell.m1[j][a] += ch.m1[j][a] + t[j] * ch.m0[a];
+            }
+            let mut q = 0;
+            for j in 0..3 {
+                for k in j..3 {
+                    cell.m2[a][q] += ch.m2[a][q]
+                        + t[j] * ch.m1[k][a]
+                        + t[k] * ch.m1[j][a]
+                        + t[j] * t[k] * ch.m0[a];
+                    q += 1;
+                }
+            }
+        }
+    }
+    // Every end point lies in the box, so half its diagonal bounds the radius too.
+    let half_diag =
+        0.5 * ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2)).sqrt();
+    cell.radius = radius.min(half_diag);
+    finish_cell(&mut cell);
+    cell
+}
+
+fn finish_cell(c: &mut Cell) {
+    let m1 = &c.m1;
+    c.anti = [
+        m1[2][1] - m1[1][2],
+        m1[0][2] - m1[2][0],
+        m1[1][0] - m1[0][1],
+    ];
+    for a in 0..3 {
+        c.trace[a] = c.m2[a][0] + c.m2[a][3] + c.m2[a][5];
+    }
+}
+
+/// Distance from `c` to the box `[lo, hi]` (zero inside).
+#[inline(always)]
+fn box_distance(c: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
+    let mut d2 = 0.0;
+    for d in 0..3 {
+        let e = (lo[d] - c[d]).max(c[d] - hi[d]).max(0.0);
+        d2 += e * e;
+    }
+    d2.sqrt()
+}
+
+/// Walks the source tree for every target leaf in `leaves`, writing the velocities of their
+/// targets into `ou`, `ov`, `ow` (indexed from the first target of the first leaf).
+#[allow(clippy::too_many_arguments)]
+fn evaluate_range(
+    arch: Arch,
+    src: &SourceTree,
+    tgt: &TargetTree,
+    leaves: core::ops::Range<usize>,
+    (theta, f32_theta, f32_far): (f64, f64, bool),
+    core_radius_m: f64,
+    ou: &mut [f64],
+    ov: &mut [f64],
+    ow: &mut [f64],
+) -> TreecodeStats {
+    struct Op<'a> {
+        src: &'a SourceTree,
+        tgt: &'a TargetTree,
+        leaves: core::ops::Range<usize>,
+        theta: f64,
+        f32_theta: f64,
+        f32_far: bool,
+        rc2: f64,
+        ou: &'a mut [f64],
+        ov: &'a mut [f64],
+        ow: &'a mut [f64],
+    }
+    impl WithSimd for Op<'_> {
+        type Output = TreecodeStats;
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, simd: S) -> TreecodeStats {
+            walk(simd, self)
+        }
+    }
+    #[inline(always)]
+    fn walk<S: Simd>(simd: S, op: Op<'_>) -> TreecodeStats {
+        let mut stats = TreecodeStats::default();
+        let Op {
+            src,
+            tgt,
+            leaves,
+            theta,
+            f32_theta,
+            f32_far,
+            rc2,
+            ou,
+            ov,
+            ow,
+        } = op;
+        if leaves.is_empty() || src.nodes.is_empty() {
+            ou.fill(0.0);
+            ov.fill(0.0);
+            ow.fill(0.0);
+            return stats;
+        }
+        let base = tgt.nodes[tgt.leaves[leaves.start] as usize].start as usize;
+        let tx = &tgt.pts[0][base..base + ou.len()];
+        let ty = &tgt.pts[1][base..base + ou.len()];
+        let tz = &tgt.pts[2][base..base + ou.len()];
+        let mut out = VelocitySlicesMut {
+            u: ou,
+            v: ov,
+            w: ow,
+        };
+        let mut stack = [0u32; 128];
+        let mut loc32 = [[0.0_f32; F32_FAR_MAX_LEAF]; 3];
+        let mut acc32 = [[0.0_f32; F32_FAR_MAX_LEAF]; 3];
+        for li in leaves {
+            let leaf = tgt.nodes[tgt.leaves[li] as usize];
+            let range = leaf.start as usize - base..leaf.end as usize - base;
+            let n_t = range.len() as u64;
+            for i in range.clone() {
+                out.u[i] = 0.0;
+                out.v[i] = 0.0;
+                out.w[i] = 0.0;
+            }
+            let len = range.len();
+            let use32 = f32_far && len <= F32_FAR_MAX_LEAF;
+            let origin = [tx[range.start], ty[range.start], tz[range.start]];
+            if use32 {
+                for l in 0..len {
+                    let i = range.start + l;
+                    loc32[0][l] = (tx[i] - origin[0]) as f32;
+                    loc32[1][l] = (ty[i] - origin[1]) as f32;
+                    loc32[2][l] = (tz[i] - origin[2]) as f32;
+                    acc32[0][l] = 0.0;
+                    acc32[1][l] = 0.0;
+                    acc32[2][l] = 0.0;
+                }
+            }
+            let mut pending = 0usize;
+            let mut sp = 1;
+            stack[0] = 0;
+            while sp > 0 {
+                sp -= 1;
+                let ni = stack[sp] as usize;
+                let cell = &src.cells[ni];
+                let node = &src.nodes[ni];
+                let d = box_distance(&cell.centre, &leaf.lo, &leaf.hi);
+                if cell.radius < theta * d {
+                    if use32 {
+                        let rel = [
+                            (cell.centre[0] - origin[0]) as f32,
+                            (cell.centre[1] - origin[1]) as f32,
+                            (cell.centre[2] - origin[2]) as f32,
+                        ];
+                        far_field_f32_simd(
+                            simd,
+                            &src.cells32[ni],
+                            rel,
+                            &loc32[0],
+                            &loc32[1],
+                            &loc32[2],
+                            0..len,
+                            &mut acc32,
+                        );
+                        pending += 1;
+                        if pending == F32_FAR_FLUSH {
+                            flush_f32(&mut acc32, &mut out, range.start, len);
+                            pending = 0;
+                        }
+                    } else {
+                        far_field_simd(simd, cell, tx, ty, tz, range.clone(), &mut out);
+                    }
+                    stats.far_evaluations += n_t;
+                } else if node.left == NO_CHILD || sp + 2 > stack.len() {
+                    let (a, b) = (node.start as usize, node.end as usize);
+                    let s = &src.segs;
+                    let segs = SegmentSlices {
+                        x1: &s.x1[a..b],
+                        y1: &s.y1[a..b],
+                        z1: &s.z1[a..b],
+                        x2: &s.x2[a..b],
+                        y2: &s.y2[a..b],
+                        z2: &s.z2[a..b],
+                        gamma: &s.gamma[a..b],
+                    };
+                    let core_term = if src.per_segment_core {
+                        CoreTerm::PerSegment {
+                            param: &src.core_param[a..b],
+                        }
+                    } else {
+                        CoreTerm::Radius { rc2 }
+                    };
+                    if cell.radius < f32_theta * d {
+                        add_velocities_f32_range_simd(
+                            simd,
+                            &segs,
+                            tx,
+                            ty,
+                            tz,
+                            range.clone(),
+                            core_term,
+                            1.0,
+                            &mut out,
+                        );
+                        stats.near_pairs_f32 += n_t * (b - a) as u64;
+                    } else {
+                        add_velocities_simd(
+                            simd,
+                            &segs,
+                            tx,
+                            ty,
+                            tz,
+                            range.clone(),
+                            core_term,
+                            1.0,
+                            &mut out,
+                        );
+                        stats.near_pairs += n_t * (b - a) as u64;
+                    }
+                } else {
+                    stack[sp] = node.right;
+                    stack[sp + 1] = node.left;
+                    sp += 2;
+                }
+            }
+            if pending > 0 {
+                flush_f32(&mut acc32, &mut out, range.start, len);
+            }
+            for i in range {
+                out.u[i] *= INV_FOUR_PI;
+                out.v[i] *= INV_FOUR_PI;
+                out.w[i] *= INV_FOUR_PI;
+            }
+        }
+        stats
+    }
+    arch.dispatch(Op {
+        src,
+        tgt,
+        leaves,
+        theta,
+        f32_theta,
+        f32_far,
+        rc2: core_radius_m * core_radius_m,
+        ou,
+        ov,
+        ow,
+    })
+}
+
+/// `a × b` lane-wise.
+#[inline(always)]
+fn cross_simd<S: Simd>(
+    simd: S,
+    a: (S::f64s, S::f64s, S::f64s),
+    b: (S::f64s, S::f64s, S::f64s),
+) -> (S::f64s, S::f64s, S::f64s) {
+    (
+        simd.sub_f64s(simd.mul_f64s(a.1, b.2), simd.mul_f64s(a.2, b.1)),
+        simd.sub_f64s(simd.mul_f64s(a.2, b.0), simd.mul_f64s(a.0, b.2)),
+        simd.sub_f64s(simd.mul_f64s(a.0, b.1), simd.mul_f64s(a.1, b.0)),
+    )
+}
+
+/// `r · (c0, c1, c2)` lane-wise with broadcast coefficients.
+#[inline(always)]
+fn dot_splat<S: Simd>(simd: S, r: (S::f64s, S::f64s, S::f64s), c: [f64; 3]) -> S::f64s {
+    simd.mul_add_f64s(
+        r.2,
+        simd.splat_f64s(c[2]),
+        simd.mul_add_f64s(
+            r.1,
+            simd.splat_f64s(c[1]),
+            simd.mul_f64s(r.0, simd.splat_f64s(c[0])),
+        ),
+    )
+}
+
+#[inline(always)]
+fn splat3<S: Simd>(simd: S, c: [f64; 3]) -> (S::f64s, S::f64s, S::f64s) {
+    (
+        simd.splat_f64s(c[0]),
+        simd.splat_f64s(c[1]),
+        simd.splat_f64s(c[2]),
+    )
+}
+
+/// Adds the f32 far-field partial sums of a leaf into the f64 output and clears them.
+#[inline(always)]
+fn flush_f32(
+    acc: &mut [[f32; F32_FAR_MAX_LEAF]; 3],
+    out: &mut VelocitySlicesMut<'_>,
+    start: usize,
+    len: usize,
+) {
+    for l in 0..len {
+        out.u[start + l] += f64::from(acc[0][l]);
+        out.v[start + l] += f64::from(acc[1][l]);
+        out.w[start + l] += f64::from(acc[2][l]);
+        acc[0][l] = 0.0;
+        acc[1][l] = 0.0;
+        acc[2][l] = 0.0;
+    }
+}
+
+/// Adds 4π × the quadrupole-order far field of `cell` (module docs) at targets `range`:
+/// `(M0 × R − A)/R³ + 3 (P × R)/R⁵ − (3/(2R⁵)) (2 a(V) + tr × R) + (15/(2R⁷)) (q × R)`.
+/// About 170 flops per target.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn far_field_simd<S: Simd>(
+    simd: S,
+    cell: &Cell,
+    tx: &[f64],
+    ty: &[f64],
+    tz: &[f64],
+    range: core::ops::Range<usize>,
+    out: &mut VelocitySlicesMut<'_>,
+) {
+    let lanes = S::F64_LANES;
+    let (cx, cy, cz) = splat3(simd, cell.centre);
+    let one = simd.splat_f64s(1.0);
+    let m0 = splat3(simd, cell.m0);
+    let anti = splat3(simd, cell.anti);
+    let trace = splat3(simd, cell.trace);
+    let m1 = &cell.m1;
+    let m1_col = |a: usize| [m1[0][a], m1[1][a], m1[2][a]];
+    let (m1x, m1y, m1z) = (m1_col(0), m1_col(1), m1_col(2));
+    let q_rows = |a: usize| {
+        let q = &cell.m2[a];
+        ([q[0], q[1], q[2]], [q[1], q[3], q[4]], [q[2], q[4], q[5]])
+    };
+    let (qx, qy, qz) = (q_rows(0), q_rows(1), q_rows(2));
+    let mut i = range.start;
+    while i < range.end {
+        let m = lanes.min(range.end - i);
+        let rx = simd.sub_f64s(simd.partial_load_f64s(&tx[i..i + m]), cx);
+        let ry = simd.sub_f64s(simd.partial_load_f64s(&ty[i..i + m]), cy);
+        let rz = simd.sub_f64s(simd.partial_load_f64s(&tz[i..i + m]), cz);
+        let r = (rx, ry, rz);
+        let r2 = simd.mul_add_f64s(rz, rz, simd.mul_add_f64s(ry, ry, simd.mul_f64s(rx, rx)));
+        let inv_r = simd.div_f64s(one, simd.sqrt_f64s(r2));
+        let inv_r2 = simd.mul_f64s(inv_r, inv_r);
+        let inv_r3 = simd.mul_f64s(inv_r2, inv_r);
+        let inv_r5 = simd.mul_f64s(inv_r3, inv_r2);
+        let inv_r7 = simd.mul_f64s(inv_r5, inv_r2);
+        // Monopole and antisymmetric dipole: (M0 × R − A) / R³.
+        let mc = cross_simd(simd, m0, r);
+        let mut ux = simd.mul_f64s(simd.sub_f64s(mc.0, anti.0), inv_r3);
+        let mut uy = simd.mul_f64s(simd.sub_f64s(mc.1, anti.1), inv_r3);
+        let mut uz = simd.mul_f64s(simd.sub_f64s(mc.2, anti.2), inv_r3);
+        // Dipole: + 3 (P × R) / R⁵ with P_a = R_j M1_ja.
+        let p = (
+            dot_splat(simd, r, m1x),
+            dot_splat(simd, r, m1y),
+            dot_splat(simd, r, m1z),
+        );
+        let pc = cross_simd(simd, p, r);
+        let c5 = simd.mul_f64s(simd.splat_f64s(3.0), inv_r5);
+        ux = simd.mul_add_f64s(pc.0, c5, ux);
+        uy = simd.mul_add_f64s(pc.1, c5, uy);
+        uz = simd.mul_add_f64s(pc.2, c5, uz);
+        // Quadrupole: V_a = M2_a R, q_a = R · V_a, a(V)_i = ε_iab (V_a)_b.
+        let vx = (
+            dot_splat(simd, r, qx.0),
+            dot_splat(simd, r, qx.1),
+            dot_splat(simd, r, qx.2),
+        );
+        let vy = (
+            dot_splat(simd, r, qy.0),
+            dot_splat(simd, r, qy.1),
+            dot_splat(simd, r, qy.2),
+        );
+        let vz = (
+            dot_splat(simd, r, qz.0),
+            dot_splat(simd, r, qz.1),
+            dot_splat(simd, r, qz.2),
+        );
+        let q = (
+            simd.mul_add_f64s(
+                rz,
+                vx.2,
+                simd.mul_add_f64s(ry, vx.1, simd.mul_f64s(rx, vx.0)),
+            ),
+            simd.mul_add_f64s(
+                rz,
+                vy.2,
+                simd.mul_add_f64s(ry, vy.1, simd.mul_f64s(rx, vy.0)),
+            ),
+            simd.mul_add_f64s(
+                rz,
+                vz.2,
+                simd.mul_add_f64s(ry, vz.1, simd.mul_f64s(rx, vz.0)),
+            ),
+        );
+        let av = (
+            simd.sub_f64s(vy.2, vz.1),
+            simd.sub_f64s(vz.0, vx.2),
+            simd.sub_f64s(vx.1, vy.0),
+        );
+        let tc = cross_simd(simd, trace, r);
+        let qc = cross_simd(simd, q, r);
+        let two = simd.splat_f64s(2.0);
+        let k5 = simd.mul_f64s(simd.splat_f64s(-1.5), inv_r5);
+        let k7 = simd.mul_f64s(simd.splat_f64s(7.5), inv_r7);
+        ux = simd.mul_add_f64s(simd.mul_add_f64s(two, av.0, tc.0), k5, ux);
+        uy = simd.mul_add_f64s(simd.mul_add_f64s(two, av.1, tc.1), k5, uy);
+        uz = simd.mul_add_f64s(simd.mul_add_f64s(two, av.2, tc.2), k5, uz);
+        ux = simd.mul_add_f64s(qc.0, k7, ux);
+        uy = simd.mul_add_f64s(qc.1, k7, uy);
+        uz = simd.mul_add_f64s(qc.2, k7, uz);
+        let ou = simd.partial_load_f64s(&out.u[i..i + m]);
+        let ov = simd.partial_load_f64s(&out.v[i..i + m]);
+        let ow = simd.partial_load_f64s(&out.w[i..i + m]);
+        simd.partial_store_f64s(&mut out.u[i..i + m], simd.add_f64s(ou, ux));
+        simd.partial_store_f64s(&mut out.v[i..i + m], simd.add_f64s(ov, uy));
+        simd.partial_store_f64s(&mut out.w[i..i + m], simd.add_f64s(ow, uz));
+        i += m;
+    }
+}
+
+/// `a × b` lane-wise.
+#[inline(always)]
+fn cross_simd32<S: Simd>(
+    simd: S,
+    a: (S::f32s, S::f32s, S::f32s),
+    b: (S::f32s, S::f32s, S::f32s),
+) -> (S::f32s, S::f32s, S::f32s) {
+    (
+        simd.sub_f32s(simd.mul_f32s(a.1, b.2), simd.mul_f32s(a.2, b.1)),
+        simd.sub_f32s(simd.mul_f32s(a.2, b.0), simd.mul_f32s(a.0, b.2)),
+        simd.sub_f32s(simd.mul_f32s(a.0, b.1), simd.mul_f32s(a.1, b.0)),
+    )
+}
+
+/// `r · (c0, c1, c2)` lane-wise with broadcast coefficients.
+#[inline(always)]
+fn dot_splat32<S: Simd>(simd: S, r: (S::f32s, S::f32s, S::f32s), c: [f32; 3]) -> S::f32s {
+    simd.mul_add_f32s(
+        r.2,
+        simd.splat_f32s(c[2]),
+        simd.mul_add_f32s(
+            r.1,
+            simd.splat_f32s(c[1]),
+            simd.mul_f32s(r.0, simd.splat_f32s(c[0])),
+        ),
+    )
+}
+
+#[inline(always)]
+fn splat3_32<S: Simd>(simd: S, c: [f32; 3]) -> (S::f32s, S::f32s, S::f32s) {
+    (
+        simd.splat_f32s(c[0]),
+        simd.splat_f32s(c[1]),
+        simd.splat_f32s(c[2]),
+    )
+}
+
+/// f32 twin of `far_field_simd`: adds 4π × the far field of `cell` to the f32 accumulators
+/// `out` at f32 target coordinates relative to the target leaf's origin, the cell centre given
+/// relative to the same origin (`centre_rel`). The caller adds the f32 sums into f64 every few
+/// cells (`F32_FAR_FLUSH`). Same expansion:
+/// `(M0 × R − A)/R³ + 3 (P × R)/R⁵ − (3/(2R⁵)) (2 a(V) + tr × R) + (15/(2R⁷)) (q × R)`.
+/// About 170 flops per target.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn far_field_f32_simd<S: Simd>(
+    simd: S,
+    cell: &CellF32,
+    centre_rel: [f32; 3],
+    tx: &[f32],
+    ty: &[f32],
+    tz: &[f32],
+    range: core::ops::Range<usize>,
+    out: &mut [[f32; F32_FAR_MAX_LEAF]; 3],
+) {
+    let lanes = S::F32_LANES;
+    let (cx, cy, cz) = splat3_32(simd, centre_rel);
+    let one = simd.splat_f32s(1.0);
+    let m0 = splat3_32(simd, cell.m0);
+    let anti = splat3_32(simd, cell.anti);
+    let trace = splat3_32(simd, cell.trace);
+    let m1 = &cell.m1;
+    let m1_col = |a: usize| [m1[0][a], m1[1][a], m1[2][a]];
+    let (m1x, m1y, m1z) = (m1_col(0), m1_col(1), m1_col(2));
+    let q_rows = |a: usize| {
+        let q = &cell.m2[a];
+        ([q[0], q[1], q[2]], [q[1], q[3], q[4]], [q[2], q[4], q[5]])
+    };
+    let (qx, qy, qz) = (q_rows(0), q_rows(1), q_rows(2));
+    let mut i = range.start;
+    while i < range.end {
+        let m = lanes.min(range.end - i);
+        let rx = simd.sub_f32s(simd.partial_load_f32s(&tx[i..i + m]), cx);
+        let ry = simd.sub_f32s(simd.partial_load_f32s(&ty[i..i + m]), cy);
+        let rz = simd.sub_f32s(simd.partial_load_f32s(&tz[i..i + m]), cz);
+        let r = (rx, ry, rz);
+        let r2 = simd.mul_add_f32s(rz, rz, simd.mul_add_f32s(ry, ry, simd.mul_f32s(rx, rx)));
+        let inv_r = simd.div_f32s(one, simd.sqrt_f32s(r2));
+        let inv_r2 = simd.mul_f32s(inv_r, inv_r);
+        let inv_r3 = simd.mul_f32s(inv_r2, inv_r);
+        let inv_r5 = simd.mul_f32s(inv_r3, inv_r2);
+        let inv_r7 = simd.mul_f32s(inv_r5, inv_r2);
+        // Monopole and antisymmetric dipole: (M0 × R − A) / R³.
+        let mc = cross_simd32(simd, m0, r);
+        let mut ux = simd.mul_f32s(simd.sub_f32s(mc.0, anti.0), inv_r3);
+        let mut uy = simd.mul_f32s(simd.sub_f32s(mc.1, anti.1), inv_r3);
+        let mut uz = simd.mul_f32s(simd.sub_f32s(mc.2, anti.2), inv_r3);
+        // Dipole: + 3 (P × R) / R⁵ with P_a = R_j M1_ja.
+        let p = (
+            dot_splat32(simd, r, m1x),
+            dot_splat32(simd, r, m1y),
+            dot_splat32(simd, r, m1z),
+        );
+        let pc = cross_simd32(simd, p, r);
+        let c5 = simd.mul_f32s(simd.splat_f32s(3.0), inv_r5);
+        ux = simd.mul_add_f32s(pc.0, c5, ux);
+        uy = simd.mul_add_f32s(pc.1, c5, uy);
+        uz = simd.mul_add_f32s(pc.2, c5, uz);
+        // Quadrupole: V_a = M2_a R, q_a = R · V_a, a(V)_i = ε_iab (V_a)_b.
+        let vx = (
+            dot_splat32(simd, r, qx.0),
+            dot_splat32(simd, r, qx.1),
+            dot_splat32(simd, r, qx.2),
+        );
+        let vy = (
+            dot_splat32(simd, r, qy.0),
+            dot_splat32(simd, r, qy.1),
+            dot_splat32(simd, r, qy.2),
+        );
+        let vz = (
+            dot_splat32(simd, r, qz.0),
+            dot_splat32(simd, r, qz.1),
+            dot_splat32(simd, r, qz.2),
+        );
+        let q = (
+            simd.mul_add_f32s(
+                rz,
+                vx.2,
+                simd.mul_add_f32s(ry, vx.1, simd.mul_f32s(rx, vx.0)),
+            ),
+            simd.mul_add_f32s(
+                rz,
+                vy.2,
+                simd.mul_add_f32s(ry, vy.1, simd.mul_f32s(rx, vy.0)),
+            ),
+            simd.mul_add_f32s(
+                rz,
+                vz.2,
+                simd.mul_add_f32s(ry, vz.1, simd.mul_f32s(rx, vz.0)),
+            ),
+        );
+        let av = (
+            simd.sub_f32s(vy.2, vz.1),
+            simd.sub_f32s(vz.0, vx.2),
+            simd.sub_f32s(vx.1, vy.0),
+        );
+        let tc = cross_simd32(simd, trace, r);
+        let qc = cross_simd32(simd, q, r);
+        let two = simd.splat_f32s(2.0);
+        let k5 = simd.mul_f32s(simd.splat_f32s(-1.5), inv_r5);
+        let k7 = simd.mul_f32s(simd.splat_f32s(7.5), inv_r7);
+        ux = simd.mul_add_f32s(simd.mul_add_f32s(two, av.0, tc.0), k5, ux);
+        uy = simd.mul_add_f32s(simd.mul_add_f32s(two, av.1, tc.1), k5, uy);
+        uz = simd.mul_add_f32s(simd.mul_add_f32s(two, av.2, tc.2), k5, uz);
+        ux = simd.mul_add_f32s(qc.0, k7, ux);
+        uy = simd.mul_add_f32s(qc.1, k7, uy);
+        uz = simd.mul_add_f32s(qc.2, k7, uz);
+        let ou = simd.partial_load_f32s(&out[0][i..i + m]);
+        let ov = simd.partial_load_f32s(&out[1][i..i + m]);
+        let ow = simd.partial_load_f32s(&out[2][i..i + m]);
+        simd.partial_store_f32s(&mut out[0][i..i + m], simd.add_f32s(ou, ux));
+        simd.partial_store_f32s(&mut out[1][i..i + m], simd.add_f32s(ov, uy));
+        simd.partial_store_f32s(&mut out[2][i..i + m], simd.add_f32s(ow, uz));
+        i += m;
+    }
+}
+
+/// A synthetic rolled-up wake behind a rectangular wing, for tests and benchmarks of the
+/// treecode (not a physical solution: a prescribed shape with the features that stress a
+/// treecode). `rows × cols` rings, rows of length `row_length_m` shed from a trailing edge of span
+/// `span_m` along `y` at `x = 0`. The sheet descends slowly and its outer 45% of each semi-span
+/// rolls up about a tip-vortex centre at 78% of the semi-span (the centroid of an elliptic load,
+/// π/4), with a winding angle growing downstream and like `ρ^-1.5` towards the centre (a
+/// Kaden-type spiral), so the far sheet holds tightly wound, stretched segments. Ring
+/// circulations follow an elliptic span load modulated along the wake (as shed by an unsteady
+/// wing), so spanwise and streamwise edges both carry circulation.
+#[derive(Debug, Clone)]
+pub struct SyntheticWake {
+    pub rows: usize,
+    pub cols: usize,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub z: Vec<f64>,
+    pub gamma: Vec<f64>,
+}
+
+impl SyntheticWake {
+    /// Builds the wake described in the type docs.
+    pub fn rolled_up(rows: usize, cols: usize, span_m: f64, row_length_m: f64) -> Self {
+        let semi = 0.5 * span_m;
+        let y_c = core::f64::consts::FRAC_PI_4 * semi;
+        let n = (rows + 1) * (cols + 1);
+        let (mut x, mut y, mut z) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
+        for i in 0..=rows {
+            let xi = i as f64 * row_length_m;
+            let wind = 3.0 * (1.0 - (-xi / (2.0 * semi)).exp());
+            let z_c = -0.02 * xi;
+            for j in 0..=cols {
+                let y0 = -semi + span_m * j as f64 / cols as f64;
+                let s = y0.abs() / semi;
+                let sign = if y0 < 0.0 { -1.0 } else { 1.0 };
+                let blend = ((s - 0.45) / 0.1).clamp(0.0, 1.0);
+                let blend = blend * blend * (3.0 - 2.0 * blend);
+                let r = y0.abs() - y_c;
+                let rho = r.abs() + 0.02 * semi;
+                let phi =
+                    (blend * wind * (0.1 * semi / rho).powf(1.5)).min(6.0 * core::f64::consts::PI);
+                x.push(xi);
+                y.push(sign * (y_c + r * phi.cos()));
+                z.push(z_c + r * phi.sin());
+            }
+        }
+        let mut gamma = Vec::with_capacity(rows * cols);
+        for i in 0..rows {
+            for j in 0..cols {
+                let yc = -semi + span_m * (j as f64 + 0.5) / cols as f64;
+                let e = (1.0 - (yc / semi).powi(2)).max(0.0).sqrt();
+                gamma.push(e * (1.0 + 0.2 * (0.15 * i as f64).sin()));
+            }
+        }
+        Self {
+            rows,
+            cols,
+            x,
+            y,
+            z,
+            gamma,
+        }
+    }
+
+    /// The corner points as slices.
+    pub fn corners(&self) -> PointSlices<'_> {
+        PointSlices {
+            x: &self.x,
+            y: &self.y,
+            z: &self.z,
+        }
+    }
+
+    /// The wake packed as four segments per ring ([`pack_rings`]).
+    pub fn ring_segments(&self) -> SegmentBuffer {
+        let mut buf = SegmentBuffer::with_capacity(4 * self.rows * self.cols);
+        // The capacity and lengths are right by construction.
+        let _ = pack_rings(&self.corners(), self.rows, self.cols, &self.gamma, &mut buf);
+        buf
+    }
+
+    /// The wake packed into unique segments ([`pack_ring_lattice`]).
+    pub fn segments(&self) -> SegmentBuffer {
+        let mut buf = SegmentBuffer::with_capacity(lattice_segment_count(self.rows, self.cols));
+        // The capacity and lengths are right by construction.
+        let _ = pack_ring_lattice(&self.corners(), self.rows, self.cols, &self.gamma, &mut buf);
+        buf
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::aero::simd::add_velocities_scalar;
+
+    /// Far field of one segment against the exact segment law: the quadrupole expansion leaves
+    /// an octupole-order error, so the relative error must fall by about 2³ = 8 each time the
+    /// distance doubles (Taylor remainder of the expansion in the module docs).
+    #[test]
+    fn expansion_error_is_third_order() {
+        let mut buf = SegmentBuffer::with_capacity(3);
+        buf.push([-0.3, 0.1, 0.0], [0.4, -0.2, 0.15], 1.3);
+        buf.push([0.4, -0.2, 0.15], [0.1, 0.3, -0.2], -0.7);
+        buf.push([0.1, 0.3, -0.2], [-0.2, -0.1, 0.3], 0.4);
+        let cell = leaf_cell(&buf, 0, 3);
+        let dir = [0.48, 0.6, -0.64];
+        let mut errs = [0.0; 3];
+        for (e, dist) in errs.iter_mut().zip([4.0, 8.0, 16.0]) {
+            let p = [
+                cell.centre[0] + dist * dir[0],
+                cell.centre[1] + dist * dir[1],
+                cell.centre[2] + dist * dir[2],
+            ];
+            let (mut u, mut v, mut w) = ([0.0], [0.0], [0.0]);
+            let mut out = VelocitySlicesMut {
+                u: &mut u,
+                v: &mut v,
+                w: &mut w,
+            };
+            let tgt = PointSlices {
+                x: &[p[0]],
+                y: &[p[1]],
+                z: &[p[2]],
+            };
+            add_velocities_scalar(&buf.as_slices(), &tgt, 0.0, &mut out);
+            let exact = [u[0], v[0], w[0]];
+            let (mut fu, mut fv, mut fw) = ([0.0], [0.0], [0.0]);
+            let mut fout = VelocitySlicesMut {
+                u: &mut fu,
+                v: &mut fv,
+                w: &mut fw,
+            };
+            far_field_simd(
+                pulp::Scalar::new(),
+                &cell,
+                &[p[0]],
+                &[p[1]],
+                &[p[2]],
+                0..1,
+                &mut fout,
+            );
+            let far = [
+                fu[0] * INV_FOUR_PI,
+                fv[0] * INV_FOUR_PI,
+                fw[0] * INV_FOUR_PI,
+            ];
+            let n = (exact[0].powi(2) + exact[1].powi(2) + exact[2].powi(2)).sqrt();
+            let d = ((far[0] - exact[0]).powi(2)
+                + (far[1] - exact[1]).powi(2)
+                + (far[2] - exact[2]).powi(2))
+            .sqrt();
+            *e = d / n;
+        }
+        eprintln!("expansion errors {errs:?}");
+        let r1 = errs[0] / errs[1];
+        let r2 = errs[1] / errs[2];
+        assert!(errs[0] < 1e-2, "{errs:?}");
+        assert!(r1 > 6.0 && r2 > 6.5, "ratios {r1} {r2} errs {errs:?}");
+    }
+}
