@@ -11,16 +11,28 @@ struct Counting;
 
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Counting is switched on for the measuring thread only: the test harness's own threads
+    /// allocate now and then (output capture, timers) and must not be counted.
+    static COUNTING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count() {
+    if COUNTING.with(|c| c.get()) {
+        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -53,6 +65,7 @@ fn newmark_step_does_not_allocate() {
         .step(&beam, &mut state, &loads, &body)
         .expect("step");
     let before = ALLOCATIONS.load(Ordering::SeqCst);
+    COUNTING.with(|c| c.set(true));
     let mut iterations = 0;
     for k in 0..50 {
         loads.clear();
@@ -65,7 +78,14 @@ fn newmark_step_does_not_allocate() {
             .iterations;
         snapshot.clone_from(&state);
     }
+    COUNTING.with(|c| c.set(false));
     let after = ALLOCATIONS.load(Ordering::SeqCst);
     assert!(iterations > 50, "the steps must iterate ({iterations})");
     assert_eq!(after - before, 0, "allocations during 50 steps");
+    // The counter does see this thread's allocations (the check above is not vacuous).
+    COUNTING.with(|c| c.set(true));
+    let probe = std::hint::black_box(Vec::<u8>::with_capacity(64));
+    COUNTING.with(|c| c.set(false));
+    drop(probe);
+    assert_eq!(ALLOCATIONS.load(Ordering::SeqCst), after + 1);
 }

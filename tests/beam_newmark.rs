@@ -123,3 +123,44 @@ fn non_converged_step_is_an_error() {
     );
     assert_eq!(state, BeamState::undeformed(&beam));
 }
+
+/// Patil's HALE wing (config/hale-wing.toml) released from its undeformed shape under gravity
+/// falls through large deflections (tip sag about 3 m, 18% of the half-span) and, with strong
+/// numerical damping, settles on the static equilibrium of the same model. Reference: the
+/// nonlinear static solution (`StaticSolver`); within 0.5% of its tip sag after 100 s. This
+/// checks that dynamics and statics share one set of equations, and that Newton stays robust
+/// through large rotations.
+#[test]
+fn hale_wing_falling_under_gravity_settles_on_the_static_solution() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-wing.toml");
+    let cfg = config::load(&path).expect("config");
+    let beam = Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam");
+    let body = BodyMotion::at_rest(Vector3::new(0.0, 0.0, -9.81));
+    let loads = NodalLoads::zeros(beam.node_count());
+    let tip = beam.node_index("right_tip").expect("tip");
+    let mut statics = BeamState::undeformed(&beam);
+    aeroplant::structure::StaticSolver::new(&beam, Default::default())
+        .solve(&beam, &mut statics, &loads, &body)
+        .expect("static");
+    let mut state = BeamState::undeformed(&beam);
+    // A large step (1/28 of the first period) and strong numerical damping (γ = 0.8) settle the
+    // motion within the run.
+    let mut newmark = Newmark::new(&beam, NewmarkOptions::new(0.1, 0.3));
+    newmark
+        .initialise_accelerations(&beam, &mut state, &loads, &body)
+        .expect("accelerations");
+    let mut lowest = 0.0f64;
+    for _ in 0..1000 {
+        newmark
+            .step(&beam, &mut state, &loads, &body)
+            .expect("step converges");
+        lowest = lowest.min(state.displacement_a(tip).z);
+    }
+    let (got, expected) = (state.displacement_a(tip).z, statics.displacement_a(tip).z);
+    println!("tip sag after 100 s {got:.5} m, static {expected:.5} m, lowest {lowest:.3} m");
+    assert!(
+        lowest < 1.3 * expected,
+        "the wing must overshoot its equilibrium"
+    );
+    assert!((got - expected).abs() < 0.005 * expected.abs());
+}

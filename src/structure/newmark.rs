@@ -90,6 +90,9 @@ pub struct Newmark {
     previous: BeamState,
     /// Whether `tangent` holds usable LU factors from an earlier iteration.
     factors_valid: bool,
+    /// The iterate before a correction made with reused factors (to undo it if it fails).
+    saved_position_a: Vec<Vector3<f64>>,
+    saved_rotation: Vec<Matrix3<f64>>,
 }
 
 /// Newmark kinematics of one node from its current position and rotation.
@@ -148,6 +151,8 @@ impl Newmark {
             residual: vec![0.0; n],
             previous: BeamState::undeformed(beam),
             factors_valid: false,
+            saved_position_a: vec![Vector3::zeros(); beam.node_count()],
+            saved_rotation: vec![Matrix3::identity(); beam.node_count()],
         }
     }
 
@@ -280,6 +285,7 @@ impl Newmark {
         let mut residual_norm = f64::INFINITY;
         let mut previous_norm = f64::INFINITY;
         let mut tangent_updates = 0;
+        let mut last_correction_reused = false;
         let nodal = |node: usize, r: &Vector3<f64>, c: &Matrix3<f64>| {
             let motion = coef.motion(prev, node, r, c);
             inertial_load_a(&beam.node_mass[node], &motion, body)
@@ -312,11 +318,18 @@ impl Newmark {
             }
             // Rebuild the tangent at the step's first iteration and whenever the last correction
             // cut the residual by less than `tangent_refresh_ratio`; otherwise reuse its factors.
-            let stale = if iteration == 0 {
+            // A correction made with reused factors that raised the residual is undone first, so
+            // a stale tangent never leads the iterate away.
+            let mut stale = if iteration == 0 {
                 !(self.options.reuse_tangent_between_steps && self.factors_valid)
             } else {
                 residual_norm > self.options.tangent_refresh_ratio * previous_norm
             };
+            if last_correction_reused && residual_norm > previous_norm {
+                state.position_a.copy_from_slice(&self.saved_position_a);
+                state.rotation.copy_from_slice(&self.saved_rotation);
+                stale = true;
+            }
             if stale {
                 self.factors_valid = false;
                 assemble(
@@ -327,11 +340,17 @@ impl Newmark {
                     &mut self.residual,
                     nodal,
                 );
+                residual_norm = norm(&self.residual);
                 self.tangent
                     .factor()
                     .map_err(|equation| BeamStepError::Singular { equation })?;
                 self.factors_valid = true;
                 tangent_updates += 1;
+                last_correction_reused = false;
+            } else {
+                self.saved_position_a.copy_from_slice(&state.position_a);
+                self.saved_rotation.copy_from_slice(&state.rotation);
+                last_correction_reused = true;
             }
             previous_norm = residual_norm;
             for x in self.residual.iter_mut() {
