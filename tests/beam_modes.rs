@@ -141,3 +141,77 @@ fn goland_wing_matches_coupled_frequencies() {
     check("first torsion (Hz)", modes[1].frequency_hz, 15.24, 0.02);
     check("second bending (Hz)", modes[2].frequency_hz, 38.9, 0.02);
 }
+
+/// Modes about a deformed (pre-stressed) state: a cantilever under a dead compressive tip load
+/// loses its first bending stiffness at Euler's buckling load `P_cr = π² EI / (4 L²)`
+/// (Timoshenko & Gere, "Theory of Elastic Stability", §2.1). The load at which the lowest
+/// eigenvalue about the static equilibrium crosses zero is found by bisection; within 1%
+/// (16 elements).
+#[test]
+fn modes_about_a_compressed_state_vanish_at_the_buckling_load() {
+    use aeroplant::structure::{BodyMotion, NodalLoads, StaticSolver};
+    let (l, ei) = (10.0f64, 1.0e4f64);
+    let beam_with_load = |p_n: f64| {
+        let text = format!(
+            r#"
+[structure]
+clamped_nodes = ["root"]
+[[structure.sections]]
+name = "s"
+ea_n = 1.0e9
+ga_edge_n = 1.0e9
+ga_flap_n = 1.0e9
+gj_n_m2 = 1.0e4
+ei_flap_n_m2 = {ei:e}
+ei_edge_n_m2 = 1.0e6
+mass_per_length_kg_m = 1.0
+inertia_torsion_kg_m = 0.1
+inertia_flap_kg_m = 0.001
+inertia_edge_kg_m = 0.099
+mass_axis_offset_m = [0.0, 0.0]
+[[structure.members]]
+name = "column"
+section = "s"
+start_node = "root"
+end_node = "tip"
+elements = 16
+section_y_axis = [0.0, 1.0, 0.0]
+straight_m = [[0.0, 0.0, 0.0], [{l}, 0.0, 0.0]]
+[[structure.loads]]
+node = "tip"
+force_n = [{}, 0.0, 0.0]
+moment_n_m = [0.0, 0.0, 0.0]
+follower = false
+"#,
+            -p_n
+        );
+        let cfg = config::from_str(&text, "test").expect("config");
+        Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam")
+    };
+    let lowest = |p_n: f64| {
+        let beam = beam_with_load(p_n);
+        let mut state = BeamState::undeformed(&beam);
+        StaticSolver::new(&beam, Default::default())
+            .solve(
+                &beam,
+                &mut state,
+                &NodalLoads::zeros(beam.node_count()),
+                &BodyMotion::default(),
+            )
+            .expect("static");
+        modes::compute(&beam, &state, 1).expect("modes")[0].frequency_rad_s
+    };
+    let p_cr = std::f64::consts::PI.powi(2) * ei / (4.0 * l * l);
+    let (mut lo, mut hi) = (0.5 * p_cr, 1.5 * p_cr);
+    assert!(lowest(lo) > 0.0 && lowest(hi) < 0.0);
+    for _ in 0..30 {
+        let mid = 0.5 * (lo + hi);
+        if lowest(mid) > 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let got = 0.5 * (lo + hi);
+    check("buckling load (N)", got, p_cr, 0.01);
+}
