@@ -82,7 +82,8 @@ impl StaticSolver {
     /// Solves for static equilibrium under the configuration's loads, the weight `body.gravity_a`,
     /// the steady body motion `body` and `extra` (dead, a components), starting from `state`.
     /// On success `state` holds the equilibrium with zero relative rates; on failure it is left as
-    /// on entry.
+    /// on entry. Load stepping scales every load from zero, whatever the starting state; for
+    /// repeated solves from a nearby state (static aeroelastic iterations) use `load_steps = 1`.
     pub fn solve(
         &mut self,
         beam: &Beam,
