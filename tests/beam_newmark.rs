@@ -164,3 +164,34 @@ fn hale_wing_falling_under_gravity_settles_on_the_static_solution() {
     );
     assert!((got - expected).abs() < 0.005 * expected.abs());
 }
+
+/// Determinism: the same steps from the same state give bit-identical states (no hidden state,
+/// no threads). And a NaN handed in with the loads is caught at the step boundary as
+/// `NonFinite`, leaving the state as it was.
+#[test]
+fn steps_are_deterministic_and_nan_loads_are_caught() {
+    let beam = beam();
+    let body = BodyMotion::at_rest(Vector3::new(0.0, 0.0, -9.81));
+    let loads = NodalLoads::zeros(beam.node_count());
+    let run = || {
+        let mut state = BeamState::undeformed(&beam);
+        let mut newmark = Newmark::new(&beam, NewmarkOptions::new(0.02, 0.01));
+        for _ in 0..200 {
+            newmark
+                .step(&beam, &mut state, &loads, &body)
+                .expect("step converges");
+        }
+        (state, newmark)
+    };
+    let (a, mut newmark) = run();
+    let (b, _) = run();
+    assert_eq!(a, b);
+    let mut bad = loads.clone();
+    bad.force_a[3].z = f64::NAN;
+    let mut state = a.clone();
+    let err = newmark
+        .step(&beam, &mut state, &bad, &body)
+        .expect_err("NaN load");
+    assert!(matches!(err, BeamStepError::NonFinite { iteration: 0 }));
+    assert_eq!(state, a);
+}
