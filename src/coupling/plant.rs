@@ -94,8 +94,14 @@ struct StructurePart {
     state: BeamState,
     /// State at the start of the step, for strong-coupling re-solves.
     start: BeamState,
+    /// The undeformed state, to restart a static solution that lost its way.
+    undeformed: BeamState,
     newmark: Newmark,
+    /// Static solver with the config's load stepping (first aeroelastic iteration).
     statics: StaticSolver,
+    /// Static solver in one load step, for the later iterations, which start from the previous
+    /// equilibrium under nearly the same loads (load stepping would restart from zero load).
+    statics_incremental: StaticSolver,
     /// Aerodynamic nodal loads applied in the next structural solve.
     loads: NodalLoads,
     /// Scratch: loads of the latest aerodynamic solve.
@@ -222,12 +228,22 @@ impl CoupledPlant {
                     &beam,
                     NewmarkOptions::new(dt_s, coupling.newmark_damping),
                 );
-                let statics = StaticSolver::new(&beam, StaticOptions::from(beam.static_solver_config()));
+                let options = StaticOptions::from(beam.static_solver_config());
+                let statics = StaticSolver::new(&beam, options);
+                let statics_incremental = StaticSolver::new(
+                    &beam,
+                    StaticOptions {
+                        load_steps: 1,
+                        ..options
+                    },
+                );
                 Some(StructurePart {
                     start: state.clone(),
+                    undeformed: state.clone(),
                     state,
                     newmark,
                     statics,
+                    statics_incremental,
                     loads: NodalLoads::zeros(n),
                     loads_new: NodalLoads::zeros(n),
                     position_a: vec![Vector3::zeros(); n],
@@ -506,7 +522,20 @@ impl CoupledPlant {
                 *l = if it == 1 { *n } else { *l + (n - *l) * relaxation };
             }
             st.start.clone_from(&st.state);
-            let report = st.statics.solve(&st.beam, &mut st.state, &st.loads, &body)?;
+            let solver = if it == 1 {
+                &mut st.statics
+            } else {
+                &mut st.statics_incremental
+            };
+            let report = match solver.solve(&st.beam, &mut st.state, &st.loads, &body) {
+                Ok(r) => r,
+                // Too far from equilibrium for one step (or for load stepping from a deformed
+                // start): restart from the undeformed shape with load stepping.
+                Err(_) => {
+                    st.state.clone_from(&st.undeformed);
+                    st.statics.solve(&st.beam, &mut st.state, &st.loads, &body)?
+                }
+            };
             structural_iterations += report.iterations;
             let scale = st.state.max_displacement_m().max(1e-9);
             change = (0..st.beam.node_count())
