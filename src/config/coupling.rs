@@ -85,6 +85,9 @@ pub struct RawTrim {
     pub moment_reference_m: Option<[f64; 3]>,
     /// Lift balance tolerance, relative to the weight. Default 1e-4.
     pub tolerance: Option<f64>,
+    /// Trim when the plant is built (before its first step), so that it starts in trimmed
+    /// flight; the server's built-in default does. Default false.
+    pub at_start: Option<bool>,
 }
 
 /// `[coupling.flutter]`: the time-domain flutter sweep of Section VI.A.
@@ -158,6 +161,7 @@ pub struct Trim {
     pub elevator: Option<String>,
     pub moment_reference_m: [f64; 3],
     pub tolerance: f64,
+    pub at_start: bool,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -329,6 +333,7 @@ pub fn validate_with_airspeed(
             elevator: t.elevator.clone(),
             moment_reference_m,
             tolerance,
+            at_start: t.at_start.unwrap_or(false),
         }
     });
 

@@ -17,3 +17,30 @@ use crate::plant_io::Plant;
 pub fn build_plant(config: &Config) -> Result<Box<dyn Plant + Send>, plant::PlantError> {
     Ok(Box::new(plant::build(config)?))
 }
+
+/// The text of the stiffened HALE aircraft configuration shipped as `config/hale-aircraft.toml`.
+pub const HALE_AIRCRAFT_TOML: &str = include_str!("../../config/hale-aircraft.toml");
+
+/// Overrides that turn the shipped HALE aircraft into the server's built-in default: level flight
+/// at 25 m/s trimmed at start (no prescribed motion: controllers and gusts drive it), and a wake
+/// sized to keep up in real time on a 2-core machine, 12 rows (2 chords) ended by a semi-infinite
+/// horseshoe, which removes the steady truncation error (`/work/shared/REFERENCE.md`, wake
+/// truncation). The wake then no longer reaches the tail; the tail's downwash comes from the
+/// horseshoe legs.
+pub const DEFAULT_OVERRIDES: &[&str] = &[
+    "flight.airspeed_m_s=25.0",
+    "coupling.motion.kind=\"none\"",
+    "coupling.trim.at_start=true",
+    "aero.wake_rows=12",
+    "aero.wake_horseshoe=true",
+];
+
+/// The server's built-in default configuration (see [`DEFAULT_OVERRIDES`]).
+pub fn default_config() -> Result<Config, crate::config::ConfigError> {
+    let overrides: Vec<String> = DEFAULT_OVERRIDES.iter().map(|s| s.to_string()).collect();
+    crate::config::from_str_with_overrides(
+        HALE_AIRCRAFT_TOML,
+        "built-in:hale-aircraft-realtime",
+        &overrides,
+    )
+}

@@ -838,9 +838,13 @@ impl Plant for CoupledPlant {
     }
 }
 
-/// Builds and initialises the coupled plant (static equilibrium at the config's α).
+/// Builds and initialises the coupled plant: trimmed first when `coupling.trim.at_start`, then
+/// the static equilibrium at α0 with its steady wake.
 pub fn build(config: &Config) -> Result<CoupledPlant, PlantError> {
     let mut plant = CoupledPlant::new(config)?;
+    if config.coupling.trim.as_ref().is_some_and(|t| t.at_start) {
+        super::analysis::trim(&mut plant)?;
+    }
     plant.initialise()?;
     Ok(plant)
 }
