@@ -46,15 +46,32 @@ fn bad_core_radius_is_an_error() {
     for bad in [-0.1, f64::NAN, f64::INFINITY] {
         let (mut a, f) = base();
         a.wake_core_radius_m = bad;
-        assert!(matches!(Uvlm::new(&a, &f), Err(AeroError::BadLength { .. })), "{bad}");
+        assert!(
+            matches!(Uvlm::new(&a, &f), Err(AeroError::BadLength { .. })),
+            "{bad}"
+        );
         let (mut a, f) = base();
         a.surface_core_radius_m = bad;
         a.core_model = CoreModel::Vatistas;
-        assert!(matches!(Uvlm::new(&a, &f), Err(AeroError::BadLength { .. })), "{bad}");
+        assert!(
+            matches!(Uvlm::new(&a, &f), Err(AeroError::BadLength { .. })),
+            "{bad}"
+        );
     }
-    let text = rect_wing_toml(6.0, 2, 3, "uniform", "wake_core_radius_m = -1.0\nsurface_core_radius_m = -2.0");
-    let err = aeroplant::config::from_str(&text, "t").unwrap_err().to_string();
-    assert!(err.contains("aero.wake_core_radius_m") && err.contains("aero.surface_core_radius_m"), "{err}");
+    let text = rect_wing_toml(
+        6.0,
+        2,
+        3,
+        "uniform",
+        "wake_core_radius_m = -1.0\nsurface_core_radius_m = -2.0",
+    );
+    let err = aeroplant::config::from_str(&text, "t")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("aero.wake_core_radius_m") && err.contains("aero.surface_core_radius_m"),
+        "{err}"
+    );
 }
 
 /// Degenerate geometry putting a collocation point on a bound segment: a second surface whose
@@ -101,12 +118,24 @@ fn nan_inputs_are_caught_at_the_boundary() {
     let mut grid = u.reference_grid_a(0).to_vec();
     let vel = vec![Vector3::zeros(); grid.len()];
     grid[3].z = f64::NAN;
-    assert!(matches!(u.set_grid(0, &grid, &vel), Err(AeroStepError::NonFinite { .. })));
-    assert!(matches!(u.set_grid(0, &grid[1..], &vel), Err(AeroStepError::GridShape { .. })));
+    assert!(matches!(
+        u.set_grid(0, &grid, &vel),
+        Err(AeroStepError::NonFinite { .. })
+    ));
+    assert!(matches!(
+        u.set_grid(0, &grid[1..], &vel),
+        Err(AeroStepError::GridShape { .. })
+    ));
     let mut flow = FlowState::steady(&f);
     flow.freestream_a.x = f64::NAN;
-    assert!(matches!(u.step(&flow, 0.01), Err(AeroStepError::NonFinite { .. })));
-    assert!(matches!(u.step(&FlowState::steady(&f), 0.0), Err(AeroStepError::BadTimeStep { .. })));
+    assert!(matches!(
+        u.step(&flow, 0.01),
+        Err(AeroStepError::NonFinite { .. })
+    ));
+    assert!(matches!(
+        u.step(&FlowState::steady(&f), 0.0),
+        Err(AeroStepError::BadTimeStep { .. })
+    ));
     u.step(&FlowState::steady(&f), 0.01).unwrap();
     assert!(u.surface_loads(0).cl.is_finite());
 }
@@ -116,7 +145,10 @@ fn nan_inputs_are_caught_at_the_boundary() {
 /// the loads stay finite, with the wake core (free wake) and without one (frozen wake).
 #[test]
 fn wake_crossing_a_surface_is_not_an_error() {
-    for extra in ["wake_convection = \"free\"\nwake_core_radius_m = 0.05", "wake_convection = \"frozen\""] {
+    for extra in [
+        "wake_convection = \"free\"\nwake_core_radius_m = 0.05",
+        "wake_convection = \"frozen\"",
+    ] {
         let text = format!(
             r#"
 [flight]

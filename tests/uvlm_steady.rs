@@ -13,7 +13,11 @@ use nalgebra::Vector3;
 /// leaving along the free stream at α = 1° instead of in the wing plane).
 #[test]
 fn swept_textbook_wing_lift_slope() {
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/config/swept-wing-bertin.toml")).unwrap();
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/config/swept-wing-bertin.toml"
+    ))
+    .unwrap();
     let cfg = config(&text);
     let cla = steady_cl_alpha(&cfg, 1.0);
     let reference = 3.4435;
@@ -45,7 +49,13 @@ fn rectangular_wings_converge_to_lattice_values() {
     ] {
         let mut values = Vec::new();
         for n_half in spans {
-            let cfg = config(&rect_wing_toml(ar, 4, n_half, "uniform", "wake_rows = 1\nwake_horseshoe = true"));
+            let cfg = config(&rect_wing_toml(
+                ar,
+                4,
+                n_half,
+                "uniform",
+                "wake_rows = 1\nwake_horseshoe = true",
+            ));
             values.push(steady_cl_alpha(&cfg, 1.0));
         }
         let h = helmbold(ar);
@@ -54,10 +64,20 @@ fn rectangular_wings_converge_to_lattice_values() {
             assert!(w[1] < w[0], "AR {ar}: not monotone {values:?}");
         }
         let finest = values[2];
-        assert!(finest < h, "AR {ar}: finest {finest} not below Helmbold {h}");
-        assert!((finest / converged - 1.0).abs() < 0.01, "AR {ar}: finest {finest} vs {converged}");
+        assert!(
+            finest < h,
+            "AR {ar}: finest {finest} not below Helmbold {h}"
+        );
+        assert!(
+            (finest / converged - 1.0).abs() < 0.01,
+            "AR {ar}: finest {finest} vs {converged}"
+        );
         if ar == 4.0 {
-            assert!(values[0] > h, "AR 4 coarse lattice {} should start above Helmbold {h}", values[0]);
+            assert!(
+                values[0] > h,
+                "AR 4 coarse lattice {} should start above Helmbold {h}",
+                values[0]
+            );
         }
     }
 }
@@ -81,17 +101,35 @@ fn steady_lift(text: &str) -> f64 {
 #[test]
 fn truncated_wake_error_falls_and_horseshoe_removes_it() {
     let m = 4;
-    let reference = steady_lift(&rect_wing_toml(8.0, m, 16, "uniform", "wake_rows = 1\nwake_horseshoe = true"));
+    let reference = steady_lift(&rect_wing_toml(
+        8.0,
+        m,
+        16,
+        "uniform",
+        "wake_rows = 1\nwake_horseshoe = true",
+    ));
     let mut errors = Vec::new();
     for (chords, expected) in [(10usize, -0.66), (20, -0.18), (50, -0.03)] {
-        let l = steady_lift(&rect_wing_toml(8.0, m, 16, "uniform", &format!("wake_rows = {}", chords * m)));
+        let l = steady_lift(&rect_wing_toml(
+            8.0,
+            m,
+            16,
+            "uniform",
+            &format!("wake_rows = {}", chords * m),
+        ));
         let e = (l / reference - 1.0) * 100.0;
         println!("wake {chords} chords: lift error {e:.3} % (reference {expected} %)");
         assert!((e - expected).abs() < 0.1, "{chords} chords: {e} %");
         errors.push(e);
     }
     assert!(errors[0] < errors[1] && errors[1] < errors[2] && errors[2] < 0.0);
-    let hs = steady_lift(&rect_wing_toml(8.0, m, 16, "uniform", &format!("wake_rows = {}\nwake_horseshoe = true", 10 * m)));
+    let hs = steady_lift(&rect_wing_toml(
+        8.0,
+        m,
+        16,
+        "uniform",
+        &format!("wake_rows = {}\nwake_horseshoe = true", 10 * m),
+    ));
     let e_hs = (hs / reference - 1.0) * 100.0;
     println!("wake 10 chords + horseshoe: {e_hs:.4} %");
     assert!(e_hs.abs() < 0.02, "horseshoe error {e_hs} %");
@@ -185,4 +223,37 @@ fn symmetric_wing_has_symmetric_loads() {
     }
     let loads = u.surface_loads(0);
     assert!(loads.side_n.abs() < 1e-10 * loads.lift_n.abs());
+}
+
+/// Induced drag of a flat rectangular wing, AR 8, from the segment-form loads (Kutta–Joukowski
+/// with the wake's and trailing segments' induced velocity, Katz & Plotkin Eq. 13.14): Munk's
+/// minimum-induced-drag theorem bounds it below by the elliptic value CL²/(π AR) (e ≤ 1), and
+/// Glauert's lifting-line factor for a rectangular wing of AR 8 (δ ≈ 0.05, e ≈ 0.95) puts it
+/// a few per cent above. Checked: 0.85 < e < 1.0 at α = 1° and 5°, and drag positive for
+/// negative lift too.
+#[test]
+fn induced_drag_is_above_the_elliptic_minimum() {
+    let cfg = config(&rect_wing_toml(
+        8.0,
+        4,
+        32,
+        "cosine",
+        "wake_rows = 1\nwake_horseshoe = true",
+    ));
+    let flight = cfg.flight.unwrap();
+    for alpha_deg in [1.0f64, 5.0, -3.0] {
+        let mut u = uvlm(&cfg);
+        u.solve_steady(&FlowState::at_alpha(&flight, alpha_deg.to_radians()), 0.025)
+            .unwrap();
+        let l = u.surface_loads(0);
+        let e = l.cl * l.cl / (std::f64::consts::PI * 8.0 * l.cd_induced);
+        println!(
+            "alpha {alpha_deg}: CL {:.4}, CDi {:.6}, e {e:.4}",
+            l.cl, l.cd_induced
+        );
+        assert!(
+            l.cd_induced > 0.0 && e > 0.85 && e < 1.0,
+            "alpha {alpha_deg}: e = {e}"
+        );
+    }
 }

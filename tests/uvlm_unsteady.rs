@@ -23,8 +23,14 @@ const SEMICHORD_M: f64 = 0.5;
 #[test]
 fn sudden_start_follows_wagner() {
     let m = 16;
-    let cfg = config(&rect_wing_toml(AR, m, 10, "uniform", "wake_rows = 200"));
-    let steady_cfg = config(&rect_wing_toml(AR, m, 10, "uniform", "wake_rows = 1\nwake_horseshoe = true"));
+    let cfg = config(&rect_wing_toml(AR, m, 4, "uniform", "wake_rows = 200"));
+    let steady_cfg = config(&rect_wing_toml(
+        AR,
+        m,
+        4,
+        "uniform",
+        "wake_rows = 1\nwake_horseshoe = true",
+    ));
     let flight = cfg.flight.unwrap();
     let flow = FlowState::steady(&flight);
     let dt = 1.0 / m as f64 / SPEED_M_S;
@@ -36,13 +42,17 @@ fn sudden_start_follows_wagner() {
     let checks = [(4.0, 0.758), (10.0, 0.875), (20.0, 0.937)];
     let last = step_at(20.0);
     let mut lift = vec![0.0; last + 1];
+    #[allow(clippy::needless_range_loop)]
     for n in 1..=last {
         u.step(&flow, dt).unwrap();
         lift[n] = u.surface_loads(0).lift_n / lift_steady;
     }
     for (s, phi) in checks {
         let l = lift[step_at(s)];
-        println!("s = {s}: L/L_steady = {l:.4}, Wagner {phi}, error {:.2} %", (l / phi - 1.0) * 100.0);
+        println!(
+            "s = {s}: L/L_steady = {l:.4}, Wagner {phi}, error {:.2} %",
+            (l / phi - 1.0) * 100.0
+        );
         assert!((l / phi - 1.0).abs() < 0.03, "s = {s}: {l} vs {phi}");
     }
 }
@@ -68,12 +78,25 @@ impl Complex {
 /// by the lattice's own steady lift slope over 2π. The UVLM lift over the last of four cycles is
 /// fitted with `A sin ωt + B cos ωt + C` and compared in amplitude and phase.
 /// C(0.1) = 0.8319 − 0.1723 i, C(0.5) = 0.5979 − 0.1507 i (REFERENCE.md).
-/// Tolerances 5 % and 3° (the issue's). With 16 chordwise panels the lattice gives +1 % / 1°
-/// at k = 0.1 and +3.4 % / 0.3° at k = 0.5 (the amplitude error is first order in the panel
-/// chord: +11 % at 4 panels, +6 % at 8).
+/// Tolerances 5 % and 3° (the issue's). Measured: k = 0.1 with 8 chordwise panels and a
+/// 25-chord wake, +1.3 % / +1.0°; k = 0.5 with 16 chordwise panels and a 25-chord wake,
+/// +3.3 % / −0.3°. The amplitude error at k = 0.5 is first order in the panel chord (about +11 %
+/// at 4 panels, +6 % at 8) and grows when the wake is cut shorter (+5 % with 12.5 chords).
 fn plunge_vs_theodorsen(k: f64, c_k: Complex, m: usize, rows: usize) -> (f64, f64) {
-    let cfg = config(&rect_wing_toml(AR, m, 10, "uniform", &format!("wake_rows = {rows}\nwake_horseshoe = true")));
-    let steady_cfg = config(&rect_wing_toml(AR, m, 10, "uniform", "wake_rows = 1\nwake_horseshoe = true"));
+    let cfg = config(&rect_wing_toml(
+        AR,
+        m,
+        4,
+        "uniform",
+        &format!("wake_rows = {rows}\nwake_horseshoe = true"),
+    ));
+    let steady_cfg = config(&rect_wing_toml(
+        AR,
+        m,
+        4,
+        "uniform",
+        "wake_rows = 1\nwake_horseshoe = true",
+    ));
     let flight = cfg.flight.unwrap();
     let cla = steady_cl_alpha(&steady_cfg, 0.5);
     let omega = k * SPEED_M_S / SEMICHORD_M;
@@ -124,19 +147,19 @@ fn plunge_vs_theodorsen(k: f64, c_k: Complex, m: usize, rows: usize) -> (f64, f6
     (ratio, dphase)
 }
 
-/// See [`plunge_vs_theodorsen`]: k = 0.5.
+/// See [`plunge_vs_theodorsen`]: k = 0.5 (400 rows of 1/16 chord and the horseshoe ending).
 #[test]
 fn harmonic_plunge_k05_matches_theodorsen() {
-    let (ratio, dphase) = plunge_vs_theodorsen(0.5, Complex(0.5979, -0.1507), 16, 200);
+    let (ratio, dphase) = plunge_vs_theodorsen(0.5, Complex(0.5979, -0.1507), 16, 400);
     assert!((ratio - 1.0).abs() < 0.05, "amplitude ratio {ratio}");
     assert!(dphase.abs() < 3.0, "phase {dphase} deg");
 }
 
-/// See [`plunge_vs_theodorsen`]: k = 0.1 (the wake wavelength is 31 chords; 200 rows of 1/16
+/// See [`plunge_vs_theodorsen`]: k = 0.1 (the wake wavelength is 31 chords; 200 rows of 1/8
 /// chord and the horseshoe ending).
 #[test]
 fn harmonic_plunge_k01_matches_theodorsen() {
-    let (ratio, dphase) = plunge_vs_theodorsen(0.1, Complex(0.8319, -0.1723), 16, 200);
+    let (ratio, dphase) = plunge_vs_theodorsen(0.1, Complex(0.8319, -0.1723), 8, 200);
     assert!((ratio - 1.0).abs() < 0.05, "amplitude ratio {ratio}");
     assert!(dphase.abs() < 3.0, "phase {dphase} deg");
 }
@@ -149,7 +172,13 @@ fn harmonic_plunge_k01_matches_theodorsen() {
 #[test]
 fn kelvin_total_circulation_stays_zero() {
     for (rows, steps) in [(50usize, 30usize), (10, 30)] {
-        let cfg = config(&rect_wing_toml(8.0, 4, 8, "uniform", &format!("wake_rows = {rows}\nwake_convection = \"free\"\nwake_core_radius_m = 0.02")));
+        let cfg = config(&rect_wing_toml(
+            8.0,
+            4,
+            8,
+            "uniform",
+            &format!("wake_rows = {rows}\nwake_convection = \"free\"\nwake_core_radius_m = 0.02"),
+        ));
         let flight = cfg.flight.unwrap();
         let mut u = uvlm(&cfg);
         let flow = FlowState::steady(&flight);
@@ -160,7 +189,10 @@ fn kelvin_total_circulation_stays_zero() {
         }
         let t = u.circulation_totals(0);
         let scale = t.bound_m2_s.abs();
-        println!("rows {rows}: bound {:.6e}, wake {:.6e}, starting vortex {:.6e} (first bound {:.6e})", t.bound_m2_s, t.wake_m2_s, t.starting_vortex_m2_s, first.bound_m2_s);
+        println!(
+            "rows {rows}: bound {:.6e}, wake {:.6e}, starting vortex {:.6e} (first bound {:.6e})",
+            t.bound_m2_s, t.wake_m2_s, t.starting_vortex_m2_s, first.bound_m2_s
+        );
         assert!((t.bound_m2_s + t.wake_m2_s).abs() < 1e-12 * scale);
         assert_eq!(u.wake_rows(0), (steps - 1).min(rows));
         if rows > steps {
@@ -175,7 +207,13 @@ fn kelvin_total_circulation_stays_zero() {
 /// factorisations).
 #[test]
 fn stepping_from_steady_state_has_no_transient() {
-    let cfg = config(&rect_wing_toml(8.0, 4, 8, "uniform", "wake_rows = 40\nwake_horseshoe = true"));
+    let cfg = config(&rect_wing_toml(
+        8.0,
+        4,
+        8,
+        "uniform",
+        "wake_rows = 40\nwake_horseshoe = true",
+    ));
     let flight = cfg.flight.unwrap();
     let mut u = uvlm(&cfg);
     let flow = FlowState::steady(&flight);

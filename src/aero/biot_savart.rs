@@ -151,12 +151,26 @@ impl Segments {
 /// Velocity per unit circulation (already divided by 4π) induced at `p` by the segment `a → b`
 /// with core parameter `core`; scalar reference version of the lane kernels.
 #[inline]
-pub fn segment_velocity(model: CoreModel, p: [f64; 3], a: [f64; 3], b: [f64; 3], core: f64) -> [f64; 3] {
+pub fn segment_velocity(
+    model: CoreModel,
+    p: [f64; 3],
+    a: [f64; 3],
+    b: [f64; 3],
+    core: f64,
+) -> [f64; 3] {
     let r = match model {
-        CoreModel::Offset => kernel::<OFFSET>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core),
-        CoreModel::Vatistas => kernel::<VATISTAS>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core),
-        CoreModel::LambOseen => kernel::<LAMB_OSEEN>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core),
-        CoreModel::Rankine => kernel::<RANKINE>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core),
+        CoreModel::Offset => {
+            kernel::<OFFSET>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core)
+        }
+        CoreModel::Vatistas => {
+            kernel::<VATISTAS>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core)
+        }
+        CoreModel::LambOseen => {
+            kernel::<LAMB_OSEEN>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core)
+        }
+        CoreModel::Rankine => {
+            kernel::<RANKINE>(p[0], p[1], p[2], a[0], a[1], a[2], b[0], b[1], b[2], core)
+        }
     };
     [r.0 * INV_FOUR_PI, r.1 * INV_FOUR_PI, r.2 * INV_FOUR_PI]
 }
@@ -203,7 +217,8 @@ fn kernel<const MODEL: u8>(
         let c2 = cx * cx + cy * cy + cz * cz;
         let i1 = 1.0 / n1.max(TINY);
         let i2 = 1.0 / n2.max(TINY);
-        let dot = r0x * (r1x * i1 - r2x * i2) + r0y * (r1y * i1 - r2y * i2) + r0z * (r1z * i1 - r2z * i2);
+        let dot =
+            r0x * (r1x * i1 - r2x * i2) + r0y * (r1y * i1 - r2y * i2) + r0z * (r1z * i1 - r2z * i2);
         // h² = |r1 × r2|² / |r0|²; the factor is g(h)/(h² |r0|²).
         let h2 = c2 / l2.max(TINY);
         let q = if MODEL == VATISTAS {
@@ -225,7 +240,11 @@ fn kernel<const MODEL: u8>(
         } else {
             // Lamb–Oseen; core = α / r_c² (0: no core).
             if c2 > TINY {
-                let g = if core > 0.0 { -(-core * h2).exp_m1() } else { 1.0 };
+                let g = if core > 0.0 {
+                    -(-core * h2).exp_m1()
+                } else {
+                    1.0
+                };
                 g / c2
             } else if core > 0.0 {
                 core / l2.max(TINY)
@@ -244,7 +263,13 @@ fn kernel<const MODEL: u8>(
 /// regularised with the same core model acting on the distance `h = |d × r1|` (the offset core
 /// becomes `h² + r_c²`).
 #[inline]
-pub fn semi_infinite_velocity(model: CoreModel, p: [f64; 3], a: [f64; 3], d: [f64; 3], rc_m: f64) -> [f64; 3] {
+pub fn semi_infinite_velocity(
+    model: CoreModel,
+    p: [f64; 3],
+    a: [f64; 3],
+    d: [f64; 3],
+    rc_m: f64,
+) -> [f64; 3] {
     let r1 = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
     let c = [
         d[1] * r1[2] - d[2] * r1[1],
@@ -283,7 +308,12 @@ pub fn semi_infinite_velocity(model: CoreModel, p: [f64; 3], a: [f64; 3], d: [f6
 /// Velocity that every segment of `segs` induces at `p`, m/s. Segments whose midpoint is
 /// farther than `cutoff_m` from `p` are left out (far-field cut-off, Section III of the paper);
 /// `None` evaluates all. `segs` must be sealed.
-pub fn velocity_at(model: CoreModel, segs: &Segments, p: [f64; 3], cutoff_m: Option<f64>) -> [f64; 3] {
+pub fn velocity_at(
+    model: CoreModel,
+    segs: &Segments,
+    p: [f64; 3],
+    cutoff_m: Option<f64>,
+) -> [f64; 3] {
     let mut out = [[0.0; 3]];
     add_velocities(model, segs, &[p], cutoff_m, &mut out);
     out[0]
@@ -291,7 +321,13 @@ pub fn velocity_at(model: CoreModel, segs: &Segments, p: [f64; 3], cutoff_m: Opt
 
 /// Induced velocities at many points: `out[k] += v(points[k])`. Uses AVX2 when the processor
 /// has it (detected at run time), the portable lane loop otherwise.
-pub fn add_velocities(model: CoreModel, segs: &Segments, points: &[[f64; 3]], cutoff_m: Option<f64>, out: &mut [[f64; 3]]) {
+pub fn add_velocities(
+    model: CoreModel,
+    segs: &Segments,
+    points: &[[f64; 3]],
+    cutoff_m: Option<f64>,
+    out: &mut [[f64; 3]],
+) {
     let cut2 = cutoff_m.map(|c| c * c).unwrap_or(f64::INFINITY);
     macro_rules! go {
         ($m:expr) => {
@@ -311,7 +347,12 @@ pub fn add_velocities(model: CoreModel, segs: &Segments, points: &[[f64; 3]], cu
 }
 
 #[inline(always)]
-fn dispatch_points<const MODEL: u8, const CUT: bool>(s: &Segments, points: &[[f64; 3]], cut2: f64, out: &mut [[f64; 3]]) {
+fn dispatch_points<const MODEL: u8, const CUT: bool>(
+    s: &Segments,
+    points: &[[f64; 3]],
+    cut2: f64,
+    out: &mut [[f64; 3]],
+) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
@@ -325,7 +366,12 @@ fn dispatch_points<const MODEL: u8, const CUT: bool>(s: &Segments, points: &[[f6
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn points_avx2<const MODEL: u8, const CUT: bool>(s: &Segments, points: &[[f64; 3]], cut2: f64, out: &mut [[f64; 3]]) {
+unsafe fn points_avx2<const MODEL: u8, const CUT: bool>(
+    s: &Segments,
+    points: &[[f64; 3]],
+    cut2: f64,
+    out: &mut [[f64; 3]],
+) {
     if MODEL == OFFSET {
         let n = s.padded;
         for (p, o) in points.iter().zip(out.iter_mut()) {
@@ -341,18 +387,77 @@ unsafe fn points_avx2<const MODEL: u8, const CUT: bool>(s: &Segments, points: &[
     }
 }
 
+/// Smallest and largest arguments of the vector reciprocal square root and reciprocal (their
+/// single-precision seeds): squared distances and kernel denominators are clamped into this
+/// range, and a denominator below `VEC_LO` counts as zero (a point on a filament), as `TINY`
+/// does in the scalar kernel.
+#[cfg(target_arch = "x86_64")]
+const VEC_LO: f64 = 1e-30;
+#[cfg(target_arch = "x86_64")]
+const VEC_HI: f64 = 1e30;
+
+/// `1/sqrt(x)` to about 1e-13: single-precision seed refined by two Newton steps
+/// `y ← y (3/2 − x y²/2)`.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn inv_sqrt(
+    x: std::arch::x86_64::__m256d,
+    lo: std::arch::x86_64::__m256d,
+    hi: std::arch::x86_64::__m256d,
+    three_halves: std::arch::x86_64::__m256d,
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let x = _mm256_min_pd(_mm256_max_pd(x, lo), hi);
+    let mut y = _mm256_cvtps_pd(_mm_rsqrt_ps(_mm256_cvtpd_ps(x)));
+    let hx = _mm256_mul_pd(x, _mm256_set1_pd(0.5));
+    for _ in 0..2 {
+        let t = _mm256_fnmadd_pd(hx, _mm256_mul_pd(y, y), three_halves);
+        y = _mm256_mul_pd(y, t);
+    }
+    y
+}
+
+/// `1/x` to about 1e-13: single-precision seed refined by two Newton steps `y ← y (2 − x y)`.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2,fma")]
+fn reciprocal(
+    x: std::arch::x86_64::__m256d,
+    lo: std::arch::x86_64::__m256d,
+    hi: std::arch::x86_64::__m256d,
+    two: std::arch::x86_64::__m256d,
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let x = _mm256_min_pd(_mm256_max_pd(x, lo), hi);
+    let mut y = _mm256_cvtps_pd(_mm_rcp_ps(_mm256_cvtpd_ps(x)));
+    for _ in 0..2 {
+        y = _mm256_mul_pd(y, _mm256_fnmadd_pd(x, y, two));
+    }
+    y
+}
+
 /// The offset-core kernel summed over all segments with explicit AVX2/FMA vectors, four
-/// segments per vector, two vectors per iteration.
+/// segments per vector, two vectors per iteration; square roots and the division use
+/// single-precision seeds refined by Newton steps (relative error about 1e-13).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn offset_sum_avx2<const CUT: bool>(s: &Segments, n: usize, p: [f64; 3], cut2: f64) -> [f64; 3] {
+unsafe fn offset_sum_avx2<const CUT: bool>(
+    s: &Segments,
+    n: usize,
+    p: [f64; 3],
+    cut2: f64,
+) -> [f64; 3] {
     use std::arch::x86_64::*;
-    debug_assert!(n % 8 == 0 && n <= s.xa.len());
+    debug_assert!(n.is_multiple_of(8) && n <= s.xa.len());
     let px = _mm256_set1_pd(p[0]);
     let py = _mm256_set1_pd(p[1]);
     let pz = _mm256_set1_pd(p[2]);
-    let tiny = _mm256_set1_pd(TINY);
     let half = _mm256_set1_pd(0.5);
+    let lo = _mm256_set1_pd(VEC_LO);
+    let hi = _mm256_set1_pd(VEC_HI);
+    let three_halves = _mm256_set1_pd(1.5);
+    let two = _mm256_set1_pd(2.0);
     let cut = _mm256_set1_pd(cut2);
     let mut acc = [_mm256_setzero_pd(); 6];
     let mut i = 0;
@@ -381,12 +486,14 @@ unsafe fn offset_sum_avx2<const CUT: bool>(s: &Segments, n: usize, p: [f64; 3], 
             let cx = _mm256_fmsub_pd(r1y, r2z, _mm256_mul_pd(r1z, r2y));
             let cy = _mm256_fmsub_pd(r1z, r2x, _mm256_mul_pd(r1x, r2z));
             let cz = _mm256_fmsub_pd(r1x, r2y, _mm256_mul_pd(r1y, r2x));
-            let n1 = _mm256_sqrt_pd(_mm256_fmadd_pd(r1x, r1x, _mm256_fmadd_pd(r1y, r1y, _mm256_mul_pd(r1z, r1z))));
-            let n2 = _mm256_sqrt_pd(_mm256_fmadd_pd(r2x, r2x, _mm256_fmadd_pd(r2y, r2y, _mm256_mul_pd(r2z, r2z))));
+            let x1 = _mm256_fmadd_pd(r1x, r1x, _mm256_fmadd_pd(r1y, r1y, _mm256_mul_pd(r1z, r1z)));
+            let x2 = _mm256_fmadd_pd(r2x, r2x, _mm256_fmadd_pd(r2y, r2y, _mm256_mul_pd(r2z, r2z)));
+            let n1 = _mm256_mul_pd(x1, inv_sqrt(x1, lo, hi, three_halves));
+            let n2 = _mm256_mul_pd(x2, inv_sqrt(x2, lo, hi, three_halves));
             let n12 = _mm256_mul_pd(n1, n2);
             let r12 = _mm256_fmadd_pd(r1x, r2x, _mm256_fmadd_pd(r1y, r2y, _mm256_mul_pd(r1z, r2z)));
             let d = _mm256_fmadd_pd(n12, _mm256_add_pd(n12, r12), k);
-            let mut mask = _mm256_cmp_pd::<_CMP_GT_OQ>(d, tiny);
+            let mut mask = _mm256_cmp_pd::<_CMP_GT_OQ>(d, lo);
             if CUT {
                 let mx = _mm256_fmsub_pd(half, _mm256_add_pd(ax, bx), px);
                 let my = _mm256_fmsub_pd(half, _mm256_add_pd(ay, by), py);
@@ -394,7 +501,11 @@ unsafe fn offset_sum_avx2<const CUT: bool>(s: &Segments, n: usize, p: [f64; 3], 
                 let m2 = _mm256_fmadd_pd(mx, mx, _mm256_fmadd_pd(my, my, _mm256_mul_pd(mz, mz)));
                 mask = _mm256_and_pd(mask, _mm256_cmp_pd::<_CMP_LE_OQ>(m2, cut));
             }
-            let f = _mm256_and_pd(mask, _mm256_div_pd(_mm256_mul_pd(_mm256_add_pd(n1, n2), g), d));
+            let rd = reciprocal(d, lo, hi, two);
+            let f = _mm256_and_pd(
+                mask,
+                _mm256_mul_pd(_mm256_mul_pd(_mm256_add_pd(n1, n2), g), rd),
+            );
             acc[3 * u] = _mm256_fmadd_pd(cx, f, acc[3 * u]);
             acc[3 * u + 1] = _mm256_fmadd_pd(cy, f, acc[3 * u + 1]);
             acc[3 * u + 2] = _mm256_fmadd_pd(cz, f, acc[3 * u + 2]);
@@ -413,7 +524,12 @@ unsafe fn offset_sum_avx2<const CUT: bool>(s: &Segments, n: usize, p: [f64; 3], 
 }
 
 #[inline(always)]
-fn points_lanes<const MODEL: u8, const CUT: bool>(s: &Segments, points: &[[f64; 3]], cut2: f64, out: &mut [[f64; 3]]) {
+fn points_lanes<const MODEL: u8, const CUT: bool>(
+    s: &Segments,
+    points: &[[f64; 3]],
+    cut2: f64,
+    out: &mut [[f64; 3]],
+) {
     let n = s.padded;
     for (p, o) in points.iter().zip(out.iter_mut()) {
         let v = sum_lanes::<MODEL, CUT>(s, n, *p, cut2);
@@ -424,7 +540,12 @@ fn points_lanes<const MODEL: u8, const CUT: bool>(s: &Segments, points: &[[f64; 
 }
 
 #[inline(always)]
-fn sum_lanes<const MODEL: u8, const CUT: bool>(s: &Segments, n: usize, p: [f64; 3], cut2: f64) -> [f64; 3] {
+fn sum_lanes<const MODEL: u8, const CUT: bool>(
+    s: &Segments,
+    n: usize,
+    p: [f64; 3],
+    cut2: f64,
+) -> [f64; 3] {
     let mut ax = [0.0f64; LANES];
     let mut ay = [0.0f64; LANES];
     let mut az = [0.0f64; LANES];
@@ -436,9 +557,13 @@ fn sum_lanes<const MODEL: u8, const CUT: bool>(s: &Segments, n: usize, p: [f64; 
     let zb = s.zb[..n].chunks_exact(LANES);
     let g = s.gamma[..n].chunks_exact(LANES);
     let k = s.core[..n].chunks_exact(LANES);
-    for (((((((xa, ya), za), xb), yb), zb), g), k) in xa.zip(ya).zip(za).zip(xb).zip(yb).zip(zb).zip(g).zip(k) {
+    for (((((((xa, ya), za), xb), yb), zb), g), k) in
+        xa.zip(ya).zip(za).zip(xb).zip(yb).zip(zb).zip(g).zip(k)
+    {
         for l in 0..LANES {
-            let (vx, vy, vz) = kernel::<MODEL>(p[0], p[1], p[2], xa[l], ya[l], za[l], xb[l], yb[l], zb[l], k[l]);
+            let (vx, vy, vz) = kernel::<MODEL>(
+                p[0], p[1], p[2], xa[l], ya[l], za[l], xb[l], yb[l], zb[l], k[l],
+            );
             let mut w = g[l];
             if CUT {
                 let mx = 0.5 * (xa[l] + xb[l]) - p[0];
@@ -461,7 +586,14 @@ fn sum_lanes<const MODEL: u8, const CUT: bool>(s: &Segments, n: usize, p: [f64; 
 
 /// Velocity per unit circulation of each segment at `p`, written to `vx, vy, vz` (used to
 /// assemble influence matrices segment by segment).
-pub fn unit_velocities(model: CoreModel, segs: &Segments, p: [f64; 3], vx: &mut [f64], vy: &mut [f64], vz: &mut [f64]) {
+pub fn unit_velocities(
+    model: CoreModel,
+    segs: &Segments,
+    p: [f64; 3],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    vz: &mut [f64],
+) {
     match model {
         CoreModel::Offset => dispatch_unit::<OFFSET>(segs, p, vx, vy, vz),
         CoreModel::Vatistas => dispatch_unit::<VATISTAS>(segs, p, vx, vy, vz),
@@ -471,7 +603,13 @@ pub fn unit_velocities(model: CoreModel, segs: &Segments, p: [f64; 3], vx: &mut 
 }
 
 #[inline(always)]
-fn dispatch_unit<const MODEL: u8>(s: &Segments, p: [f64; 3], vx: &mut [f64], vy: &mut [f64], vz: &mut [f64]) {
+fn dispatch_unit<const MODEL: u8>(
+    s: &Segments,
+    p: [f64; 3],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    vz: &mut [f64],
+) {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") {
@@ -485,15 +623,29 @@ fn dispatch_unit<const MODEL: u8>(s: &Segments, p: [f64; 3], vx: &mut [f64], vy:
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn unit_avx2<const MODEL: u8>(s: &Segments, p: [f64; 3], vx: &mut [f64], vy: &mut [f64], vz: &mut [f64]) {
+unsafe fn unit_avx2<const MODEL: u8>(
+    s: &Segments,
+    p: [f64; 3],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    vz: &mut [f64],
+) {
     unit_lanes::<MODEL>(s, p, vx, vy, vz)
 }
 
 #[inline(always)]
-fn unit_lanes<const MODEL: u8>(s: &Segments, p: [f64; 3], vx: &mut [f64], vy: &mut [f64], vz: &mut [f64]) {
+fn unit_lanes<const MODEL: u8>(
+    s: &Segments,
+    p: [f64; 3],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    vz: &mut [f64],
+) {
     let n = s.padded.min(vx.len()).min(vy.len()).min(vz.len());
     for i in 0..n {
-        let (x, y, z) = kernel::<MODEL>(p[0], p[1], p[2], s.xa[i], s.ya[i], s.za[i], s.xb[i], s.yb[i], s.zb[i], s.core[i]);
+        let (x, y, z) = kernel::<MODEL>(
+            p[0], p[1], p[2], s.xa[i], s.ya[i], s.za[i], s.xb[i], s.yb[i], s.zb[i], s.core[i],
+        );
         vx[i] = x * INV_FOUR_PI;
         vy[i] = y * INV_FOUR_PI;
         vz[i] = z * INV_FOUR_PI;
@@ -504,7 +656,12 @@ fn unit_lanes<const MODEL: u8>(s: &Segments, p: [f64; 3], vx: &mut [f64], vy: &m
 mod tests {
     use super::*;
 
-    const MODELS: [CoreModel; 4] = [CoreModel::Offset, CoreModel::Vatistas, CoreModel::LambOseen, CoreModel::Rankine];
+    const MODELS: [CoreModel; 4] = [
+        CoreModel::Offset,
+        CoreModel::Vatistas,
+        CoreModel::LambOseen,
+        CoreModel::Rankine,
+    ];
 
     /// Infinite straight vortex at distance h: v = Γ/(2π h) (Katz & Plotkin Eq. 2.71); a long
     /// segment approaches it, and every core model with r_c = 0 gives the plain law.
@@ -533,8 +690,17 @@ mod tests {
             for c in 0..3 {
                 assert!((v[c] - reference[c]).abs() < 1e-13, "{m:?}");
             }
-            let on_axis = segment_velocity(m, [0.7, 0.45, -0.05], a, b, Core { model: m }.parameter(0.05, 1.4));
-            assert!(on_axis.iter().all(|x| x.is_finite() && x.abs() < 1e-9), "{m:?} {on_axis:?}");
+            let on_axis = segment_velocity(
+                m,
+                [0.7, 0.45, -0.05],
+                a,
+                b,
+                Core { model: m }.parameter(0.05, 1.4),
+            );
+            assert!(
+                on_axis.iter().all(|x| x.is_finite() && x.abs() < 1e-9),
+                "{m:?} {on_axis:?}"
+            );
         }
     }
 
@@ -561,7 +727,11 @@ mod tests {
                 let v = velocity_at(m, &segs, p, cutoff);
                 let mut r = [0.0; 3];
                 for (a, b, g, c) in &raw {
-                    let mid = [0.5 * (a[0] + b[0]) - p[0], 0.5 * (a[1] + b[1]) - p[1], 0.5 * (a[2] + b[2]) - p[2]];
+                    let mid = [
+                        0.5 * (a[0] + b[0]) - p[0],
+                        0.5 * (a[1] + b[1]) - p[1],
+                        0.5 * (a[2] + b[2]) - p[2],
+                    ];
                     if let Some(cut) = cutoff {
                         if mid[0] * mid[0] + mid[1] * mid[1] + mid[2] * mid[2] > cut * cut {
                             continue;
@@ -573,7 +743,10 @@ mod tests {
                     }
                 }
                 for q in 0..3 {
-                    assert!((v[q] - r[q]).abs() < 1e-12 * (1.0 + r[q].abs()), "{m:?} {cutoff:?}: {v:?} vs {r:?}");
+                    assert!(
+                        (v[q] - r[q]).abs() < 1e-12 * (1.0 + r[q].abs()),
+                        "{m:?} {cutoff:?}: {v:?} vs {r:?}"
+                    );
                 }
             }
         }
@@ -582,7 +755,13 @@ mod tests {
     /// Semi-infinite filament at its start: half the infinite line, Γ/(4π h).
     #[test]
     fn semi_infinite_is_half_a_line() {
-        let v = semi_infinite_velocity(CoreModel::Offset, [0.0, 0.0, 3.0], [0.0; 3], [1.0, 0.0, 0.0], 0.0);
+        let v = semi_infinite_velocity(
+            CoreModel::Offset,
+            [0.0, 0.0, 3.0],
+            [0.0; 3],
+            [1.0, 0.0, 0.0],
+            0.0,
+        );
         assert!((v[1] + INV_FOUR_PI / 3.0).abs() < 1e-15);
     }
 }

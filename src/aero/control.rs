@@ -28,7 +28,12 @@ pub struct ControlGeom {
 }
 
 /// Finds the hinge row and columns of every control of a surface.
-pub fn build_controls(surface: usize, cfg: &SurfaceConfig, pf: &Planform) -> Result<Vec<ControlGeom>, AeroError> {
+#[allow(clippy::needless_range_loop)]
+pub fn build_controls(
+    surface: usize,
+    cfg: &SurfaceConfig,
+    pf: &Planform,
+) -> Result<Vec<ControlGeom>, AeroError> {
     let mut out = Vec::with_capacity(cfg.controls.len());
     let mut taken = vec![false; pf.n];
     for c in &cfg.controls {
@@ -52,15 +57,24 @@ pub fn build_controls(surface: usize, cfg: &SurfaceConfig, pf: &Planform) -> Res
             let f = mid.abs();
             if f >= c.span_fraction[0] && f <= c.span_fraction[1] {
                 if taken[j] {
-                    return Err(AeroError::ControlOverlap { control: c.name.clone(), column: j });
+                    return Err(AeroError::ControlOverlap {
+                        control: c.name.clone(),
+                        column: j,
+                    });
                 }
                 taken[j] = true;
-                let sign = if c.antisymmetric && mid < 0.0 { -1.0 } else { 1.0 };
+                let sign = if c.antisymmetric && mid < 0.0 {
+                    -1.0
+                } else {
+                    1.0
+                };
                 columns.push((j, sign));
             }
         }
         if columns.is_empty() {
-            return Err(AeroError::ControlWithoutPanels { control: c.name.clone() });
+            return Err(AeroError::ControlWithoutPanels {
+                control: c.name.clone(),
+            });
         }
         out.push(ControlGeom {
             name: c.name.clone(),
@@ -79,7 +93,10 @@ fn rotate_about(p: P3, o: P3, k: P3, angle: f64) -> P3 {
     let v = sub(p, o);
     let (s, c) = angle.sin_cos();
     let kv = cross(k, v);
-    let r = add(add(scale(v, c), scale(kv, s)), scale(k, dot(k, v) * (1.0 - c)));
+    let r = add(
+        add(scale(v, c), scale(kv, s)),
+        scale(k, dot(k, v) * (1.0 - c)),
+    );
     add(o, r)
 }
 

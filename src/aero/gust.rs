@@ -6,6 +6,9 @@
 //! inertial point `x_G`, and `x_front(t) = front_x_m + u_x t` where `u` is the free stream
 //! expressed in G (the air carries the gust). A constant gust is `w = A` everywhere.
 
+// Comparisons are written `!(x > limit)` on purpose: NaN must fail them.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use crate::plant_io::{GustCommand, GustKind};
 use nalgebra::{Matrix3, Vector3};
 
@@ -34,7 +37,8 @@ pub fn gust_velocity_a(
             let front = gust.front_x_m + u_g.x * time_s;
             let xi = front - x_g.x;
             if (0.0..=gust.length_m).contains(&xi) {
-                0.5 * gust.amplitude_m_s * (1.0 - (2.0 * std::f64::consts::PI * xi / gust.length_m).cos())
+                0.5 * gust.amplitude_m_s
+                    * (1.0 - (2.0 * std::f64::consts::PI * xi / gust.length_m).cos())
             } else {
                 0.0
             }
@@ -51,10 +55,17 @@ mod tests {
     /// Peak of the 1 − cos gust at ξ = L/2 is the amplitude; zero before the front arrives.
     #[test]
     fn one_minus_cosine_shape() {
-        let g = GustCommand { kind: GustKind::OneMinusCosine, amplitude_m_s: 2.0, length_m: 10.0, front_x_m: 0.0 };
+        let g = GustCommand {
+            kind: GustKind::OneMinusCosine,
+            amplitude_m_s: 2.0,
+            length_m: 10.0,
+            front_x_m: 0.0,
+        };
         let id = Matrix3::identity();
         let u = Vector3::new(5.0, 0.0, 0.0);
-        let at = |x: f64, t: f64| gust_velocity_a(&g, Vector3::new(x, 0.0, 0.0), &Vector3::zeros(), &id, &u, t).z;
+        let at = |x: f64, t: f64| {
+            gust_velocity_a(&g, Vector3::new(x, 0.0, 0.0), &Vector3::zeros(), &id, &u, t).z
+        };
         assert!((at(0.0, 1.0) - 2.0).abs() < 1e-12); // front at x = 5, ξ = 5 = L/2
         assert_eq!(at(6.0, 1.0), 0.0); // not reached yet
         assert!(at(-6.0, 1.0).abs() < 1e-12); // passed: ξ = 11 > L

@@ -13,6 +13,9 @@
 //! `A → B → C → D`, and the normal `n = (C − A) × (B − D)` normalised (upwards, +z, for a wing
 //! whose `j` runs to starboard); positive circulation on such a wing gives positive lift.
 
+// Comparisons are written `!(x > limit)` on purpose: NaN must fail them.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use crate::config::aero::{Spacing, SurfaceConfig};
 
 pub type P3 = [f64; 3];
@@ -136,7 +139,11 @@ pub fn build_planform(cfg: &SurfaceConfig) -> Planform {
         while k + 2 < ns && s > t[k + 1] {
             k += 1;
         }
-        let w = if t[k + 1] > t[k] { (s - t[k]) / (t[k + 1] - t[k]) } else { 0.0 };
+        let w = if t[k + 1] > t[k] {
+            (s - t[k]) / (t[k + 1] - t[k])
+        } else {
+            0.0
+        };
         let le = lerp(st[k].leading_edge_m, st[k + 1].leading_edge_m, w);
         let chord = st[k].chord_m + w * (st[k + 1].chord_m - st[k].chord_m);
         let twist = st[k].twist_rad + w * (st[k + 1].twist_rad - st[k].twist_rad);
@@ -239,7 +246,13 @@ pub struct ZeroArea {
 
 /// Recomputes ring corners, collocation points, normals, areas and force points from a grid
 /// and its velocities. Returns the first panel of (numerically) zero area.
-pub fn update_rings(m: usize, n: usize, grid: &[P3], grid_velocity: &[P3], r: &mut Rings) -> Result<(), ZeroArea> {
+pub fn update_rings(
+    m: usize,
+    n: usize,
+    grid: &[P3],
+    grid_velocity: &[P3],
+    r: &mut Rings,
+) -> Result<(), ZeroArea> {
     let w = n + 1;
     let g = |i: usize, j: usize| grid[i * w + j];
     for i in 0..=m {

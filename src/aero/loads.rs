@@ -30,7 +30,11 @@ use super::{AeroStage, AeroStepError, FlowState, SurfaceLoads, Uvlm};
 use nalgebra::Vector3;
 
 impl Uvlm {
-    pub(crate) fn compute_loads(&mut self, flow: &FlowState, dt_s: Option<f64>) -> Result<(), AeroStepError> {
+    pub(crate) fn compute_loads(
+        &mut self,
+        flow: &FlowState,
+        dt_s: Option<f64>,
+    ) -> Result<(), AeroStepError> {
         let rho = self.air_density_kg_m3;
         let k = self.k_total;
         let speed = flow.freestream_a.norm();
@@ -82,7 +86,12 @@ impl Uvlm {
                     let g_front = if i > 0 { gamma[kg - n] } else { 0.0 };
                     let g_left = if j > 0 { gamma[kg - 1] } else { 0.0 };
                     let g_right = if j + 1 < n { gamma[kg + 1] } else { 0.0 };
-                    let (a, b, cc, d) = (c[i * w + j], c[i * w + j + 1], c[(i + 1) * w + j + 1], c[(i + 1) * w + j]);
+                    let (a, b, cc, d) = (
+                        c[i * w + j],
+                        c[i * w + j + 1],
+                        c[(i + 1) * w + j + 1],
+                        c[(i + 1) * w + j],
+                    );
                     let w_left = if j == 0 { 1.0 } else { 0.5 };
                     let w_right = if j + 1 == n { 1.0 } else { 0.5 };
                     let mut f = scale(cross(v, sub(b, a)), g - g_front);

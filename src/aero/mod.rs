@@ -42,7 +42,11 @@ pub enum AeroError {
     NoSurfaces,
     /// A surface has no panels in one direction.
     #[error("surface `{surface}` has no panels ({chordwise} chordwise x {spanwise} spanwise)")]
-    NoPanels { surface: String, chordwise: usize, spanwise: usize },
+    NoPanels {
+        surface: String,
+        chordwise: usize,
+        spanwise: usize,
+    },
     /// The wake may keep no rows.
     #[error("the wake must keep at least one row (got wake_rows = 0)")]
     ZeroWakeRows,
@@ -57,7 +61,11 @@ pub enum AeroError {
     CollocationOnSegment { surface: String, panel: usize },
     /// A control's hinge does not fall strictly inside the chord of the lattice.
     #[error("control `{control}`: hinge at {hinge_chord_fraction} of the chord snaps to the leading or trailing edge with {chordwise_panels} chordwise panels")]
-    HingeOffGrid { control: String, hinge_chord_fraction: f64, chordwise_panels: usize },
+    HingeOffGrid {
+        control: String,
+        hinge_chord_fraction: f64,
+        chordwise_panels: usize,
+    },
     /// A control's span range holds no panel.
     #[error("control `{control}`: its span range contains no panel column")]
     ControlWithoutPanels { control: String },
@@ -98,7 +106,11 @@ pub enum AeroStepError {
     CollocationOnSegment { surface: u16, panel: u32 },
     /// A grid handed to `set_grid` has the wrong number of points.
     #[error("surface {surface}: grid has {got} points, expected {expected}")]
-    GridShape { surface: u16, expected: u32, got: u32 },
+    GridShape {
+        surface: u16,
+        expected: u32,
+        got: u32,
+    },
     /// No such surface.
     #[error("no surface {surface}")]
     UnknownSurface { surface: u16 },
@@ -295,10 +307,16 @@ impl Uvlm {
             return Err(AeroError::ZeroWakeRows);
         }
         if !(cfg.surface_core_radius_m.is_finite() && cfg.surface_core_radius_m >= 0.0) {
-            return Err(bad_length("aero.surface_core_radius_m", cfg.surface_core_radius_m));
+            return Err(bad_length(
+                "aero.surface_core_radius_m",
+                cfg.surface_core_radius_m,
+            ));
         }
         if !(cfg.wake_core_radius_m.is_finite() && cfg.wake_core_radius_m >= 0.0) {
-            return Err(bad_length("aero.wake_core_radius_m", cfg.wake_core_radius_m));
+            return Err(bad_length(
+                "aero.wake_core_radius_m",
+                cfg.wake_core_radius_m,
+            ));
         }
         if let Some(c) = cfg.cutoff_distance_m {
             if !(c.is_finite() && c > 0.0) {
@@ -314,7 +332,9 @@ impl Uvlm {
         {
             return Err(AeroError::BadFlight);
         }
-        let core = Core { model: cfg.core_model };
+        let core = Core {
+            model: cfg.core_model,
+        };
         let mut surfaces = Vec::with_capacity(cfg.surfaces.len());
         let mut controls = Vec::new();
         let mut offset = 0;
@@ -330,10 +350,12 @@ impl Uvlm {
             let (m, n) = (pf.m, pf.n);
             let mut rings = Rings::new(m, n);
             let zero_v = vec![[0.0; 3]; pf.grid.len()];
-            lattice::update_rings(m, n, &pf.grid, &zero_v, &mut rings).map_err(|z| AeroError::ZeroAreaPanel {
-                surface: sc.name.clone(),
-                i: z.i,
-                j: z.j,
+            lattice::update_rings(m, n, &pf.grid, &zero_v, &mut rings).map_err(|z| {
+                AeroError::ZeroAreaPanel {
+                    surface: sc.name.clone(),
+                    i: z.i,
+                    j: z.j,
+                }
             })?;
             let area: f64 = rings.area.iter().sum();
             let ref_area = sc.reference_area_m2.unwrap_or(area);
@@ -343,7 +365,11 @@ impl Uvlm {
                 name: sc.name.clone(),
                 m,
                 n,
-                reference_grid_v: pf.grid.iter().map(|p| Vector3::new(p[0], p[1], p[2])).collect(),
+                reference_grid_v: pf
+                    .grid
+                    .iter()
+                    .map(|p| Vector3::new(p[0], p[1], p[2]))
+                    .collect(),
                 grid: pf.grid.clone(),
                 grid_velocity: zero_v,
                 deflected: pf.grid.clone(),
@@ -422,17 +448,24 @@ impl Uvlm {
 
     /// Turns a step error into a construction error naming the surface.
     fn describe(&self, e: AeroStepError) -> AeroError {
-        let name = |s: u16| self.surfaces.get(s as usize).map(|x| x.name.clone()).unwrap_or_default();
+        let name = |s: u16| {
+            self.surfaces
+                .get(s as usize)
+                .map(|x| x.name.clone())
+                .unwrap_or_default()
+        };
         match e {
             AeroStepError::ZeroArea { surface, i, j } => AeroError::ZeroAreaPanel {
                 surface: name(surface),
                 i: i as usize,
                 j: j as usize,
             },
-            AeroStepError::CollocationOnSegment { surface, panel } => AeroError::CollocationOnSegment {
-                surface: name(surface),
-                panel: panel as usize,
-            },
+            AeroStepError::CollocationOnSegment { surface, panel } => {
+                AeroError::CollocationOnSegment {
+                    surface: name(surface),
+                    panel: panel as usize,
+                }
+            }
             other => AeroError::Step(other),
         }
     }
@@ -511,7 +544,11 @@ impl Uvlm {
                 });
             }
         }
-        if grid_a.iter().chain(grid_velocity_a).any(|p| !p.iter().all(|x| x.is_finite())) {
+        if grid_a
+            .iter()
+            .chain(grid_velocity_a)
+            .any(|p| !p.iter().all(|x| x.is_finite()))
+        {
             return Err(AeroStepError::NonFinite {
                 stage: AeroStage::Geometry,
                 surface: s as u16,
@@ -556,7 +593,11 @@ impl Uvlm {
         for (c, d) in self.deflection_rad.iter_mut().enumerate() {
             let lim = self.controls[c].max_deflection_rad;
             let v = deflection_rad.get(c).copied().unwrap_or(0.0);
-            let v = if v.is_finite() { v.clamp(-lim, lim) } else { 0.0 };
+            let v = if v.is_finite() {
+                v.clamp(-lim, lim)
+            } else {
+                0.0
+            };
             if *d != v {
                 *d = v;
                 self.geometry_dirty = true;
@@ -729,7 +770,13 @@ impl Uvlm {
         let p = [p_a.x, p_a.y, p_a.z];
         let mut v = biot_savart::velocity_at(self.model, &self.field_segs, p, self.cutoff_m);
         for leg in &self.legs {
-            let u = biot_savart::semi_infinite_velocity(self.model, p, leg.start, leg.dir, self.wake_core_m);
+            let u = biot_savart::semi_infinite_velocity(
+                self.model,
+                p,
+                leg.start,
+                leg.dir,
+                self.wake_core_m,
+            );
             for c in 0..3 {
                 v[c] += leg.gamma * u[c];
             }
@@ -752,13 +799,13 @@ impl Uvlm {
                 &mut s.panel_hinge,
                 &mut s.deflected,
             );
-            lattice::update_rings(s.m, s.n, &s.deflected, &s.grid_velocity, &mut s.rings).map_err(|z| {
-                AeroStepError::ZeroArea {
+            lattice::update_rings(s.m, s.n, &s.deflected, &s.grid_velocity, &mut s.rings).map_err(
+                |z| AeroStepError::ZeroArea {
                     surface: si as u16,
                     i: z.i as u32,
                     j: z.j as u32,
-                }
-            })?;
+                },
+            )?;
             for (fp, p) in s.force_points.iter_mut().zip(&s.rings.force_point) {
                 *fp = Vector3::new(p[0], p[1], p[2]);
             }
@@ -771,7 +818,13 @@ impl Uvlm {
     /// Air velocity at every collocation point (free stream, gust, body motion, grid motion).
     fn evaluate_air_at_collocation(&mut self, flow: &FlowState) {
         for s in &self.surfaces {
-            for (k, (c, gv)) in s.rings.colloc.iter().zip(&s.rings.colloc_velocity).enumerate() {
+            for (k, (c, gv)) in s
+                .rings
+                .colloc
+                .iter()
+                .zip(&s.rings.colloc_velocity)
+                .enumerate()
+            {
                 let v = air_velocity(flow, *c, *gv, true);
                 self.air_colloc[s.ring_offset + k] = v;
             }
@@ -811,7 +864,11 @@ pub(crate) fn air_velocity(flow: &FlowState, x: P3, grid_velocity: P3, with_gust
             flow.time_s,
         );
     }
-    [v.x - grid_velocity[0], v.y - grid_velocity[1], v.z - grid_velocity[2]]
+    [
+        v.x - grid_velocity[0],
+        v.y - grid_velocity[1],
+        v.z - grid_velocity[2],
+    ]
 }
 
 fn check_flow(flow: &FlowState) -> Result<(), AeroStepError> {

@@ -11,11 +11,14 @@
 //! place, with its work memory allocated once at construction, and only when the geometry
 //! changed. The same pass stores, per collocation point, the velocity vectors the bound rings
 //! induce that the loads need: all rings of the other surfaces, and the chordwise (trailing)
-//! segments of the own surface (Katz & Plotkin's `w_ind`, for induced drag).
+//! and trailing-edge segments of the own surface (Katz & Plotkin's `w_ind`, for induced drag).
 //!
 //! Steady solution: the wake of each strip carries its trailing-edge circulation, so its unit
 //! influence is added to the column of that trailing-edge ring (a second matrix, factorised
 //! when a steady solution is asked for).
+
+// Comparisons are written `!(x > limit)` on purpose: NaN must fail them.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use super::biot_savart;
 use super::lattice::{dot, norm, sub, P3};
@@ -53,7 +56,9 @@ pub struct Solver {
 
 impl std::fmt::Debug for Solver {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Solver").field("k", &self.k).finish_non_exhaustive()
+        f.debug_struct("Solver")
+            .field("k", &self.k)
+            .finish_non_exhaustive()
     }
 }
 
@@ -83,22 +88,46 @@ impl Solver {
     }
 
     /// Factorises `aic + fold` (row-major sources) into `lu`, column-major. Checks the pivots.
-    fn factor_into(k: usize, src: &[f64], lu: &mut [f64], perm: &mut [usize], perm_inv: &mut [usize], stack: &mut MemBuffer) -> Result<(), AeroStepError> {
+    fn factor_into(
+        k: usize,
+        src: &[f64],
+        lu: &mut [f64],
+        perm: &mut [usize],
+        perm_inv: &mut [usize],
+        stack: &mut MemBuffer,
+    ) -> Result<(), AeroStepError> {
         let a = MatRef::from_row_major_slice(src, k, k);
         let mut m = MatMut::from_column_major_slice_mut(lu, k, k);
         m.copy_from(a);
-        let _ = factor::lu_in_place(m.rb_mut(), perm, perm_inv, Par::Seq, MemStack::new(stack), Default::default());
+        let _ = factor::lu_in_place(
+            m.rb_mut(),
+            perm,
+            perm_inv,
+            Par::Seq,
+            MemStack::new(stack),
+            Default::default(),
+        );
         let scale = src.iter().fold(0.0f64, |acc, x| acc.max(x.abs()));
         for i in 0..k {
             let d = lu[i * k + i];
             if !(d.abs() > 1e-13 * scale) {
-                return Err(AeroStepError::Singular { pivot: i as u32, value: d });
+                return Err(AeroStepError::Singular {
+                    pivot: i as u32,
+                    value: d,
+                });
             }
         }
         Ok(())
     }
 
-    fn solve_with(k: usize, lu: &[f64], perm: &[usize], perm_inv: &[usize], rhs: &mut [f64], stack: &mut MemBuffer) {
+    fn solve_with(
+        k: usize,
+        lu: &[f64],
+        perm: &[usize],
+        perm_inv: &[usize],
+        rhs: &mut [f64],
+        stack: &mut MemBuffer,
+    ) {
         let lu = MatRef::from_column_major_slice(lu, k, k);
         let p = faer::perm::PermRef::new_checked(perm, perm_inv, k);
         let r = MatMut::from_column_major_slice_mut(rhs, k, 1);
@@ -111,7 +140,13 @@ use faer::reborrow::ReborrowMut;
 /// Lists the bound segments of one surface in the order [`Uvlm::fill_bound_segments`] fills them:
 /// spanwise segments `R(i, j) → R(i, j+1)` (`i = 0..=m`), then chordwise segments
 /// `R(i, g) → R(i+1, g)` (`g = 0..=n`).
-pub(crate) fn enumerate_bound_segments(surface: usize, m: usize, n: usize, offset: usize, out: &mut Vec<BoundSegment>) {
+pub(crate) fn enumerate_bound_segments(
+    surface: usize,
+    m: usize,
+    n: usize,
+    offset: usize,
+    out: &mut Vec<BoundSegment>,
+) {
     let ring = |i: usize, j: usize| offset + i * n + j;
     for i in 0..=m {
         for j in 0..n {
@@ -197,7 +232,9 @@ impl Uvlm {
                         });
                     }
                 }
-                biot_savart::unit_velocities(self.model, segs, *p, &mut sv.vx, &mut sv.vy, &mut sv.vz);
+                biot_savart::unit_velocities(
+                    self.model, segs, *p, &mut sv.vx, &mut sv.vy, &mut sv.vz,
+                );
                 let row = &mut sv.aic[kg * k..(kg + 1) * k];
                 for (i, info) in self.bound_info.iter().enumerate() {
                     let v = [sv.vx[i], sv.vy[i], sv.vz[i]];
@@ -210,7 +247,10 @@ impl Uvlm {
                     }
                 }
                 for (i, info) in self.bound_info.iter().enumerate() {
-                    if info.surface == ts && !info.chordwise {
+                    // Own spanwise bound vortices are left out of the loads' velocity, except
+                    // the trailing-edge segments: with the wake's first segment they form the
+                    // force-free shed vortex (zero in a steady state).
+                    if info.surface == ts && !info.chordwise && info.plus != usize::MAX {
                         continue;
                     }
                     for c in 0..3 {
@@ -232,7 +272,14 @@ impl Uvlm {
                 surface: u16::MAX,
             });
         }
-        Solver::factor_into(k, &sv.aic, &mut sv.lu, &mut sv.perm, &mut sv.perm_inv, &mut sv.stack)
+        Solver::factor_into(
+            k,
+            &sv.aic,
+            &mut sv.lu,
+            &mut sv.perm,
+            &mut sv.perm_inv,
+            &mut sv.stack,
+        )
     }
 
     /// Solves `A Γ = −(v_air + v_wake)·n` for the bound circulations.
@@ -247,7 +294,14 @@ impl Uvlm {
             }
         }
         let sv = &mut self.solver;
-        Solver::solve_with(k, &sv.lu, &sv.perm, &sv.perm_inv, &mut sv.rhs, &mut sv.stack);
+        Solver::solve_with(
+            k,
+            &sv.lu,
+            &sv.perm,
+            &sv.perm_inv,
+            &mut sv.rhs,
+            &mut sv.stack,
+        );
         if !sv.rhs.iter().all(|x| x.is_finite()) {
             return Err(AeroStepError::NonFinite {
                 stage: AeroStage::Solve,
@@ -270,7 +324,11 @@ impl Uvlm {
         self.horseshoe_dir = super::wake::horseshoe_direction(flow);
         let dir = self.horseshoe_dir;
         for s in 0..self.surfaces.len() {
-            let (m, n, off) = (self.surfaces[s].m, self.surfaces[s].n, self.surfaces[s].ring_offset);
+            let (m, n, off) = (
+                self.surfaces[s].m,
+                self.surfaces[s].n,
+                self.surfaces[s].ring_offset,
+            );
             let rows = self.surfaces[s].wake.rows;
             let w = n + 1;
             for j in 0..n {
@@ -280,11 +338,28 @@ impl Uvlm {
                 let leg_b = self.surfaces[s].wake.points[rows * w + j + 1];
                 for t in &self.surfaces {
                     for (kl, (p, nrm)) in t.rings.colloc.iter().zip(&t.rings.normal).enumerate() {
-                        let mut v = biot_savart::velocity_at(self.model, &self.strip_segs, *p, self.cutoff_m);
+                        let mut v = biot_savart::velocity_at(
+                            self.model,
+                            &self.strip_segs,
+                            *p,
+                            self.cutoff_m,
+                        );
                         if self.horseshoe {
                             // Legs: +1 at column j+1, −1 at column j (ring orientation).
-                            let ua = biot_savart::semi_infinite_velocity(self.model, *p, [leg_a.x, leg_a.y, leg_a.z], dir, self.wake_core_m);
-                            let ub = biot_savart::semi_infinite_velocity(self.model, *p, [leg_b.x, leg_b.y, leg_b.z], dir, self.wake_core_m);
+                            let ua = biot_savart::semi_infinite_velocity(
+                                self.model,
+                                *p,
+                                [leg_a.x, leg_a.y, leg_a.z],
+                                dir,
+                                self.wake_core_m,
+                            );
+                            let ub = biot_savart::semi_infinite_velocity(
+                                self.model,
+                                *p,
+                                [leg_b.x, leg_b.y, leg_b.z],
+                                dir,
+                                self.wake_core_m,
+                            );
                             for c in 0..3 {
                                 v[c] += ub[c] - ua[c];
                             }
@@ -295,7 +370,14 @@ impl Uvlm {
             }
         }
         let sv = &mut self.solver;
-        let result = Solver::factor_into(k, &sv.folded, &mut sv.lu_steady, &mut sv.perm_steady, &mut sv.perm_inv_steady, &mut sv.stack);
+        let result = Solver::factor_into(
+            k,
+            &sv.folded,
+            &mut sv.lu_steady,
+            &mut sv.perm_steady,
+            &mut sv.perm_inv_steady,
+            &mut sv.stack,
+        );
         result?;
         for s in &self.surfaces {
             for (kl, nrm) in s.rings.normal.iter().enumerate() {
@@ -304,7 +386,14 @@ impl Uvlm {
             }
         }
         let sv = &mut self.solver;
-        Solver::solve_with(k, &sv.lu_steady, &sv.perm_steady, &sv.perm_inv_steady, &mut sv.rhs, &mut sv.stack);
+        Solver::solve_with(
+            k,
+            &sv.lu_steady,
+            &sv.perm_steady,
+            &sv.perm_inv_steady,
+            &mut sv.rhs,
+            &mut sv.stack,
+        );
         if !sv.rhs.iter().all(|x| x.is_finite()) {
             return Err(AeroStepError::NonFinite {
                 stage: AeroStage::Solve,

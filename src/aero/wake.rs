@@ -71,7 +71,11 @@ impl Wake {
 impl Uvlm {
     /// Convects every wake point for `dt_s` with the frozen or free velocity, then sheds a new
     /// row carrying the current (previous-step) trailing-edge circulation and truncates.
-    pub(crate) fn convect_and_shed(&mut self, flow: &FlowState, dt_s: f64) -> Result<(), AeroStepError> {
+    pub(crate) fn convect_and_shed(
+        &mut self,
+        flow: &FlowState,
+        dt_s: f64,
+    ) -> Result<(), AeroStepError> {
         // Gather the points to move.
         let mut np = 0;
         for s in &self.surfaces {
@@ -89,7 +93,13 @@ impl Uvlm {
             self.build_wake_segments(true);
             self.build_field_segments();
             let (model, cutoff, rc) = (self.model, self.cutoff_m, self.wake_core_m);
-            biot_savart::add_velocities(model, &self.field_segs, &self.points[..np], cutoff, &mut self.point_velocity[..np]);
+            biot_savart::add_velocities(
+                model,
+                &self.field_segs,
+                &self.points[..np],
+                cutoff,
+                &mut self.point_velocity[..np],
+            );
             self.add_leg_velocities(np);
             let _ = rc;
         }
@@ -115,7 +125,10 @@ impl Uvlm {
             let te = s.ring_offset + (s.m - 1) * n;
             s.wake.gamma[..n].copy_from_slice(&self.gamma[te..te + n]);
             let count = (s.wake.rows + 1) * w;
-            if !s.wake.points[..count].iter().all(|p| p.iter().all(|x| x.is_finite())) {
+            if !s.wake.points[..count]
+                .iter()
+                .all(|p| p.iter().all(|x| x.is_finite()))
+            {
                 return Err(AeroStepError::NonFinite {
                     stage: AeroStage::Wake,
                     surface: si as u16,
@@ -127,7 +140,11 @@ impl Uvlm {
 
     /// Lays out the steady wake: row 0 on the trailing edge, each next row where the frozen
     /// velocity carries the previous one in `dt_s`, `max_rows` rows.
-    pub(crate) fn lay_out_steady_wake(&mut self, flow: &FlowState, dt_s: f64) -> Result<(), AeroStepError> {
+    pub(crate) fn lay_out_steady_wake(
+        &mut self,
+        flow: &FlowState,
+        dt_s: f64,
+    ) -> Result<(), AeroStepError> {
         for (si, s) in self.surfaces.iter_mut().enumerate() {
             s.wake.attach(&s.rings.corner, s.m, s.n);
             let w = s.n + 1;
@@ -139,7 +156,10 @@ impl Uvlm {
                 }
             }
             s.wake.rows = s.wake.max_rows;
-            if !s.wake.points[..(s.wake.rows + 1) * w].iter().all(|p| p.iter().all(|x| x.is_finite())) {
+            if !s.wake.points[..(s.wake.rows + 1) * w]
+                .iter()
+                .all(|p| p.iter().all(|x| x.is_finite()))
+            {
                 return Err(AeroStepError::NonFinite {
                     stage: AeroStage::Wake,
                     surface: si as u16,
@@ -193,7 +213,11 @@ impl Uvlm {
             }
             if self.horseshoe {
                 for c in 0..=n {
-                    let left = if c > 0 { g[(rows - 1) * n + c - 1] } else { 0.0 };
+                    let left = if c > 0 {
+                        g[(rows - 1) * n + c - 1]
+                    } else {
+                        0.0
+                    };
                     let right = if c < n { g[(rows - 1) * n + c] } else { 0.0 };
                     self.legs.push(Leg {
                         start: pt(rows, c),
@@ -213,13 +237,31 @@ impl Uvlm {
         f.clear();
         let b = &self.bound_segs;
         for (i, info) in self.bound_info.iter().enumerate() {
-            let gp = if info.plus != usize::MAX { self.gamma[info.plus] } else { 0.0 };
-            let gm = if info.minus != usize::MAX { self.gamma[info.minus] } else { 0.0 };
-            f.push([b.xa[i], b.ya[i], b.za[i]], [b.xb[i], b.yb[i], b.zb[i]], gp - gm, b.core[i]);
+            let gp = if info.plus != usize::MAX {
+                self.gamma[info.plus]
+            } else {
+                0.0
+            };
+            let gm = if info.minus != usize::MAX {
+                self.gamma[info.minus]
+            } else {
+                0.0
+            };
+            f.push(
+                [b.xa[i], b.ya[i], b.za[i]],
+                [b.xb[i], b.yb[i], b.zb[i]],
+                gp - gm,
+                b.core[i],
+            );
         }
         let w = &self.wake_segs;
         for i in 0..w.len() {
-            f.push([w.xa[i], w.ya[i], w.za[i]], [w.xb[i], w.yb[i], w.zb[i]], w.gamma[i], w.core[i]);
+            f.push(
+                [w.xa[i], w.ya[i], w.za[i]],
+                [w.xb[i], w.yb[i], w.zb[i]],
+                w.gamma[i],
+                w.core[i],
+            );
         }
         f.seal();
     }
@@ -255,7 +297,13 @@ impl Uvlm {
         }
         self.point_velocity[..np].fill([0.0; 3]);
         if !self.wake_segs.is_empty() {
-            biot_savart::add_velocities(self.model, &self.wake_segs, &self.points[..np], self.cutoff_m, &mut self.point_velocity[..np]);
+            biot_savart::add_velocities(
+                self.model,
+                &self.wake_segs,
+                &self.points[..np],
+                self.cutoff_m,
+                &mut self.point_velocity[..np],
+            );
         }
         self.add_leg_velocities(np);
         // Surfaces are stored in global ring order, so the points are too.

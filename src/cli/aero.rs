@@ -32,7 +32,9 @@ pub fn run(args: &AeroArgs) -> anyhow::Result<()> {
         .with_context(|| format!("{}: the aero command needs a [flight] section", cfg.origin))?;
     let alpha_rad = match args.alpha_deg {
         Some(a) if a.is_finite() && a.abs() <= 90.0 => a.to_radians(),
-        Some(a) => anyhow::bail!("--alpha-deg must be a finite number of degrees within ±90 (got {a})"),
+        Some(a) => {
+            anyhow::bail!("--alpha-deg must be a finite number of degrees within ±90 (got {a})")
+        }
         None => flight.alpha_rad,
     };
     let mut uvlm = Uvlm::new(aero, &flight)?;
@@ -41,7 +43,9 @@ pub fn run(args: &AeroArgs) -> anyhow::Result<()> {
     let dt_s = uvlm.reference_chord_m(0) / m0 as f64 / flight.airspeed_m_s;
     uvlm.solve_steady(&flow, dt_s)?;
     let q = 0.5 * flight.air_density_kg_m3 * flight.airspeed_m_s * flight.airspeed_m_s;
-    let total_lift: f64 = (0..uvlm.surface_count()).map(|s| uvlm.surface_loads(s).lift_n).sum();
+    let total_lift: f64 = (0..uvlm.surface_count())
+        .map(|s| uvlm.surface_loads(s).lift_n)
+        .sum();
     let cl = total_lift / (q * uvlm.reference_area_m2(0));
     if args.config.json {
         let surfaces: Vec<serde_json::Value> = (0..uvlm.surface_count())
@@ -57,8 +61,16 @@ pub fn run(args: &AeroArgs) -> anyhow::Result<()> {
             .collect();
         println!("{}", serde_json::json!({ "cl": cl, "surfaces": surfaces }));
     } else {
-        println!("{} at V = {} m/s, alpha = {:.3} deg", cfg.title, flight.airspeed_m_s, alpha_rad.to_degrees());
-        println!("{:<16} {:>6} {:>10} {:>10} {:>12} {:>10} {:>12}", "surface", "panels", "area m2", "cl", "cd_induced", "cm", "lift N");
+        println!(
+            "{} at V = {} m/s, alpha = {:.3} deg",
+            cfg.title,
+            flight.airspeed_m_s,
+            alpha_rad.to_degrees()
+        );
+        println!(
+            "{:<16} {:>6} {:>10} {:>10} {:>12} {:>10} {:>12}",
+            "surface", "panels", "area m2", "cl", "cd_induced", "cm", "lift N"
+        );
         for s in 0..uvlm.surface_count() {
             let l = uvlm.surface_loads(s);
             let (m, n) = uvlm.grid_shape(s);

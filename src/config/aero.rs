@@ -3,6 +3,9 @@
 //!
 //! Geometry is given in the body frame `a` (x aft along the free stream, y to starboard, z up).
 
+// Comparisons are written `!(x > limit)` on purpose: NaN must fail them.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use super::Violations;
 use serde::Deserialize;
 
@@ -196,11 +199,24 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
             v.push(format!("{p}.name"), "must not be empty");
         }
         if names.contains(&s.name.as_str()) {
-            v.push(format!("{p}.name"), format!("must be unique (got `{}` twice)", s.name));
+            v.push(
+                format!("{p}.name"),
+                format!("must be unique (got `{}` twice)", s.name),
+            );
         }
         names.push(&s.name);
-        v.count_in(&format!("{p}.chordwise_panels"), s.chordwise_panels, 1, MAX_PANELS_PER_DIRECTION);
-        v.count_in(&format!("{p}.spanwise_panels"), s.spanwise_panels, 1, MAX_PANELS_PER_DIRECTION);
+        v.count_in(
+            &format!("{p}.chordwise_panels"),
+            s.chordwise_panels,
+            1,
+            MAX_PANELS_PER_DIRECTION,
+        );
+        v.count_in(
+            &format!("{p}.spanwise_panels"),
+            s.spanwise_panels,
+            1,
+            MAX_PANELS_PER_DIRECTION,
+        );
         if s.stations.len() < 2 {
             v.push(
                 format!("{p}.stations"),
@@ -210,9 +226,19 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
         let mut stations = Vec::with_capacity(s.stations.len());
         for (i, st) in s.stations.iter().enumerate() {
             let sp = format!("{p}.stations.{i}");
-            v.finite_vec(&format!("{sp}.leading_edge_m"), &st.leading_edge_m, "metres");
+            v.finite_vec(
+                &format!("{sp}.leading_edge_m"),
+                &st.leading_edge_m,
+                "metres",
+            );
             v.positive(&format!("{sp}.chord_m"), st.chord_m, "metres");
-            v.in_range(&format!("{sp}.twist_deg"), st.twist_deg, -90.0, 90.0, "degrees");
+            v.in_range(
+                &format!("{sp}.twist_deg"),
+                st.twist_deg,
+                -90.0,
+                90.0,
+                "degrees",
+            );
             stations.push(Station {
                 leading_edge_m: st.leading_edge_m,
                 chord_m: st.chord_m,
@@ -261,7 +287,10 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
                 v.push(format!("{cp}.name"), "must not be empty");
             }
             if control_names.contains(&ctl.name.as_str()) {
-                v.push(format!("{cp}.name"), format!("must be unique (got `{}` twice)", ctl.name));
+                v.push(
+                    format!("{cp}.name"),
+                    format!("must be unique (got `{}` twice)", ctl.name),
+                );
             }
             control_names.push(&ctl.name);
             let h = ctl.hinge_chord_fraction;
@@ -272,7 +301,12 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
                 );
             }
             let [a, b] = ctl.span_fraction;
-            if !(a.is_finite() && b.is_finite() && (0.0..=1.0).contains(&a) && (0.0..=1.0).contains(&b) && a < b) {
+            if !(a.is_finite()
+                && b.is_finite()
+                && (0.0..=1.0).contains(&a)
+                && (0.0..=1.0).contains(&b)
+                && a < b)
+            {
                 v.push(
                     format!("{cp}.span_fraction"),
                     format!("must be [start, end] with 0 <= start < end <= 1 (got [{a}, {b}])"),
@@ -285,7 +319,13 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
                 );
             }
             let max_deg = ctl.max_deflection_deg.unwrap_or(DEFAULT_MAX_DEFLECTION_DEG);
-            v.in_range(&format!("{cp}.max_deflection_deg"), max_deg, 0.0, 89.0, "degrees");
+            v.in_range(
+                &format!("{cp}.max_deflection_deg"),
+                max_deg,
+                0.0,
+                89.0,
+                "degrees",
+            );
             controls.push(ControlConfig {
                 name: ctl.name.clone(),
                 hinge_chord_fraction: h,
@@ -314,9 +354,17 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
         v.positive(&format!("{path}.cutoff_distance_m"), c, "metres");
     }
     let surface_core_radius_m = raw.surface_core_radius_m.unwrap_or(0.0);
-    v.non_negative(&format!("{path}.surface_core_radius_m"), surface_core_radius_m, "metres");
+    v.non_negative(
+        &format!("{path}.surface_core_radius_m"),
+        surface_core_radius_m,
+        "metres",
+    );
     let wake_core_radius_m = raw.wake_core_radius_m.unwrap_or(0.0);
-    v.non_negative(&format!("{path}.wake_core_radius_m"), wake_core_radius_m, "metres");
+    v.non_negative(
+        &format!("{path}.wake_core_radius_m"),
+        wake_core_radius_m,
+        "metres",
+    );
     (v.len() == n0).then(|| AeroConfig {
         surfaces,
         wake_rows,

@@ -14,7 +14,13 @@ pub fn config(text: &str) -> Config {
 
 /// A flat rectangular wing of chord 1 m and aspect ratio `ar`, mirrored, `m x n` panels
 /// (n per half-span), with extra `[aero]` lines.
-pub fn rect_wing_toml(ar: f64, m: usize, n_half: usize, spanwise_spacing: &str, aero_extra: &str) -> String {
+pub fn rect_wing_toml(
+    ar: f64,
+    m: usize,
+    n_half: usize,
+    spanwise_spacing: &str,
+    aero_extra: &str,
+) -> String {
     format!(
         r#"
 [flight]
