@@ -179,7 +179,7 @@ pub struct SurfaceLoads {
     pub lift_n: f64,
     /// Induced drag, along the free stream `e_D = unit(freestream_a)`, N.
     pub drag_induced_n: f64,
-    /// Side force along `e_L × e_D`... reported as the y component of the force, N.
+    /// Side force: the y component of the total force in a, N.
     pub side_n: f64,
     /// Lift coefficient `L / (q S)`.
     pub cl: f64,

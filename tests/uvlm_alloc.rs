@@ -1,0 +1,110 @@
+//! The step path allocates nothing (issue 3, "no allocation per step"; common rules: the step
+//! path has no allocation): a counting global allocator watches `set_grid`,
+//! `set_control_deflections` and `step` — frozen and free wake, with a horseshoe, a cut-off,
+//! a gust, a control deflection and a deformed grid that forces re-assembly and
+//! re-factorisation — after construction and one warm-up step.
+
+use aeroplant::aero::{FlowState, Uvlm};
+use aeroplant::plant_io::{GustCommand, GustKind};
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+struct Counting;
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn step_path_does_not_allocate() {
+    for convection in ["frozen", "free"] {
+        let text = format!(
+            r#"
+[flight]
+airspeed_m_s = 15.0
+air_density_kg_m3 = 1.1
+alpha_deg = 3.0
+sideslip_deg = 2.0
+gravity_m_s2 = 0.0
+[aero]
+wake_rows = 12
+wake_convection = "{convection}"
+wake_horseshoe = true
+cutoff_distance_m = 30.0
+wake_core_radius_m = 0.02
+[[aero.surfaces]]
+name = "wing"
+stations = [{{ leading_edge_m = [0.0, 0.0, 0.0], chord_m = 1.0, twist_deg = 1.0 }},
+            {{ leading_edge_m = [0.3, 3.0, 0.3], chord_m = 0.6, twist_deg = -1.0 }}]
+chordwise_panels = 4
+spanwise_panels = 5
+mirror = true
+[[aero.surfaces.controls]]
+name = "aileron"
+hinge_chord_fraction = 0.75
+span_fraction = [0.5, 1.0]
+antisymmetric = true
+[[aero.surfaces]]
+name = "tail"
+stations = [{{ leading_edge_m = [4.0, 0.0, 0.2], chord_m = 0.5, twist_deg = 0.0 }},
+            {{ leading_edge_m = [4.0, 1.0, 0.2], chord_m = 0.5, twist_deg = 0.0 }}]
+chordwise_panels = 2
+spanwise_panels = 2
+mirror = true
+"#
+        );
+        let cfg = match aeroplant::config::from_str(&text, "alloc") {
+            Ok(c) => c,
+            Err(e) => panic!("{e}"),
+        };
+        let flight = cfg.flight.unwrap();
+        let mut u = Uvlm::new(cfg.aero.as_ref().unwrap(), &flight).unwrap();
+        let mut grid = u.reference_grid_a(0).to_vec();
+        let mut vel = vec![nalgebra::Vector3::zeros(); grid.len()];
+        let mut flow = FlowState::steady(&flight);
+        flow.gust = GustCommand {
+            kind: GustKind::OneMinusCosine,
+            amplitude_m_s: 1.0,
+            length_m: 5.0,
+            front_x_m: 0.0,
+        };
+        u.step(&flow, 0.02).unwrap();
+        COUNTING.store(true, Ordering::SeqCst);
+        for n in 0..20 {
+            for (k, (p, v)) in grid.iter_mut().zip(vel.iter_mut()).enumerate() {
+                p.z += 1e-3 * (k as f64 * 0.1 + n as f64).sin();
+                v.z = 0.01 * (n as f64).cos();
+            }
+            u.set_grid(0, &grid, &vel).unwrap();
+            u.set_control_deflections(&[0.01 * n as f64]);
+            flow.time_s = n as f64 * 0.02;
+            let info = u.step(&flow, 0.02).unwrap();
+            assert!(info.refactored);
+        }
+        COUNTING.store(false, Ordering::SeqCst);
+        let count = ALLOCATIONS.swap(0, Ordering::SeqCst);
+        assert_eq!(count, 0, "{convection}: {count} allocations in 20 steps");
+    }
+}
