@@ -226,3 +226,17 @@ fn stepping_from_steady_state_has_no_transient() {
         assert!((l / l0 - 1.0).abs() < 1e-9, "{l} vs {l0}");
     }
 }
+
+/// Slow: the amplitude error at k = 0.5 falls with chordwise refinement (first order in the
+/// panel chord, see [`plunge_vs_theodorsen`]): 32 chordwise panels halve the 16-panel error
+/// within a factor 1.5 and stay within 2.5 % / 1° of Theodorsen.
+/// Run: `cargo test --release --test uvlm_unsteady -- --ignored`.
+#[test]
+#[ignore]
+fn harmonic_plunge_k05_converges_with_chordwise_panels() {
+    let (r16, _) = plunge_vs_theodorsen(0.5, Complex(0.5979, -0.1507), 16, 400);
+    let (r32, p32) = plunge_vs_theodorsen(0.5, Complex(0.5979, -0.1507), 32, 800);
+    let (e16, e32) = (r16 - 1.0, r32 - 1.0);
+    println!("k = 0.5 amplitude error: 16 panels {e16:.4}, 32 panels {e32:.4}");
+    assert!(e32.abs() < e16.abs() / 1.5 && e32.abs() < 0.025 && p32.abs() < 1.0);
+}
