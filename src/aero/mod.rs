@@ -173,6 +173,8 @@ pub struct StepInfo {
     pub refactored: bool,
     /// Wake rows kept after the step, per surface (first `MAX_SURFACES`).
     pub wake_rows: [u32; crate::plant_io::MAX_SURFACES],
+    /// Wall-clock time of the wake stage (convection and shedding), ns.
+    pub wake_ns: u64,
 }
 
 /// Loads of one surface.
@@ -621,6 +623,7 @@ impl Uvlm {
             self.update_geometry()?;
         }
         // Wake: convect with the state at the start of the step, then shed.
+        let wake_start = std::time::Instant::now();
         if self.has_solution {
             self.convect_and_shed(flow, dt_s)?;
         } else {
@@ -628,6 +631,7 @@ impl Uvlm {
                 s.wake.attach(&s.rings.corner, s.m, s.n);
             }
         }
+        let wake_ns = wake_start.elapsed().as_nanos();
         self.gamma_prev.copy_from_slice(&self.gamma);
         self.evaluate_air_at_collocation(flow);
         self.build_wake_segments(false);
@@ -639,6 +643,7 @@ impl Uvlm {
         self.last_dt_s = dt_s;
         let mut info = StepInfo {
             refactored,
+            wake_ns: wake_ns as u64,
             ..StepInfo::default()
         };
         for (w, s) in info.wake_rows.iter_mut().zip(&self.surfaces) {

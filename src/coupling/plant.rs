@@ -775,7 +775,7 @@ impl Plant for CoupledPlant {
         self.controls_rad[..nc].copy_from_slice(&inputs.control_deflection_rad[..nc]);
         self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
         let flow = flow_state(&kin, t_s, inputs.gust);
-        self.uvlm.step(&flow, self.dt_s).map_err(|e| match e {
+        let aero_info = self.uvlm.step(&flow, self.dt_s).map_err(|e| match e {
             crate::aero::AeroStepError::Singular { .. } => StepError::AeroSingular,
             _ => StepError::NonFinite {
                 stage: Stage::AeroSolve,
@@ -832,8 +832,8 @@ impl Plant for CoupledPlant {
         self.step_index = next;
         self.fill_outputs(&kin, out);
         out.stage_times.structure_ns = structure_ns;
-        out.stage_times.aero_solve_ns = aero_ns;
-        out.stage_times.wake_ns = 0;
+        out.stage_times.wake_ns = aero_info.wake_ns;
+        out.stage_times.aero_solve_ns = aero_ns.saturating_sub(aero_info.wake_ns);
         Ok(())
     }
 }
