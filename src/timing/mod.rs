@@ -1,1 +1,42 @@
-//! See the crate documentation.
+//! Clocks, latency histograms, the machine's timer floor and the environment record.
+//!
+//! - [`clock`]: the monotonic clock the executive is given ([`Clock`]); [`MonotonicClock`] reads
+//!   `CLOCK_MONOTONIC` (the same clock in every process, so publish times compare across
+//!   processes), [`MockClock`] is advanced by hand in tests.
+//! - [`histograms`]: [`Recorders`], hdrhistogram recorders built once with fixed bounds that record
+//!   without allocating, and [`Percentiles`] (p50, p90, p99, p99.9, max, count).
+//! - [`floor`]: the timer floor, empty ticks at the serving period measuring wake-up lateness.
+//! - [`env`]: kernel, real-time patch, scheduling policy, CPU affinity and memory locking actually
+//!   granted.
+//! - [`writer`]: the report thread; everything written to files goes through its crossbeam channel,
+//!   never from the step thread.
+
+pub mod clock;
+pub mod env;
+pub mod floor;
+pub mod histograms;
+pub mod writer;
+
+pub use clock::{Clock, MockClock, MonotonicClock};
+pub use env::Environment;
+pub use floor::{timer_floor, FloorReport};
+pub use histograms::{Percentiles, Recorders};
+
+/// Errors of the timing area.
+#[derive(Debug, thiserror::Error)]
+pub enum TimingError {
+    /// A histogram could not be created with the requested bounds.
+    #[error("cannot create a histogram with bounds 1..={highest} and 3 significant figures: {source}")]
+    Histogram {
+        highest: u64,
+        #[source]
+        source: hdrhistogram::CreationError,
+    },
+    /// A report file could not be written.
+    #[error("cannot write {path}: {source}")]
+    Io {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}

@@ -1,0 +1,145 @@
+//! The clock injected into the executive.
+
+use std::cell::Cell;
+
+/// A monotonic clock in nanoseconds, with an absolute-deadline wait.
+///
+/// The executive never sleeps "for a period": it waits until an absolute time
+/// (`next = previous + period`), so that wake-up errors do not accumulate.
+pub trait Clock {
+    /// Now, ns on this clock's monotonic time line.
+    fn now_ns(&self) -> u64;
+    /// Returns at or after `deadline_ns`: sleeps until `deadline_ns - spin_ns`, then spins.
+    fn wait_until_ns(&self, deadline_ns: u64, spin_ns: u64);
+}
+
+/// `CLOCK_MONOTONIC`, the clock every process on the machine shares: a publish time taken in
+/// the server compares with a receive time taken in a controller.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MonotonicClock;
+
+/// Reads `CLOCK_MONOTONIC`, ns.
+pub fn monotonic_now_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Sleeps until the absolute `CLOCK_MONOTONIC` time `deadline_ns` (`clock_nanosleep` with
+/// `TIMER_ABSTIME`, restarted after a signal).
+pub fn sleep_until_ns(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: `ts` is a valid timespec; the remainder pointer may be null with TIMER_ABSTIME.
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &ts,
+                std::ptr::null_mut(),
+            )
+        };
+        if rc != libc::EINTR {
+            break;
+        }
+    }
+}
+
+impl Clock for MonotonicClock {
+    fn now_ns(&self) -> u64 {
+        monotonic_now_ns()
+    }
+    fn wait_until_ns(&self, deadline_ns: u64, spin_ns: u64) {
+        let wake = deadline_ns.saturating_sub(spin_ns);
+        if monotonic_now_ns() < wake {
+            sleep_until_ns(wake);
+        }
+        while monotonic_now_ns() < deadline_ns {
+            std::hint::spin_loop();
+        }
+    }
+}
+
+/// A clock that only moves when told: `wait_until_ns` jumps to the deadline (plus an injected
+/// wake-up delay), and [`MockClock::advance_ns`] moves it by hand, e.g. from inside a test plant's
+/// step to simulate compute time.
+#[derive(Debug, Default)]
+pub struct MockClock {
+    now: Cell<u64>,
+    wake_delay: Cell<u64>,
+}
+
+impl MockClock {
+    pub fn new(start_ns: u64) -> Self {
+        Self {
+            now: Cell::new(start_ns),
+            wake_delay: Cell::new(0),
+        }
+    }
+    pub fn advance_ns(&self, dt_ns: u64) {
+        self.now.set(self.now.get() + dt_ns);
+    }
+    /// Every later wait wakes this late.
+    pub fn set_wake_delay_ns(&self, delay_ns: u64) {
+        self.wake_delay.set(delay_ns);
+    }
+}
+
+impl Clock for MockClock {
+    fn now_ns(&self) -> u64 {
+        self.now.get()
+    }
+    fn wait_until_ns(&self, deadline_ns: u64, _spin_ns: u64) {
+        if self.now.get() < deadline_ns {
+            self.now.set(deadline_ns + self.wake_delay.get());
+        }
+    }
+}
+
+impl<C: Clock + ?Sized> Clock for &C {
+    fn now_ns(&self) -> u64 {
+        (**self).now_ns()
+    }
+    fn wait_until_ns(&self, deadline_ns: u64, spin_ns: u64) {
+        (**self).wait_until_ns(deadline_ns, spin_ns)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// CLOCK_MONOTONIC never goes backwards (POSIX clock_gettime definition).
+    #[test]
+    fn monotonic_never_goes_back() {
+        let c = MonotonicClock;
+        let mut prev = c.now_ns();
+        for _ in 0..1000 {
+            let t = c.now_ns();
+            assert!(t >= prev);
+            prev = t;
+        }
+        c.wait_until_ns(prev + 100_000, 50_000);
+        assert!(c.now_ns() >= prev + 100_000);
+    }
+
+    /// The mock jumps to the deadline plus the injected delay and never back.
+    #[test]
+    fn mock_clock_jumps_to_deadline() {
+        let c = MockClock::new(10);
+        c.wait_until_ns(100, 0);
+        assert_eq!(c.now_ns(), 100);
+        c.set_wake_delay_ns(7);
+        c.wait_until_ns(200, 0);
+        assert_eq!(c.now_ns(), 207);
+        c.wait_until_ns(150, 0);
+        assert_eq!(c.now_ns(), 207);
+    }
+}

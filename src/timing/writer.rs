@@ -1,0 +1,198 @@
+//! The report thread. The step thread only `try_send`s fixed-size values (or moves preallocated
+//! histograms) through bounded crossbeam channels, which never allocate and never block; this
+//! thread does the formatting, the printing and the file writing.
+
+use super::TimingError;
+use crossbeam::channel::{bounded, Receiver, Sender, TrySendError};
+use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
+use hdrhistogram::serialization::V2DeflateSerializer;
+use hdrhistogram::Histogram;
+use std::io::Write;
+use std::path::PathBuf;
+use std::thread::JoinHandle;
+
+/// The once-a-second status, a plain value.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StatusLine {
+    pub sim_time_s: f64,
+    /// Simulated time over wall time since the first step.
+    pub achieved_rtf: f64,
+    pub steps: u64,
+    pub overruns: u64,
+    pub compute_overruns: u64,
+    pub p99_step_us: f64,
+    pub controllers_connected: u32,
+    pub inputs_rejected: u64,
+}
+
+impl StatusLine {
+    pub fn text(&self) -> String {
+        format!(
+            "t={:9.3} s  rtf {:5.2}  steps {:8}  overruns {} (compute {})  p99 step {:8.1} µs  controllers {}  rejected {}",
+            self.sim_time_s,
+            self.achieved_rtf,
+            self.steps,
+            self.overruns,
+            self.compute_overruns,
+            self.p99_step_us,
+            self.controllers_connected,
+            self.inputs_rejected
+        )
+    }
+}
+
+/// One interval histogram on its way to the log; sent back empty for reuse.
+#[derive(Debug)]
+pub struct Interval {
+    pub tag: &'static str,
+    pub start_s: f64,
+    pub duration_s: f64,
+    pub hist: Box<Histogram<u64>>,
+}
+
+enum Msg {
+    Status(StatusLine),
+    Interval(Interval),
+    File(PathBuf, String),
+}
+
+/// Handle of the report thread, held by the executive's owner.
+pub struct ReportWriter {
+    tx: Sender<Msg>,
+    spare_rx: Receiver<Box<Histogram<u64>>>,
+    handle: Option<JoinHandle<Result<(), TimingError>>>,
+    dropped: u64,
+}
+
+impl ReportWriter {
+    /// Starts the thread. `interval_log`: where to write the HdrHistogram interval log, if
+    /// asked; `spares` empty histograms are handed back and forth for it.
+    pub fn spawn(
+        print_status: bool,
+        interval_log: Option<PathBuf>,
+        spares: Vec<Box<Histogram<u64>>>,
+    ) -> Self {
+        let (tx, rx) = bounded::<Msg>(64);
+        let (spare_tx, spare_rx) = bounded::<Box<Histogram<u64>>>(spares.len().max(1));
+        for s in spares {
+            let _ = spare_tx.try_send(s);
+        }
+        let handle = std::thread::Builder::new()
+            .name("aeroplant-report".into())
+            .spawn(move || run(rx, spare_tx, print_status, interval_log))
+            .expect("spawning the report thread");
+        Self {
+            tx,
+            spare_rx,
+            handle: Some(handle),
+            dropped: 0,
+        }
+    }
+
+    /// Step path: hands over the status line; drops it (counted) if the thread is behind.
+    pub fn status(&mut self, line: StatusLine) {
+        if let Err(TrySendError::Full(_)) = self.tx.try_send(Msg::Status(line)) {
+            self.dropped += 1;
+        }
+    }
+
+    /// Step path: takes an empty histogram for the next interval, if one is back.
+    pub fn take_spare(&self) -> Option<Box<Histogram<u64>>> {
+        self.spare_rx.try_recv().ok()
+    }
+
+    /// Step path: sends a filled interval histogram to the log.
+    pub fn interval(&mut self, iv: Interval) {
+        if self.tx.try_send(Msg::Interval(iv)).is_err() {
+            self.dropped += 1;
+        }
+    }
+
+    /// Off the step path: writes a whole file (blocks until queued).
+    pub fn file(&self, path: PathBuf, text: String) {
+        let _ = self.tx.send(Msg::File(path, text));
+    }
+
+    /// Messages dropped because the thread was behind.
+    pub fn dropped(&self) -> u64 {
+        self.dropped
+    }
+
+    /// Flushes everything and joins the thread.
+    pub fn finish(mut self) -> Result<(), TimingError> {
+        let handle = self.handle.take();
+        drop(self);
+        match handle {
+            Some(h) => h.join().unwrap_or(Ok(())),
+            None => Ok(()),
+        }
+    }
+}
+
+fn run(
+    rx: Receiver<Msg>,
+    spare_tx: Sender<Box<Histogram<u64>>>,
+    print_status: bool,
+    interval_log: Option<PathBuf>,
+) -> Result<(), TimingError> {
+    let mut log_file = match &interval_log {
+        Some(p) => Some(std::fs::File::create(p).map_err(|source| TimingError::Io {
+            path: p.clone(),
+            source,
+        })?),
+        None => None,
+    };
+    let mut serializer = V2DeflateSerializer::new();
+    let mut sink = Vec::<u8>::new();
+    let mut log = match log_file.as_mut() {
+        Some(_) => {
+            let mut b = IntervalLogWriterBuilder::new();
+            b.add_comment("aeroplant interval log, values in ns");
+            b.with_max_value_divisor(1000.0);
+            Some(b.begin_log_with(&mut sink, &mut serializer).map_err(|source| {
+                TimingError::Io {
+                    path: interval_log.clone().unwrap_or_default(),
+                    source,
+                }
+            })?)
+        }
+        None => None,
+    };
+    let mut first_error: Option<TimingError> = None;
+    for msg in rx.iter() {
+        match msg {
+            Msg::Status(s) => {
+                if print_status {
+                    eprintln!("{}", s.text());
+                }
+            }
+            Msg::Interval(mut iv) => {
+                if let Some(l) = log.as_mut() {
+                    let _ = l.write_histogram(
+                        &iv.hist,
+                        std::time::Duration::from_secs_f64(iv.start_s.max(0.0)),
+                        std::time::Duration::from_secs_f64(iv.duration_s.max(0.0)),
+                        Tag::new(iv.tag),
+                    );
+                }
+                iv.hist.reset();
+                let _ = spare_tx.try_send(iv.hist);
+            }
+            Msg::File(path, text) => {
+                if let Err(source) = std::fs::write(&path, text) {
+                    first_error.get_or_insert(TimingError::Io { path, source });
+                }
+            }
+        }
+    }
+    drop(log);
+    if let (Some(f), Some(p)) = (log_file.as_mut(), interval_log) {
+        if let Err(source) = f.write_all(&sink) {
+            first_error.get_or_insert(TimingError::Io { path: p, source });
+        }
+    }
+    match first_error {
+        Some(e) => Err(e),
+        None => Ok(()),
+    }
+}
