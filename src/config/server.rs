@@ -171,11 +171,18 @@ pub fn validate(raw: Option<&RawServer>, path: &str, v: &mut Violations) -> Opti
     let empty = RawServer::default();
     let raw = raw.unwrap_or(&empty);
     let rtf = raw.real_time_factor.unwrap_or(1.0);
-    v.positive(&format!("{path}.real_time_factor"), rtf, "(dimensionless ratio)");
+    v.positive(
+        &format!("{path}.real_time_factor"),
+        rtf,
+        "(dimensionless ratio)",
+    );
     if let Some(d) = raw.duration_s {
         v.positive(&format!("{path}.duration_s"), d, "seconds");
     }
-    let instance = raw.instance.clone().unwrap_or_else(|| "default".to_string());
+    let instance = raw
+        .instance
+        .clone()
+        .unwrap_or_else(|| "default".to_string());
     if !valid_instance(&instance) {
         v.push(
             format!("{path}.instance"),
@@ -185,9 +192,21 @@ pub fn validate(raw: Option<&RawServer>, path: &str, v: &mut Violations) -> Opti
         );
     }
     let spin_us = raw.spin_us.unwrap_or(200.0);
-    v.in_range(&format!("{path}.spin_us"), spin_us, 0.0, 100_000.0, "microseconds");
+    v.in_range(
+        &format!("{path}.spin_us"),
+        spin_us,
+        0.0,
+        100_000.0,
+        "microseconds",
+    );
     let timer_floor_s = raw.timer_floor_s.unwrap_or(3.0);
-    v.in_range(&format!("{path}.timer_floor_s"), timer_floor_s, 0.0, 600.0, "seconds");
+    v.in_range(
+        &format!("{path}.timer_floor_s"),
+        timer_floor_s,
+        0.0,
+        600.0,
+        "seconds",
+    );
     let hist_us = raw.histogram_highest_us.unwrap_or(10_000_000.0);
     v.in_range(
         &format!("{path}.histogram_highest_us"),
@@ -197,7 +216,13 @@ pub fn validate(raw: Option<&RawServer>, path: &str, v: &mut Violations) -> Opti
         "microseconds",
     );
     let status_s = raw.status_interval_s.unwrap_or(1.0);
-    v.in_range(&format!("{path}.status_interval_s"), status_s, 0.01, 3600.0, "seconds");
+    v.in_range(
+        &format!("{path}.status_interval_s"),
+        status_s,
+        0.01,
+        3600.0,
+        "seconds",
+    );
     let prio = raw.realtime_priority.unwrap_or(0);
     if !(0..=99).contains(&prio) {
         v.push(
@@ -215,7 +240,12 @@ pub fn validate(raw: Option<&RawServer>, path: &str, v: &mut Violations) -> Opti
 
     let ro = raw.overrun.clone().unwrap_or_default();
     let max_burst = ro.max_burst.unwrap_or(4);
-    v.count_in(&format!("{path}.overrun.max_burst"), max_burst as usize, 1, 1000);
+    v.count_in(
+        &format!("{path}.overrun.max_burst"),
+        max_burst as usize,
+        1,
+        1000,
+    );
     let overrun = OverrunConfig {
         policy: ro.policy.unwrap_or_default(),
         max_burst,
@@ -226,7 +256,11 @@ pub fn validate(raw: Option<&RawServer>, path: &str, v: &mut Violations) -> Opti
 
     let rc = raw.controllers.clone().unwrap_or_default();
     let silent_after_s = rc.silent_after_s.unwrap_or(0.5);
-    v.positive(&format!("{path}.controllers.silent_after_s"), silent_after_s, "seconds");
+    v.positive(
+        &format!("{path}.controllers.silent_after_s"),
+        silent_after_s,
+        "seconds",
+    );
     let lockstep_expected = rc.lockstep_expected.unwrap_or(1);
     v.count_in(
         &format!("{path}.controllers.lockstep_expected"),

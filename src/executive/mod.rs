@@ -1,1 +1,688 @@
-//! See the crate documentation.
+//! The fixed-step executive: paces a [`Plant`] at `period = dt / real_time_factor`, trades states
+//! and inputs with controllers through a [`Link`], applies the overrun and silent-controller
+//! policies and times everything into [`Recorders`].
+//!
+//! ## Pacing
+//! Absolute deadlines: tick `n+1` is due at tick `n` + period, never "sleep for a period", so wake-up
+//! errors do not accumulate. The wait sleeps (blocking on the input event, so that inputs are
+//! stamped when they arrive) until `spin_us` before the tick, then spins on the clock.
+//!
+//! ## Modes
+//! - `realtime`: wall-clock paced; inputs that arrived by a tick apply to it.
+//! - `lockstep`: before step 1 the executive waits for `lockstep_expected` controllers to answer
+//!   the initial state; step n then starts only when every registered controller has answered
+//!   step n-1, or fails after `lockstep_timeout_s` naming the controller and its last answered
+//!   step. Given deterministic controllers the state stream is bit-for-bit reproducible.
+//! - `fast`: no waiting at all.
+//!
+//! ## Overruns (realtime only)
+//! A step overruns when it ends after the next tick was due. It is a *compute* overrun when the
+//! step itself took longer than a period, otherwise a *late start* (the machine woke it late).
+//! Missed ticks are skipped, or run back to back up to `max_burst` (`catch_up`). Overruns within
+//! the first `startup_grace_steps` are counted apart and never stop the run; after that the run
+//! stops after `stop_after_consecutive` in a row or `stop_after_total` in all (0 = never).
+//!
+//! ## Step path
+//! Everything inside the loop works on buffers built before it: no allocation, no lock of its
+//! own, no log, no I/O (status lines and files go to the report thread through a bounded
+//! channel, [`crate::timing::writer`]).
+
+pub mod inputs;
+pub mod link;
+
+pub use inputs::{ControllerReport, ControllerTable, Limits, Rejection};
+pub use link::{Link, LinkError, MemoryLink, WaitOutcome};
+
+use crate::config::server::{
+    MissedTickPolicy, OverrunConfig, ServeMode, ServerConfig, SilentPolicy,
+};
+use crate::ipc::messages::flags;
+use crate::ipc::{StateMsg, TelemetryMsg, LAYOUT_VERSION};
+use crate::plant_io::{
+    Plant, PlantDescription, PlantInputs, PlantOutputs, StepError, MAX_BEAM_NODES, MAX_CONTROLS,
+    MAX_SURFACES,
+};
+use crate::timing::histograms::{fixed_histogram, record_ns, Metric};
+use crate::timing::writer::{Interval, ReportWriter, StatusLine};
+use crate::timing::{Clock, Percentiles, Recorders, TimingError};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Errors of the executive. Those raised inside the loop carry only `Copy` data.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ExecutiveError {
+    #[error("lockstep: controller {controller_id} did not answer step {waited_for} within {timeout_s} s (last answered step {last_answered})")]
+    LockstepTimeout {
+        controller_id: u32,
+        last_answered: u64,
+        waited_for: u64,
+        timeout_s: f64,
+    },
+    #[error("lockstep: {registered} of {expected} expected controller(s) answered the initial state within {timeout_s} s")]
+    LockstepStart {
+        expected: usize,
+        registered: usize,
+        timeout_s: f64,
+    },
+    #[error("controller {controller_id} went silent (last answered step {last_answered}) and the silent policy is `stop`")]
+    ControllerSilent {
+        controller_id: u32,
+        last_answered: u64,
+    },
+    #[error("stopped after {consecutive} consecutive / {total} total overruns (limits: {limit_consecutive} consecutive, {limit_total} total; 0 = none)")]
+    TooManyOverruns {
+        consecutive: u64,
+        total: u64,
+        limit_consecutive: u64,
+        limit_total: u64,
+    },
+    #[error("plant step {step} failed: {error}")]
+    Plant { step: u64, error: StepError },
+    #[error("transport failed at step {step}: {error}")]
+    Link { step: u64, error: LinkError },
+    #[error("period {period_s} s (dt {dt_s} s / real-time factor {rtf}) is not a positive whole number of nanoseconds")]
+    BadPeriod { dt_s: f64, rtf: f64, period_s: f64 },
+    #[error(transparent)]
+    Timing(#[from] TimingErrorWrapper),
+}
+
+/// [`TimingError`] is not `Clone`; the executive keeps its text.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct TimingErrorWrapper(pub String);
+
+impl From<TimingError> for ExecutiveError {
+    fn from(e: TimingError) -> Self {
+        ExecutiveError::Timing(TimingErrorWrapper(e.to_string()))
+    }
+}
+
+/// Everything the loop needs, resolved before it starts.
+#[derive(Debug, Clone)]
+pub struct RunSettings {
+    pub mode: ServeMode,
+    pub dt_s: f64,
+    pub period_ns: u64,
+    /// Steps to run (`None`: until the stop flag).
+    pub max_steps: Option<u64>,
+    pub spin_ns: u64,
+    pub overrun: OverrunConfig,
+    pub silent_after_ns: u64,
+    pub silent_policy: SilentPolicy,
+    pub lockstep_expected: usize,
+    pub lockstep_timeout_ns: u64,
+    pub histogram_highest_ns: u64,
+    pub status_interval_ns: u64,
+    pub interval_log: bool,
+    /// Free-stream speed published in every state, m/s.
+    pub free_stream_m_s: f64,
+}
+
+impl RunSettings {
+    /// From the validated `[server]` section and the plant's description.
+    pub fn new(
+        cfg: &ServerConfig,
+        desc: &PlantDescription,
+        free_stream_m_s: f64,
+    ) -> Result<Self, ExecutiveError> {
+        let period_s = desc.dt_s / cfg.real_time_factor;
+        let period_ns = (period_s * 1e9).round();
+        if !(period_ns >= 1.0 && period_ns < 1e12) {
+            return Err(ExecutiveError::BadPeriod {
+                dt_s: desc.dt_s,
+                rtf: cfg.real_time_factor,
+                period_s,
+            });
+        }
+        Ok(Self {
+            mode: cfg.mode,
+            dt_s: desc.dt_s,
+            period_ns: period_ns as u64,
+            max_steps: cfg
+                .duration_s
+                .map(|d| (d / desc.dt_s).round().max(1.0) as u64),
+            spin_ns: (cfg.spin_us * 1e3) as u64,
+            overrun: cfg.overrun,
+            silent_after_ns: (cfg.controllers.silent_after_s * 1e9) as u64,
+            silent_policy: cfg.controllers.silent_policy,
+            lockstep_expected: cfg.controllers.lockstep_expected,
+            lockstep_timeout_ns: (cfg.controllers.lockstep_timeout_s * 1e9) as u64,
+            histogram_highest_ns: (cfg.histogram_highest_us * 1e3) as u64,
+            status_interval_ns: (cfg.status_interval_s * 1e9) as u64,
+            interval_log: cfg.interval_log,
+            free_stream_m_s,
+        })
+    }
+}
+
+/// Counters of one run.
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq)]
+pub struct Counters {
+    pub steps: u64,
+    /// Overruns after the grace period.
+    pub overruns: u64,
+    pub compute_overruns: u64,
+    pub late_start_overruns: u64,
+    /// Overruns within the start-up grace period (not in `overruns`).
+    pub grace_overruns: u64,
+    pub max_consecutive_overruns: u64,
+    pub skipped_ticks: u64,
+    pub caught_up_ticks: u64,
+    pub inputs_accepted: u64,
+    pub inputs_rejected: u64,
+    pub controller_timeouts: u64,
+    pub silent_events: u64,
+    pub status_dropped: u64,
+}
+
+/// The outcome of a run.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunReport {
+    pub mode: &'static str,
+    pub dt_s: f64,
+    pub period_us: f64,
+    pub sim_time_s: f64,
+    pub wall_s: f64,
+    pub achieved_rtf: f64,
+    pub counters: Counters,
+    pub histograms: BTreeMap<&'static str, Percentiles>,
+    pub controllers: Vec<ControllerReport>,
+    /// `duration`, `signal` or the error's text.
+    pub stop_reason: String,
+    #[serde(skip)]
+    pub error: Option<ExecutiveError>,
+    #[serde(skip)]
+    pub recorders: Recorders,
+}
+
+const RING: usize = 1024;
+
+struct Loop<'a, P: Plant + ?Sized, C: Clock, L: Link> {
+    plant: &'a mut P,
+    clock: &'a C,
+    link: &'a mut L,
+    s: &'a RunSettings,
+    rec: Recorders,
+    table: ControllerTable,
+    limits: Limits,
+    inputs: PlantInputs,
+    outputs: PlantOutputs,
+    state: StateMsg,
+    /// (step, publish time) of recent states, for the round trip.
+    ring: [(u64, u64); RING],
+    c: Counters,
+}
+
+impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
+    /// Takes every arrived input; records the round trip of those answering a recent state.
+    fn drain(&mut self) -> Result<(), LinkError> {
+        let clock = self.clock;
+        let table = &mut self.table;
+        let limits = &self.limits;
+        let ring = &self.ring;
+        let rec = &mut self.rec;
+        self.link.drain_inputs(&mut |i| {
+            let now = clock.now_ns();
+            if table.offer(i, limits, now) {
+                let (step, t_pub) = ring[(i.step_answered % RING as u64) as usize];
+                if step == i.step_answered && now >= t_pub {
+                    rec.record(Metric::RoundTrip, now - t_pub);
+                }
+            }
+        })
+    }
+
+    fn fill_state(&mut self, step: u64, scheduled_ns: u64, extra_flags: u32) {
+        let o = &self.outputs;
+        let st = &mut self.state;
+        st.header.layout_version = LAYOUT_VERSION;
+        st.header.step = step;
+        st.header.sim_time_s = step as f64 * self.s.dt_s;
+        st.header.dt_s = self.s.dt_s;
+        st.header.scheduled_tick_ns = scheduled_ns;
+        st.header.controllers_connected = self.table.connected_count();
+        st.header.inputs_rejected_total = self.table.rejected_total;
+        st.header.overruns_total = self.c.overruns + self.c.grace_overruns;
+        let mut f = extra_flags;
+        if self.table.rejected_since_publish {
+            f |= flags::REJECTED_INPUT;
+        }
+        if self.table.any_silent() {
+            f |= flags::CONTROLLER_SILENT;
+        }
+        st.header.flags = f;
+        st.position_m = o.body.position_m;
+        st.velocity_m_s = o.body.velocity_m_s;
+        st.alpha_rad = o.body.alpha_rad;
+        st.pitch_rate_rad_s = o.body.pitch_rate_rad_s;
+        st.free_stream_m_s = self.s.free_stream_m_s;
+        st.applied_control_rad = self.inputs.control_deflection_rad;
+        for k in 0..MAX_SURFACES {
+            let srf = &o.surfaces[k];
+            st.cl[k] = srf.cl;
+            st.cd[k] = srf.cd_induced;
+            st.cm[k] = srf.cm;
+            st.lift_n[k] = srf.lift_n;
+            st.tip_displacement_m[k] = srf.tip_displacement_m;
+        }
+        st.wake_rows = o.wake_rows;
+        st.node_displacement_m = o.node_displacement_m;
+        st.node_rotation_rad = o.node_rotation_rad;
+    }
+
+    fn publish(&mut self) -> Result<u64, LinkError> {
+        let t = self.clock.now_ns();
+        self.state.header.publish_time_ns = t;
+        self.link.publish_state(&self.state)?;
+        let step = self.state.header.step;
+        self.ring[(step % RING as u64) as usize] = (step, t);
+        self.table.rejected_since_publish = false;
+        Ok(t)
+    }
+
+    /// Lockstep: waits until `ready()` or the timeout; returns whether it became ready.
+    fn wait_lockstep(
+        &mut self,
+        stop: &AtomicBool,
+        mut ready: impl FnMut(&ControllerTable) -> bool,
+        republish_ns: u64,
+    ) -> Result<bool, LinkError> {
+        let t0 = self.clock.now_ns();
+        let mut last_pub = t0;
+        loop {
+            self.drain()?;
+            if ready(&self.table) {
+                return Ok(true);
+            }
+            let now = self.clock.now_ns();
+            if now.saturating_sub(t0) >= self.s.lockstep_timeout_ns || stop_requested(stop) {
+                return Ok(false);
+            }
+            if republish_ns > 0 && now - last_pub >= republish_ns {
+                // The initial state again, so that late subscribers get it with an event.
+                self.link.update_connections();
+                self.publish()?;
+                last_pub = now;
+            }
+            let left = self.s.lockstep_timeout_ns - (now - t0);
+            let slice = if republish_ns > 0 {
+                left.min(republish_ns)
+            } else {
+                left.min(10_000_000)
+            };
+            if self.link.wait_for_input(slice) == WaitOutcome::Unsupported {
+                self.drain()?;
+                return Ok(ready(&self.table));
+            }
+        }
+    }
+}
+
+/// Runs the executive until the step count, the stop flag or an error. Only set-up failures
+/// return `Err`; a failure during the run ends it with the error in [`RunReport::error`] after a
+/// final state flagged with what happened and `SHUTTING_DOWN`.
+pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
+    plant: &mut P,
+    clock: &C,
+    link: &mut L,
+    s: &RunSettings,
+    stop: &AtomicBool,
+    mut writer: Option<&mut ReportWriter>,
+) -> Result<RunReport, ExecutiveError> {
+    let desc = plant.description().clone();
+    let rec = Recorders::new(s.histogram_highest_ns)?;
+    let mut interval_hists = if s.interval_log {
+        Some((
+            Box::new(fixed_histogram(s.histogram_highest_ns)?),
+            Box::new(fixed_histogram(s.histogram_highest_ns)?),
+        ))
+    } else {
+        None
+    };
+    let mut outputs = PlantOutputs::default();
+    outputs.surface_count = desc.surfaces.len().min(MAX_SURFACES);
+    outputs.node_count = desc.node_count.min(MAX_BEAM_NODES);
+    let mut state = StateMsg::default();
+    state.header.surface_count = outputs.surface_count as u32;
+    state.header.control_count = desc.controls.len().min(MAX_CONTROLS) as u32;
+    state.header.node_count = outputs.node_count as u32;
+    let mut lp = Loop {
+        plant,
+        clock,
+        link,
+        s,
+        rec,
+        table: ControllerTable::default(),
+        limits: Limits::from_description(&desc),
+        inputs: PlantInputs::default(),
+        outputs,
+        state,
+        ring: [(u64::MAX, 0); RING],
+        c: Counters::default(),
+    };
+
+    let wall0 = clock.now_ns();
+    let mut error: Option<ExecutiveError> = None;
+    let mut stop_reason = "duration";
+
+    // The initial state, step 0.
+    lp.fill_state(0, wall0, flags::INITIAL);
+    lp.link.update_connections();
+    if let Err(e) = lp.publish() {
+        error = Some(ExecutiveError::Link { step: 0, error: e });
+    }
+    if error.is_none() && s.mode == ServeMode::Lockstep && s.lockstep_expected > 0 {
+        let expected = s.lockstep_expected;
+        match lp.wait_lockstep(stop, |t| t.registered_count() >= expected, 50_000_000) {
+            Ok(true) => {}
+            Ok(false) if stop_requested(stop) => stop_reason = "signal",
+            Ok(false) => {
+                lp.c.controller_timeouts += 1;
+                error = Some(ExecutiveError::LockstepStart {
+                    expected,
+                    registered: lp.table.registered_count(),
+                    timeout_s: s.lockstep_timeout_ns as f64 * 1e-9,
+                });
+            }
+            Err(e) => error = Some(ExecutiveError::Link { step: 0, error: e }),
+        }
+    }
+
+    let t_start = clock.now_ns();
+    let mut scheduled = t_start + s.period_ns;
+    let mut step: u64 = 0;
+    let mut consecutive: u64 = 0;
+    let mut burst: u32 = 0;
+    let mut last_status = t_start;
+    let mut final_flags = 0u32;
+
+    while error.is_none() && stop_reason == "duration" {
+        if stop_requested(stop) {
+            stop_reason = "signal";
+            break;
+        }
+        if s.max_steps.is_some_and(|m| step >= m) {
+            break;
+        }
+        let n = step + 1;
+
+        // Wait for the tick (realtime) or for every answer (lockstep).
+        match s.mode {
+            ServeMode::Realtime => {
+                let wake = scheduled.saturating_sub(s.spin_ns);
+                loop {
+                    if let Err(e) = lp.drain() {
+                        error = Some(ExecutiveError::Link { step: n, error: e });
+                        break;
+                    }
+                    let now = clock.now_ns();
+                    if now >= wake || lp.link.wait_for_input(wake - now) == WaitOutcome::Unsupported
+                    {
+                        break;
+                    }
+                }
+                clock.wait_until_ns(scheduled, s.spin_ns);
+            }
+            ServeMode::Lockstep => {
+                match lp.wait_lockstep(stop, |t| t.first_behind(n - 1).is_none(), 0) {
+                    Ok(true) => {}
+                    Ok(false) if stop_requested(stop) => {
+                        stop_reason = "signal";
+                        break;
+                    }
+                    Ok(false) => {
+                        lp.c.controller_timeouts += 1;
+                        let (id, last) = lp.table.first_behind(n - 1).unwrap_or((0, 0));
+                        final_flags |= flags::CONTROLLER_TIMEOUT;
+                        error = Some(ExecutiveError::LockstepTimeout {
+                            controller_id: id,
+                            last_answered: last,
+                            waited_for: n - 1,
+                            timeout_s: s.lockstep_timeout_ns as f64 * 1e-9,
+                        });
+                    }
+                    Err(e) => error = Some(ExecutiveError::Link { step: n, error: e }),
+                }
+            }
+            ServeMode::Fast => {}
+        }
+        if error.is_some() {
+            break;
+        }
+
+        let start = clock.now_ns();
+        if s.mode != ServeMode::Realtime {
+            scheduled = start;
+        }
+        let late = start.saturating_sub(scheduled);
+        if s.mode == ServeMode::Realtime {
+            lp.rec.record(Metric::Lateness, late);
+            lp.rec
+                .record_corrected(Metric::LatenessCorrected, late, s.period_ns);
+            if let Some((_, h)) = interval_hists.as_mut() {
+                record_ns(h, late);
+            }
+        }
+        if let Err(e) = lp.drain() {
+            error = Some(ExecutiveError::Link { step: n, error: e });
+            break;
+        }
+        if s.mode == ServeMode::Realtime {
+            if let Some((id, last)) = lp.table.update_silence(start, s.silent_after_ns) {
+                lp.c.silent_events += 1;
+                if s.silent_policy == SilentPolicy::Stop {
+                    error = Some(ExecutiveError::ControllerSilent {
+                        controller_id: id,
+                        last_answered: last,
+                    });
+                    break;
+                }
+            }
+        }
+        lp.table.merge(s.silent_policy, &mut lp.inputs);
+
+        let t_plant = clock.now_ns();
+        let stepped = lp.plant.step(&lp.inputs, &mut lp.outputs);
+        let t_plant_end = clock.now_ns();
+        step = n;
+        lp.c.steps = n;
+        let mut f = 0;
+        if let Err(e) = stepped {
+            f |= flags::DIVERGED | flags::SHUTTING_DOWN;
+            error = Some(ExecutiveError::Plant { step: n, error: e });
+        }
+        let overrun = s.mode == ServeMode::Realtime && t_plant_end > scheduled + s.period_ns;
+        if overrun {
+            f |= flags::OVERRUN;
+        }
+        lp.fill_state(n, scheduled, f);
+        let t_pub = match lp.publish() {
+            Ok(t) => t,
+            Err(e) => {
+                error = Some(ExecutiveError::Link { step: n, error: e });
+                clock.now_ns()
+            }
+        };
+        let end = clock.now_ns();
+        let st = lp.outputs.stage_times;
+        lp.rec.record(Metric::Step, end - start);
+        lp.rec.record(Metric::AeroSolve, st.aero_solve_ns);
+        lp.rec.record(Metric::Wake, st.wake_ns);
+        lp.rec.record(Metric::Structure, st.structure_ns);
+        // State fill plus publish.
+        lp.rec.record(Metric::Publish, end - t_plant_end);
+        let _ = (t_plant, t_pub);
+        if let Some((h, _)) = interval_hists.as_mut() {
+            record_ns(h, end - start);
+        }
+        if error.is_some() {
+            break;
+        }
+
+        // Overrun accounting and the next tick.
+        let mut next = scheduled + s.period_ns;
+        if s.mode == ServeMode::Realtime {
+            if end > next {
+                let in_grace = n <= s.overrun.startup_grace_steps;
+                if in_grace {
+                    lp.c.grace_overruns += 1;
+                } else {
+                    lp.c.overruns += 1;
+                    consecutive += 1;
+                    lp.c.max_consecutive_overruns = lp.c.max_consecutive_overruns.max(consecutive);
+                    if end - start > s.period_ns {
+                        lp.c.compute_overruns += 1;
+                    } else {
+                        lp.c.late_start_overruns += 1;
+                    }
+                }
+                let behind = (end - next).div_ceil(s.period_ns);
+                let catch_up =
+                    s.overrun.policy == MissedTickPolicy::CatchUp && burst < s.overrun.max_burst;
+                if catch_up {
+                    burst += 1;
+                    lp.c.caught_up_ticks += 1;
+                } else {
+                    burst = 0;
+                    next += behind * s.period_ns;
+                    lp.c.skipped_ticks += behind;
+                }
+                let o = &s.overrun;
+                if !in_grace
+                    && ((o.stop_after_consecutive > 0 && consecutive >= o.stop_after_consecutive)
+                        || (o.stop_after_total > 0 && lp.c.overruns >= o.stop_after_total))
+                {
+                    error = Some(ExecutiveError::TooManyOverruns {
+                        consecutive,
+                        total: lp.c.overruns,
+                        limit_consecutive: o.stop_after_consecutive,
+                        limit_total: o.stop_after_total,
+                    });
+                }
+            } else {
+                consecutive = 0;
+                burst = 0;
+            }
+        }
+        scheduled = next;
+
+        // Once per status interval: status line, telemetry, interval histograms.
+        if end.saturating_sub(last_status) >= s.status_interval_ns {
+            let wall = (end - t_start) as f64 * 1e-9;
+            let sim = n as f64 * s.dt_s;
+            let rtf = if wall > 0.0 { sim / wall } else { 0.0 };
+            let step_p = lp.rec.percentiles(Metric::Step);
+            let tel = TelemetryMsg {
+                layout_version: LAYOUT_VERSION,
+                controllers_connected: lp.table.connected_count(),
+                step: n,
+                sim_time_s: sim,
+                achieved_rtf: rtf,
+                overruns: lp.c.overruns,
+                compute_overruns: lp.c.compute_overruns,
+                late_start_overruns: lp.c.late_start_overruns,
+                skipped_ticks: lp.c.skipped_ticks,
+                inputs_rejected: lp.table.rejected_total,
+                step_us: step_p.into(),
+                lateness_us: lp.rec.percentiles(Metric::Lateness).into(),
+                round_trip_us: lp.rec.percentiles(Metric::RoundTrip).into(),
+                floor_lateness_us: Default::default(),
+            };
+            lp.link.publish_telemetry(&tel);
+            if let Some(w) = writer.as_deref_mut() {
+                w.status(StatusLine {
+                    sim_time_s: sim,
+                    achieved_rtf: rtf,
+                    steps: n,
+                    overruns: lp.c.overruns,
+                    compute_overruns: lp.c.compute_overruns,
+                    p99_step_us: step_p.p99,
+                    controllers_connected: lp.table.connected_count(),
+                    inputs_rejected: lp.table.rejected_total,
+                });
+                if let Some((hs, hl)) = interval_hists.as_mut() {
+                    if let (Some(s1), Some(s2)) = (w.take_spare(), w.take_spare()) {
+                        let t0 = (last_status - wall0) as f64 * 1e-9;
+                        let d = (end - last_status) as f64 * 1e-9;
+                        let full_s = std::mem::replace(hs, s1);
+                        let full_l = std::mem::replace(hl, s2);
+                        w.interval(Interval {
+                            tag: "step",
+                            start_s: t0,
+                            duration_s: d,
+                            hist: full_s,
+                        });
+                        w.interval(Interval {
+                            tag: "lateness",
+                            start_s: t0,
+                            duration_s: d,
+                            hist: full_l,
+                        });
+                    }
+                }
+            }
+            last_status = end;
+        }
+    }
+
+    // The final state: the last step again, flagged as shutting down (and with the failure).
+    if matches!(error, Some(ExecutiveError::Plant { .. })) {
+        final_flags |= flags::DIVERGED;
+    }
+    let sched = scheduled;
+    lp.fill_state(step, sched, final_flags | flags::SHUTTING_DOWN);
+    if step == 0 {
+        lp.state.header.flags |= flags::INITIAL;
+    }
+    let _ = lp.publish();
+
+    let wall_end = clock.now_ns();
+    let wall_s = (wall_end - t_start) as f64 * 1e-9;
+    let sim_time_s = step as f64 * s.dt_s;
+    lp.c.inputs_accepted = lp.table.accepted_total;
+    lp.c.inputs_rejected = lp.table.rejected_total;
+    if let Some(w) = writer.as_deref() {
+        lp.c.status_dropped = w.dropped();
+    }
+    let mut histograms = BTreeMap::new();
+    for m in Metric::ALL {
+        histograms.insert(m.key(), lp.rec.percentiles(m));
+    }
+    if let Some(e) = &error {
+        stop_reason = match e {
+            ExecutiveError::LockstepTimeout { .. } | ExecutiveError::LockstepStart { .. } => {
+                "lockstep timeout"
+            }
+            ExecutiveError::ControllerSilent { .. } => "controller silent",
+            ExecutiveError::TooManyOverruns { .. } => "too many overruns",
+            ExecutiveError::Plant { .. } => "plant step failed",
+            _ => "error",
+        };
+    }
+    Ok(RunReport {
+        mode: s.mode.as_str(),
+        dt_s: s.dt_s,
+        period_us: s.period_ns as f64 * 1e-3,
+        sim_time_s,
+        wall_s,
+        achieved_rtf: if wall_s > 0.0 {
+            sim_time_s / wall_s
+        } else {
+            0.0
+        },
+        counters: lp.c,
+        histograms,
+        controllers: lp.table.report(),
+        stop_reason: match &error {
+            Some(e) => format!("{stop_reason}: {e}"),
+            None => stop_reason.to_string(),
+        },
+        error,
+        recorders: lp.rec,
+    })
+}
+
+fn stop_requested(stop: &AtomicBool) -> bool {
+    stop.load(Ordering::Relaxed)
+}

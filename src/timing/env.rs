@@ -144,12 +144,20 @@ impl Environment {
         format!(
             "kernel {} ({}), {} CPU(s), policy {} prio {}, affinity {:?}, memory {}{}",
             self.kernel_release,
-            if self.realtime_patch { "PREEMPT_RT" } else { "no RT patch" },
+            if self.realtime_patch {
+                "PREEMPT_RT"
+            } else {
+                "no RT patch"
+            },
             self.cpus_online,
             self.scheduling_policy,
             self.scheduling_priority,
             self.cpu_affinity,
-            if self.memory_locked { "locked" } else { "not locked" },
+            if self.memory_locked {
+                "locked"
+            } else {
+                "not locked"
+            },
             if self.refused.is_empty() {
                 String::new()
             } else {

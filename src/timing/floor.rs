@@ -74,8 +74,16 @@ mod tests {
         c.set_wake_delay_ns(30_000);
         let r = timer_floor(&c, 1_000_000, 1.0, 0, 1_000_000_000).unwrap();
         assert_eq!(r.lateness_us.count, 1000);
-        assert!((r.lateness_us.p50 - 30.0).abs() < 0.05, "{:?}", r.lateness_us);
-        assert!((r.lateness_us.max - 30.0).abs() < 0.05, "{:?}", r.lateness_us);
+        assert!(
+            (r.lateness_us.p50 - 30.0).abs() < 0.05,
+            "{:?}",
+            r.lateness_us
+        );
+        assert!(
+            (r.lateness_us.max - 30.0).abs() < 0.05,
+            "{:?}",
+            r.lateness_us
+        );
         assert_eq!(r.late_over_100us, 0);
     }
 }

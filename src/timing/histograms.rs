@@ -149,7 +149,10 @@ pub fn hgrm_text(h: &Histogram<u64>) -> String {
         "Value", "Percentile", "TotalCount", "1/(1-Percentile)"
     );
     if h.is_empty() {
-        let _ = writeln!(out, "#[Mean    = 0, StdDeviation = 0]\n#[Max     = 0, Total count = 0]");
+        let _ = writeln!(
+            out,
+            "#[Mean    = 0, StdDeviation = 0]\n#[Max     = 0, Total count = 0]"
+        );
         return out;
     }
     let mut total = 0u64;

@@ -26,7 +26,9 @@ pub use histograms::{Percentiles, Recorders};
 #[derive(Debug, thiserror::Error)]
 pub enum TimingError {
     /// A histogram could not be created with the requested bounds.
-    #[error("cannot create a histogram with bounds 1..={highest} and 3 significant figures: {source}")]
+    #[error(
+        "cannot create a histogram with bounds 1..={highest} and 3 significant figures: {source}"
+    )]
     Histogram {
         highest: u64,
         #[source]

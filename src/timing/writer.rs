@@ -149,12 +149,13 @@ fn run(
             let mut b = IntervalLogWriterBuilder::new();
             b.add_comment("aeroplant interval log, values in ns");
             b.with_max_value_divisor(1000.0);
-            Some(b.begin_log_with(&mut sink, &mut serializer).map_err(|source| {
-                TimingError::Io {
-                    path: interval_log.clone().unwrap_or_default(),
-                    source,
-                }
-            })?)
+            Some(
+                b.begin_log_with(&mut sink, &mut serializer)
+                    .map_err(|source| TimingError::Io {
+                        path: interval_log.clone().unwrap_or_default(),
+                        source,
+                    })?,
+            )
         }
         None => None,
     };

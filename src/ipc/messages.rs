@@ -1,0 +1,248 @@
+//! The messages: `#[repr(C)]`, fixed size, no pointers, with explicit versioned type names so that
+//! a C or Python (`ctypes`) mirror matches them. Every field is 8-byte aligned or padded
+//! explicitly, so the layout has no hidden holes and [`crate::ipc::describe`] can list every byte.
+//!
+//! Changing any field changes the layout: bump [`LAYOUT_VERSION`] and the `::vN` of the type names
+//! together. iceoryx2 then refuses a client built against the old layout when it opens a service
+//! (type name, size or alignment differ), and the server rejects an input whose
+//! `layout_version` is not its own.
+
+use crate::plant_io::{MAX_BEAM_NODES, MAX_CONTROLS, MAX_SURFACES};
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Layout version of every message below.
+pub const LAYOUT_VERSION: u32 = 1;
+
+/// Type names iceoryx2 matches; a Python mirror's `type_name()` returns the same strings.
+pub const STATE_TYPE_NAME: &str = "aeroplant::State::v1";
+pub const INPUT_TYPE_NAME: &str = "aeroplant::Input::v1";
+pub const TELEMETRY_TYPE_NAME: &str = "aeroplant::Telemetry::v1";
+
+/// State flags (`StateHeader::flags`).
+pub mod flags {
+    /// This step finished after the next tick was due.
+    pub const OVERRUN: u32 = 1 << 0;
+    /// A lockstep controller did not answer in time (the server stops after this state).
+    pub const CONTROLLER_TIMEOUT: u32 = 1 << 1;
+    /// An input was rejected since the previous state (non-finite, out of limits, wrong layout).
+    pub const REJECTED_INPUT: u32 = 1 << 2;
+    /// The plant's step failed (diverged); the server stops after this state.
+    pub const DIVERGED: u32 = 1 << 3;
+    /// The last state of the run.
+    pub const SHUTTING_DOWN: u32 = 1 << 4;
+    /// At least one registered controller is silent (its configured policy applies).
+    pub const CONTROLLER_SILENT: u32 = 1 << 5;
+    /// The initial state (step 0) before any step: motion and loads not yet computed.
+    pub const INITIAL: u32 = 1 << 6;
+}
+
+/// Input channel bits (`InputMsg::channels`): bit `i < MAX_CONTROLS` = control surface `i`.
+pub mod channels {
+    /// The gust fields are set.
+    pub const GUST: u32 = 1 << 30;
+    /// The prescribed-motion fields are set.
+    pub const MOTION: u32 = 1 << 31;
+    /// Every control-surface bit.
+    pub const CONTROLS: u32 = (1 << crate::plant_io::MAX_CONTROLS) - 1;
+}
+
+/// Header of every state.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+pub struct StateHeader {
+    /// [`LAYOUT_VERSION`].
+    pub layout_version: u32,
+    /// [`flags`] bits.
+    pub flags: u32,
+    /// Step index (0 = initial state; step n ends at `n * dt_s`).
+    pub step: u64,
+    /// Simulation time at the end of the step, s.
+    pub sim_time_s: f64,
+    /// The plant's time step, s.
+    pub dt_s: f64,
+    /// When the step was scheduled to start, ns on CLOCK_MONOTONIC.
+    pub scheduled_tick_ns: u64,
+    /// When this state was published, ns on CLOCK_MONOTONIC.
+    pub publish_time_ns: u64,
+    pub surface_count: u32,
+    pub control_count: u32,
+    pub node_count: u32,
+    /// Controllers that sent an accepted input and are not silent.
+    pub controllers_connected: u32,
+    /// Inputs rejected since the start.
+    pub inputs_rejected_total: u64,
+    /// Overruns since the start.
+    pub overruns_total: u64,
+}
+
+/// The plant's state after one step, published to every controller.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("aeroplant::State::v1")]
+pub struct StateMsg {
+    pub header: StateHeader,
+    /// Body-frame origin position in G, m.
+    pub position_m: [f64; 3],
+    /// Body-frame origin velocity in G, m/s.
+    pub velocity_m_s: [f64; 3],
+    /// Angle of attack of the body frame, rad.
+    pub alpha_rad: f64,
+    pub pitch_rate_rad_s: f64,
+    /// Free-stream speed of the flight condition, m/s (0 when the config has none).
+    pub free_stream_m_s: f64,
+    /// Control deflections applied in this step, rad.
+    pub applied_control_rad: [f64; MAX_CONTROLS],
+    /// Per-surface lift coefficient.
+    pub cl: [f64; MAX_SURFACES],
+    /// Per-surface induced drag coefficient.
+    pub cd: [f64; MAX_SURFACES],
+    /// Per-surface pitching-moment coefficient.
+    pub cm: [f64; MAX_SURFACES],
+    /// Per-surface lift, N.
+    pub lift_n: [f64; MAX_SURFACES],
+    /// Per-surface tip displacement from the undeformed position, m, body frame a.
+    pub tip_displacement_m: [[f64; 3]; MAX_SURFACES],
+    /// Wake rows kept per surface.
+    pub wake_rows: [u32; MAX_SURFACES],
+    /// Beam nodal displacements, m, body frame a (first `node_count` valid).
+    pub node_displacement_m: [[f64; 3]; MAX_BEAM_NODES],
+    /// Beam nodal rotation vectors, rad (first `node_count` valid).
+    pub node_rotation_rad: [[f64; 3]; MAX_BEAM_NODES],
+}
+
+impl Default for StateMsg {
+    fn default() -> Self {
+        Self {
+            header: StateHeader {
+                layout_version: LAYOUT_VERSION,
+                ..StateHeader::default()
+            },
+            position_m: [0.0; 3],
+            velocity_m_s: [0.0; 3],
+            alpha_rad: 0.0,
+            pitch_rate_rad_s: 0.0,
+            free_stream_m_s: 0.0,
+            applied_control_rad: [0.0; MAX_CONTROLS],
+            cl: [0.0; MAX_SURFACES],
+            cd: [0.0; MAX_SURFACES],
+            cm: [0.0; MAX_SURFACES],
+            lift_n: [0.0; MAX_SURFACES],
+            tip_displacement_m: [[0.0; 3]; MAX_SURFACES],
+            wake_rows: [0; MAX_SURFACES],
+            node_displacement_m: [[0.0; 3]; MAX_BEAM_NODES],
+            node_rotation_rad: [[0.0; 3]; MAX_BEAM_NODES],
+        }
+    }
+}
+
+/// A controller's answer to one state.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("aeroplant::Input::v1")]
+pub struct InputMsg {
+    /// [`LAYOUT_VERSION`]; any other value is rejected.
+    pub layout_version: u32,
+    /// Chosen by the controller, unique among the controllers of one server.
+    pub controller_id: u32,
+    /// The state step this answers (0 = the initial state; answering it registers).
+    pub step_answered: u64,
+    /// When the controller sent this, ns on CLOCK_MONOTONIC.
+    pub send_time_ns: u64,
+    /// [`channels`] bits: which fields below this controller commands.
+    pub channels: u32,
+    /// Gust shape: 0 none, 1 constant, 2 one-minus-cosine ([`crate::plant_io::GustKind`]).
+    pub gust_kind: u32,
+    /// Control deflections, rad, trailing edge down positive.
+    pub control_deflection_rad: [f64; MAX_CONTROLS],
+    /// Peak vertical gust velocity, m/s.
+    pub gust_amplitude_m_s: f64,
+    /// Gust length, m.
+    pub gust_length_m: f64,
+    /// Inertial x of the gust front at t = 0, m.
+    pub gust_front_x_m: f64,
+    pub plunge_m: f64,
+    pub plunge_rate_m_s: f64,
+    pub plunge_accel_m_s2: f64,
+    pub pitch_rad: f64,
+    pub pitch_rate_rad_s: f64,
+    pub pitch_accel_rad_s2: f64,
+}
+
+/// Percentiles of one histogram, µs.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+pub struct PercentilesMsg {
+    pub p50_us: f64,
+    pub p90_us: f64,
+    pub p99_us: f64,
+    pub p99_9_us: f64,
+    pub max_us: f64,
+    pub count: u64,
+}
+
+impl From<crate::timing::Percentiles> for PercentilesMsg {
+    fn from(p: crate::timing::Percentiles) -> Self {
+        Self {
+            p50_us: p.p50,
+            p90_us: p.p90,
+            p99_us: p.p99,
+            p99_9_us: p.p99_9,
+            max_us: p.max,
+            count: p.count,
+        }
+    }
+}
+
+/// Timing summary, published once per status interval.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
+#[type_name("aeroplant::Telemetry::v1")]
+pub struct TelemetryMsg {
+    pub layout_version: u32,
+    pub controllers_connected: u32,
+    pub step: u64,
+    pub sim_time_s: f64,
+    pub achieved_rtf: f64,
+    pub overruns: u64,
+    pub compute_overruns: u64,
+    pub late_start_overruns: u64,
+    pub skipped_ticks: u64,
+    pub inputs_rejected: u64,
+    pub step_us: PercentilesMsg,
+    pub lateness_us: PercentilesMsg,
+    pub round_trip_us: PercentilesMsg,
+    pub floor_lateness_us: PercentilesMsg,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use iceoryx2::prelude::ZeroCopySend;
+
+    /// The type names are the documented ones (config/README.md `[server]`, Python mirror).
+    #[test]
+    fn type_names_are_versioned() {
+        // SAFETY: type_name only returns the static string of the derive attribute.
+        unsafe {
+            assert_eq!(<StateMsg as ZeroCopySend>::type_name(), STATE_TYPE_NAME);
+            assert_eq!(<InputMsg as ZeroCopySend>::type_name(), INPUT_TYPE_NAME);
+            assert_eq!(
+                <TelemetryMsg as ZeroCopySend>::type_name(),
+                TELEMETRY_TYPE_NAME
+            );
+        }
+    }
+
+    /// Sizes follow from the field list with no padding: InputMsg = 4+4+8+8+4+4 + 8*8 + 9*8
+    /// = 168 bytes; StateHeader = 4+4+8*5+4*4+8*2 = 80 bytes.
+    #[test]
+    fn sizes_have_no_hidden_padding() {
+        assert_eq!(std::mem::size_of::<InputMsg>(), 168);
+        assert_eq!(std::mem::size_of::<StateHeader>(), 80);
+        let state = 80
+            + 8 * (3 + 3 + 3 + MAX_CONTROLS + 4 * MAX_SURFACES + 3 * MAX_SURFACES)
+            + 4 * MAX_SURFACES
+            + 2 * 24 * MAX_BEAM_NODES;
+        assert_eq!(std::mem::size_of::<StateMsg>(), state);
+    }
+}

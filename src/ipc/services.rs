@@ -1,0 +1,441 @@
+//! The services and the ONE definition of their settings. Whoever opens a service first creates
+//! it with these settings, and every later opener asks for exactly the same, so that the server
+//! and its controllers (Rust or Python) never disagree on history, buffers or port counts.
+//!
+//! | service | payload | settings |
+//! | --- | --- | --- |
+//! | `aeroplant/<instance>/state` | [`StateMsg`] | history 1, subscriber buffer 1, safe overflow, 1 publisher, 16 subscribers |
+//! | `aeroplant/<instance>/input` | [`InputMsg`] | history 0, subscriber buffer 4, safe overflow, 16 publishers, 2 subscribers |
+//! | `aeroplant/<instance>/telemetry` | [`TelemetryMsg`] | history 1, subscriber buffer 1, safe overflow, 1 publisher, 16 subscribers |
+//!
+//! Each has an event service of the same name (16 notifiers, 16 listeners): the server notifies
+//! [`STATE_EVENT`] after each state, a controller notifies [`INPUT_EVENT`] after each input.
+//!
+//! Safe overflow means the newest sample replaces the oldest in a full buffer, so a slow
+//! subscriber never makes a publisher wait (no backpressure on the step path).
+
+use super::messages::{InputMsg, StateMsg, TelemetryMsg, INPUT_TYPE_NAME, LAYOUT_VERSION};
+use super::IpcError;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenOrCreateError;
+use iceoryx2::service::port_factory::{event as ev_factory, publish_subscribe as ps_factory};
+use std::time::Duration;
+
+/// Event id the server notifies after publishing a state.
+pub const STATE_EVENT: usize = 1;
+/// Event id a controller notifies after sending an input.
+pub const INPUT_EVENT: usize = 2;
+/// Event id the server notifies after publishing telemetry.
+pub const TELEMETRY_EVENT: usize = 3;
+
+/// Settings of one publish-subscribe service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PubSubSettings {
+    pub history_size: usize,
+    pub subscriber_max_buffer_size: usize,
+    pub subscriber_max_borrowed_samples: usize,
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    pub max_nodes: usize,
+}
+
+/// The state service's settings.
+pub const STATE_SETTINGS: PubSubSettings = PubSubSettings {
+    history_size: 1,
+    subscriber_max_buffer_size: 1,
+    subscriber_max_borrowed_samples: 2,
+    max_publishers: 1,
+    max_subscribers: 16,
+    max_nodes: 40,
+};
+/// The input service's settings.
+pub const INPUT_SETTINGS: PubSubSettings = PubSubSettings {
+    history_size: 0,
+    subscriber_max_buffer_size: 4,
+    subscriber_max_borrowed_samples: 2,
+    max_publishers: 16,
+    max_subscribers: 2,
+    max_nodes: 40,
+};
+/// The telemetry service's settings.
+pub const TELEMETRY_SETTINGS: PubSubSettings = STATE_SETTINGS;
+/// Every event service: most notifiers, listeners and nodes.
+pub const EVENT_MAX_PORTS: usize = 16;
+pub const EVENT_MAX_NODES: usize = 40;
+
+/// The names of one instance's services.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ServiceNames {
+    pub state: String,
+    pub input: String,
+    pub telemetry: String,
+}
+
+impl ServiceNames {
+    pub fn new(instance: &str) -> Self {
+        Self {
+            state: format!("aeroplant/{instance}/state"),
+            input: format!("aeroplant/{instance}/input"),
+            telemetry: format!("aeroplant/{instance}/telemetry"),
+        }
+    }
+}
+
+/// Where the services live: the instance name and, optionally, an iceoryx2 file prefix that
+/// separates whole groups of processes (tests use one per test).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct IpcOptions {
+    pub instance: String,
+    /// iceoryx2 `global.prefix` (default `iox2_`).
+    pub prefix: Option<String>,
+}
+
+impl IpcOptions {
+    pub fn new(instance: &str) -> Self {
+        Self {
+            instance: instance.to_string(),
+            prefix: None,
+        }
+    }
+}
+
+/// Creates a node with iceoryx2's signal handling off (the process's own ctrlc handler is in
+/// charge) and the requested prefix. A new node also removes dead nodes' stale resources.
+pub fn create_node(opts: &IpcOptions, name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    let mut config = Config::global_config().clone();
+    if let Some(p) = &opts.prefix {
+        config.global.prefix = FileName::new(p.as_bytes()).map_err(|_| IpcError::BadName {
+            what: "iceoryx2 prefix",
+            name: p.clone(),
+        })?;
+    }
+    let node_name = NodeName::new(name).map_err(|_| IpcError::BadName {
+        what: "node name",
+        name: name.to_string(),
+    })?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| IpcError::Node(format!("{e:?}")))
+}
+
+fn service_name(name: &str) -> Result<ServiceName, IpcError> {
+    ServiceName::new(name).map_err(|_| IpcError::BadName {
+        what: "service name",
+        name: name.to_string(),
+    })
+}
+
+fn map_pubsub_error<T: iceoryx2::prelude::ZeroCopySend>(
+    service: &str,
+    e: PublishSubscribeOpenOrCreateError,
+) -> IpcError {
+    let text = format!("{e:?}");
+    if text.contains("IncompatibleTypes") || text.contains("VersionMismatch") {
+        // SAFETY: type_name only returns a static string.
+        let ours = unsafe { <T as iceoryx2::prelude::ZeroCopySend>::type_name() };
+        IpcError::IncompatibleLayout {
+            service: service.to_string(),
+            ours: ours.to_string(),
+            size: std::mem::size_of::<T>(),
+            align: std::mem::align_of::<T>(),
+            detail: text,
+        }
+    } else {
+        IpcError::Service {
+            service: service.to_string(),
+            detail: text,
+        }
+    }
+}
+
+/// Opens (or creates) a publish-subscribe service with its one shared definition.
+pub fn open_pubsub<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    name: &str,
+    s: &PubSubSettings,
+) -> Result<ps_factory::PortFactory<ipc::Service, T, ()>, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .publish_subscribe::<T>()
+        .enable_safe_overflow(true)
+        .history_size(s.history_size)
+        .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
+        .subscriber_max_borrowed_samples(s.subscriber_max_borrowed_samples)
+        .max_publishers(s.max_publishers)
+        .max_subscribers(s.max_subscribers)
+        .max_nodes(s.max_nodes)
+        .open_or_create()
+        .map_err(|e| map_pubsub_error::<T>(name, e))
+}
+
+/// Opens (or creates) the event service beside a data service.
+pub fn open_event(
+    node: &Node<ipc::Service>,
+    name: &str,
+) -> Result<ev_factory::PortFactory<ipc::Service>, IpcError> {
+    node.service_builder(&service_name(name)?)
+        .event()
+        .max_notifiers(EVENT_MAX_PORTS)
+        .max_listeners(EVENT_MAX_PORTS)
+        .max_nodes(EVENT_MAX_NODES)
+        .open_or_create()
+        .map_err(|e| IpcError::Service {
+            service: name.to_string(),
+            detail: format!("{e:?}"),
+        })
+}
+
+fn port_err(service: &str, e: impl std::fmt::Debug) -> IpcError {
+    IpcError::Port {
+        service: service.to_string(),
+        detail: format!("{e:?}"),
+    }
+}
+
+/// The server's ports: publishes states and telemetry, receives inputs.
+pub struct ServerPorts {
+    pub node: Node<ipc::Service>,
+    pub names: ServiceNames,
+    state_pub: Publisher<ipc::Service, StateMsg, ()>,
+    state_notifier: Notifier<ipc::Service>,
+    telemetry_pub: Publisher<ipc::Service, TelemetryMsg, ()>,
+    telemetry_notifier: Notifier<ipc::Service>,
+    input_sub: Subscriber<ipc::Service, InputMsg, ()>,
+    input_listener: Listener<ipc::Service>,
+    // Keep the factories alive as long as the ports.
+    _factories: (
+        ps_factory::PortFactory<ipc::Service, StateMsg, ()>,
+        ps_factory::PortFactory<ipc::Service, InputMsg, ()>,
+        ps_factory::PortFactory<ipc::Service, TelemetryMsg, ()>,
+        ev_factory::PortFactory<ipc::Service>,
+        ev_factory::PortFactory<ipc::Service>,
+        ev_factory::PortFactory<ipc::Service>,
+    ),
+}
+
+impl ServerPorts {
+    /// Opens the three services and their events for the server.
+    pub fn open(opts: &IpcOptions) -> Result<Self, IpcError> {
+        let names = ServiceNames::new(&opts.instance);
+        let node = create_node(opts, "aeroplant-server")?;
+        let state = open_pubsub::<StateMsg>(&node, &names.state, &STATE_SETTINGS)?;
+        let input = open_pubsub::<InputMsg>(&node, &names.input, &INPUT_SETTINGS)?;
+        let telemetry = open_pubsub::<TelemetryMsg>(&node, &names.telemetry, &TELEMETRY_SETTINGS)?;
+        let state_ev = open_event(&node, &names.state)?;
+        let input_ev = open_event(&node, &names.input)?;
+        let telemetry_ev = open_event(&node, &names.telemetry)?;
+        let state_pub = state
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| match format!("{e:?}") {
+                t if t.contains("ExceedsMaxSupportedPublishers") => IpcError::AlreadyServed {
+                    service: names.state.clone(),
+                },
+                t => port_err(&names.state, t),
+            })?;
+        let state_notifier = state_ev
+            .notifier_builder()
+            .default_event_id(EventId::new(STATE_EVENT))
+            .create()
+            .map_err(|e| port_err(&names.state, e))?;
+        let telemetry_pub = telemetry
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| port_err(&names.telemetry, e))?;
+        let telemetry_notifier = telemetry_ev
+            .notifier_builder()
+            .default_event_id(EventId::new(TELEMETRY_EVENT))
+            .create()
+            .map_err(|e| port_err(&names.telemetry, e))?;
+        let input_sub = input
+            .subscriber_builder()
+            .buffer_size(INPUT_SETTINGS.subscriber_max_buffer_size)
+            .create()
+            .map_err(|e| port_err(&names.input, e))?;
+        let input_listener = input_ev
+            .listener_builder()
+            .create()
+            .map_err(|e| port_err(&names.input, e))?;
+        Ok(Self {
+            node,
+            names,
+            state_pub,
+            state_notifier,
+            telemetry_pub,
+            telemetry_notifier,
+            input_sub,
+            input_listener,
+            _factories: (state, input, telemetry, state_ev, input_ev, telemetry_ev),
+        })
+    }
+}
+
+impl crate::executive::Link for ServerPorts {
+    fn drain_inputs(
+        &mut self,
+        f: &mut dyn FnMut(&InputMsg),
+    ) -> Result<(), crate::executive::LinkError> {
+        loop {
+            match self.input_sub.receive() {
+                Ok(Some(sample)) => f(&sample),
+                Ok(None) => return Ok(()),
+                Err(_) => return Err(crate::executive::LinkError::Receive),
+            }
+        }
+    }
+    fn publish_state(&mut self, state: &StateMsg) -> Result<(), crate::executive::LinkError> {
+        let sample = self
+            .state_pub
+            .loan_uninit()
+            .map_err(|_| crate::executive::LinkError::Loan)?;
+        sample
+            .write_payload(*state)
+            .send()
+            .map_err(|_| crate::executive::LinkError::Send)?;
+        let _ = self.state_notifier.notify();
+        Ok(())
+    }
+    fn publish_telemetry(&mut self, t: &TelemetryMsg) {
+        if let Ok(sample) = self.telemetry_pub.loan_uninit() {
+            let _ = sample.write_payload(*t).send();
+            let _ = self.telemetry_notifier.notify();
+        }
+    }
+    fn wait_for_input(&mut self, timeout_ns: u64) -> crate::executive::WaitOutcome {
+        match self
+            .input_listener
+            .timed_wait(|_| {}, Duration::from_nanos(timeout_ns))
+        {
+            Ok(0) => crate::executive::WaitOutcome::TimedOut,
+            Ok(_) => crate::executive::WaitOutcome::Woke,
+            Err(_) => crate::executive::WaitOutcome::Unsupported,
+        }
+    }
+    fn update_connections(&mut self) {
+        let _ = self.state_pub.update_connections();
+        let _ = self.telemetry_pub.update_connections();
+    }
+}
+
+/// A controller's ports: receives states, sends inputs, blocks on the state event.
+pub struct ControllerPorts {
+    pub node: Node<ipc::Service>,
+    pub names: ServiceNames,
+    pub controller_id: u32,
+    state_sub: Subscriber<ipc::Service, StateMsg, ()>,
+    pub state_listener: Listener<ipc::Service>,
+    input_pub: Publisher<ipc::Service, InputMsg, ()>,
+    input_notifier: Notifier<ipc::Service>,
+    _factories: (
+        ps_factory::PortFactory<ipc::Service, StateMsg, ()>,
+        ps_factory::PortFactory<ipc::Service, InputMsg, ()>,
+        ev_factory::PortFactory<ipc::Service>,
+        ev_factory::PortFactory<ipc::Service>,
+    ),
+}
+
+impl ControllerPorts {
+    /// Opens the state and input services as a controller with id `controller_id`. A controller
+    /// built against another message layout is refused here with [`IpcError::IncompatibleLayout`].
+    pub fn connect(opts: &IpcOptions, controller_id: u32) -> Result<Self, IpcError> {
+        let names = ServiceNames::new(&opts.instance);
+        let node = create_node(opts, &format!("aeroplant-controller-{controller_id}"))?;
+        let state = open_pubsub::<StateMsg>(&node, &names.state, &STATE_SETTINGS)?;
+        let input = open_pubsub::<InputMsg>(&node, &names.input, &INPUT_SETTINGS)?;
+        let state_ev = open_event(&node, &names.state)?;
+        let input_ev = open_event(&node, &names.input)?;
+        let state_sub = state
+            .subscriber_builder()
+            .buffer_size(1)
+            .history_request(1)
+            .create()
+            .map_err(|e| port_err(&names.state, e))?;
+        let state_listener = state_ev
+            .listener_builder()
+            .create()
+            .map_err(|e| port_err(&names.state, e))?;
+        let input_pub = input
+            .publisher_builder()
+            .max_loaned_samples(1)
+            .create()
+            .map_err(|e| port_err(&names.input, e))?;
+        let input_notifier = input_ev
+            .notifier_builder()
+            .default_event_id(EventId::new(INPUT_EVENT))
+            .create()
+            .map_err(|e| port_err(&names.input, e))?;
+        Ok(Self {
+            node,
+            names,
+            controller_id,
+            state_sub,
+            state_listener,
+            input_pub,
+            input_notifier,
+            _factories: (state, input, state_ev, input_ev),
+        })
+    }
+
+    /// The newest state that arrived, if any (older ones in the buffer are skipped).
+    pub fn latest_state(&self) -> Result<Option<StateMsg>, IpcError> {
+        let mut last = None;
+        loop {
+            match self.state_sub.receive() {
+                Ok(Some(s)) => last = Some(*s),
+                Ok(None) => return Ok(last),
+                Err(e) => return Err(port_err(&self.names.state, e)),
+            }
+        }
+    }
+
+    /// Blocks until the state event fires or `timeout` passes, consumes the events, and returns
+    /// the newest state (None on timeout or if the event brought none).
+    pub fn wait_state(&self, timeout: Duration) -> Result<Option<StateMsg>, IpcError> {
+        if let Some(s) = self.latest_state()? {
+            return Ok(Some(s));
+        }
+        self.state_listener
+            .timed_wait(|_| {}, timeout)
+            .map_err(|e| port_err(&self.names.state, e))?;
+        self.latest_state()
+    }
+
+    /// Sends an input (fills in layout version, controller id and send time) and notifies.
+    pub fn send(&self, mut input: InputMsg) -> Result<(), IpcError> {
+        input.layout_version = LAYOUT_VERSION;
+        input.controller_id = self.controller_id;
+        input.send_time_ns = crate::timing::clock::monotonic_now_ns();
+        self.send_raw(input)
+    }
+
+    /// Sends an input exactly as given (tests use it to send malformed inputs).
+    pub fn send_raw(&self, input: InputMsg) -> Result<(), IpcError> {
+        let sample = self
+            .input_pub
+            .loan_uninit()
+            .map_err(|e| port_err(&self.names.input, e))?;
+        sample
+            .write_payload(input)
+            .send()
+            .map_err(|e| port_err(&self.names.input, e))?;
+        let _ = self.input_notifier.notify();
+        Ok(())
+    }
+}
+
+/// A short text naming the input type and layout, for messages.
+pub fn input_layout_text() -> String {
+    format!(
+        "{INPUT_TYPE_NAME} ({} bytes, layout version {LAYOUT_VERSION})",
+        std::mem::size_of::<InputMsg>()
+    )
+}
