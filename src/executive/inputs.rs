@@ -199,8 +199,14 @@ impl ControllerTable {
                 true
             }
             Err(r) => {
-                self.slots[slot].rejected += 1;
-                // A controller whose only inputs were rejected has not registered.
+                let s = &mut self.slots[slot];
+                s.rejected += 1;
+                // A registered controller did answer, with values the plant cannot take: the
+                // step counts as answered (lockstep goes on with its previous values). A
+                // controller whose only inputs were rejected has not registered.
+                if s.accepted > 0 && r != Rejection::LayoutVersion {
+                    s.last_answered = s.last_answered.max(i.step_answered);
+                }
                 self.reject(i.controller_id, r);
                 false
             }

@@ -1,0 +1,289 @@
+//! The executive in-process, on a mock clock and an in-memory link, with the test-only bending
+//! plant (tests/ipc_support): modes, overrun policy and classification, controller policies.
+//! Timings here are the mock clock's, so every count is exact.
+
+mod ipc_support;
+
+use aeroplant::executive::{self, ExecutiveError, MemoryLink, RunReport, RunSettings};
+use aeroplant::ipc::messages::{channels, flags};
+use aeroplant::ipc::{InputMsg, StateMsg, LAYOUT_VERSION};
+use aeroplant::timing::MockClock;
+use ipc_support::{server_config, BendingPlant};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+
+const DT: f64 = 0.01;
+
+fn input(id: u32, step: u64) -> InputMsg {
+    InputMsg {
+        layout_version: LAYOUT_VERSION,
+        controller_id: id,
+        step_answered: step,
+        ..Default::default()
+    }
+}
+
+fn gust_input(id: u32, step: u64, w: f64) -> InputMsg {
+    let mut i = input(id, step);
+    i.channels = channels::GUST;
+    i.gust_kind = 1;
+    i.gust_amplitude_m_s = w;
+    i
+}
+
+fn run_with(plant: &mut BendingPlant, clock: &MockClock, link: &mut MemoryLink, toml_text: &str) -> RunReport {
+    let cfg = server_config(toml_text);
+    let s = RunSettings::new(&cfg, aeroplant::plant_io::Plant::description(plant), 25.0).unwrap();
+    let stop = AtomicBool::new(false);
+    executive::run(plant, clock, link, &s, &stop, None).unwrap()
+}
+
+/// A slow plant on the mock clock: each step advances the clock by `compute_ns`.
+fn slow_plant(clock: &Arc<MockClockShared>, compute_ns: u64) -> BendingPlant {
+    let mut p = BendingPlant::new(DT);
+    let c = clock.clone();
+    p.on_step = Some(Box::new(move || c.advance(compute_ns)));
+    p
+}
+
+/// A mock clock the plant closure can share (Send + Sync through an atomic).
+struct MockClockShared(std::sync::atomic::AtomicU64, u64);
+impl MockClockShared {
+    fn advance(&self, dt: u64) {
+        self.0.fetch_add(dt, std::sync::atomic::Ordering::SeqCst);
+    }
+}
+impl aeroplant::timing::Clock for MockClockShared {
+    fn now_ns(&self) -> u64 {
+        self.0.load(std::sync::atomic::Ordering::SeqCst)
+    }
+    fn wait_until_ns(&self, deadline_ns: u64, _spin: u64) {
+        let now = self.now_ns();
+        if now < deadline_ns {
+            self.0.store(deadline_ns + self.1, std::sync::atomic::Ordering::SeqCst);
+        }
+    }
+}
+
+/// Fast mode with a controller holding a constant 2 m/s gust: after 20 s (20 periods of the
+/// 1 Hz, ζ = 0.3 mode; decay e^{-ζωt} ≈ 1e-16) the tip sits at the static solution of the modal
+/// equation, q = b_gust w / ω² (tests/ipc_support).
+#[test]
+fn fast_mode_settles_to_static_deflection() {
+    let mut plant = BendingPlant::new(DT);
+    let q_ref = plant.static_deflection(2.0, 0.0);
+    let clock = MockClock::new(0);
+    let mut link = MemoryLink::default();
+    link.pending.push_back(gust_input(1, 0, 2.0));
+    let r = run_with(&mut plant, &clock, &mut link, "mode = \"fast\"\nduration_s = 20.0");
+    assert_eq!(r.counters.steps, 2000);
+    assert!(r.error.is_none(), "{}", r.stop_reason);
+    let last = link.published.last().unwrap();
+    assert_ne!(last.header.flags & flags::SHUTTING_DOWN, 0);
+    let q = last.tip_displacement_m[0][2];
+    assert!((q - q_ref).abs() < 1e-9 * q_ref.abs().max(1.0), "q {q} vs {q_ref}");
+}
+
+fn proportional_responder(gain: f64) -> Box<dyn FnMut(&StateMsg) -> Option<InputMsg>> {
+    Box::new(move |s: &StateMsg| {
+        let mut i = gust_input(7, s.header.step, 2.0);
+        i.channels |= 0b01;
+        i.control_deflection_rad[0] = (-gain * s.tip_displacement_m[0][2]).clamp(-0.35, 0.35);
+        Some(i)
+    })
+}
+
+fn lockstep_run() -> (RunReport, Vec<StateMsg>) {
+    let mut plant = BendingPlant::new(DT);
+    let clock = MockClock::new(0);
+    let mut link = MemoryLink {
+        responder: Some(proportional_responder(0.5)),
+        ..Default::default()
+    };
+    let r = run_with(&mut plant, &clock, &mut link, "mode = \"lockstep\"\nduration_s = 20.0");
+    (r, link.published)
+}
+
+/// Lockstep closed loop δ = −K q (K = 0.5 rad/m) against a 2 m/s constant gust settles at the
+/// closed-loop static solution q = b_g w / (ω² + b_c K) (the modal equation with the feedback
+/// substituted), and two runs give the same states bit for bit.
+#[test]
+fn lockstep_closed_loop_is_reproducible() {
+    let (r1, s1) = lockstep_run();
+    let (r2, s2) = lockstep_run();
+    assert!(r1.error.is_none(), "{}", r1.stop_reason);
+    assert_eq!(r1.counters.steps, 2000);
+    assert_eq!(r2.counters.steps, 2000);
+    let p = BendingPlant::new(DT);
+    let q_ref = p.b_gust * 2.0 / (p.omega_rad_s * p.omega_rad_s + p.b_control * 0.5);
+    let q = s1.last().unwrap().tip_displacement_m[0][2];
+    assert!((q - q_ref).abs() < 1e-9, "q {q} vs closed-loop static {q_ref}");
+    assert_eq!(s1.len(), s2.len());
+    for (a, b) in s1.iter().zip(&s2) {
+        let bits = |s: &StateMsg| {
+            s.node_displacement_m.iter().flatten().chain(s.tip_displacement_m.iter().flatten()).chain(s.applied_control_rad.iter()).map(|x| x.to_bits()).collect::<Vec<_>>()
+        };
+        assert_eq!(a.header.step, b.header.step);
+        assert_eq!(bits(a), bits(b), "step {}", a.header.step);
+    }
+}
+
+/// A lockstep controller that stops answering after step 4: the run fails naming it and its
+/// last answered step instead of hanging (issue 5, lockstep).
+#[test]
+fn lockstep_timeout_names_the_controller() {
+    let mut plant = BendingPlant::new(DT);
+    let clock = MockClock::new(0);
+    let mut link = MemoryLink {
+        responder: Some(Box::new(|s: &StateMsg| (s.header.step <= 4).then(|| input(7, s.header.step)))),
+        ..Default::default()
+    };
+    let r = run_with(&mut plant, &clock, &mut link, "mode = \"lockstep\"\nduration_s = 1.0");
+    match r.error {
+        Some(ExecutiveError::LockstepTimeout { controller_id, last_answered, waited_for, .. }) => {
+            assert_eq!((controller_id, last_answered, waited_for), (7, 4, 5));
+        }
+        other => panic!("expected a lockstep timeout, got {other:?}"),
+    }
+    let last = link.published.last().unwrap();
+    assert_ne!(last.header.flags & flags::CONTROLLER_TIMEOUT, 0);
+    assert_ne!(last.header.flags & flags::SHUTTING_DOWN, 0);
+    assert!(r.stop_reason.contains("controller 7"), "{}", r.stop_reason);
+}
+
+/// Realtime on a mock clock that wakes 20 µs late, compute half a period: lateness is exactly
+/// 20 µs at every percentile, no overrun, one step per tick (100 steps in 1 s at dt 10 ms).
+#[test]
+fn realtime_lateness_is_the_wake_delay() {
+    let r = run_slow(5_000_000, 20_000, "duration_s = 1.0\ntimer_floor_s = 0.0");
+    assert_eq!(r.counters.steps, 100);
+    assert_eq!(r.counters.overruns + r.counters.grace_overruns, 0);
+    let l = r.histograms["lateness_us"];
+    assert!((l.p50 - 20.0).abs() < 0.05 && (l.max - 20.0).abs() < 0.05, "{l:?}");
+}
+
+fn shared_clock(delay_ns: u64) -> Arc<MockClockShared> {
+    Arc::new(MockClockShared(std::sync::atomic::AtomicU64::new(0), delay_ns))
+}
+
+struct ArcClock(Arc<MockClockShared>);
+impl aeroplant::timing::Clock for ArcClock {
+    fn now_ns(&self) -> u64 {
+        aeroplant::timing::Clock::now_ns(&*self.0)
+    }
+    fn wait_until_ns(&self, d: u64, s: u64) {
+        aeroplant::timing::Clock::wait_until_ns(&*self.0, d, s)
+    }
+}
+
+fn run_slow(compute_ns: u64, delay_ns: u64, toml_text: &str) -> RunReport {
+    let clock = shared_clock(delay_ns);
+    let mut plant = slow_plant(&clock, compute_ns);
+    let cfg = server_config(toml_text);
+    let s = RunSettings::new(&cfg, aeroplant::plant_io::Plant::description(&plant), 25.0).unwrap();
+    let stop = AtomicBool::new(false);
+    let mut link = MemoryLink::default();
+    executive::run(&mut plant, &ArcClock(clock), &mut link, &s, &stop, None).unwrap()
+}
+
+/// Compute 1.5 periods, skip policy: each step starts on its tick, ends half way through the
+/// next, so every step overruns by compute and skips exactly one tick (hand count in the
+/// executive's doc: end − start = 1.5 P > P).
+#[test]
+fn long_steps_are_compute_overruns_and_skip_one_tick() {
+    let r = run_slow(15_000_000, 0, "duration_s = 0.2\n[overrun]\nstartup_grace_steps = 0");
+    let c = r.counters;
+    assert_eq!(c.steps, 20);
+    assert_eq!(c.overruns, 20);
+    assert_eq!(c.compute_overruns, 20);
+    assert_eq!(c.late_start_overruns, 0);
+    assert_eq!(c.skipped_ticks, 20);
+}
+
+/// Wake-ups 1.2 periods late with a 0.1-period step: every step overruns, and each is a late
+/// start (the step itself is shorter than a period).
+#[test]
+fn late_wakeups_are_late_start_overruns() {
+    let r = run_slow(1_000_000, 12_000_000, "duration_s = 0.2\n[overrun]\nstartup_grace_steps = 0");
+    let c = r.counters;
+    assert_eq!(c.steps, 20);
+    assert_eq!(c.overruns, 20);
+    assert_eq!(c.late_start_overruns, 20);
+    assert_eq!(c.compute_overruns, 0);
+}
+
+/// Catch-up with a burst limit of 2 at compute 1.5 P: a cycle of three steps runs two missed
+/// ticks back to back, then skips two (hand-simulated: ends at 2.5, 4, 5.5 P; skip to 6 P).
+/// 9 steps = 3 cycles: 6 caught up, 6 skipped.
+#[test]
+fn catch_up_is_limited_by_the_burst() {
+    let r = run_slow(15_000_000, 0, "duration_s = 0.09\n[overrun]\npolicy = \"catch_up\"\nmax_burst = 2\nstartup_grace_steps = 0");
+    let c = r.counters;
+    assert_eq!(c.steps, 9);
+    assert_eq!(c.caught_up_ticks, 6);
+    assert_eq!(c.skipped_ticks, 6);
+    assert_eq!(c.overruns, 9);
+}
+
+/// Stop after 3 consecutive overruns, with a 5-step grace period: overruns in steps 1–5 are
+/// counted apart, the run stops at step 8.
+#[test]
+fn stop_after_consecutive_overruns_after_grace() {
+    let r = run_slow(15_000_000, 0, "duration_s = 1.0\n[overrun]\nstop_after_consecutive = 3\nstartup_grace_steps = 5");
+    assert_eq!(r.counters.grace_overruns, 5);
+    assert_eq!(r.counters.overruns, 3);
+    assert_eq!(r.counters.steps, 8);
+    assert!(matches!(r.error, Some(ExecutiveError::TooManyOverruns { consecutive: 3, .. })), "{:?}", r.error);
+}
+
+/// A NaN deflection is rejected, counted and flagged, and the previous accepted value (0.1 rad)
+/// stays applied (issue 5, "Inputs").
+#[test]
+fn nan_input_rejected_previous_value_kept() {
+    let mut plant = BendingPlant::new(DT);
+    let clock = MockClock::new(0);
+    let mut link = MemoryLink {
+        responder: Some(Box::new(|s: &StateMsg| {
+            let mut i = input(3, s.header.step);
+            i.channels = 0b01;
+            i.control_deflection_rad[0] = if s.header.step == 5 { f64::NAN } else { 0.1 };
+            Some(i)
+        })),
+        ..Default::default()
+    };
+    let r = run_with(&mut plant, &clock, &mut link, "mode = \"lockstep\"\nduration_s = 0.1");
+    assert!(r.error.is_none(), "{}", r.stop_reason);
+    assert_eq!(r.counters.inputs_rejected, 1);
+    // The answer to state 5 is drained before step 6: state 6 carries the flag and 0.1 rad.
+    let s6 = link.published.iter().find(|s| s.header.step == 6).unwrap();
+    assert_ne!(s6.header.flags & flags::REJECTED_INPUT, 0);
+    assert_eq!(s6.applied_control_rad[0], 0.1);
+    assert_eq!(s6.header.inputs_rejected_total, 1);
+    let s7 = link.published.iter().find(|s| s.header.step == 7).unwrap();
+    assert_eq!(s7.header.flags & flags::REJECTED_INPUT, 0);
+}
+
+/// A realtime controller that falls silent after step 10 is flagged once `silent_after_s`
+/// (50 ms = 5 ticks) has passed; with policy `stop` the run ends naming it.
+#[test]
+fn silent_controller_flagged_then_stop_policy() {
+    let run = |policy: &str| {
+        let mut plant = BendingPlant::new(DT);
+        let clock = MockClock::new(0);
+        let mut link = MemoryLink {
+            responder: Some(Box::new(|s: &StateMsg| (s.header.step <= 10).then(|| input(4, s.header.step)))),
+            ..Default::default()
+        };
+        let toml_text = format!("duration_s = 0.5\ntimer_floor_s = 0.0\n[controllers]\nsilent_after_s = 0.05\nsilent_policy = \"{policy}\"");
+        let r = run_with(&mut plant, &clock, &mut link, &toml_text);
+        (r, link.published)
+    };
+    let (r, states) = run("hold");
+    assert!(r.error.is_none());
+    assert_eq!(r.counters.silent_events, 1);
+    let flagged = states.iter().filter(|s| s.header.flags & flags::CONTROLLER_SILENT != 0).count();
+    assert!(flagged > 30, "{flagged}");
+    assert_eq!(states[5].header.flags & flags::CONTROLLER_SILENT, 0);
+    let (r, _) = run("stop");
+    assert!(matches!(r.error, Some(ExecutiveError::ControllerSilent { controller_id: 4, last_answered: 10 })), "{:?}", r.error);
+}
