@@ -104,10 +104,27 @@ impl IpcOptions {
     }
 }
 
+/// The iceoryx2 configuration: the file iceoryx2 itself would load (`config/iceoryx2.toml` under
+/// the working directory, the user's or the system's), or its defaults when there is none, taken
+/// silently instead of with iceoryx2's "no config file" warning at every start.
+pub fn iceoryx2_config() -> Config {
+    let home = std::env::var_os("HOME").map(std::path::PathBuf::from);
+    let candidates = [
+        Some(std::path::PathBuf::from("config/iceoryx2.toml")),
+        home.as_ref().map(|h| h.join(".config/iceoryx2/iceoryx2.toml")),
+        Some(std::path::PathBuf::from("/etc/iceoryx2/iceoryx2.toml")),
+    ];
+    if candidates.iter().flatten().any(|p| p.exists()) {
+        Config::global_config().clone()
+    } else {
+        Config::default()
+    }
+}
+
 /// Creates a node with iceoryx2's signal handling off (the process's own ctrlc handler is in
 /// charge) and the requested prefix. A new node also removes dead nodes' stale resources.
 pub fn create_node(opts: &IpcOptions, name: &str) -> Result<Node<ipc::Service>, IpcError> {
-    let mut config = Config::global_config().clone();
+    let mut config = iceoryx2_config();
     if let Some(p) = &opts.prefix {
         config.global.prefix = FileName::new(p.as_bytes()).map_err(|_| IpcError::BadName {
             what: "iceoryx2 prefix",

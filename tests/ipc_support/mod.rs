@@ -126,3 +126,289 @@ pub fn server_config(toml_text: &str) -> aeroplant::config::server::ServerConfig
     let mut v = aeroplant::config::Violations::new();
     aeroplant::config::server::validate(Some(&raw), "server", &mut v).unwrap_or_else(|| panic!("{v}"))
 }
+
+/// Child processes: every IPC test binary re-runs itself with `AEROPLANT_TEST_ROLE` set and
+/// `--exact child_entry`, so that the server (with this test-only plant) and the controllers
+/// are real, separate processes.
+pub mod procs {
+    use std::path::PathBuf;
+    use std::process::{Child, Command, Stdio};
+    use std::time::{Duration, Instant};
+
+    /// A unique iceoryx2 prefix and instance for one test.
+    pub struct Scope {
+        pub prefix: String,
+        pub instance: String,
+        pub dir: PathBuf,
+    }
+
+    impl Scope {
+        pub fn new(test: &str) -> Self {
+            let pid = std::process::id();
+            let dir = std::env::temp_dir().join(format!("aeroplant-test-{test}-{pid}"));
+            let _ = std::fs::remove_dir_all(&dir);
+            std::fs::create_dir_all(&dir).unwrap();
+            Self {
+                prefix: format!("apt{pid}{}_", test.len() * 7 + test.bytes().map(|b| b as usize).sum::<usize>()),
+                instance: format!("{test}-{pid}"),
+                dir,
+            }
+        }
+
+        /// Starts this test binary's `child_entry` in `role` with `env`.
+        pub fn spawn(&self, role: &str, env: &[(&str, String)]) -> Child {
+            let exe = std::env::current_exe().unwrap();
+            let mut c = Command::new(exe);
+            c.args(["--exact", "child_entry", "--include-ignored", "--nocapture", "--test-threads", "1", "--quiet"])
+                .env("AEROPLANT_TEST_ROLE", role)
+                .env("AEROPLANT_TEST_PREFIX", &self.prefix)
+                .env("AEROPLANT_TEST_INSTANCE", &self.instance)
+                .env("AEROPLANT_TEST_DIR", &self.dir)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped());
+            for (k, v) in env {
+                c.env(k, v);
+            }
+            c.spawn().unwrap()
+        }
+    }
+
+    impl Drop for Scope {
+        /// Removes this prefix's shared-memory and iceoryx2 files and the test directory.
+        fn drop(&mut self) {
+            for root in ["/dev/shm", "/tmp/iceoryx2", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
+                if let Ok(rd) = std::fs::read_dir(root) {
+                    for e in rd.flatten() {
+                        if e.file_name().to_string_lossy().starts_with(&self.prefix) {
+                            let p = e.path();
+                            let _ = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+                        }
+                    }
+                }
+            }
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+
+    /// Output of a finished child.
+    pub struct Done {
+        pub code: Option<i32>,
+        pub stdout: String,
+        pub stderr: String,
+    }
+
+    /// Waits at most `secs` for the child; kills it and panics on timeout.
+    pub fn wait(mut child: Child, secs: f64, what: &str) -> Done {
+        let t0 = Instant::now();
+        loop {
+            if let Some(_status) = child.try_wait().unwrap() {
+                let out = child.wait_with_output().unwrap();
+                return Done {
+                    code: out.status.code(),
+                    stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+                    stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+                };
+            }
+            if t0.elapsed().as_secs_f64() > secs {
+                let _ = child.kill();
+                let out = child.wait_with_output().unwrap();
+                panic!(
+                    "{what} did not finish within {secs} s\nstdout:\n{}\nstderr:\n{}",
+                    String::from_utf8_lossy(&out.stdout),
+                    String::from_utf8_lossy(&out.stderr)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
+    /// SIGKILLs the child and reaps it (an unreaped child still counts as alive to iceoryx2).
+    pub fn kill9(mut child: Child) {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+
+    /// A `key=value` line a child printed on stdout.
+    pub fn value(out: &str, key: &str) -> Option<String> {
+        out.lines().find_map(|l| l.strip_prefix(&format!("{key}=")).map(|v| v.trim().to_string()))
+    }
+}
+
+/// What the child processes do.
+pub mod roles {
+    use super::BendingPlant;
+    use aeroplant::cli::server::{serve_with_plant, ServeOptions};
+    use aeroplant::ipc::messages::{channels, flags};
+    use aeroplant::ipc::{ControllerPorts, InputMsg, IpcOptions};
+    use iceoryx2::prelude::ZeroCopySend;
+    use std::io::Write;
+    use std::time::{Duration, Instant};
+
+    fn env(k: &str) -> Option<String> {
+        std::env::var(k).ok()
+    }
+
+    fn opts() -> IpcOptions {
+        IpcOptions {
+            instance: env("AEROPLANT_TEST_INSTANCE").unwrap(),
+            prefix: env("AEROPLANT_TEST_PREFIX"),
+        }
+    }
+
+    /// Entry point of a child; returns without doing anything when not a child.
+    pub fn run() {
+        let Some(role) = env("AEROPLANT_TEST_ROLE") else { return };
+        let code = match role.as_str() {
+            "server" => server(),
+            "controller" => controller(),
+            "wrong-layout" => wrong_layout(),
+            other => {
+                eprintln!("unknown role {other}");
+                9
+            }
+        };
+        std::io::stdout().flush().ok();
+        std::process::exit(code);
+    }
+
+    fn server() -> i32 {
+        let o = opts();
+        let extra = env("AEROPLANT_TEST_SERVER_TOML").unwrap_or_default();
+        let text = format!("[server]\ninstance = \"{}\"\n{extra}\n", o.instance);
+        let config = match aeroplant::config::from_str(&text, "test-server") {
+            Ok(c) => c,
+            Err(e) => {
+                eprintln!("{e}");
+                return 8;
+            }
+        };
+        let mut plant = BendingPlant::new(0.01);
+        let dir = std::path::PathBuf::from(env("AEROPLANT_TEST_DIR").unwrap());
+        let name = env("AEROPLANT_TEST_REPORT").unwrap_or_else(|| "server.json".into());
+        match serve_with_plant(
+            &mut plant,
+            &config,
+            &ServeOptions {
+                ipc_prefix: o.prefix,
+                report_dir: None,
+                report_json: Some(dir.join(name)),
+                print_status: false,
+                print_table: false,
+            },
+        ) {
+            Ok(s) => match s.report.error {
+                None => 0,
+                Some(e) => {
+                    eprintln!("server stopped: {e}");
+                    2
+                }
+            },
+            Err(e) => {
+                eprintln!("server failed: {e:#}");
+                1
+            }
+        }
+    }
+
+    /// Answers every state with δ = −0.5 q on the aileron and a constant 2 m/s gust; optionally a
+    /// NaN at one step; optionally records every state's physics (as bits) to a file.
+    fn controller() -> i32 {
+        let id: u32 = env("AEROPLANT_TEST_CONTROLLER_ID").and_then(|v| v.parse().ok()).unwrap_or(1);
+        let nan_at: Option<u64> = env("AEROPLANT_TEST_NAN_AT").and_then(|v| v.parse().ok());
+        let run_s: f64 = env("AEROPLANT_TEST_RUN_S").and_then(|v| v.parse().ok()).unwrap_or(30.0);
+        let exit_after: Option<u64> = env("AEROPLANT_TEST_EXIT_AFTER").and_then(|v| v.parse().ok());
+        let mut record = env("AEROPLANT_TEST_RECORD")
+            .map(|f| std::fs::File::create(std::path::Path::new(&env("AEROPLANT_TEST_DIR").unwrap()).join(f)).unwrap());
+        let ports = match ControllerPorts::connect(&opts(), id) {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!("{e}");
+                return 3;
+            }
+        };
+        let t0 = Instant::now();
+        let (mut answered, mut saw_silent, mut saw_rejected, mut clean_after_answer) = (0u64, false, false, false);
+        let mut last_recorded = 0u64;
+        let mut first_answer: Option<u64> = None;
+        while t0.elapsed().as_secs_f64() < run_s {
+            let s = match ports.wait_state(Duration::from_millis(100)) {
+                Ok(Some(s)) => s,
+                Ok(None) => continue,
+                Err(e) => {
+                    eprintln!("{e}");
+                    return 4;
+                }
+            };
+            let f = s.header.flags;
+            saw_silent |= f & flags::CONTROLLER_SILENT != 0;
+            saw_rejected |= f & flags::REJECTED_INPUT != 0;
+            if let Some(fa) = first_answer {
+                if s.header.step > fa + 20 && f & flags::CONTROLLER_SILENT == 0 && s.header.controllers_connected >= 1 {
+                    clean_after_answer = true;
+                }
+            }
+            if let Some(r) = record.as_mut() {
+                if s.header.step > last_recorded {
+                    last_recorded = s.header.step;
+                    let mut line = format!("{}", s.header.step);
+                    for x in s.tip_displacement_m.iter().flatten().chain(s.node_displacement_m[..3].iter().flatten()).chain(s.applied_control_rad.iter()) {
+                        line.push_str(&format!(" {:016x}", x.to_bits()));
+                    }
+                    writeln!(r, "{line}").unwrap();
+                }
+            }
+            if f & flags::SHUTTING_DOWN != 0 {
+                break;
+            }
+            let mut i = InputMsg {
+                step_answered: s.header.step,
+                channels: channels::GUST | 0b01,
+                gust_kind: 1,
+                gust_amplitude_m_s: 2.0,
+                ..Default::default()
+            };
+            i.control_deflection_rad[0] = (-0.5 * s.tip_displacement_m[0][2]).clamp(-0.35, 0.35);
+            if nan_at == Some(s.header.step) {
+                i.control_deflection_rad[0] = f64::NAN;
+            }
+            if ports.send(i).is_err() {
+                return 5;
+            }
+            first_answer.get_or_insert(s.header.step);
+            answered += 1;
+            if exit_after.is_some_and(|n| answered >= n) {
+                break;
+            }
+        }
+        println!("answered={answered}");
+        println!("saw_silent={}", saw_silent as u8);
+        println!("saw_rejected={}", saw_rejected as u8);
+        println!("clean_after_answer={}", clean_after_answer as u8);
+        0
+    }
+
+    /// The input message as an older build might have had it: same type name, other layout.
+    #[repr(C)]
+    #[derive(Debug, Clone, Copy, ZeroCopySend)]
+    #[type_name("aeroplant::Input::v1")]
+    struct OldInput {
+        controller_id: u32,
+        deflection_rad: [f32; 4],
+    }
+
+    fn wrong_layout() -> i32 {
+        let o = opts();
+        let node = aeroplant::ipc::services::create_node(&o, "old-controller").unwrap();
+        let names = aeroplant::ipc::ServiceNames::new(&o.instance);
+        match aeroplant::ipc::services::open_pubsub::<OldInput>(&node, &names.input, &aeroplant::ipc::services::INPUT_SETTINGS) {
+            Ok(_) => {
+                println!("opened=1");
+                0
+            }
+            Err(e) => {
+                eprintln!("{e}");
+                3
+            }
+        }
+    }
+}

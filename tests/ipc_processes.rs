@@ -1,0 +1,122 @@
+//! Real processes over iceoryx2: the server (this binary re-run as a child, serving the
+//! test-only bending plant of tests/ipc_support through the same `serve_with_plant` the CLI
+//! uses) and controllers as separate processes, each test with its own instance and iceoryx2
+//! prefix, every wait bounded, no timing asserted.
+
+mod ipc_support;
+
+use ipc_support::procs::{kill9, value, wait, Scope};
+use std::time::Duration;
+
+/// Child-process entry point (see tests/ipc_support `roles`); does nothing in a normal run.
+#[test]
+#[ignore = "entry point of the child processes the other tests start"]
+fn child_entry() {
+    ipc_support::roles::run();
+}
+
+fn report(scope: &Scope, name: &str) -> serde_json::Value {
+    let text = std::fs::read_to_string(scope.dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// A controller sends a NaN deflection in its answer to state 20 (lockstep, 100 steps): the
+/// server rejects and counts exactly that one input, flags the next state, and finishes cleanly.
+#[test]
+fn nan_input_rejected_and_counted() {
+    let sc = Scope::new("nan");
+    let server = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", "mode = \"lockstep\"\nduration_s = 1.0".into())]);
+    let ctl = sc.spawn("controller", &[("AEROPLANT_TEST_NAN_AT", "20".into())]);
+    let s = wait(server, 60.0, "server");
+    let c = wait(ctl, 60.0, "controller");
+    assert_eq!(s.code, Some(0), "{}", s.stderr);
+    assert_eq!(c.code, Some(0), "{}", c.stderr);
+    let r = report(&sc, "server.json");
+    assert_eq!(r["counters"]["inputs_rejected"], 1);
+    assert_eq!(r["steps"], 100);
+    assert_eq!(value(&c.stdout, "saw_rejected").as_deref(), Some("1"), "{}", c.stdout);
+}
+
+/// A controller killed with SIGKILL leaves the realtime server running; the server flags it
+/// silent; a restarted controller with the same id is served again (it sees the silent flag
+/// clear after its answers) and the server exits 0 at its duration.
+#[test]
+fn killed_controller_flagged_and_restarted_one_served() {
+    let sc = Scope::new("kill-ctl");
+    let server = sc.spawn(
+        "server",
+        &[("AEROPLANT_TEST_SERVER_TOML", "duration_s = 6.0\ntimer_floor_s = 0.1\n[server.controllers]\nsilent_after_s = 0.2".into())],
+    );
+    let first = sc.spawn("controller", &[("AEROPLANT_TEST_CONTROLLER_ID", "5".into())]);
+    std::thread::sleep(Duration::from_millis(1500));
+    kill9(first);
+    std::thread::sleep(Duration::from_millis(800));
+    let second = sc.spawn("controller", &[("AEROPLANT_TEST_CONTROLLER_ID", "5".into()), ("AEROPLANT_TEST_RUN_S", "2.0".into())]);
+    let c = wait(second, 30.0, "restarted controller");
+    let s = wait(server, 60.0, "server");
+    assert_eq!(c.code, Some(0), "{}", c.stderr);
+    assert_eq!(s.code, Some(0), "{}", s.stderr);
+    assert_eq!(value(&c.stdout, "saw_silent").as_deref(), Some("1"), "{}", c.stdout);
+    assert_eq!(value(&c.stdout, "clean_after_answer").as_deref(), Some("1"), "{}", c.stdout);
+    let r = report(&sc, "server.json");
+    assert!(r["counters"]["silent_events"].as_u64().unwrap() >= 1, "{r}");
+    assert_eq!(r["controllers"][0]["id"], 5);
+    assert!(r["controllers"][0]["accepted"].as_u64().unwrap() > 0, "{r}");
+}
+
+/// A server killed with SIGKILL leaves stale iceoryx2 resources (its state publisher under
+/// `max_publishers(1)`); a new server on the same instance cleans them up and runs to the end.
+#[test]
+fn killed_server_followed_by_clean_start() {
+    let sc = Scope::new("kill-srv");
+    let first = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", "duration_s = 60.0\ntimer_floor_s = 0.1".into())]);
+    // Wait until it publishes: a controller that answers one state.
+    let probe = sc.spawn("controller", &[("AEROPLANT_TEST_EXIT_AFTER", "1".into())]);
+    let p = wait(probe, 30.0, "probe controller");
+    assert_eq!(value(&p.stdout, "answered").as_deref(), Some("1"), "{}", p.stderr);
+    kill9(first);
+    let second = sc.spawn(
+        "server",
+        &[("AEROPLANT_TEST_SERVER_TOML", "mode = \"fast\"\nduration_s = 1.0".into()), ("AEROPLANT_TEST_REPORT", "second.json".into())],
+    );
+    let s = wait(second, 60.0, "second server");
+    assert_eq!(s.code, Some(0), "{}", s.stderr);
+    assert_eq!(report(&sc, "second.json")["steps"], 100);
+}
+
+fn lockstep_stream(sc: &Scope, file: &str) -> String {
+    let server = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", "mode = \"lockstep\"\nduration_s = 2.0".into())]);
+    let ctl = sc.spawn("controller", &[("AEROPLANT_TEST_RECORD", file.into())]);
+    let s = wait(server, 60.0, "server");
+    let c = wait(ctl, 60.0, "controller");
+    assert_eq!(s.code, Some(0), "{}", s.stderr);
+    assert_eq!(c.code, Some(0), "{}", c.stderr);
+    std::fs::read_to_string(sc.dir.join(file)).unwrap()
+}
+
+/// Two lockstep runs with the same deterministic controller give the same state stream bit for
+/// bit (tip and nodal displacements, applied deflections of all 200 steps).
+#[test]
+fn lockstep_same_stream_twice() {
+    let sc = Scope::new("lockstep");
+    let a = lockstep_stream(&sc, "a.txt");
+    let b = lockstep_stream(&sc, "b.txt");
+    assert_eq!(a.lines().count(), 200);
+    assert_eq!(a, b);
+}
+
+/// A controller built against another message layout (same type name, other size) is refused
+/// when it opens the input service, with a message that says so.
+#[test]
+fn other_layout_refused_with_clear_message() {
+    let sc = Scope::new("layout");
+    let server = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", "duration_s = 30.0\ntimer_floor_s = 0.1".into())]);
+    // Let the server create its services first (a probe controller answering once).
+    let probe = sc.spawn("controller", &[("AEROPLANT_TEST_EXIT_AFTER", "1".into())]);
+    wait(probe, 30.0, "probe");
+    let old = wait(sc.spawn("wrong-layout", &[]), 30.0, "old controller");
+    kill9(server);
+    assert_eq!(old.code, Some(3), "stdout {} stderr {}", old.stdout, old.stderr);
+    assert!(old.stderr.contains("another message layout"), "{}", old.stderr);
+    assert!(old.stderr.contains("aeroplant::Input::v1"), "{}", old.stderr);
+}
