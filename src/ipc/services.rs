@@ -426,6 +426,15 @@ impl ControllerPorts {
         self.latest_state()
     }
 
+    /// Consumes the pending state events (call after a WaitSet wake-up, before
+    /// [`Self::latest_state`]; an unconsumed event wakes the WaitSet again at once).
+    pub fn consume_events(&self) -> Result<(), IpcError> {
+        self.state_listener
+            .try_wait(|_| {})
+            .map(|_| ())
+            .map_err(|e| port_err(&self.names.state, e))
+    }
+
     /// Sends an input (fills in layout version, controller id and send time) and notifies.
     pub fn send(&self, mut input: InputMsg) -> Result<(), IpcError> {
         input.layout_version = LAYOUT_VERSION;

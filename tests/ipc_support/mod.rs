@@ -274,7 +274,12 @@ pub mod roles {
     fn server() -> i32 {
         let o = opts();
         let extra = env("AEROPLANT_TEST_SERVER_TOML").unwrap_or_default();
-        let text = format!("[server]\ninstance = \"{}\"\n{extra}\n", o.instance);
+        let mut text = format!("[server]\ninstance = \"{}\"\n{extra}\n", o.instance);
+        if let Some(v) = env("AEROPLANT_TEST_FLIGHT_V") {
+            text.push_str(&format!(
+                "[flight]\nairspeed_m_s = {v}\nair_density_kg_m3 = 1.225\nalpha_deg = 0.0\nsideslip_deg = 0.0\ngravity_m_s2 = 0.0\n"
+            ));
+        }
         let config = match aeroplant::config::from_str(&text, "test-server") {
             Ok(c) => c,
             Err(e) => {
