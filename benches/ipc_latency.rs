@@ -1,0 +1,346 @@
+//! Round-trip latency between two processes, same 168-byte payload (the size of
+//! `aeroplant::ipc::InputMsg`) over four transports, in one run, as percentiles side by side:
+//! iceoryx2 with busy polling, iceoryx2 with event wake-ups (the peer blocks on a listener),
+//! UDP over loopback, and a Unix datagram socket.
+//!
+//! `cargo bench --bench ipc_latency` (optional env: AEROPLANT_BENCH_ROUNDS, default 20000).
+//! The peer is this binary re-run with AEROPLANT_BENCH_PEER set.
+
+use aeroplant::timing::clock::monotonic_now_ns;
+use aeroplant::timing::histograms::{fixed_histogram, record_ns};
+use aeroplant::timing::Percentiles;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::net::UdpSocket;
+use std::os::unix::net::UnixDatagram;
+use std::path::PathBuf;
+use std::process::{Child, Command};
+use std::time::{Duration, Instant};
+
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("aeroplant::bench::Ping::v1")]
+struct Ping {
+    seq: u64,
+    sent_ns: u64,
+    pad: [u64; 19],
+}
+const PAYLOAD: usize = std::mem::size_of::<Ping>();
+const STOP: u64 = u64::MAX;
+
+fn ping(seq: u64) -> Ping {
+    Ping { seq, sent_ns: monotonic_now_ns(), pad: [seq; 19] }
+}
+
+fn to_bytes(p: &Ping) -> [u8; PAYLOAD] {
+    let mut b = [0u8; PAYLOAD];
+    b[..8].copy_from_slice(&p.seq.to_le_bytes());
+    b[8..16].copy_from_slice(&p.sent_ns.to_le_bytes());
+    for (i, x) in p.pad.iter().enumerate() {
+        b[16 + 8 * i..24 + 8 * i].copy_from_slice(&x.to_le_bytes());
+    }
+    b
+}
+
+fn seq_of(b: &[u8]) -> u64 {
+    u64::from_le_bytes(b[..8].try_into().unwrap())
+}
+
+struct Iox {
+    _node: Node<ipc::Service>,
+    publisher: Publisher<ipc::Service, Ping, ()>,
+    subscriber: Subscriber<ipc::Service, Ping, ()>,
+    notifier: Notifier<ipc::Service>,
+    listener: Listener<ipc::Service>,
+}
+
+/// Opens `tx` to publish on and `rx` to receive from, each with an event service of its name.
+fn iox(prefix: &str, tx: &str, rx: &str) -> Iox {
+    let mut cfg = Config::default();
+    cfg.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
+    let node = NodeBuilder::new().config(&cfg).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap();
+    let open = |name: &str| {
+        node.service_builder(&ServiceName::new(name).unwrap())
+            .publish_subscribe::<Ping>()
+            .enable_safe_overflow(true)
+            .subscriber_max_buffer_size(4)
+            .history_size(0)
+            .open_or_create()
+            .unwrap()
+    };
+    let event = |name: &str| node.service_builder(&ServiceName::new(name).unwrap()).event().open_or_create().unwrap();
+    let (ts, rs, te, re) = (open(tx), open(rx), event(tx), event(rx));
+    Iox {
+        publisher: ts.publisher_builder().create().unwrap(),
+        subscriber: rs.subscriber_builder().buffer_size(4).create().unwrap(),
+        notifier: te.notifier_builder().create().unwrap(),
+        listener: re.listener_builder().create().unwrap(),
+        _node: node,
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Kind {
+    IoxBusy,
+    IoxEvent,
+    Udp,
+    Unix,
+}
+
+impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::IoxBusy => "iceoryx2 busy-wait",
+            Kind::IoxEvent => "iceoryx2 event",
+            Kind::Udp => "UDP loopback",
+            Kind::Unix => "Unix datagram",
+        }
+    }
+    fn tag(self) -> &'static str {
+        match self {
+            Kind::IoxBusy => "iox-busy",
+            Kind::IoxEvent => "iox-event",
+            Kind::Udp => "udp",
+            Kind::Unix => "unix",
+        }
+    }
+}
+
+fn peer(kind: Kind, prefix: &str, dir: &PathBuf, port: u16) {
+    match kind {
+        Kind::IoxBusy | Kind::IoxEvent => {
+            let p = iox(prefix, "bench/pong", "bench/ping");
+            loop {
+                if kind == Kind::IoxEvent {
+                    let _ = p.listener.timed_wait(|_| {}, Duration::from_secs(5));
+                }
+                while let Some(s) = p.subscriber.receive().unwrap() {
+                    let v = *s;
+                    drop(s);
+                    p.publisher.send_copy(v).unwrap();
+                    if kind == Kind::IoxEvent {
+                        p.notifier.notify().unwrap();
+                    }
+                    if v.seq == STOP {
+                        return;
+                    }
+                }
+                if kind == Kind::IoxBusy {
+                    std::hint::spin_loop();
+                }
+            }
+        }
+        Kind::Udp => {
+            let s = UdpSocket::bind(("127.0.0.1", port + 1)).unwrap();
+            let mut b = [0u8; PAYLOAD];
+            loop {
+                let (n, from) = s.recv_from(&mut b).unwrap();
+                s.send_to(&b[..n], from).unwrap();
+                if seq_of(&b) == STOP {
+                    return;
+                }
+            }
+        }
+        Kind::Unix => {
+            let s = UnixDatagram::bind(dir.join("peer.sock")).unwrap();
+            let mut b = [0u8; PAYLOAD];
+            loop {
+                let (n, from) = s.recv_from(&mut b).unwrap();
+                if let Some(p) = from.as_pathname() {
+                    // The last answer (to STOP) may find the main socket closed already.
+                    let _ = s.send_to(&b[..n], p);
+                }
+                if seq_of(&b) == STOP {
+                    return;
+                }
+            }
+        }
+    }
+}
+
+fn spawn_peer(kind: Kind, prefix: &str, dir: &PathBuf, port: u16) -> Child {
+    Command::new(std::env::current_exe().unwrap())
+        .env("AEROPLANT_BENCH_PEER", kind.tag())
+        .env("AEROPLANT_BENCH_PREFIX", prefix)
+        .env("AEROPLANT_BENCH_DIR", dir)
+        .env("AEROPLANT_BENCH_PORT", port.to_string())
+        .spawn()
+        .unwrap()
+}
+
+/// Measures `rounds` round trips; returns the percentiles (µs) and the number of lost rounds.
+fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &PathBuf, port: u16) -> (Percentiles, u64) {
+    let mut h = fixed_histogram(10_000_000_000).unwrap();
+    let warm = 1000;
+    let mut lost = 0;
+    let mut child = spawn_peer(kind, prefix, dir, port);
+    match kind {
+        Kind::IoxBusy | Kind::IoxEvent => {
+            let p = iox(prefix, "bench/ping", "bench/pong");
+            // Handshake: ping 0 until the peer answers (its subscriber must be connected).
+            let t0 = Instant::now();
+            'hs: loop {
+                p.publisher.send_copy(ping(0)).unwrap();
+                p.notifier.notify().unwrap();
+                let t = Instant::now();
+                while t.elapsed() < Duration::from_millis(5) {
+                    if let Some(s) = p.subscriber.receive().unwrap() {
+                        if s.seq == 0 {
+                            break 'hs;
+                        }
+                    }
+                }
+                assert!(t0.elapsed() < Duration::from_secs(20), "peer never answered");
+            }
+            while p.subscriber.receive().unwrap().is_some() {}
+            let _ = p.listener.try_wait(|_| {});
+            for k in 1..=rounds + warm {
+                let t = monotonic_now_ns();
+                p.publisher.send_copy(ping(k)).unwrap();
+                if kind == Kind::IoxEvent {
+                    p.notifier.notify().unwrap();
+                }
+                let got = loop {
+                    if kind == Kind::IoxEvent {
+                        let _ = p.listener.timed_wait(|_| {}, Duration::from_millis(200));
+                    }
+                    match p.subscriber.receive().unwrap() {
+                        Some(s) if s.seq == k => break true,
+                        Some(_) => continue,
+                        None if monotonic_now_ns() - t > 1_000_000_000 => break false,
+                        None => std::hint::spin_loop(),
+                    }
+                };
+                if !got {
+                    lost += 1;
+                } else if k > warm {
+                    record_ns(&mut h, monotonic_now_ns() - t);
+                }
+            }
+            p.publisher.send_copy(ping(STOP)).unwrap();
+            p.notifier.notify().unwrap();
+        }
+        Kind::Udp => {
+            let s = UdpSocket::bind(("127.0.0.1", port)).unwrap();
+            s.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+            let peer_addr = ("127.0.0.1", port + 1);
+            let mut b = [0u8; PAYLOAD];
+            let t0 = Instant::now();
+            loop {
+                s.send_to(&to_bytes(&ping(0)), peer_addr).unwrap();
+                if s.recv_from(&mut b).is_ok() {
+                    break;
+                }
+                assert!(t0.elapsed() < Duration::from_secs(20), "peer never answered");
+            }
+            s.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
+            for k in 1..=rounds + warm {
+                let t = monotonic_now_ns();
+                s.send_to(&to_bytes(&ping(k)), peer_addr).unwrap();
+                let ok = loop {
+                    match s.recv_from(&mut b) {
+                        Ok(_) if seq_of(&b) == k => break true,
+                        Ok(_) => continue,
+                        Err(_) => break false,
+                    }
+                };
+                if !ok {
+                    lost += 1;
+                } else if k > warm {
+                    record_ns(&mut h, monotonic_now_ns() - t);
+                }
+            }
+            s.send_to(&to_bytes(&ping(STOP)), peer_addr).unwrap();
+        }
+        Kind::Unix => {
+            let me = dir.join("main.sock");
+            let _ = std::fs::remove_file(&me);
+            let s = UnixDatagram::bind(&me).unwrap();
+            s.set_read_timeout(Some(Duration::from_millis(50))).unwrap();
+            let peer_path = dir.join("peer.sock");
+            let mut b = [0u8; PAYLOAD];
+            let t0 = Instant::now();
+            loop {
+                if s.send_to(&to_bytes(&ping(0)), &peer_path).is_ok() && s.recv(&mut b).is_ok() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(5));
+                assert!(t0.elapsed() < Duration::from_secs(20), "peer never answered");
+            }
+            s.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
+            for k in 1..=rounds + warm {
+                let t = monotonic_now_ns();
+                s.send_to(&to_bytes(&ping(k)), &peer_path).unwrap();
+                let ok = loop {
+                    match s.recv(&mut b) {
+                        Ok(_) if seq_of(&b) == k => break true,
+                        Ok(_) => continue,
+                        Err(_) => break false,
+                    }
+                };
+                if !ok {
+                    lost += 1;
+                } else if k > warm {
+                    record_ns(&mut h, monotonic_now_ns() - t);
+                }
+            }
+            let _ = s.send_to(&to_bytes(&ping(STOP)), &peer_path);
+        }
+    }
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(5) {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    (Percentiles::of(&h), lost)
+}
+
+fn main() {
+    if let Ok(tag) = std::env::var("AEROPLANT_BENCH_PEER") {
+        let kind = [Kind::IoxBusy, Kind::IoxEvent, Kind::Udp, Kind::Unix].into_iter().find(|k| k.tag() == tag).unwrap();
+        let prefix = std::env::var("AEROPLANT_BENCH_PREFIX").unwrap();
+        let dir = PathBuf::from(std::env::var("AEROPLANT_BENCH_DIR").unwrap());
+        let port: u16 = std::env::var("AEROPLANT_BENCH_PORT").unwrap().parse().unwrap();
+        peer(kind, &prefix, &dir, port);
+        return;
+    }
+    let rounds: u64 = std::env::var("AEROPLANT_BENCH_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(20_000);
+    let pid = std::process::id();
+    let dir = std::env::temp_dir().join(format!("aeroplant-bench-{pid}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let port = 20_000 + (pid % 20_000) as u16 * 2 % 40_000;
+    println!("ipc_latency: {rounds} round trips per transport after 1000 warm-up, {PAYLOAD}-byte payload, two processes, no pinning");
+    println!("{}", aeroplant::timing::Environment::capture(Vec::new()).summary());
+    println!("{:<20} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>6}   (round trip, µs)", "transport", "p50", "p90", "p99", "p99.9", "max", "count", "lost");
+    for (i, kind) in [Kind::IoxBusy, Kind::IoxEvent, Kind::Udp, Kind::Unix].into_iter().enumerate() {
+        let prefix = format!("apb{pid}x{i}_");
+        let (p, lost) = measure(kind, rounds, &prefix, &dir, port);
+        println!(
+            "{:<20} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>8} {:>6}",
+            kind.name(),
+            p.p50,
+            p.p90,
+            p.p99,
+            p.p99_9,
+            p.max,
+            p.count,
+            lost
+        );
+        if let Ok(rd) = std::fs::read_dir("/dev/shm") {
+            for e in rd.flatten() {
+                if e.file_name().to_string_lossy().starts_with(&prefix) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
