@@ -120,3 +120,21 @@ fn other_layout_refused_with_clear_message() {
     assert!(old.stderr.contains("another message layout"), "{}", old.stderr);
     assert!(old.stderr.contains("aeroplant::Input::v1"), "{}", old.stderr);
 }
+
+/// Measurement, not a check: a realtime run (default 60 s, `AEROPLANT_RT_SECONDS`) of the
+/// test-only plant with one controller, printing the server's JSON report (step, lateness,
+/// round trip and the timer floor measured in the same run).
+/// `cargo test --test ipc_processes realtime_run_report -- --ignored --nocapture`
+#[test]
+#[ignore = "a minute-long measurement; run by hand (see doc comment)"]
+fn realtime_run_report() {
+    let secs: f64 = std::env::var("AEROPLANT_RT_SECONDS").ok().and_then(|v| v.parse().ok()).unwrap_or(60.0);
+    let sc = Scope::new("rt-report");
+    let server = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", format!("duration_s = {secs}\ntimer_floor_s = 5.0"))]);
+    let ctl = sc.spawn("controller", &[("AEROPLANT_TEST_RUN_S", format!("{}", secs + 30.0))]);
+    let s = wait(server, secs + 120.0, "server");
+    let c = wait(ctl, 60.0, "controller");
+    assert_eq!(s.code, Some(0), "{}", s.stderr);
+    println!("controller: {}", c.stdout.lines().filter(|l| l.contains('=')).collect::<Vec<_>>().join(" "));
+    println!("{}", serde_json::to_string_pretty(&report(&sc, "server.json")).unwrap());
+}

@@ -263,7 +263,7 @@ pub fn serve_with_plant(
     let refused = env::apply_requests(sc.realtime_priority, sc.lock_memory, &sc.cpu_affinity);
     let environment = Environment::capture(refused);
     let free_stream = config.flight.map(|f| f.airspeed_m_s).unwrap_or(0.0);
-    let settings = RunSettings::new(sc, plant.description(), free_stream)?;
+    let mut settings = RunSettings::new(sc, plant.description(), free_stream)?;
     let ipc = IpcOptions {
         instance: sc.instance.clone(),
         prefix: opts.ipc_prefix.clone(),
@@ -307,6 +307,9 @@ pub fn serve_with_plant(
     } else {
         None
     };
+    if let Some(f) = &floor {
+        settings.floor_lateness_us = f.lateness_us;
+    }
     let report = executive::run(
         plant,
         &MonotonicClock,
@@ -509,6 +512,9 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<()> {
     let damper_json = dir.join("gust-damper.json");
     let me = std::env::current_exe()?;
     let damper = sibling_binary("aeroplant-gust-damper")?;
+    // The damper's two gust phases (2 s settling, then open and closed loop) fill the run.
+    let window_s = ((args.seconds - 3.0) / 2.0).max(1.0);
+    anyhow::ensure!(args.seconds >= 5.0, "--seconds must be at least 5 for the damper's two gust phases (got {})", args.seconds);
     let mut serve = std::process::Command::new(&me);
     serve.arg("serve");
     if let Some(c) = &args.config {
@@ -527,7 +533,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<()> {
         .arg(&server_json);
     let mut server = serve.spawn().context("starting the server")?;
     let mut controller = std::process::Command::new(&damper)
-        .args(["--instance", &instance, "--report-json"])
+        .args(["--instance", &instance, "--window-s", &window_s.to_string(), "--report-json"])
         .arg(&damper_json)
         .spawn()
         .context("starting the gust damper")?;

@@ -4,8 +4,10 @@
 //!
 //! ## Pacing
 //! Absolute deadlines: tick `n+1` is due at tick `n` + period, never "sleep for a period", so wake-up
-//! errors do not accumulate. The wait sleeps (blocking on the input event, so that inputs are
-//! stamped when they arrive) until `spin_us` before the tick, then spins on the clock.
+//! errors do not accumulate. The wait sleeps (`clock_nanosleep` to an absolute time) until
+//! `spin_us` before the tick, then spins on the clock: the same wait as the timer floor. Inputs
+//! that arrived by the tick are drained at its start; the round trip ends at the controller's
+//! send stamp (shared CLOCK_MONOTONIC), so it does not depend on when the server drains.
 //!
 //! ## Modes
 //! - `realtime`: wall-clock paced; inputs that arrived by a tick apply to it.
@@ -117,6 +119,8 @@ pub struct RunSettings {
     pub interval_log: bool,
     /// Free-stream speed published in every state, m/s.
     pub free_stream_m_s: f64,
+    /// The timer floor measured before the run, carried in the telemetry (zero if none).
+    pub floor_lateness_us: Percentiles,
 }
 
 impl RunSettings {
@@ -152,6 +156,7 @@ impl RunSettings {
             status_interval_ns: (cfg.status_interval_s * 1e9) as u64,
             interval_log: cfg.interval_log,
             free_stream_m_s,
+            floor_lateness_us: Percentiles::default(),
         })
     }
 }
@@ -227,7 +232,15 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
             if table.offer(i, limits, now) {
                 let (step, t_pub) = ring[(i.step_answered % RING as u64) as usize];
                 if step == i.step_answered && now >= t_pub {
-                    rec.record(Metric::RoundTrip, now - t_pub);
+                    // The controller stamps its send time on the shared CLOCK_MONOTONIC; that
+                    // stamp ends the round trip (the server may only drain at the next tick).
+                    // An implausible stamp falls back to the receive time.
+                    let answered = if (t_pub..=now).contains(&i.send_time_ns) {
+                        i.send_time_ns
+                    } else {
+                        now
+                    };
+                    rec.record(Metric::RoundTrip, answered - t_pub);
                 }
             }
         })
@@ -410,18 +423,8 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
         // Wait for the tick (realtime) or for every answer (lockstep).
         match s.mode {
             ServeMode::Realtime => {
-                let wake = scheduled.saturating_sub(s.spin_ns);
-                loop {
-                    if let Err(e) = lp.drain() {
-                        error = Some(ExecutiveError::Link { step: n, error: e });
-                        break;
-                    }
-                    let now = clock.now_ns();
-                    if now >= wake || lp.link.wait_for_input(wake - now) == WaitOutcome::Unsupported
-                    {
-                        break;
-                    }
-                }
+                // The same wait as the timer floor (absolute sleep, then spin), so that the
+                // server's lateness compares with the floor; inputs are drained at the tick.
                 clock.wait_until_ns(scheduled, s.spin_ns);
             }
             ServeMode::Lockstep => {
@@ -587,7 +590,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
                 step_us: step_p.into(),
                 lateness_us: lp.rec.percentiles(Metric::Lateness).into(),
                 round_trip_us: lp.rec.percentiles(Metric::RoundTrip).into(),
-                floor_lateness_us: Default::default(),
+                floor_lateness_us: s.floor_lateness_us.into(),
             };
             lp.link.publish_telemetry(&tel);
             if let Some(w) = writer.as_deref_mut() {

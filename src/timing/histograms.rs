@@ -80,7 +80,8 @@ pub enum Metric {
     Lateness,
     /// Lateness corrected for coordinated omission.
     LatenessCorrected,
-    /// State published to the matching input received.
+    /// State published to the matching input, ended by the controller's send stamp on the
+    /// shared CLOCK_MONOTONIC (the receive time when the stamp is implausible).
     RoundTrip,
 }
 
