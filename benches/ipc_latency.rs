@@ -16,7 +16,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use std::net::UdpSocket;
 use std::os::unix::net::UnixDatagram;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
@@ -32,7 +32,11 @@ const PAYLOAD: usize = std::mem::size_of::<Ping>();
 const STOP: u64 = u64::MAX;
 
 fn ping(seq: u64) -> Ping {
-    Ping { seq, sent_ns: monotonic_now_ns(), pad: [seq; 19] }
+    Ping {
+        seq,
+        sent_ns: monotonic_now_ns(),
+        pad: [seq; 19],
+    }
 }
 
 fn to_bytes(p: &Ping) -> [u8; PAYLOAD] {
@@ -61,7 +65,11 @@ struct Iox {
 fn iox(prefix: &str, tx: &str, rx: &str) -> Iox {
     let mut cfg = Config::default();
     cfg.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
-    let node = NodeBuilder::new().config(&cfg).signal_handling_mode(SignalHandlingMode::Disabled).create::<ipc::Service>().unwrap();
+    let node = NodeBuilder::new()
+        .config(&cfg)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .unwrap();
     let open = |name: &str| {
         node.service_builder(&ServiceName::new(name).unwrap())
             .publish_subscribe::<Ping>()
@@ -71,7 +79,12 @@ fn iox(prefix: &str, tx: &str, rx: &str) -> Iox {
             .open_or_create()
             .unwrap()
     };
-    let event = |name: &str| node.service_builder(&ServiceName::new(name).unwrap()).event().open_or_create().unwrap();
+    let event = |name: &str| {
+        node.service_builder(&ServiceName::new(name).unwrap())
+            .event()
+            .open_or_create()
+            .unwrap()
+    };
     let (ts, rs, te, re) = (open(tx), open(rx), event(tx), event(rx));
     Iox {
         publisher: ts.publisher_builder().create().unwrap(),
@@ -109,7 +122,7 @@ impl Kind {
     }
 }
 
-fn peer(kind: Kind, prefix: &str, dir: &PathBuf, port: u16) {
+fn peer(kind: Kind, prefix: &str, dir: &Path, port: u16) {
     match kind {
         Kind::IoxBusy | Kind::IoxEvent => {
             let p = iox(prefix, "bench/pong", "bench/ping");
@@ -161,7 +174,7 @@ fn peer(kind: Kind, prefix: &str, dir: &PathBuf, port: u16) {
     }
 }
 
-fn spawn_peer(kind: Kind, prefix: &str, dir: &PathBuf, port: u16) -> Child {
+fn spawn_peer(kind: Kind, prefix: &str, dir: &Path, port: u16) -> Child {
     Command::new(std::env::current_exe().unwrap())
         .env("AEROPLANT_BENCH_PEER", kind.tag())
         .env("AEROPLANT_BENCH_PREFIX", prefix)
@@ -172,7 +185,7 @@ fn spawn_peer(kind: Kind, prefix: &str, dir: &PathBuf, port: u16) -> Child {
 }
 
 /// Measures `rounds` round trips; returns the percentiles (µs) and the number of lost rounds.
-fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &PathBuf, port: u16) -> (Percentiles, u64) {
+fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &Path, port: u16) -> (Percentiles, u64) {
     let mut h = fixed_histogram(10_000_000_000).unwrap();
     let warm = 1000;
     let mut lost = 0;
@@ -193,7 +206,10 @@ fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &PathBuf, port: u16) -> (
                         }
                     }
                 }
-                assert!(t0.elapsed() < Duration::from_secs(20), "peer never answered");
+                assert!(
+                    t0.elapsed() < Duration::from_secs(20),
+                    "peer never answered"
+                );
             }
             while p.subscriber.receive().unwrap().is_some() {}
             let _ = p.listener.try_wait(|_| {});
@@ -234,7 +250,10 @@ fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &PathBuf, port: u16) -> (
                 if s.recv_from(&mut b).is_ok() {
                     break;
                 }
-                assert!(t0.elapsed() < Duration::from_secs(20), "peer never answered");
+                assert!(
+                    t0.elapsed() < Duration::from_secs(20),
+                    "peer never answered"
+                );
             }
             s.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
             for k in 1..=rounds + warm {
@@ -268,7 +287,10 @@ fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &PathBuf, port: u16) -> (
                     break;
                 }
                 std::thread::sleep(Duration::from_millis(5));
-                assert!(t0.elapsed() < Duration::from_secs(20), "peer never answered");
+                assert!(
+                    t0.elapsed() < Duration::from_secs(20),
+                    "peer never answered"
+                );
             }
             s.set_read_timeout(Some(Duration::from_secs(1))).unwrap();
             for k in 1..=rounds + warm {
@@ -304,23 +326,41 @@ fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &PathBuf, port: u16) -> (
 
 fn main() {
     if let Ok(tag) = std::env::var("AEROPLANT_BENCH_PEER") {
-        let kind = [Kind::IoxBusy, Kind::IoxEvent, Kind::Udp, Kind::Unix].into_iter().find(|k| k.tag() == tag).unwrap();
+        let kind = [Kind::IoxBusy, Kind::IoxEvent, Kind::Udp, Kind::Unix]
+            .into_iter()
+            .find(|k| k.tag() == tag)
+            .unwrap();
         let prefix = std::env::var("AEROPLANT_BENCH_PREFIX").unwrap();
         let dir = PathBuf::from(std::env::var("AEROPLANT_BENCH_DIR").unwrap());
-        let port: u16 = std::env::var("AEROPLANT_BENCH_PORT").unwrap().parse().unwrap();
+        let port: u16 = std::env::var("AEROPLANT_BENCH_PORT")
+            .unwrap()
+            .parse()
+            .unwrap();
         peer(kind, &prefix, &dir, port);
         return;
     }
-    let rounds: u64 = std::env::var("AEROPLANT_BENCH_ROUNDS").ok().and_then(|v| v.parse().ok()).unwrap_or(20_000);
+    let rounds: u64 = std::env::var("AEROPLANT_BENCH_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20_000);
     let pid = std::process::id();
     let dir = std::env::temp_dir().join(format!("aeroplant-bench-{pid}"));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let port = 20_000 + (pid % 20_000) as u16 * 2 % 40_000;
     println!("ipc_latency: {rounds} round trips per transport after 1000 warm-up, {PAYLOAD}-byte payload, two processes, no pinning");
-    println!("{}", aeroplant::timing::Environment::capture(Vec::new()).summary());
-    println!("{:<20} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>6}   (round trip, µs)", "transport", "p50", "p90", "p99", "p99.9", "max", "count", "lost");
-    for (i, kind) in [Kind::IoxBusy, Kind::IoxEvent, Kind::Udp, Kind::Unix].into_iter().enumerate() {
+    println!(
+        "{}",
+        aeroplant::timing::Environment::capture(Vec::new()).summary()
+    );
+    println!(
+        "{:<20} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>6}   (round trip, µs)",
+        "transport", "p50", "p90", "p99", "p99.9", "max", "count", "lost"
+    );
+    for (i, kind) in [Kind::IoxBusy, Kind::IoxEvent, Kind::Udp, Kind::Unix]
+        .into_iter()
+        .enumerate()
+    {
         let prefix = format!("apb{pid}x{i}_");
         let (p, lost) = measure(kind, rounds, &prefix, &dir, port);
         println!(

@@ -31,7 +31,12 @@ fn gust_input(id: u32, step: u64, w: f64) -> InputMsg {
     i
 }
 
-fn run_with(plant: &mut BendingPlant, clock: &MockClock, link: &mut MemoryLink, toml_text: &str) -> RunReport {
+fn run_with(
+    plant: &mut BendingPlant,
+    clock: &MockClock,
+    link: &mut MemoryLink,
+    toml_text: &str,
+) -> RunReport {
     let cfg = server_config(toml_text);
     let s = RunSettings::new(&cfg, aeroplant::plant_io::Plant::description(plant), 25.0).unwrap();
     let stop = AtomicBool::new(false);
@@ -60,7 +65,8 @@ impl aeroplant::timing::Clock for MockClockShared {
     fn wait_until_ns(&self, deadline_ns: u64, _spin: u64) {
         let now = self.now_ns();
         if now < deadline_ns {
-            self.0.store(deadline_ns + self.1, std::sync::atomic::Ordering::SeqCst);
+            self.0
+                .store(deadline_ns + self.1, std::sync::atomic::Ordering::SeqCst);
         }
     }
 }
@@ -75,16 +81,26 @@ fn fast_mode_settles_to_static_deflection() {
     let clock = MockClock::new(0);
     let mut link = MemoryLink::default();
     link.pending.push_back(gust_input(1, 0, 2.0));
-    let r = run_with(&mut plant, &clock, &mut link, "mode = \"fast\"\nduration_s = 20.0");
+    let r = run_with(
+        &mut plant,
+        &clock,
+        &mut link,
+        "mode = \"fast\"\nduration_s = 20.0",
+    );
     assert_eq!(r.counters.steps, 2000);
     assert!(r.error.is_none(), "{}", r.stop_reason);
     let last = link.published.last().unwrap();
     assert_ne!(last.header.flags & flags::SHUTTING_DOWN, 0);
     let q = last.tip_displacement_m[0][2];
-    assert!((q - q_ref).abs() < 1e-9 * q_ref.abs().max(1.0), "q {q} vs {q_ref}");
+    assert!(
+        (q - q_ref).abs() < 1e-9 * q_ref.abs().max(1.0),
+        "q {q} vs {q_ref}"
+    );
 }
 
-fn proportional_responder(gain: f64) -> Box<dyn FnMut(&StateMsg) -> Option<InputMsg>> {
+type Responder = Box<dyn FnMut(&StateMsg) -> Option<InputMsg>>;
+
+fn proportional_responder(gain: f64) -> Responder {
     Box::new(move |s: &StateMsg| {
         let mut i = gust_input(7, s.header.step, 2.0);
         i.channels |= 0b01;
@@ -100,7 +116,12 @@ fn lockstep_run() -> (RunReport, Vec<StateMsg>) {
         responder: Some(proportional_responder(0.5)),
         ..Default::default()
     };
-    let r = run_with(&mut plant, &clock, &mut link, "mode = \"lockstep\"\nduration_s = 20.0");
+    let r = run_with(
+        &mut plant,
+        &clock,
+        &mut link,
+        "mode = \"lockstep\"\nduration_s = 20.0",
+    );
     (r, link.published)
 }
 
@@ -117,11 +138,20 @@ fn lockstep_closed_loop_is_reproducible() {
     let p = BendingPlant::new(DT);
     let q_ref = p.b_gust * 2.0 / (p.omega_rad_s * p.omega_rad_s + p.b_control * 0.5);
     let q = s1.last().unwrap().tip_displacement_m[0][2];
-    assert!((q - q_ref).abs() < 1e-9, "q {q} vs closed-loop static {q_ref}");
+    assert!(
+        (q - q_ref).abs() < 1e-9,
+        "q {q} vs closed-loop static {q_ref}"
+    );
     assert_eq!(s1.len(), s2.len());
     for (a, b) in s1.iter().zip(&s2) {
         let bits = |s: &StateMsg| {
-            s.node_displacement_m.iter().flatten().chain(s.tip_displacement_m.iter().flatten()).chain(s.applied_control_rad.iter()).map(|x| x.to_bits()).collect::<Vec<_>>()
+            s.node_displacement_m
+                .iter()
+                .flatten()
+                .chain(s.tip_displacement_m.iter().flatten())
+                .chain(s.applied_control_rad.iter())
+                .map(|x| x.to_bits())
+                .collect::<Vec<_>>()
         };
         assert_eq!(a.header.step, b.header.step);
         assert_eq!(bits(a), bits(b), "step {}", a.header.step);
@@ -135,12 +165,24 @@ fn lockstep_timeout_names_the_controller() {
     let mut plant = BendingPlant::new(DT);
     let clock = MockClock::new(0);
     let mut link = MemoryLink {
-        responder: Some(Box::new(|s: &StateMsg| (s.header.step <= 4).then(|| input(7, s.header.step)))),
+        responder: Some(Box::new(|s: &StateMsg| {
+            (s.header.step <= 4).then(|| input(7, s.header.step))
+        })),
         ..Default::default()
     };
-    let r = run_with(&mut plant, &clock, &mut link, "mode = \"lockstep\"\nduration_s = 1.0");
+    let r = run_with(
+        &mut plant,
+        &clock,
+        &mut link,
+        "mode = \"lockstep\"\nduration_s = 1.0",
+    );
     match r.error {
-        Some(ExecutiveError::LockstepTimeout { controller_id, last_answered, waited_for, .. }) => {
+        Some(ExecutiveError::LockstepTimeout {
+            controller_id,
+            last_answered,
+            waited_for,
+            ..
+        }) => {
             assert_eq!((controller_id, last_answered, waited_for), (7, 4, 5));
         }
         other => panic!("expected a lockstep timeout, got {other:?}"),
@@ -159,11 +201,17 @@ fn realtime_lateness_is_the_wake_delay() {
     assert_eq!(r.counters.steps, 100);
     assert_eq!(r.counters.overruns + r.counters.grace_overruns, 0);
     let l = r.histograms["lateness_us"];
-    assert!((l.p50 - 20.0).abs() < 0.05 && (l.max - 20.0).abs() < 0.05, "{l:?}");
+    assert!(
+        (l.p50 - 20.0).abs() < 0.05 && (l.max - 20.0).abs() < 0.05,
+        "{l:?}"
+    );
 }
 
 fn shared_clock(delay_ns: u64) -> Arc<MockClockShared> {
-    Arc::new(MockClockShared(std::sync::atomic::AtomicU64::new(0), delay_ns))
+    Arc::new(MockClockShared(
+        std::sync::atomic::AtomicU64::new(0),
+        delay_ns,
+    ))
 }
 
 struct ArcClock(Arc<MockClockShared>);
@@ -191,7 +239,11 @@ fn run_slow(compute_ns: u64, delay_ns: u64, toml_text: &str) -> RunReport {
 /// executive's doc: end − start = 1.5 P > P).
 #[test]
 fn long_steps_are_compute_overruns_and_skip_one_tick() {
-    let r = run_slow(15_000_000, 0, "duration_s = 0.2\n[overrun]\nstartup_grace_steps = 0");
+    let r = run_slow(
+        15_000_000,
+        0,
+        "duration_s = 0.2\n[overrun]\nstartup_grace_steps = 0",
+    );
     let c = r.counters;
     assert_eq!(c.steps, 20);
     assert_eq!(c.overruns, 20);
@@ -204,7 +256,11 @@ fn long_steps_are_compute_overruns_and_skip_one_tick() {
 /// start (the step itself is shorter than a period).
 #[test]
 fn late_wakeups_are_late_start_overruns() {
-    let r = run_slow(1_000_000, 12_000_000, "duration_s = 0.2\n[overrun]\nstartup_grace_steps = 0");
+    let r = run_slow(
+        1_000_000,
+        12_000_000,
+        "duration_s = 0.2\n[overrun]\nstartup_grace_steps = 0",
+    );
     let c = r.counters;
     assert_eq!(c.steps, 20);
     assert_eq!(c.overruns, 20);
@@ -229,11 +285,22 @@ fn catch_up_is_limited_by_the_burst() {
 /// counted apart, the run stops at step 8.
 #[test]
 fn stop_after_consecutive_overruns_after_grace() {
-    let r = run_slow(15_000_000, 0, "duration_s = 1.0\n[overrun]\nstop_after_consecutive = 3\nstartup_grace_steps = 5");
+    let r = run_slow(
+        15_000_000,
+        0,
+        "duration_s = 1.0\n[overrun]\nstop_after_consecutive = 3\nstartup_grace_steps = 5",
+    );
     assert_eq!(r.counters.grace_overruns, 5);
     assert_eq!(r.counters.overruns, 3);
     assert_eq!(r.counters.steps, 8);
-    assert!(matches!(r.error, Some(ExecutiveError::TooManyOverruns { consecutive: 3, .. })), "{:?}", r.error);
+    assert!(
+        matches!(
+            r.error,
+            Some(ExecutiveError::TooManyOverruns { consecutive: 3, .. })
+        ),
+        "{:?}",
+        r.error
+    );
 }
 
 /// A NaN deflection is rejected, counted and flagged, and the previous accepted value (0.1 rad)
@@ -251,7 +318,12 @@ fn nan_input_rejected_previous_value_kept() {
         })),
         ..Default::default()
     };
-    let r = run_with(&mut plant, &clock, &mut link, "mode = \"lockstep\"\nduration_s = 0.1");
+    let r = run_with(
+        &mut plant,
+        &clock,
+        &mut link,
+        "mode = \"lockstep\"\nduration_s = 0.1",
+    );
     assert!(r.error.is_none(), "{}", r.stop_reason);
     assert_eq!(r.counters.inputs_rejected, 1);
     // The answer to state 5 is drained before step 6: state 6 carries the flag and 0.1 rad.
@@ -271,7 +343,9 @@ fn silent_controller_flagged_then_stop_policy() {
         let mut plant = BendingPlant::new(DT);
         let clock = MockClock::new(0);
         let mut link = MemoryLink {
-            responder: Some(Box::new(|s: &StateMsg| (s.header.step <= 10).then(|| input(4, s.header.step)))),
+            responder: Some(Box::new(|s: &StateMsg| {
+                (s.header.step <= 10).then(|| input(4, s.header.step))
+            })),
             ..Default::default()
         };
         let toml_text = format!("duration_s = 0.5\ntimer_floor_s = 0.0\n[controllers]\nsilent_after_s = 0.05\nsilent_policy = \"{policy}\"");
@@ -281,9 +355,22 @@ fn silent_controller_flagged_then_stop_policy() {
     let (r, states) = run("hold");
     assert!(r.error.is_none());
     assert_eq!(r.counters.silent_events, 1);
-    let flagged = states.iter().filter(|s| s.header.flags & flags::CONTROLLER_SILENT != 0).count();
+    let flagged = states
+        .iter()
+        .filter(|s| s.header.flags & flags::CONTROLLER_SILENT != 0)
+        .count();
     assert!(flagged > 30, "{flagged}");
     assert_eq!(states[5].header.flags & flags::CONTROLLER_SILENT, 0);
     let (r, _) = run("stop");
-    assert!(matches!(r.error, Some(ExecutiveError::ControllerSilent { controller_id: 4, last_answered: 10 })), "{:?}", r.error);
+    assert!(
+        matches!(
+            r.error,
+            Some(ExecutiveError::ControllerSilent {
+                controller_id: 4,
+                last_answered: 10
+            })
+        ),
+        "{:?}",
+        r.error
+    );
 }

@@ -16,7 +16,8 @@ fn child_entry() {
 }
 
 fn report(scope: &Scope, name: &str) -> serde_json::Value {
-    let text = std::fs::read_to_string(scope.dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let text =
+        std::fs::read_to_string(scope.dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
     serde_json::from_str(&text).unwrap()
 }
 
@@ -25,7 +26,13 @@ fn report(scope: &Scope, name: &str) -> serde_json::Value {
 #[test]
 fn nan_input_rejected_and_counted() {
     let sc = Scope::new("nan");
-    let server = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", "mode = \"lockstep\"\nduration_s = 1.0".into())]);
+    let server = sc.spawn(
+        "server",
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            "mode = \"lockstep\"\nduration_s = 1.0".into(),
+        )],
+    );
     let ctl = sc.spawn("controller", &[("AEROPLANT_TEST_NAN_AT", "20".into())]);
     let s = wait(server, 60.0, "server");
     let c = wait(ctl, 60.0, "controller");
@@ -34,7 +41,12 @@ fn nan_input_rejected_and_counted() {
     let r = report(&sc, "server.json");
     assert_eq!(r["counters"]["inputs_rejected"], 1);
     assert_eq!(r["steps"], 100);
-    assert_eq!(value(&c.stdout, "saw_rejected").as_deref(), Some("1"), "{}", c.stdout);
+    assert_eq!(
+        value(&c.stdout, "saw_rejected").as_deref(),
+        Some("1"),
+        "{}",
+        c.stdout
+    );
 }
 
 /// A controller killed with SIGKILL leaves the realtime server running; the server flags it
@@ -45,19 +57,42 @@ fn killed_controller_flagged_and_restarted_one_served() {
     let sc = Scope::new("kill-ctl");
     let server = sc.spawn(
         "server",
-        &[("AEROPLANT_TEST_SERVER_TOML", "duration_s = 6.0\ntimer_floor_s = 0.1\n[server.controllers]\nsilent_after_s = 0.2".into())],
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            "duration_s = 6.0\ntimer_floor_s = 0.1\n[server.controllers]\nsilent_after_s = 0.2"
+                .into(),
+        )],
     );
-    let first = sc.spawn("controller", &[("AEROPLANT_TEST_CONTROLLER_ID", "5".into())]);
+    let first = sc.spawn(
+        "controller",
+        &[("AEROPLANT_TEST_CONTROLLER_ID", "5".into())],
+    );
     std::thread::sleep(Duration::from_millis(1500));
     kill9(first);
     std::thread::sleep(Duration::from_millis(800));
-    let second = sc.spawn("controller", &[("AEROPLANT_TEST_CONTROLLER_ID", "5".into()), ("AEROPLANT_TEST_RUN_S", "2.0".into())]);
+    let second = sc.spawn(
+        "controller",
+        &[
+            ("AEROPLANT_TEST_CONTROLLER_ID", "5".into()),
+            ("AEROPLANT_TEST_RUN_S", "2.0".into()),
+        ],
+    );
     let c = wait(second, 30.0, "restarted controller");
     let s = wait(server, 60.0, "server");
     assert_eq!(c.code, Some(0), "{}", c.stderr);
     assert_eq!(s.code, Some(0), "{}", s.stderr);
-    assert_eq!(value(&c.stdout, "saw_silent").as_deref(), Some("1"), "{}", c.stdout);
-    assert_eq!(value(&c.stdout, "clean_after_answer").as_deref(), Some("1"), "{}", c.stdout);
+    assert_eq!(
+        value(&c.stdout, "saw_silent").as_deref(),
+        Some("1"),
+        "{}",
+        c.stdout
+    );
+    assert_eq!(
+        value(&c.stdout, "clean_after_answer").as_deref(),
+        Some("1"),
+        "{}",
+        c.stdout
+    );
     let r = report(&sc, "server.json");
     assert!(r["counters"]["silent_events"].as_u64().unwrap() >= 1, "{r}");
     assert_eq!(r["controllers"][0]["id"], 5);
@@ -69,15 +104,32 @@ fn killed_controller_flagged_and_restarted_one_served() {
 #[test]
 fn killed_server_followed_by_clean_start() {
     let sc = Scope::new("kill-srv");
-    let first = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", "duration_s = 60.0\ntimer_floor_s = 0.1".into())]);
+    let first = sc.spawn(
+        "server",
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            "duration_s = 60.0\ntimer_floor_s = 0.1".into(),
+        )],
+    );
     // Wait until it publishes: a controller that answers one state.
     let probe = sc.spawn("controller", &[("AEROPLANT_TEST_EXIT_AFTER", "1".into())]);
     let p = wait(probe, 30.0, "probe controller");
-    assert_eq!(value(&p.stdout, "answered").as_deref(), Some("1"), "{}", p.stderr);
+    assert_eq!(
+        value(&p.stdout, "answered").as_deref(),
+        Some("1"),
+        "{}",
+        p.stderr
+    );
     kill9(first);
     let second = sc.spawn(
         "server",
-        &[("AEROPLANT_TEST_SERVER_TOML", "mode = \"fast\"\nduration_s = 1.0".into()), ("AEROPLANT_TEST_REPORT", "second.json".into())],
+        &[
+            (
+                "AEROPLANT_TEST_SERVER_TOML",
+                "mode = \"fast\"\nduration_s = 1.0".into(),
+            ),
+            ("AEROPLANT_TEST_REPORT", "second.json".into()),
+        ],
     );
     let s = wait(second, 60.0, "second server");
     assert_eq!(s.code, Some(0), "{}", s.stderr);
@@ -85,7 +137,13 @@ fn killed_server_followed_by_clean_start() {
 }
 
 fn lockstep_stream(sc: &Scope, file: &str) -> String {
-    let server = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", "mode = \"lockstep\"\nduration_s = 2.0".into())]);
+    let server = sc.spawn(
+        "server",
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            "mode = \"lockstep\"\nduration_s = 2.0".into(),
+        )],
+    );
     let ctl = sc.spawn("controller", &[("AEROPLANT_TEST_RECORD", file.into())]);
     let s = wait(server, 60.0, "server");
     let c = wait(ctl, 60.0, "controller");
@@ -110,15 +168,35 @@ fn lockstep_same_stream_twice() {
 #[test]
 fn other_layout_refused_with_clear_message() {
     let sc = Scope::new("layout");
-    let server = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", "duration_s = 30.0\ntimer_floor_s = 0.1".into())]);
+    let server = sc.spawn(
+        "server",
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            "duration_s = 30.0\ntimer_floor_s = 0.1".into(),
+        )],
+    );
     // Let the server create its services first (a probe controller answering once).
     let probe = sc.spawn("controller", &[("AEROPLANT_TEST_EXIT_AFTER", "1".into())]);
     wait(probe, 30.0, "probe");
     let old = wait(sc.spawn("wrong-layout", &[]), 30.0, "old controller");
     kill9(server);
-    assert_eq!(old.code, Some(3), "stdout {} stderr {}", old.stdout, old.stderr);
-    assert!(old.stderr.contains("another message layout"), "{}", old.stderr);
-    assert!(old.stderr.contains("aeroplant::Input::v1"), "{}", old.stderr);
+    assert_eq!(
+        old.code,
+        Some(3),
+        "stdout {} stderr {}",
+        old.stdout,
+        old.stderr
+    );
+    assert!(
+        old.stderr.contains("another message layout"),
+        "{}",
+        old.stderr
+    );
+    assert!(
+        old.stderr.contains("aeroplant::Input::v1"),
+        "{}",
+        old.stderr
+    );
 }
 
 /// Measurement, not a check: a realtime run (default 60 s, `AEROPLANT_RT_SECONDS`) of the
@@ -128,13 +206,35 @@ fn other_layout_refused_with_clear_message() {
 #[test]
 #[ignore = "a minute-long measurement; run by hand (see doc comment)"]
 fn realtime_run_report() {
-    let secs: f64 = std::env::var("AEROPLANT_RT_SECONDS").ok().and_then(|v| v.parse().ok()).unwrap_or(60.0);
+    let secs: f64 = std::env::var("AEROPLANT_RT_SECONDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(60.0);
     let sc = Scope::new("rt-report");
-    let server = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", format!("duration_s = {secs}\ntimer_floor_s = 5.0"))]);
-    let ctl = sc.spawn("controller", &[("AEROPLANT_TEST_RUN_S", format!("{}", secs + 30.0))]);
+    let server = sc.spawn(
+        "server",
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            format!("duration_s = {secs}\ntimer_floor_s = 5.0"),
+        )],
+    );
+    let ctl = sc.spawn(
+        "controller",
+        &[("AEROPLANT_TEST_RUN_S", format!("{}", secs + 30.0))],
+    );
     let s = wait(server, secs + 120.0, "server");
     let c = wait(ctl, 60.0, "controller");
     assert_eq!(s.code, Some(0), "{}", s.stderr);
-    println!("controller: {}", c.stdout.lines().filter(|l| l.contains('=')).collect::<Vec<_>>().join(" "));
-    println!("{}", serde_json::to_string_pretty(&report(&sc, "server.json")).unwrap());
+    println!(
+        "controller: {}",
+        c.stdout
+            .lines()
+            .filter(|l| l.contains('='))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&report(&sc, "server.json")).unwrap()
+    );
 }

@@ -39,8 +39,15 @@ fn python_mirrors_match_describe() {
         eprintln!("skipped: python3 not found");
         return;
     }
-    let out = Command::new(env!("CARGO_BIN_EXE_aeroplant")).args(["describe", "--json"]).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(env!("CARGO_BIN_EXE_aeroplant"))
+        .args(["describe", "--json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let mut py = Command::new("python3")
         .arg("check_layout.py")
         .current_dir(python_dir())
@@ -52,7 +59,11 @@ fn python_mirrors_match_describe() {
     py.stdin.take().unwrap().write_all(&out.stdout).unwrap();
     let r = py.wait_with_output().unwrap();
     let text = String::from_utf8_lossy(&r.stdout);
-    assert!(r.status.success(), "{text}{}", String::from_utf8_lossy(&r.stderr));
+    assert!(
+        r.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&r.stderr)
+    );
     assert!(text.contains("layout ok: 77 variables"), "{text}");
 }
 
@@ -61,13 +72,27 @@ fn python_mirrors_match_describe() {
 #[test]
 fn python_controller_is_served_in_lockstep() {
     if !python_has("iceoryx2") {
-        eprintln!("skipped: the Python iceoryx2 package is missing (pip install 'iceoryx2==0.10.*')");
+        eprintln!(
+            "skipped: the Python iceoryx2 package is missing (pip install 'iceoryx2==0.10.*')"
+        );
         return;
     }
     let sc = Scope::new("python");
     let server = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", "mode = \"lockstep\"\nduration_s = 1.0\n[server.controllers]\nlockstep_timeout_s = 20.0".into())]);
     let py = Command::new("python3")
-        .args(["controller.py", "--instance", &sc.instance, "--ipc-prefix", &sc.prefix, "--controller-id", "200", "--gust-m-s", "1.0", "--seconds", "60"])
+        .args([
+            "controller.py",
+            "--instance",
+            &sc.instance,
+            "--ipc-prefix",
+            &sc.prefix,
+            "--controller-id",
+            "200",
+            "--gust-m-s",
+            "1.0",
+            "--seconds",
+            "60",
+        ])
         .current_dir(python_dir())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -77,9 +102,14 @@ fn python_controller_is_served_in_lockstep() {
     let s = wait(server, 90.0, "server");
     assert_eq!(p.code, Some(0), "{}{}", p.stdout, p.stderr);
     assert_eq!(s.code, Some(0), "{}", s.stderr);
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(sc.dir.join("server.json")).unwrap()).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(sc.dir.join("server.json")).unwrap())
+            .unwrap();
     assert_eq!(r["steps"], 100);
     assert_eq!(r["controllers"][0]["id"], 200);
-    assert!(r["controllers"][0]["accepted"].as_u64().unwrap() >= 100, "{r}");
+    assert!(
+        r["controllers"][0]["accepted"].as_u64().unwrap() >= 100,
+        "{r}"
+    );
     assert_eq!(r["counters"]["inputs_rejected"], 0);
 }

@@ -514,7 +514,11 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<()> {
     let damper = sibling_binary("aeroplant-gust-damper")?;
     // The damper's two gust phases (2 s settling, then open and closed loop) fill the run.
     let window_s = ((args.seconds - 3.0) / 2.0).max(1.0);
-    anyhow::ensure!(args.seconds >= 5.0, "--seconds must be at least 5 for the damper's two gust phases (got {})", args.seconds);
+    anyhow::ensure!(
+        args.seconds >= 5.0,
+        "--seconds must be at least 5 for the damper's two gust phases (got {})",
+        args.seconds
+    );
     let mut serve = std::process::Command::new(&me);
     serve.arg("serve");
     if let Some(c) = &args.config {
@@ -533,7 +537,13 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<()> {
         .arg(&server_json);
     let mut server = serve.spawn().context("starting the server")?;
     let mut controller = std::process::Command::new(&damper)
-        .args(["--instance", &instance, "--window-s", &window_s.to_string(), "--report-json"])
+        .args([
+            "--instance",
+            &instance,
+            "--window-s",
+            &window_s.to_string(),
+            "--report-json",
+        ])
         .arg(&damper_json)
         .spawn()
         .context("starting the gust damper")?;

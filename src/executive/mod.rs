@@ -132,7 +132,7 @@ impl RunSettings {
     ) -> Result<Self, ExecutiveError> {
         let period_s = desc.dt_s / cfg.real_time_factor;
         let period_ns = (period_s * 1e9).round();
-        if !(period_ns >= 1.0 && period_ns < 1e12) {
+        if !(1.0..1e12).contains(&period_ns) {
             return Err(ExecutiveError::BadPeriod {
                 dt_s: desc.dt_s,
                 rtf: cfg.real_time_factor,
@@ -353,9 +353,11 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
     } else {
         None
     };
-    let mut outputs = PlantOutputs::default();
-    outputs.surface_count = desc.surfaces.len().min(MAX_SURFACES);
-    outputs.node_count = desc.node_count.min(MAX_BEAM_NODES);
+    let outputs = PlantOutputs {
+        surface_count: desc.surfaces.len().min(MAX_SURFACES),
+        node_count: desc.node_count.min(MAX_BEAM_NODES),
+        ..PlantOutputs::default()
+    };
     let mut state = StateMsg::default();
     state.header.surface_count = outputs.surface_count as u32;
     state.header.control_count = desc.controls.len().min(MAX_CONTROLS) as u32;

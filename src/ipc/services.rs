@@ -111,7 +111,8 @@ pub fn iceoryx2_config() -> Config {
     let home = std::env::var_os("HOME").map(std::path::PathBuf::from);
     let candidates = [
         Some(std::path::PathBuf::from("config/iceoryx2.toml")),
-        home.as_ref().map(|h| h.join(".config/iceoryx2/iceoryx2.toml")),
+        home.as_ref()
+            .map(|h| h.join(".config/iceoryx2/iceoryx2.toml")),
         Some(std::path::PathBuf::from("/etc/iceoryx2/iceoryx2.toml")),
     ];
     if candidates.iter().flatten().any(|p| p.exists()) {
@@ -216,6 +217,18 @@ fn port_err(service: &str, e: impl std::fmt::Debug) -> IpcError {
     }
 }
 
+type PubSub<T> = ps_factory::PortFactory<ipc::Service, T, ()>;
+type Events = ev_factory::PortFactory<ipc::Service>;
+type ServerFactories = (
+    PubSub<StateMsg>,
+    PubSub<InputMsg>,
+    PubSub<TelemetryMsg>,
+    Events,
+    Events,
+    Events,
+);
+type ControllerFactories = (PubSub<StateMsg>, PubSub<InputMsg>, Events, Events);
+
 /// The server's ports: publishes states and telemetry, receives inputs.
 pub struct ServerPorts {
     pub node: Node<ipc::Service>,
@@ -227,14 +240,7 @@ pub struct ServerPorts {
     input_sub: Subscriber<ipc::Service, InputMsg, ()>,
     input_listener: Listener<ipc::Service>,
     // Keep the factories alive as long as the ports.
-    _factories: (
-        ps_factory::PortFactory<ipc::Service, StateMsg, ()>,
-        ps_factory::PortFactory<ipc::Service, InputMsg, ()>,
-        ps_factory::PortFactory<ipc::Service, TelemetryMsg, ()>,
-        ev_factory::PortFactory<ipc::Service>,
-        ev_factory::PortFactory<ipc::Service>,
-        ev_factory::PortFactory<ipc::Service>,
-    ),
+    _factories: ServerFactories,
 }
 
 impl ServerPorts {
@@ -352,12 +358,7 @@ pub struct ControllerPorts {
     pub state_listener: Listener<ipc::Service>,
     input_pub: Publisher<ipc::Service, InputMsg, ()>,
     input_notifier: Notifier<ipc::Service>,
-    _factories: (
-        ps_factory::PortFactory<ipc::Service, StateMsg, ()>,
-        ps_factory::PortFactory<ipc::Service, InputMsg, ()>,
-        ev_factory::PortFactory<ipc::Service>,
-        ev_factory::PortFactory<ipc::Service>,
-    ),
+    _factories: ControllerFactories,
 }
 
 impl ControllerPorts {

@@ -38,8 +38,16 @@ impl BendingPlant {
                 dt_s,
                 surfaces: vec!["wing".into()],
                 controls: vec![
-                    ControlDescription { name: "aileron".into(), min_rad: -0.35, max_rad: 0.35 },
-                    ControlDescription { name: "flap".into(), min_rad: -0.35, max_rad: 0.35 },
+                    ControlDescription {
+                        name: "aileron".into(),
+                        min_rad: -0.35,
+                        max_rad: 0.35,
+                    },
+                    ControlDescription {
+                        name: "flap".into(),
+                        min_rad: -0.35,
+                        max_rad: 0.35,
+                    },
                 ],
                 node_count: 3,
                 max_gust_m_s: 20.0,
@@ -69,7 +77,8 @@ impl BendingPlant {
             GustKind::OneMinusCosine => {
                 let xi = g.front_x_m + self.airspeed_m_s * t_s;
                 if (0.0..=g.length_m).contains(&xi) {
-                    0.5 * g.amplitude_m_s * (1.0 - (2.0 * std::f64::consts::PI * xi / g.length_m).cos())
+                    0.5 * g.amplitude_m_s
+                        * (1.0 - (2.0 * std::f64::consts::PI * xi / g.length_m).cos())
                 } else {
                     0.0
                 }
@@ -92,7 +101,10 @@ impl Plant for BendingPlant {
         let t = n as f64 * dt;
         let delta: f64 = inputs.control_deflection_rad[..2].iter().sum();
         let f = self.b_gust * self.gust_at(&inputs.gust, t) + self.b_control * delta;
-        let (c, k) = (2.0 * self.zeta * self.omega_rad_s, self.omega_rad_s * self.omega_rad_s);
+        let (c, k) = (
+            2.0 * self.zeta * self.omega_rad_s,
+            self.omega_rad_s * self.omega_rad_s,
+        );
         let (g, b) = (0.5, 0.25);
         let x_pred = self.q + dt * self.qd + (0.5 - b) * dt * dt * self.qdd;
         let v_pred = self.qd + (1.0 - g) * dt * self.qdd;
@@ -102,7 +114,9 @@ impl Plant for BendingPlant {
         self.qdd = a;
         self.step = n;
         if !self.q.is_finite() {
-            return Err(StepError::NonFinite { stage: Stage::Structure });
+            return Err(StepError::NonFinite {
+                stage: Stage::Structure,
+            });
         }
         out.step = n;
         out.time_s = t;
@@ -115,7 +129,11 @@ impl Plant for BendingPlant {
             out.node_displacement_m[i] = [0.0, 0.0, self.q * s * s];
             out.node_rotation_rad[i] = [self.q * s, 0.0, 0.0];
         }
-        out.stage_times = StageTimes { aero_solve_ns: 1000, wake_ns: 100, structure_ns: 500 };
+        out.stage_times = StageTimes {
+            aero_solve_ns: 1000,
+            wake_ns: 100,
+            structure_ns: 500,
+        };
         Ok(())
     }
 }
@@ -124,7 +142,8 @@ impl Plant for BendingPlant {
 pub fn server_config(toml_text: &str) -> aeroplant::config::server::ServerConfig {
     let raw: aeroplant::config::server::RawServer = toml::from_str(toml_text).expect("server toml");
     let mut v = aeroplant::config::Violations::new();
-    aeroplant::config::server::validate(Some(&raw), "server", &mut v).unwrap_or_else(|| panic!("{v}"))
+    aeroplant::config::server::validate(Some(&raw), "server", &mut v)
+        .unwrap_or_else(|| panic!("{v}"))
 }
 
 /// Child processes: every IPC test binary re-runs itself with `AEROPLANT_TEST_ROLE` set and
@@ -149,7 +168,10 @@ pub mod procs {
             let _ = std::fs::remove_dir_all(&dir);
             std::fs::create_dir_all(&dir).unwrap();
             Self {
-                prefix: format!("apt{pid}{}_", test.len() * 7 + test.bytes().map(|b| b as usize).sum::<usize>()),
+                prefix: format!(
+                    "apt{pid}{}_",
+                    test.len() * 7 + test.bytes().map(|b| b as usize).sum::<usize>()
+                ),
                 instance: format!("{test}-{pid}"),
                 dir,
             }
@@ -159,13 +181,21 @@ pub mod procs {
         pub fn spawn(&self, role: &str, env: &[(&str, String)]) -> Child {
             let exe = std::env::current_exe().unwrap();
             let mut c = Command::new(exe);
-            c.args(["--exact", "child_entry", "--include-ignored", "--nocapture", "--test-threads", "1", "--quiet"])
-                .env("AEROPLANT_TEST_ROLE", role)
-                .env("AEROPLANT_TEST_PREFIX", &self.prefix)
-                .env("AEROPLANT_TEST_INSTANCE", &self.instance)
-                .env("AEROPLANT_TEST_DIR", &self.dir)
-                .stdout(Stdio::piped())
-                .stderr(Stdio::piped());
+            c.args([
+                "--exact",
+                "child_entry",
+                "--include-ignored",
+                "--nocapture",
+                "--test-threads",
+                "1",
+                "--quiet",
+            ])
+            .env("AEROPLANT_TEST_ROLE", role)
+            .env("AEROPLANT_TEST_PREFIX", &self.prefix)
+            .env("AEROPLANT_TEST_INSTANCE", &self.instance)
+            .env("AEROPLANT_TEST_DIR", &self.dir)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
             for (k, v) in env {
                 c.env(k, v);
             }
@@ -176,12 +206,21 @@ pub mod procs {
     impl Drop for Scope {
         /// Removes this prefix's shared-memory and iceoryx2 files and the test directory.
         fn drop(&mut self) {
-            for root in ["/dev/shm", "/tmp/iceoryx2", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
+            for root in [
+                "/dev/shm",
+                "/tmp/iceoryx2",
+                "/tmp/iceoryx2/services",
+                "/tmp/iceoryx2/nodes",
+            ] {
                 if let Ok(rd) = std::fs::read_dir(root) {
                     for e in rd.flatten() {
                         if e.file_name().to_string_lossy().starts_with(&self.prefix) {
                             let p = e.path();
-                            let _ = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+                            let _ = if p.is_dir() {
+                                std::fs::remove_dir_all(&p)
+                            } else {
+                                std::fs::remove_file(&p)
+                            };
                         }
                     }
                 }
@@ -230,7 +269,10 @@ pub mod procs {
 
     /// A `key=value` line a child printed on stdout.
     pub fn value(out: &str, key: &str) -> Option<String> {
-        out.lines().find_map(|l| l.strip_prefix(&format!("{key}=")).map(|v| v.trim().to_string()))
+        out.lines().find_map(|l| {
+            l.strip_prefix(&format!("{key}="))
+                .map(|v| v.trim().to_string())
+        })
     }
 }
 
@@ -257,7 +299,9 @@ pub mod roles {
 
     /// Entry point of a child; returns without doing anything when not a child.
     pub fn run() {
-        let Some(role) = env("AEROPLANT_TEST_ROLE") else { return };
+        let Some(role) = env("AEROPLANT_TEST_ROLE") else {
+            return;
+        };
         let code = match role.as_str() {
             "server" => server(),
             "controller" => controller(),
@@ -318,12 +362,18 @@ pub mod roles {
     /// Answers every state with δ = −0.5 q on the aileron and a constant 2 m/s gust; optionally a
     /// NaN at one step; optionally records every state's physics (as bits) to a file.
     fn controller() -> i32 {
-        let id: u32 = env("AEROPLANT_TEST_CONTROLLER_ID").and_then(|v| v.parse().ok()).unwrap_or(1);
+        let id: u32 = env("AEROPLANT_TEST_CONTROLLER_ID")
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(1);
         let nan_at: Option<u64> = env("AEROPLANT_TEST_NAN_AT").and_then(|v| v.parse().ok());
-        let run_s: f64 = env("AEROPLANT_TEST_RUN_S").and_then(|v| v.parse().ok()).unwrap_or(30.0);
+        let run_s: f64 = env("AEROPLANT_TEST_RUN_S")
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(30.0);
         let exit_after: Option<u64> = env("AEROPLANT_TEST_EXIT_AFTER").and_then(|v| v.parse().ok());
-        let mut record = env("AEROPLANT_TEST_RECORD")
-            .map(|f| std::fs::File::create(std::path::Path::new(&env("AEROPLANT_TEST_DIR").unwrap()).join(f)).unwrap());
+        let mut record = env("AEROPLANT_TEST_RECORD").map(|f| {
+            std::fs::File::create(std::path::Path::new(&env("AEROPLANT_TEST_DIR").unwrap()).join(f))
+                .unwrap()
+        });
         let ports = match ControllerPorts::connect(&opts(), id) {
             Ok(p) => p,
             Err(e) => {
@@ -332,7 +382,8 @@ pub mod roles {
             }
         };
         let t0 = Instant::now();
-        let (mut answered, mut saw_silent, mut saw_rejected, mut clean_after_answer) = (0u64, false, false, false);
+        let (mut answered, mut saw_silent, mut saw_rejected, mut clean_after_answer) =
+            (0u64, false, false, false);
         let mut last_recorded = 0u64;
         let mut first_answer: Option<u64> = None;
         while t0.elapsed().as_secs_f64() < run_s {
@@ -348,7 +399,10 @@ pub mod roles {
             saw_silent |= f & flags::CONTROLLER_SILENT != 0;
             saw_rejected |= f & flags::REJECTED_INPUT != 0;
             if let Some(fa) = first_answer {
-                if s.header.step > fa + 20 && f & flags::CONTROLLER_SILENT == 0 && s.header.controllers_connected >= 1 {
+                if s.header.step > fa + 20
+                    && f & flags::CONTROLLER_SILENT == 0
+                    && s.header.controllers_connected >= 1
+                {
                     clean_after_answer = true;
                 }
             }
@@ -356,7 +410,13 @@ pub mod roles {
                 if s.header.step > last_recorded {
                     last_recorded = s.header.step;
                     let mut line = format!("{}", s.header.step);
-                    for x in s.tip_displacement_m.iter().flatten().chain(s.node_displacement_m[..3].iter().flatten()).chain(s.applied_control_rad.iter()) {
+                    for x in s
+                        .tip_displacement_m
+                        .iter()
+                        .flatten()
+                        .chain(s.node_displacement_m[..3].iter().flatten())
+                        .chain(s.applied_control_rad.iter())
+                    {
                         line.push_str(&format!(" {:016x}", x.to_bits()));
                     }
                     writeln!(r, "{line}").unwrap();
@@ -405,7 +465,11 @@ pub mod roles {
         let o = opts();
         let node = aeroplant::ipc::services::create_node(&o, "old-controller").unwrap();
         let names = aeroplant::ipc::ServiceNames::new(&o.instance);
-        match aeroplant::ipc::services::open_pubsub::<OldInput>(&node, &names.input, &aeroplant::ipc::services::INPUT_SETTINGS) {
+        match aeroplant::ipc::services::open_pubsub::<OldInput>(
+            &node,
+            &names.input,
+            &aeroplant::ipc::services::INPUT_SETTINGS,
+        ) {
             Ok(_) => {
                 println!("opened=1");
                 0

@@ -14,7 +14,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Parser)]
-#[command(name = "aeroplant-echo", about = "Answers every aeroplant state at once (latency measurement)")]
+#[command(
+    name = "aeroplant-echo",
+    about = "Answers every aeroplant state at once (latency measurement)"
+)]
 struct Args {
     /// Server instance name.
     #[arg(long, default_value = "default")]

@@ -24,7 +24,10 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Clone, Parser)]
-#[command(name = "aeroplant-gust-damper", about = "Damps wing bending against a gust; reports the peak against open loop")]
+#[command(
+    name = "aeroplant-gust-damper",
+    about = "Damps wing bending against a gust; reports the peak against open loop"
+)]
 struct Args {
     #[arg(long, default_value = "default")]
     instance: String,
@@ -105,7 +108,9 @@ impl Damper {
         let t = s.header.sim_time_s;
         let z = tip_z(s);
         let rate = match self.last {
-            Some((k, z0)) if s.header.step > k => (z - z0) / ((s.header.step - k) as f64 * s.header.dt_s),
+            Some((k, z0)) if s.header.step > k => {
+                (z - z0) / ((s.header.step - k) as f64 * s.header.dt_s)
+            }
             _ => 0.0,
         };
         self.last = Some((s.header.step, z));
@@ -114,7 +119,11 @@ impl Damper {
         let switch_s = self.t2() - 0.5 * self.a.window_s;
         let closed_loop = t >= switch_s;
         let gust_time = if closed_loop { self.t2() } else { self.t1() };
-        let phase = if closed_loop { &mut self.closed } else { &mut self.open };
+        let phase = if closed_loop {
+            &mut self.closed
+        } else {
+            &mut self.open
+        };
         if t < gust_time {
             phase.baseline_m = Some(z);
         } else if let Some(b) = phase.baseline_m {
@@ -135,7 +144,8 @@ impl Damper {
         };
         let dz = self.closed.baseline_m.map(|b| z - b).unwrap_or(0.0);
         let delta = if closed_loop && self.closed.baseline_m.is_some() {
-            (-(self.a.kp_rad_m * dz + self.a.kd_rad_s_m * rate)).clamp(-self.a.max_deflection_rad, self.a.max_deflection_rad)
+            (-(self.a.kp_rad_m * dz + self.a.kd_rad_s_m * rate))
+                .clamp(-self.a.max_deflection_rad, self.a.max_deflection_rad)
         } else {
             0.0
         };
@@ -152,7 +162,10 @@ impl Damper {
 
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
-    anyhow::ensure!(a.window_s > 0.0 && a.settle_s > 0.0, "--window-s and --settle-s must be positive");
+    anyhow::ensure!(
+        a.window_s > 0.0 && a.settle_s > 0.0,
+        "--window-s and --settle-s must be positive"
+    );
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
     ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst)).ok();
@@ -175,7 +188,8 @@ fn main() -> anyhow::Result<()> {
         max_command_rad: 0.0,
     };
     let t0 = Instant::now();
-    let (mut answered, mut rejected_seen, mut last_step, mut free_stream) = (0u64, 0u64, None::<u64>, 0.0);
+    let (mut answered, mut rejected_seen, mut last_step, mut free_stream) =
+        (0u64, 0u64, None::<u64>, 0.0);
     let mut finished = false;
     let mut server_stopped = false;
     while !stop.load(Ordering::SeqCst) && t0.elapsed().as_secs_f64() < a.timeout_s {
@@ -186,7 +200,9 @@ fn main() -> anyhow::Result<()> {
             },
             Duration::from_millis(100),
         )?;
-        let Some(s) = ports.latest_state()? else { continue };
+        let Some(s) = ports.latest_state()? else {
+            continue;
+        };
         if s.header.flags & flags::SHUTTING_DOWN != 0 {
             server_stopped = true;
             finished = s.header.sim_time_s >= d.end() - 0.5 * s.header.dt_s;
@@ -198,7 +214,10 @@ fn main() -> anyhow::Result<()> {
         last_step = Some(s.header.step);
         rejected_seen = s.header.inputs_rejected_total;
         free_stream = s.free_stream_m_s;
-        anyhow::ensure!(free_stream > 0.0, "the state carries no free-stream speed: cannot place the gust");
+        anyhow::ensure!(
+            free_stream > 0.0,
+            "the state carries no free-stream speed: cannot place the gust"
+        );
         anyhow::ensure!(
             a.gust_length_m / free_stream < 0.5 * a.window_s,
             "the gust takes {:.2} s to pass, more than half of --window-s {}",
@@ -212,7 +231,11 @@ fn main() -> anyhow::Result<()> {
         ports.send(d.answer(&s))?;
         answered += 1;
     }
-    let reduction = if d.open.peak_m > 0.0 { 100.0 * (1.0 - d.closed.peak_m / d.open.peak_m) } else { 0.0 };
+    let reduction = if d.open.peak_m > 0.0 {
+        100.0 * (1.0 - d.closed.peak_m / d.open.peak_m)
+    } else {
+        0.0
+    };
     let report = serde_json::json!({
         "finished": finished,
         "server_stopped_first": server_stopped,
@@ -235,6 +258,9 @@ fn main() -> anyhow::Result<()> {
     if let Some(p) = &a.report_json {
         std::fs::write(p, serde_json::to_string_pretty(&report)?)?;
     }
-    anyhow::ensure!(finished, "the run ended before both phases were done (server stopped: {server_stopped})");
+    anyhow::ensure!(
+        finished,
+        "the run ended before both phases were done (server stopped: {server_stopped})"
+    );
     Ok(())
 }

@@ -19,8 +19,15 @@ fn child_entry() {
 /// t1 ≤ t < 6 s, the damper's phase switch), simulated in this process.
 fn open_loop_reference() -> f64 {
     let mut p = BendingPlant::new(0.01);
-    let mut inputs = PlantInputs::default();
-    inputs.gust = GustCommand { kind: GustKind::OneMinusCosine, amplitude_m_s: 2.0, length_m: 25.0, front_x_m: -50.0 };
+    let inputs = PlantInputs {
+        gust: GustCommand {
+            kind: GustKind::OneMinusCosine,
+            amplitude_m_s: 2.0,
+            length_m: 25.0,
+            front_x_m: -50.0,
+        },
+        ..PlantInputs::default()
+    };
     let mut out = PlantOutputs::default();
     let (mut base, mut peak) = (0.0, 0.0f64);
     for n in 1..600u64 {
@@ -43,10 +50,27 @@ fn open_loop_reference() -> f64 {
 #[test]
 fn damper_lowers_the_tip_peak_against_open_loop() {
     let sc = Scope::new("damper");
-    let server = sc.spawn("server", &[("AEROPLANT_TEST_SERVER_TOML", "mode = \"lockstep\"\nduration_s = 18.0".into()), ("AEROPLANT_TEST_FLIGHT_V", "25".into())]);
+    let server = sc.spawn(
+        "server",
+        &[
+            (
+                "AEROPLANT_TEST_SERVER_TOML",
+                "mode = \"lockstep\"\nduration_s = 18.0".into(),
+            ),
+            ("AEROPLANT_TEST_FLIGHT_V", "25".into()),
+        ],
+    );
     let report = sc.dir.join("damper.json");
     let damper = std::process::Command::new(env!("CARGO_BIN_EXE_aeroplant-gust-damper"))
-        .args(["--instance", &sc.instance, "--ipc-prefix", &sc.prefix, "--timeout-s", "120", "--report-json"])
+        .args([
+            "--instance",
+            &sc.instance,
+            "--ipc-prefix",
+            &sc.prefix,
+            "--timeout-s",
+            "120",
+            "--report-json",
+        ])
         .arg(&report)
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
@@ -56,11 +80,15 @@ fn damper_lowers_the_tip_peak_against_open_loop() {
     let s = wait(server, 180.0, "server");
     assert_eq!(d.code, Some(0), "{}\n{}", d.stdout, d.stderr);
     assert_eq!(s.code, Some(0), "{}", s.stderr);
-    let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     let open = r["open_loop_peak_tip_m"].as_f64().unwrap();
     let closed = r["closed_loop_peak_tip_m"].as_f64().unwrap();
     let reference = open_loop_reference();
-    assert!((open - reference).abs() <= 1e-12 * reference, "open loop {open} vs in-process {reference}");
+    assert!(
+        (open - reference).abs() <= 1e-12 * reference,
+        "open loop {open} vs in-process {reference}"
+    );
     assert!(closed < 0.9 * open, "closed {closed} open {open}");
     assert_eq!(r["inputs_rejected_by_server"], 0);
 }
