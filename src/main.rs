@@ -1,5 +1,6 @@
 //! `aeroplant`: the plant server and its analysis commands. See README.md.
 
+use aeroplant::cli::server;
 use clap::{Parser, Subcommand};
 
 #[derive(Debug, Parser)]
@@ -28,6 +29,14 @@ enum Command {
     Simulate(aeroplant::cli::coupled::SimulateArgs),
     /// Steady vortex-lattice solution of the rigid configuration (lift, induced drag, moment).
     Aero(aeroplant::cli::aero::AeroArgs),
+    /// Serve the plant over iceoryx2 at a fixed step (realtime, lockstep or fast).
+    Serve(server::ServeArgs),
+    /// Every state and input variable (name, unit, type, offset, causality, limits) and the services.
+    Describe(server::DescribeArgs),
+    /// Measure this machine's wake-up lateness with empty ticks.
+    TimerFloor(server::TimerFloorArgs),
+    /// Run the server and the gust-damper controller as two processes; print both reports.
+    Demo(server::DemoArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -53,5 +62,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Flutter(args) => aeroplant::cli::coupled::run_flutter(&args),
         Command::Simulate(args) => aeroplant::cli::coupled::run_simulate(&args),
         Command::Aero(args) => aeroplant::cli::aero::run(&args),
+        Command::Serve(a) => server::run_serve(&a),
+        Command::Describe(a) => server::run_describe(&a),
+        Command::TimerFloor(a) => server::run_timer_floor(&a),
+        Command::Demo(a) => server::run_demo(&a),
     }
 }

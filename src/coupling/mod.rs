@@ -37,10 +37,21 @@ pub const DEFAULT_OVERRIDES: &[&str] = &[
 
 /// The server's built-in default configuration (see [`DEFAULT_OVERRIDES`]).
 pub fn default_config() -> Result<Config, crate::config::ConfigError> {
-    let overrides: Vec<String> = DEFAULT_OVERRIDES.iter().map(|s| s.to_string()).collect();
+    default_config_with_overrides(&[])
+}
+
+/// The built-in default with further `KEY=VALUE` overrides applied after its own.
+pub fn default_config_with_overrides(
+    overrides: &[String],
+) -> Result<Config, crate::config::ConfigError> {
+    let all: Vec<String> = DEFAULT_OVERRIDES
+        .iter()
+        .map(|s| s.to_string())
+        .chain(overrides.iter().cloned())
+        .collect();
     crate::config::from_str_with_overrides(
         HALE_AIRCRAFT_TOML,
         "built-in:hale-aircraft-realtime",
-        &overrides,
+        &all,
     )
 }
