@@ -22,15 +22,23 @@ pub fn build_plant(config: &Config) -> Result<Box<dyn Plant + Send>, plant::Plan
 pub const HALE_AIRCRAFT_TOML: &str = include_str!("../../config/hale-aircraft.toml");
 
 /// Overrides that turn the shipped HALE aircraft into the server's built-in default: level flight
-/// at 25 m/s trimmed at start (no prescribed motion: controllers and gusts drive it), and a wake
-/// sized to keep up in real time on a 2-core machine, 12 rows (2 chords) ended by a semi-infinite
-/// horseshoe, which removes the steady truncation error (`/work/shared/REFERENCE.md`, wake
-/// truncation). The wake then no longer reaches the tail; the tail's downwash comes from the
-/// horseshoe legs.
+/// at 25 m/s trimmed at start (no prescribed motion: controllers and gusts drive it), on a lattice
+/// and wake sized to keep up in real time on a 2-core machine with margin:
+/// - the wing on 4 x 16 panels per half-span and the tail on 2 x 4 (Table 6 has 6 x 20 and 4 x 8:
+///   that lattice steps in about 6–9 ms on this machine, more than its 6.7 ms time step, until
+///   the far-field acceleration of the real-time issue lands), so dt = 0.25 m / 25 m/s = 10 ms
+///   and a step costs about 1.5 ms;
+/// - 12 wake rows (3 chords) ended by a semi-infinite horseshoe, which removes the steady
+///   truncation error (`/work/shared/REFERENCE.md`, wake truncation). The wake then no longer
+///   reaches the tail; the tail's downwash comes from the horseshoe legs.
 pub const DEFAULT_OVERRIDES: &[&str] = &[
     "flight.airspeed_m_s=25.0",
     "coupling.motion.kind=\"none\"",
     "coupling.trim.at_start=true",
+    "aero.surfaces.0.chordwise_panels=4",
+    "aero.surfaces.0.spanwise_panels=16",
+    "aero.surfaces.1.chordwise_panels=2",
+    "aero.surfaces.1.spanwise_panels=4",
     "aero.wake_rows=12",
     "aero.wake_horseshoe=true",
 ];
