@@ -548,7 +548,21 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<()> {
         .spawn()
         .context("starting the gust damper")?;
     let server_status = server.wait()?;
-    let controller_status = controller.wait()?;
+    // The damper ends after its two phases or at the server's final state; give it a moment,
+    // and stop it at once if the server failed.
+    let grace = if server_status.success() { 10.0 } else { 0.0 };
+    let t0 = std::time::Instant::now();
+    let controller_status = loop {
+        if let Some(s) = controller.try_wait()? {
+            break Some(s);
+        }
+        if t0.elapsed().as_secs_f64() >= grace {
+            let _ = controller.kill();
+            let _ = controller.wait();
+            break None;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    };
     anyhow::ensure!(
         server_status.success(),
         "the server exited with {server_status}"
@@ -559,7 +573,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<()> {
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or(serde_json::Value::Null);
     let combined =
-        json!({"server": s, "gust_damper": c, "controller_exit": controller_status.code()});
+        json!({"server": s, "gust_damper": c, "controller_exit": controller_status.and_then(|s| s.code())});
     println!("{}", serde_json::to_string_pretty(&combined)?);
     eprintln!("reports in {}", dir.display());
     Ok(())

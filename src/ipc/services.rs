@@ -115,11 +115,14 @@ pub fn iceoryx2_config() -> Config {
             .map(|h| h.join(".config/iceoryx2/iceoryx2.toml")),
         Some(std::path::PathBuf::from("/etc/iceoryx2/iceoryx2.toml")),
     ];
-    if candidates.iter().flatten().any(|p| p.exists()) {
-        Config::global_config().clone()
-    } else {
-        Config::default()
-    }
+    // Loaded directly (iceoryx2's own lookup logs which file it used at every start).
+    candidates
+        .iter()
+        .flatten()
+        .find(|p| p.exists())
+        .and_then(|p| FilePath::new(p.to_string_lossy().as_bytes()).ok())
+        .and_then(|p| Config::from_file(&p).ok())
+        .unwrap_or_default()
 }
 
 /// Creates a node with iceoryx2's signal handling off (the process's own ctrlc handler is in
