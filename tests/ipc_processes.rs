@@ -238,3 +238,32 @@ fn realtime_run_report() {
         serde_json::to_string_pretty(&report(&sc, "server.json")).unwrap()
     );
 }
+
+/// SIGTERM (as Ctrl-C's SIGINT) ends a realtime server cleanly: it finishes the current step,
+/// publishes a final state flagged shutting down (the controller sees it and stops), writes
+/// its report with stop reason `signal` and exits 0.
+#[test]
+fn sigterm_shuts_down_cleanly() {
+    let sc = Scope::new("sigterm");
+    let server = sc.spawn(
+        "server",
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            "duration_s = 120.0\ntimer_floor_s = 0.1".into(),
+        )],
+    );
+    let ctl = sc.spawn("controller", &[("AEROPLANT_TEST_RUN_S", "60".into())]);
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: plain kill(2) on our own child's pid.
+    let rc = unsafe { libc::kill(server.id() as libc::pid_t, libc::SIGTERM) };
+    assert_eq!(rc, 0);
+    let s = wait(server, 30.0, "server after SIGTERM");
+    let c = wait(ctl, 30.0, "controller");
+    assert_eq!(s.code, Some(0), "{}", s.stderr);
+    assert_eq!(c.code, Some(0), "{}", c.stderr);
+    let answered: u64 = value(&c.stdout, "answered").unwrap().parse().unwrap();
+    assert!(answered > 0);
+    let r = report(&sc, "server.json");
+    assert_eq!(r["stop_reason"], "signal");
+    assert!(r["steps"].as_u64().unwrap() < 12_000, "{}", r["steps"]);
+}
