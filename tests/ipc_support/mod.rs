@@ -225,6 +225,21 @@ pub mod procs {
                     }
                 }
             }
+            // Nodes killed with SIGKILL leave a folder named by node id holding prefixed tags.
+            if let Ok(rd) = std::fs::read_dir("/tmp/iceoryx2/nodes") {
+                for node in rd.flatten() {
+                    let files: Vec<_> = std::fs::read_dir(node.path())
+                        .map(|r| r.flatten().collect())
+                        .unwrap_or_default();
+                    let ours = !files.is_empty()
+                        && files
+                            .iter()
+                            .all(|f| f.file_name().to_string_lossy().starts_with(&self.prefix));
+                    if ours {
+                        let _ = std::fs::remove_dir_all(node.path());
+                    }
+                }
+            }
             let _ = std::fs::remove_dir_all(&self.dir);
         }
     }
