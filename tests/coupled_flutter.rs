@@ -28,7 +28,9 @@ fn growth_at(path: &str, overrides: &[String], speed: f64) -> (f64, f64) {
 fn goland_is_damped_below_and_flutters_above() {
     let (s_low, _) = growth_at("config/goland.toml", &[], 155.0);
     let (s_high, w_high) = growth_at("config/goland.toml", &[], 180.0);
-    eprintln!("Goland: sigma(155) = {s_low:.3} 1/s, sigma(180) = {s_high:.3} 1/s at {w_high:.2} rad/s");
+    eprintln!(
+        "Goland: sigma(155) = {s_low:.3} 1/s, sigma(180) = {s_high:.3} 1/s at {w_high:.2} rad/s"
+    );
     assert!(s_low < 0.0);
     assert!(s_high > 0.0);
     assert!((w_high - 69.0).abs() / 69.0 < 0.10);
@@ -38,7 +40,11 @@ fn sweep(path: &str, overrides: &[String], speeds: &[f64]) -> (f64, f64) {
     let text = std::fs::read_to_string(path).unwrap();
     let s = flutter_sweep(&text, path, overrides, speeds, 2, &|| {}).unwrap();
     for p in &s.points {
-        eprintln!("  {:6.1} m/s: {:?}", p.speed_m_s, p.growth.map(|g| (g.growth_rate_1_s, g.frequency_rad_s)));
+        eprintln!(
+            "  {:6.1} m/s: {:?}",
+            p.speed_m_s,
+            p.growth.map(|g| (g.growth_rate_1_s, g.frequency_rad_s))
+        );
     }
     s.onset.expect("a flutter onset inside the sweep")
 }
@@ -48,7 +54,11 @@ fn sweep(path: &str, overrides: &[String], speeds: &[f64]) -> (f64, f64) {
 #[test]
 #[ignore = "about 35 s: cargo test --release --test coupled_flutter -- --ignored"]
 fn goland_flutter_speed_and_frequency() {
-    let (v, w) = sweep("config/goland.toml", &[], &[150.0, 155.0, 160.0, 165.0, 170.0, 175.0, 180.0]);
+    let (v, w) = sweep(
+        "config/goland.toml",
+        &[],
+        &[150.0, 155.0, 160.0, 165.0, 170.0, 175.0, 180.0],
+    );
     eprintln!("Goland flutter: {v:.2} m/s at {w:.2} rad/s");
     assert!((163.0..=177.0).contains(&v));
     assert!((w - 69.0).abs() / 69.0 < 0.10);
@@ -90,7 +100,11 @@ fn stiffened_hale_flutter_speed() {
     ]
     .map(String::from)
     .to_vec();
-    let (v, w) = sweep("config/hale-aircraft.toml", &o, &[66.0, 70.0, 74.0, 78.0, 82.0]);
+    let (v, w) = sweep(
+        "config/hale-aircraft.toml",
+        &o,
+        &[66.0, 70.0, 74.0, 78.0, 82.0],
+    );
     eprintln!("stiffened HALE flutter: {v:.2} m/s at {w:.2} rad/s");
     assert!((v - 74.0).abs() / 74.0 < 0.10);
 }

@@ -41,7 +41,12 @@ fn trim_matches_the_papers_angles_and_deflections() {
         ]);
         let mut plant = CoupledPlant::new(&cfg).unwrap();
         let r = analysis::trim(&mut plant).unwrap();
-        let tip = plant.beam().unwrap().1.displacement_a(plant.tip_node(0).unwrap()).z;
+        let tip = plant
+            .beam()
+            .unwrap()
+            .1
+            .displacement_a(plant.tip_node(0).unwrap())
+            .z;
         eprintln!(
             "{speed} m/s (weight at root): alpha {:.3} deg, tip {:.3} m",
             r.alpha_rad.to_degrees(),
@@ -58,7 +63,12 @@ fn trim_matches_the_papers_angles_and_deflections() {
         ]);
         let mut plant = CoupledPlant::new(&cfg).unwrap();
         let r = analysis::trim(&mut plant).unwrap();
-        let tip = plant.beam().unwrap().1.displacement_a(plant.tip_node(0).unwrap()).z;
+        let tip = plant
+            .beam()
+            .unwrap()
+            .1
+            .displacement_a(plant.tip_node(0).unwrap())
+            .z;
         eprintln!(
             "{speed} m/s (distributed weight): alpha {:.3} deg, tip {:.3} m",
             r.alpha_rad.to_degrees(),
@@ -151,7 +161,10 @@ fn lift_kinks(h: &[(f64, f64, f64)]) -> (f64, f64, f64) {
         .windows(3)
         .map(|w| (w[1].0, (w[2].1 - 2.0 * w[1].1 + w[0].1).abs()))
         .collect();
-    let (t_max, max) = d2.iter().fold((0.0, 0.0), |acc, &(t, v)| if v > acc.1 { (t, v) } else { acc });
+    let (t_max, max) = d2.iter().fold(
+        (0.0, 0.0),
+        |acc, &(t, v)| if v > acc.1 { (t, v) } else { acc },
+    );
     d2.sort_by(|a, b| a.1.total_cmp(&b.1));
     (max, t_max, d2[d2.len() / 2].1)
 }
@@ -179,8 +192,14 @@ fn tail_crosses_the_wing_wake_at_25_m_s_and_not_at_40() {
     let closest = fast.iter().map(|p| p.2.abs()).fold(f64::INFINITY, f64::min);
     let (kink40, _, median40) = lift_kinks(&fast);
     eprintln!("40 m/s: closest approach {closest:.3} m; sharpest lift kink {kink40:.5} (median {median40:.5})");
-    assert!(fast.iter().all(|p| p.2 < 0.0), "the wake stays below the tail at 40 m/s");
-    assert!((closest - 0.62).abs() < 0.2, "closest approach {closest} m vs the paper's 0.62 m");
+    assert!(
+        fast.iter().all(|p| p.2 < 0.0),
+        "the wake stays below the tail at 40 m/s"
+    );
+    assert!(
+        (closest - 0.62).abs() < 0.2,
+        "closest approach {closest} m vs the paper's 0.62 m"
+    );
     assert!(kink40 < 3.0 * median40);
     assert!(kink40 < 0.2 * kink);
 }

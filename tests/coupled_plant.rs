@@ -71,7 +71,10 @@ fn same_config_and_inputs_give_bit_identical_runs() {
     let rb = run(&mut b, 25);
     assert!(ra.iter().zip(&rb).all(|(x, y)| bits(x) == bits(y)));
     // The run did something: the gust and the plunge moved the tip.
-    let tips: Vec<f64> = ra.iter().map(|o| o.surfaces[0].tip_displacement_m[2]).collect();
+    let tips: Vec<f64> = ra
+        .iter()
+        .map(|o| o.surfaces[0].tip_displacement_m[2])
+        .collect();
     assert!(tips.iter().any(|t| (t - tips[0]).abs() > 1e-3));
 }
 
@@ -95,12 +98,28 @@ fn a_restored_snapshot_continues_identically() {
 fn strong_coupling_sub_iterations_converge() {
     let tip = |extra: &[&str]| -> Vec<f64> {
         let mut p = aeroplant::coupling::plant::build(&small_wing(extra)).unwrap();
-        run(&mut p, 40).iter().map(|o| o.surfaces[0].tip_displacement_m[2]).collect()
+        run(&mut p, 40)
+            .iter()
+            .map(|o| o.surfaces[0].tip_displacement_m[2])
+            .collect()
     };
     let loose = tip(&[]);
-    let s4 = tip(&["coupling.sub_iterations=4", "coupling.relaxation=1.0", "coupling.tolerance=1e-12"]);
-    let s8 = tip(&["coupling.sub_iterations=8", "coupling.relaxation=1.0", "coupling.tolerance=1e-12"]);
-    let diff = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    let s4 = tip(&[
+        "coupling.sub_iterations=4",
+        "coupling.relaxation=1.0",
+        "coupling.tolerance=1e-12",
+    ]);
+    let s8 = tip(&[
+        "coupling.sub_iterations=8",
+        "coupling.relaxation=1.0",
+        "coupling.tolerance=1e-12",
+    ]);
+    let diff = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
     let (d_loose, d_strong) = (diff(&loose, &s4), diff(&s4, &s8));
     eprintln!("loose vs 4 sub-iterations {d_loose:.3e} m; 4 vs 8: {d_strong:.3e} m");
     assert!(d_loose > 0.0);
@@ -113,7 +132,10 @@ fn strong_coupling_sub_iterations_converge() {
 fn wing_halves_stay_mirror_images() {
     let cfg = config::load_with_overrides(
         Path::new("config/hale-wing.toml"),
-        &["flight.gravity_m_s2=0".into(), "aero.surfaces.0.chordwise_panels=4".into()],
+        &[
+            "flight.gravity_m_s2=0".into(),
+            "aero.surfaces.0.chordwise_panels=4".into(),
+        ],
     )
     .unwrap();
     let mut plant = CoupledPlant::new(&cfg).unwrap();
@@ -122,6 +144,13 @@ fn wing_halves_stay_mirror_images() {
     let right = st.displacement_a(*beam.member_nodes(0).last().unwrap());
     let left = st.displacement_a(*beam.member_nodes(1).last().unwrap());
     eprintln!("right {right:?} left {left:?}");
-    assert!(right.z > 1.0, "the soft wing bends up by metres at 2 deg and 25 m/s");
-    assert!((right.x - left.x).abs() < 1e-9 && (right.y + left.y).abs() < 1e-9 && (right.z - left.z).abs() < 1e-9);
+    assert!(
+        right.z > 1.0,
+        "the soft wing bends up by metres at 2 deg and 25 m/s"
+    );
+    assert!(
+        (right.x - left.x).abs() < 1e-9
+            && (right.y + left.y).abs() < 1e-9
+            && (right.z - left.z).abs() < 1e-9
+    );
 }

@@ -195,7 +195,11 @@ pub fn run_flutter(args: &FlutterArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read config file {}", path.display()))?;
     // Validate once up front so that a bad config fails before any simulation.
-    crate::config::from_str_with_overrides(&text, &path.display().to_string(), &args.config.overrides)?;
+    crate::config::from_str_with_overrides(
+        &text,
+        &path.display().to_string(),
+        &args.config.overrides,
+    )?;
     let bar = ProgressBar::new(speeds.len() as u64);
     bar.set_style(
         ProgressStyle::with_template("flutter sweep [{bar:30}] {pos}/{len} speeds, {elapsed}")
@@ -235,7 +239,10 @@ pub fn run_flutter(args: &FlutterArgs) -> anyhow::Result<()> {
             })
         );
     } else {
-        println!("{:>10} {:>16} {:>16}", "speed_m_s", "growth_rate_1_s", "frequency_rad_s");
+        println!(
+            "{:>10} {:>16} {:>16}",
+            "speed_m_s", "growth_rate_1_s", "frequency_rad_s"
+        );
         for p in &sweep.points {
             match p.growth {
                 Some(g) => println!(
@@ -306,7 +313,12 @@ fn write_vtk(dir: &std::path::Path, plant: &CoupledPlant, step: u64) -> anyhow::
     }
     if let Some((beam, st)) = plant.beam() {
         let chains: Vec<Vec<_>> = (0..beam.member_count())
-            .map(|m| beam.member_nodes(m).iter().map(|&i| st.position_a(i)).collect())
+            .map(|m| {
+                beam.member_nodes(m)
+                    .iter()
+                    .map(|&i| st.position_a(i))
+                    .collect()
+            })
             .collect();
         vtk::write_polylines(
             &dir.join(format!("beam_{step:06}.vtk")),

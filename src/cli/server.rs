@@ -565,8 +565,7 @@ pub fn run_demo(args: &DemoArgs) -> anyhow::Result<()> {
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
         .unwrap_or(serde_json::Value::Null);
-    let combined =
-        json!({"server": s, "gust_damper": c, "controller_exit": controller_status.and_then(|s| s.code())});
+    let combined = json!({"server": s, "gust_damper": c, "controller_exit": controller_status.and_then(|s| s.code())});
     println!("{}", serde_json::to_string_pretty(&combined)?);
     eprintln!("reports in {}", dir.display());
     Ok(())

@@ -80,7 +80,9 @@ pub fn trim(plant: &mut CoupledPlant) -> Result<TrimResult, PlantError> {
                 .iter()
                 .position(|c| &c.name == name)
                 .ok_or_else(|| PlantError::Trim {
-                    message: format!("coupling.trim.elevator names `{name}`, which is not a control"),
+                    message: format!(
+                        "coupling.trim.elevator names `{name}`, which is not a control"
+                    ),
                 })?,
         ),
     };
@@ -99,8 +101,15 @@ pub fn trim(plant: &mut CoupledPlant) -> Result<TrimResult, PlantError> {
             plant.set_controls(&controls);
         }
         let outcome = plant.solve_static()?;
-        let gravity_a = super::motion::body_kinematics(alpha, &Default::default(), 1.0, g).gravity_a;
-        let moment = pitching_moment_n_m(plant, reference, trim_cfg.extra_mass_kg, extra_at, gravity_a);
+        let gravity_a =
+            super::motion::body_kinematics(alpha, &Default::default(), 1.0, g).gravity_a;
+        let moment = pitching_moment_n_m(
+            plant,
+            reference,
+            trim_cfg.extra_mass_kg,
+            extra_at,
+            gravity_a,
+        );
         Ok((total_lift_n(plant) - weight_n, moment, outcome))
     };
 
@@ -172,10 +181,14 @@ pub struct FlutterSweep {
 /// The response history of one speed of the sweep: the vertical displacement of the tracked
 /// member's last node at every step, and the time step.
 pub fn flutter_response(config: &Config) -> Result<(Vec<f64>, f64), PlantError> {
-    let flutter = config.coupling.flutter.clone().ok_or_else(|| PlantError::Config {
-        origin: config.origin.clone(),
-        message: "the flutter sweep needs a [coupling.flutter] section".into(),
-    })?;
+    let flutter = config
+        .coupling
+        .flutter
+        .clone()
+        .ok_or_else(|| PlantError::Config {
+            origin: config.origin.clone(),
+            message: "the flutter sweep needs a [coupling.flutter] section".into(),
+        })?;
     let mut plant = CoupledPlant::new(config)?;
     plant.initialise()?;
     let node = {
@@ -240,7 +253,9 @@ pub fn flutter_sweep(
         (0..configs.len()).map(|_| None).collect();
     let threads = threads.max(1);
     std::thread::scope(|scope| {
-        let chunks: Vec<_> = results.chunks_mut(configs.len().div_ceil(threads)).collect();
+        let chunks: Vec<_> = results
+            .chunks_mut(configs.len().div_ceil(threads))
+            .collect();
         let mut start = 0;
         for chunk in chunks {
             let len = chunk.len();

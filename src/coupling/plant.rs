@@ -39,8 +39,8 @@ use crate::plant_io::{
     StepError, MAX_BEAM_NODES, MAX_CONTROLS, MAX_SURFACES,
 };
 use crate::structure::{
-    Beam, BeamState, BeamStepError, BodyMotion, NodalLoads, Newmark, NewmarkOptions,
-    StaticOptions, StaticSolver,
+    Beam, BeamState, BeamStepError, BodyMotion, Newmark, NewmarkOptions, NodalLoads, StaticOptions,
+    StaticSolver,
 };
 use nalgebra::{Matrix3, Vector3};
 use std::time::Instant;
@@ -224,10 +224,8 @@ impl CoupledPlant {
                     )));
                 }
                 let state = BeamState::undeformed(&beam);
-                let newmark = Newmark::new(
-                    &beam,
-                    NewmarkOptions::new(dt_s, coupling.newmark_damping),
-                );
+                let newmark =
+                    Newmark::new(&beam, NewmarkOptions::new(dt_s, coupling.newmark_damping));
                 let options = StaticOptions::from(beam.static_solver_config());
                 let statics = StaticSolver::new(&beam, options);
                 let statics_incremental = StaticSolver::new(
@@ -381,7 +379,9 @@ impl CoupledPlant {
     }
     /// Total mass carried by the beam, kg (0 without a structure).
     pub fn structural_mass_kg(&self) -> f64 {
-        self.structure.as_ref().map_or(0.0, |s| s.beam.total_mass_kg())
+        self.structure
+            .as_ref()
+            .map_or(0.0, |s| s.beam.total_mass_kg())
     }
     /// The coupling settings.
     pub fn coupling(&self) -> &CouplingConfig {
@@ -516,10 +516,18 @@ impl CoupledPlant {
             self.gather_loads();
             let st = self.structure.as_mut().expect("checked above");
             for (l, n) in st.loads.force_a.iter_mut().zip(&st.loads_new.force_a) {
-                *l = if it == 1 { *n } else { *l + (n - *l) * relaxation };
+                *l = if it == 1 {
+                    *n
+                } else {
+                    *l + (n - *l) * relaxation
+                };
             }
             for (l, n) in st.loads.moment_a.iter_mut().zip(&st.loads_new.moment_a) {
-                *l = if it == 1 { *n } else { *l + (n - *l) * relaxation };
+                *l = if it == 1 {
+                    *n
+                } else {
+                    *l + (n - *l) * relaxation
+                };
             }
             st.start.clone_from(&st.state);
             let solver = if it == 1 {
@@ -533,7 +541,8 @@ impl CoupledPlant {
                 // start): restart from the undeformed shape with load stepping.
                 Err(_) => {
                     st.state.clone_from(&st.undeformed);
-                    st.statics.solve(&st.beam, &mut st.state, &st.loads, &body)?
+                    st.statics
+                        .solve(&st.beam, &mut st.state, &st.loads, &body)?
                 }
             };
             structural_iterations += report.iterations;
@@ -606,8 +615,12 @@ impl CoupledPlant {
                 self.flight.airspeed_m_s,
                 self.flight.gravity_m_s2,
             );
-            st.newmark
-                .initialise_accelerations(&st.beam, &mut st.state, &st.loads, &beam_motion(&kin))?;
+            st.newmark.initialise_accelerations(
+                &st.beam,
+                &mut st.state,
+                &st.loads,
+                &beam_motion(&kin),
+            )?;
         }
         Ok(outcome)
     }
