@@ -45,12 +45,14 @@ fn a_coupled_step_allocates_nothing() {
         o.extend(extra.map(String::from));
         let cfg = config::load_with_overrides(Path::new("config/hale-wing.toml"), &o).unwrap();
         let mut plant = aeroplant::coupling::plant::build(&cfg).unwrap();
-        let mut inputs = PlantInputs::default();
-        inputs.gust = GustCommand {
-            kind: GustKind::OneMinusCosine,
-            amplitude_m_s: 1.0,
-            length_m: 10.0,
-            front_x_m: -5.0,
+        let mut inputs = PlantInputs {
+            gust: GustCommand {
+                kind: GustKind::OneMinusCosine,
+                amplitude_m_s: 1.0,
+                length_m: 10.0,
+                front_x_m: -5.0,
+            },
+            ..PlantInputs::default()
         };
         let mut out = PlantOutputs::default();
         // Past the wake's growth to its full length (20 rows).

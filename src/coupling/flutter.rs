@@ -75,7 +75,8 @@ pub fn growth_rate(signal: &[f64], dt_s: f64, discard_s: f64) -> Option<Growth> 
     let mut logs = Vec::new();
     for k in 1..ext_t.len() {
         let amplitude = 0.5 * (ext_v[k] - ext_v[k - 1]).abs();
-        if !(amplitude > NOISE_FLOOR * largest) {
+        // (NaN amplitudes stop the fit too.)
+        if amplitude.is_nan() || amplitude <= NOISE_FLOOR * largest {
             break;
         }
         times.push(0.5 * (ext_t[k] + ext_t[k - 1]));
