@@ -187,6 +187,11 @@ pub enum StepError {
 /// A plant the executive can step at a fixed `dt`.
 pub trait Plant {
     fn description(&self) -> &PlantDescription;
+    /// Writes the outputs of the current state without stepping (state 0 before the first
+    /// step). The default leaves `outputs` as it is.
+    fn initial_outputs(&self, outputs: &mut PlantOutputs) {
+        let _ = outputs;
+    }
     /// Advances one step. Must not allocate, lock or do I/O.
     fn step(&mut self, inputs: &PlantInputs, outputs: &mut PlantOutputs) -> Result<(), StepError>;
 }

@@ -756,6 +756,10 @@ impl Plant for CoupledPlant {
         &self.description
     }
 
+    fn initial_outputs(&self, outputs: &mut PlantOutputs) {
+        self.current_outputs(outputs);
+    }
+
     fn step(&mut self, inputs: &PlantInputs, out: &mut PlantOutputs) -> Result<(), StepError> {
         let next = self.step_index + 1;
         let t_s = next as f64 * self.dt_s;

@@ -353,11 +353,13 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
     } else {
         None
     };
-    let outputs = PlantOutputs {
+    let mut outputs = PlantOutputs {
         surface_count: desc.surfaces.len().min(MAX_SURFACES),
         node_count: desc.node_count.min(MAX_BEAM_NODES),
         ..PlantOutputs::default()
     };
+    // State 0 carries the plant's initial state (e.g. its trimmed equilibrium).
+    plant.initial_outputs(&mut outputs);
     let mut state = StateMsg::default();
     state.header.surface_count = outputs.surface_count as u32;
     state.header.control_count = desc.controls.len().min(MAX_CONTROLS) as u32;
