@@ -167,3 +167,35 @@ fn a_bad_override_names_the_key_and_fails() {
         "{err}"
     );
 }
+
+/// A 1−cos gust from the config lifts the wing above its steady lift and back (the gust is
+/// 20 m long: at 25 m/s it has passed the wing after 3 s).
+#[test]
+fn simulate_flies_through_a_configured_gust() {
+    let v = aeroplant(&[
+        "simulate",
+        "config/hale-wing.toml",
+        "--steps",
+        "300",
+        "--json",
+        "--set",
+        "coupling.motion.kind=none",
+        "--set",
+        "coupling.simulate.gust.kind=one-minus-cosine",
+        "--set",
+        "coupling.simulate.gust.amplitude_m_s=1.0",
+        "--set",
+        "coupling.simulate.gust.length_m=20",
+        "--set",
+        "aero.surfaces.0.chordwise_panels=4",
+        "--set",
+        "aero.surfaces.0.spanwise_panels=16",
+        "--set",
+        "aero.wake_rows=40",
+    ]);
+    let s = &v["surfaces"][0];
+    let (lo, hi) = (num(&s["cl_min"]), num(&s["cl_max"]));
+    // Quasi-steady bound of the gust's incidence: 1 m/s over 25 m/s is 2.3 deg.
+    assert!(hi - lo > 0.05, "the gust changes the lift ({lo}..{hi})");
+    assert!(hi - lo < 2.0 * std::f64::consts::PI * (1.0f64 / 25.0).atan() * 1.5);
+}

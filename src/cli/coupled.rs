@@ -365,7 +365,10 @@ pub fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         None => None,
     };
     let mut out = PlantOutputs::default();
-    let inputs = PlantInputs::default();
+    let inputs = PlantInputs {
+        gust: config.coupling.simulate_gust,
+        ..PlantInputs::default()
+    };
     let ns = names.len();
     let mut cl_min = vec![f64::INFINITY; ns];
     let mut cl_max = vec![f64::NEG_INFINITY; ns];

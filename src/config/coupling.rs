@@ -115,6 +115,23 @@ pub struct RawSimulate {
     /// Start from the static aeroelastic equilibrium (true) or from the undeformed state with a
     /// steady wake (false). Default true.
     pub start_from_static: Option<bool>,
+    /// A gust for the run (none by default).
+    pub gust: Option<RawGust>,
+}
+
+/// `[coupling.simulate.gust]`: a vertical gust (along +z of the inertial frame).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawGust {
+    /// `constant` or `one-minus-cosine` (travels with the air).
+    pub kind: String,
+    /// Peak vertical velocity, m/s.
+    pub amplitude_m_s: f64,
+    /// Gust length, m (one-minus-cosine).
+    pub length_m: Option<f64>,
+    /// Inertial x of the gust front at t = 0, m (one-minus-cosine; the free stream carries it
+    /// towards +x). Default: 5 m ahead of the body origin.
+    pub front_x_m: Option<f64>,
 }
 
 /// Time step choice.
@@ -188,6 +205,8 @@ pub struct CouplingConfig {
     pub flutter: Option<Flutter>,
     pub simulate_steps: u64,
     pub start_from_static: bool,
+    /// The gust `aeroplant simulate` flies through.
+    pub simulate_gust: crate::plant_io::GustCommand,
 }
 
 impl Default for CouplingConfig {
@@ -205,6 +224,7 @@ impl Default for CouplingConfig {
             flutter: None,
             simulate_steps: 500,
             start_from_static: true,
+            simulate_gust: crate::plant_io::GustCommand::default(),
         }
     }
 }
@@ -364,6 +384,10 @@ pub fn validate_with_airspeed(
         }
     });
 
+    let simulate_gust = match raw.simulate.as_ref().and_then(|s| s.gust.as_ref()) {
+        None => crate::plant_io::GustCommand::default(),
+        Some(g) => validate_gust(g, &format!("{path}.simulate.gust"), v),
+    };
     let (simulate_steps, start_from_static) = match &raw.simulate {
         None => (d.simulate_steps, d.start_from_static),
         Some(s) => {
@@ -391,7 +415,54 @@ pub fn validate_with_airspeed(
         flutter,
         simulate_steps,
         start_from_static,
+        simulate_gust,
     })
+}
+
+fn validate_gust(g: &RawGust, p: &str, v: &mut Violations) -> crate::plant_io::GustCommand {
+    use crate::plant_io::{GustCommand, GustKind};
+    v.finite(
+        &format!("{p}.amplitude_m_s"),
+        g.amplitude_m_s,
+        "metres per second",
+    );
+    match g.kind.as_str() {
+        "constant" => GustCommand {
+            kind: GustKind::Constant,
+            amplitude_m_s: g.amplitude_m_s,
+            ..GustCommand::default()
+        },
+        "one-minus-cosine" => {
+            let length_m = match g.length_m {
+                Some(l) => {
+                    v.positive(&format!("{p}.length_m"), l, "metres");
+                    l
+                }
+                None => {
+                    v.push(
+                        format!("{p}.length_m"),
+                        "is required for a one-minus-cosine gust (missing)",
+                    );
+                    f64::NAN
+                }
+            };
+            let front_x_m = g.front_x_m.unwrap_or(-5.0);
+            v.finite(&format!("{p}.front_x_m"), front_x_m, "metres");
+            GustCommand {
+                kind: GustKind::OneMinusCosine,
+                amplitude_m_s: g.amplitude_m_s,
+                length_m,
+                front_x_m,
+            }
+        }
+        other => {
+            v.push(
+                format!("{p}.kind"),
+                format!("must be `constant` or `one-minus-cosine` (got `{other}`)"),
+            );
+            GustCommand::default()
+        }
+    }
 }
 
 fn validate_motion(
