@@ -18,12 +18,15 @@
 //! one structural and one aerodynamic solve a step, the structure lagging the aerodynamics by one
 //! step. It costs one solve of each and is stable for the paper's cases at the paper's time steps
 //! (Δt V/Δc ≤ 1), because the beam's added-mass ratio is small at these air densities; its error
-//! is first order in Δt in the load lag. With `sub_iterations = k > 0`, each step repeats the
-//! structural solve from the same start with the new loads, under-relaxed by
-//! `coupling.relaxation`, until the displacement change falls below `coupling.tolerance` or `k`
-//! repeats: a strongly coupled step at up to `k + 1` structural solves, which removes the lag
-//! (needed for light structures in dense air, where the staggered scheme can go unstable).
-//! The wake is shed once a step either way.
+//! is first order in Δt in the load lag. With `sub_iterations = k > 0`, each step then
+//! repeats, up to `k` times: the structural solve from the same start under the new loads,
+//! under-relaxed by `coupling.relaxation`; the lattice moved again; the aerodynamics re-solved at
+//! the same time level (`Uvlm::resolve`, the wake as shed); until the displacement change falls
+//! below `coupling.tolerance`. That is a strongly coupled step at up to `k + 1` structural and
+//! aerodynamic solves: it removes the lag (needed for light structures in dense air, where the
+//! staggered scheme can go unstable). On Patil's wing at dt = Δc/V the tip history moves by 6%
+//! of its range against the loose scheme, while 4 and 8 sub-iterations agree to 1e-7
+//! (`tests/coupled_plant.rs`). The wake is shed once a step either way.
 //!
 //! The plant is deterministic (all linear algebra sequential, fixed order of every sum), and a
 //! [`CoupledPlant::snapshot`] restored with [`CoupledPlant::restore`] continues bit-identically.
