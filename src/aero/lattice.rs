@@ -102,7 +102,7 @@ pub struct Planform {
 /// Builds the reference grid from the stations: leading edge, chord and twist are interpolated
 /// linearly in the arc length of the leading edge across the span (its y–z projection); the
 /// chord direction at a station is `cos θ x̂ − sin θ (x̂ × ŝ)` with `ŝ` the local span direction
-/// (y–z projection) and θ the twist (nose up positive; see [`up_direction`] for surfaces
+/// (y–z projection) and θ the twist (nose up positive; see `up_direction` for surfaces
 /// running to port).
 pub fn build_planform(cfg: &SurfaceConfig) -> Planform {
     let st = &cfg.stations;

@@ -43,7 +43,7 @@ impl From<ModeArg> for ServeMode {
 /// Options shared by every process that opens the services.
 #[derive(Debug, Clone, Args)]
 pub struct IpcArgs {
-    /// Instance name: the services are aeroplant/<INSTANCE>/state|input|telemetry
+    /// Instance name: the services are `aeroplant/<INSTANCE>/state|input|telemetry`
     /// (default: `server.instance` of the config, itself "default").
     #[arg(long)]
     pub instance: Option<String>,
@@ -120,7 +120,7 @@ pub struct DemoArgs {
     pub seconds: f64,
     /// TOML configuration (default: the built-in one).
     pub config: Option<PathBuf>,
-    /// Instance name (default: demo-<pid>).
+    /// Instance name (default: `demo-<pid>`).
     #[arg(long)]
     pub instance: Option<String>,
     /// Where both processes put their reports (default: a temporary directory).
