@@ -6,7 +6,7 @@
 //! - [`histograms`]: [`Recorders`], hdrhistogram recorders built once with fixed bounds that record
 //!   without allocating, and [`Percentiles`] (p50, p90, p99, p99.9, max, count).
 //! - [`floor`]: the timer floor, empty ticks at the serving period measuring wake-up lateness.
-//! - [`env`](self::env): kernel, real-time patch, scheduling policy, CPU affinity and memory locking actually
+//! - [`env`](mod@self::env): kernel, real-time patch, scheduling policy, CPU affinity and memory locking actually
 //!   granted.
 //! - [`writer`]: the report thread; everything written to files goes through its crossbeam channel,
 //!   never from the step thread.
