@@ -120,6 +120,9 @@ pub enum AeroStepError {
     /// The time step is not a positive finite number.
     #[error("time step must be positive and finite (got {dt_s})")]
     BadTimeStep { dt_s: f64 },
+    /// The free-wake treecode failed (a capacity or a non-finite wake point).
+    #[error("free-wake treecode: {0}")]
+    Treecode(treecode::TreecodeError),
 }
 
 /// The flow and body motion for one evaluation, all in body-frame (a) components except
@@ -291,6 +294,8 @@ pub struct Uvlm {
     point_velocity: Vec<P3>,
     last_flow: Option<FlowState>,
     last_dt_s: f64,
+    /// Treecode and second-thread workspaces of the wake evaluations ([`wake::WakeAccel`]).
+    accel: wake::WakeAccel,
 }
 
 fn bad_length(what: &'static str, value: f64) -> AeroError {
@@ -407,6 +412,7 @@ impl Uvlm {
             .sum::<usize>()
             .max(k_total);
         let legs_cap: usize = surfaces.iter().map(|s| s.n + 1).sum();
+        let bound_info_len = bound_info.len();
         let deflection_rad = vec![0.0; controls.len()];
         let mut uvlm = Self {
             air_density_kg_m3: flight.air_density_kg_m3,
@@ -440,6 +446,17 @@ impl Uvlm {
             point_velocity: vec![[0.0; 3]; max_points],
             last_flow: None,
             last_dt_s: 0.0,
+            accel: wake::WakeAccel::new(
+                cfg.treecode && cfg.wake_convection == WakeConvection::Free,
+                bound_info_len + wake_seg_cap,
+                max_points,
+                (
+                    cfg.treecode_leaf_size,
+                    cfg.treecode_theta,
+                    cfg.treecode_min_segments,
+                ),
+                cfg.threads,
+            ),
         };
         // Assemble once now so that degenerate geometry is reported at construction.
         uvlm.update_geometry().map_err(|e| uvlm.describe(e))?;
@@ -711,6 +728,14 @@ impl Uvlm {
     pub fn circulation(&self, s: usize) -> &[f64] {
         let su = &self.surfaces[s];
         &self.gamma[su.ring_offset..su.ring_offset + su.m * su.n]
+    }
+    /// Whether the free-wake roll-up velocities come from the treecode ([`treecode`]).
+    pub fn treecode_active(&self) -> bool {
+        self.convection == WakeConvection::Free && self.uses_treecode()
+    }
+    /// Threads the step runs on (`[aero] threads`).
+    pub fn threads(&self) -> usize {
+        self.accel.threads()
     }
     /// Most wake rows a surface keeps (configured `wake_rows`).
     pub fn max_wake_rows(&self) -> usize {

@@ -23,8 +23,15 @@
 use super::biot_savart;
 use super::lattice::{norm, scale, P3};
 use super::{air_velocity, AeroStage, AeroStepError, FlowState, Uvlm};
-use crate::config::aero::WakeConvection;
+use super::simd::{PointSlices, SegmentSlices, VelocitySlicesMut};
+use super::treecode::{Treecode, TreecodeStats};
+use crate::config::aero::{CoreModel, WakeConvection};
+use crossbeam::sync::{Parker, Unparker};
+use crossbeam::utils::Backoff;
 use nalgebra::Vector3;
+use std::cell::UnsafeCell;
+use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::Arc;
 
 /// The wake of one surface.
 #[derive(Debug, Clone)]
@@ -92,16 +99,8 @@ impl Uvlm {
         if free {
             self.build_wake_segments(true);
             self.build_field_segments();
-            let (model, cutoff, rc) = (self.model, self.cutoff_m, self.wake_core_m);
-            biot_savart::add_velocities(
-                model,
-                &self.field_segs,
-                &self.points[..np],
-                cutoff,
-                &mut self.point_velocity[..np],
-            );
+            self.add_field_velocities(np)?;
             self.add_leg_velocities(np);
-            let _ = rc;
         }
         let mut np = 0;
         for (si, s) in self.surfaces.iter_mut().enumerate() {
@@ -272,24 +271,130 @@ impl Uvlm {
         f.seal();
     }
 
-    /// Adds the horseshoe legs' velocity at `self.points[..np]` to `self.point_velocity`.
+    /// Adds the horseshoe legs' velocity at `self.points[..np]` to `self.point_velocity`
+    /// (on two threads when configured; each point's sum is unchanged by the split).
     fn add_leg_velocities(&mut self, np: usize) {
         let (model, cutoff, rc) = (self.model, self.cutoff_m, self.wake_core_m);
-        let cut2 = cutoff.map(|c| c * c);
-        for (p, v) in self.points[..np].iter().zip(&mut self.point_velocity[..np]) {
-            for leg in &self.legs {
-                if let Some(c2) = cut2 {
-                    let d = super::lattice::sub(*p, leg.start);
-                    if super::lattice::dot(d, d) > c2 {
-                        continue;
+        let legs = &self.legs[..];
+        if legs.is_empty() {
+            return;
+        }
+        let points = &self.points[..np];
+        let out = &mut self.point_velocity[..np];
+        match self.accel.pair.as_mut() {
+            Some(pair) if np >= 16 => {
+                let k = split_point(np);
+                let (p0, p1) = points.split_at(k);
+                let (o0, o1) = out.split_at_mut(k);
+                let mut o1 = Some(o1);
+                let mut job = || {
+                    if let Some(o1) = o1.take() {
+                        add_leg_velocities_to(model, legs, rc, cutoff, p1, o1);
                     }
+                };
+                pair.run(&mut job, || {
+                    add_leg_velocities_to(model, legs, rc, cutoff, p0, o0)
+                });
+            }
+            _ => add_leg_velocities_to(model, legs, rc, cutoff, points, out),
+        }
+    }
+
+    /// Whether the free-wake roll-up goes through the treecode: configured, and the kernel is
+    /// one the treecode's near field reproduces (the offset core, no far-field cut-off; with
+    /// another core model or a cut-off the direct sum is used). Below `treecode_min_segments`
+    /// field segments a step still uses the direct sum.
+    pub(crate) fn uses_treecode(&self) -> bool {
+        self.accel.tree.is_some() && self.model == CoreModel::Offset && self.cutoff_m.is_none()
+    }
+
+    /// Adds the velocity of the field set (bound + wake segments, no horseshoe legs) at
+    /// `self.points[..np]` to `self.point_velocity`: through the treecode (module docs of
+    /// [`super::treecode`]: Barnes–Hut, quadrupole moments, near field summed directly with the
+    /// same offset core) when [`Uvlm::uses_treecode`], else by the direct sum (Eq. (10)).
+    fn add_field_velocities(&mut self, np: usize) -> Result<(), AeroStepError> {
+        let use_tree = self.uses_treecode();
+        let ns = self.field_segs.len();
+        let pair = self.accel.pair.as_mut();
+        let tw = match self.accel.tree.as_mut() {
+            Some(tw) if use_tree && ns >= tw.min_segments => tw,
+            _ => {
+                add_velocities_split(
+                    pair,
+                    self.model,
+                    &self.field_segs,
+                    &self.points[..np],
+                    self.cutoff_m,
+                    &mut self.point_velocity[..np],
+                );
+                return Ok(());
+            }
+        };
+        let f = &self.field_segs;
+        let segs = SegmentSlices {
+            x1: &f.xa[..ns],
+            y1: &f.ya[..ns],
+            z1: &f.za[..ns],
+            x2: &f.xb[..ns],
+            y2: &f.yb[..ns],
+            z2: &f.zb[..ns],
+            gamma: &f.gamma[..ns],
+        };
+        tw.tc
+            .build_with_core_params(&segs, &f.core[..ns])
+            .map_err(AeroStepError::Treecode)?;
+        for (k, p) in self.points[..np].iter().enumerate() {
+            tw.tx[k] = p[0];
+            tw.ty[k] = p[1];
+            tw.tz[k] = p[2];
+        }
+        let targets = PointSlices {
+            x: &tw.tx[..np],
+            y: &tw.ty[..np],
+            z: &tw.tz[..np],
+        };
+        let (theta, rc) = (tw.theta, self.wake_core_m);
+        let mut out = VelocitySlicesMut {
+            u: &mut tw.u[..np],
+            v: &mut tw.v[..np],
+            w: &mut tw.w[..np],
+        };
+        match pair {
+            None => {
+                tw.tc
+                    .velocities(&targets, theta, rc, &mut out)
+                    .map_err(AeroStepError::Treecode)?;
+            }
+            Some(pair) => {
+                tw.tc
+                    .prepare_targets(&targets, np)
+                    .map_err(AeroStepError::Treecode)?;
+                let mut r0: Result<TreecodeStats, _> = Ok(TreecodeStats::default());
+                let mut r1: Result<TreecodeStats, _> = Ok(TreecodeStats::default());
+                {
+                    let (view, part0, part1) = tw.tc.split_outputs_two();
+                    let mut part1 = Some(part1);
+                    let r1 = &mut r1;
+                    let mut job = || {
+                        if let Some(p) = part1.take() {
+                            *r1 = view.evaluate_part(1, 2, theta, rc, p);
+                        }
+                    };
+                    pair.run(&mut job, || {
+                        r0 = view.evaluate_part(0, 2, theta, rc, part0);
+                    });
                 }
-                let u = biot_savart::semi_infinite_velocity(model, *p, leg.start, leg.dir, rc);
-                for q in 0..3 {
-                    v[q] += leg.gamma * u[q];
-                }
+                r0.map_err(AeroStepError::Treecode)?;
+                r1.map_err(AeroStepError::Treecode)?;
+                tw.tc.finish(&mut out);
             }
         }
+        for (k, v) in self.point_velocity[..np].iter_mut().enumerate() {
+            v[0] += out.u[k];
+            v[1] += out.v[k];
+            v[2] += out.w[k];
+        }
+        Ok(())
     }
 
     /// Velocity induced by all wakes (and horseshoe legs) at every collocation point.
@@ -303,7 +408,8 @@ impl Uvlm {
         }
         self.point_velocity[..np].fill([0.0; 3]);
         if !self.wake_segs.is_empty() {
-            biot_savart::add_velocities(
+            add_velocities_split(
+                self.accel.pair.as_mut(),
                 self.model,
                 &self.wake_segs,
                 &self.points[..np],
@@ -362,4 +468,314 @@ pub(crate) fn horseshoe_direction(flow: &FlowState) -> P3 {
     let v = flow.freestream_a - flow.body_velocity_a;
     let d = [v.x, v.y, v.z];
     scale(d, 1.0 / norm(d).max(1e-300))
+}
+
+/// Workspaces of the accelerated wake evaluation: the treecode over the field segments for the
+/// free-wake roll-up, its structure-of-arrays target and output buffers, and the optional
+/// second worker thread. Sized once in [`Uvlm::new`]; nothing here allocates during a step.
+pub(crate) struct WakeAccel {
+    /// Treecode of the free-wake roll-up (`None`: direct sum).
+    tree: Option<TreeWork>,
+    /// Persistent second worker (`None`: one thread).
+    pair: Option<WorkerPair>,
+}
+
+/// The treecode and its buffers.
+struct TreeWork {
+    tc: Treecode,
+    theta: f64,
+    leaf_size: usize,
+    min_segments: usize,
+    tx: Vec<f64>,
+    ty: Vec<f64>,
+    tz: Vec<f64>,
+    u: Vec<f64>,
+    v: Vec<f64>,
+    w: Vec<f64>,
+}
+
+impl TreeWork {
+    fn new(
+        max_segments: usize,
+        max_targets: usize,
+        leaf_size: usize,
+        theta: f64,
+        min_segments: usize,
+    ) -> Self {
+        let z = || vec![0.0; max_targets];
+        Self {
+            tc: Treecode::with_capacities(max_segments, max_targets, leaf_size),
+            theta,
+            leaf_size,
+            min_segments,
+            tx: z(),
+            ty: z(),
+            tz: z(),
+            u: z(),
+            v: z(),
+            w: z(),
+        }
+    }
+}
+
+impl WakeAccel {
+    /// `use_tree`: build the treecode for `max_segments` field segments and `max_targets`
+    /// wake points (used once the field holds `min_segments`); `threads` 2 starts the
+    /// persistent worker.
+    pub(crate) fn new(
+        use_tree: bool,
+        max_segments: usize,
+        max_targets: usize,
+        (leaf_size, theta, min_segments): (usize, f64, usize),
+        threads: usize,
+    ) -> Self {
+        Self {
+            tree: use_tree.then(|| {
+                TreeWork::new(max_segments, max_targets, leaf_size, theta, min_segments)
+            }),
+            pair: (threads >= 2).then(WorkerPair::new),
+        }
+    }
+    /// Number of threads the step runs on.
+    pub(crate) fn threads(&self) -> usize {
+        if self.pair.is_some() {
+            2
+        } else {
+            1
+        }
+    }
+}
+
+impl Clone for WakeAccel {
+    /// A fresh workspace of the same capacities (and a worker thread of its own); the contents
+    /// are scratch, rebuilt every step, so nothing else needs copying.
+    fn clone(&self) -> Self {
+        Self {
+            tree: self.tree.as_ref().map(|t| {
+                TreeWork::new(
+                    t.tc.max_segments(),
+                    t.tc.max_targets(),
+                    t.leaf_size,
+                    t.theta,
+                    t.min_segments,
+                )
+            }),
+            pair: self.pair.as_ref().map(|_| WorkerPair::new()),
+        }
+    }
+}
+
+impl std::fmt::Debug for WakeAccel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WakeAccel")
+            .field("treecode", &self.tree.as_ref().map(|t| (t.theta, t.leaf_size)))
+            .field("threads", &self.threads())
+            .finish()
+    }
+}
+
+/// Point count of the first of two parts of `n` points: half, rounded up to a multiple of 8 so
+/// that both parts start on a lane boundary (each point's sum is independent of the others, so
+/// any split gives bit-identical results; the alignment only keeps the parts' work even).
+fn split_point(n: usize) -> usize {
+    (n.div_ceil(2).div_ceil(8) * 8).min(n)
+}
+
+/// `out[k] += v(points[k])` from `segs` (direct sum), on one or two threads. Each point's sum
+/// is the same arithmetic whichever thread runs it, so the result is bit-identical.
+fn add_velocities_split(
+    pair: Option<&mut WorkerPair>,
+    model: crate::config::aero::CoreModel,
+    segs: &biot_savart::Segments,
+    points: &[P3],
+    cutoff_m: Option<f64>,
+    out: &mut [P3],
+) {
+    match pair {
+        Some(pair) if points.len() >= 16 => {
+            let k = split_point(points.len());
+            let (p0, p1) = points.split_at(k);
+            let (o0, o1) = out.split_at_mut(k);
+            let mut o1 = Some(o1);
+            let mut job = || {
+                if let Some(o1) = o1.take() {
+                    biot_savart::add_velocities(model, segs, p1, cutoff_m, o1);
+                }
+            };
+            pair.run(&mut job, || {
+                biot_savart::add_velocities(model, segs, p0, cutoff_m, o0)
+            });
+        }
+        _ => biot_savart::add_velocities(model, segs, points, cutoff_m, out),
+    }
+}
+
+/// `v[k] += Σ legs` at `points[k]` (semi-infinite horseshoe legs, Katz & Plotkin Eq. 10.117
+/// form of [`biot_savart::semi_infinite_velocity`]).
+fn add_leg_velocities_to(
+    model: crate::config::aero::CoreModel,
+    legs: &[Leg],
+    rc: f64,
+    cutoff_m: Option<f64>,
+    points: &[P3],
+    out: &mut [P3],
+) {
+    let cut2 = cutoff_m.map(|c| c * c);
+    for (p, v) in points.iter().zip(out.iter_mut()) {
+        for leg in legs {
+            if let Some(c2) = cut2 {
+                let d = super::lattice::sub(*p, leg.start);
+                if super::lattice::dot(d, d) > c2 {
+                    continue;
+                }
+            }
+            let u = biot_savart::semi_infinite_velocity(model, *p, leg.start, leg.dir, rc);
+            for q in 0..3 {
+                v[q] += leg.gamma * u[q];
+            }
+        }
+    }
+}
+
+const IDLE: u8 = 0;
+const JOB: u8 = 1;
+const DONE: u8 = 2;
+const QUIT: u8 = 3;
+
+/// A job handed to the worker: a type-erased pointer to the caller's closure, valid while
+/// [`WorkerPair::run`] waits for it.
+struct JobPtr(*mut (dyn FnMut() + Send + 'static));
+
+/// State shared by the caller and the worker.
+struct PairShared {
+    state: AtomicU8,
+    panicked: AtomicBool,
+    job: UnsafeCell<Option<JobPtr>>,
+    worker_unparker: Unparker,
+    caller_unparker: Unparker,
+}
+
+// SAFETY: `job` is written only by the caller while the state is IDLE (the worker does not read
+// it then) and read only by the worker while the state is JOB (the caller does not touch it
+// until the state is DONE); the Release/Acquire state transitions order the accesses. The
+// closure behind the pointer is `Send`.
+unsafe impl Sync for PairShared {}
+unsafe impl Send for PairShared {}
+
+/// A persistent second thread with one preallocated job slot: the caller publishes a closure,
+/// runs its own part, and waits until the worker has run the closure. Hand-off is an atomic
+/// state word plus crossbeam's `Parker` (a futex on Linux): no allocation, no lock, per job.
+/// Threads are created (and allocate) only in [`WorkerPair::new`].
+pub(crate) struct WorkerPair {
+    shared: Arc<PairShared>,
+    caller_parker: Parker,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl WorkerPair {
+    fn new() -> Self {
+        let worker_parker = Parker::new();
+        let caller_parker = Parker::new();
+        let shared = Arc::new(PairShared {
+            state: AtomicU8::new(IDLE),
+            panicked: AtomicBool::new(false),
+            job: UnsafeCell::new(None),
+            worker_unparker: worker_parker.unparker().clone(),
+            caller_unparker: caller_parker.unparker().clone(),
+        });
+        let sh = Arc::clone(&shared);
+        let handle = std::thread::Builder::new()
+            .name("aero-worker".into())
+            .spawn(move || worker_loop(&sh, &worker_parker))
+            .ok();
+        Self {
+            shared,
+            caller_parker,
+            handle,
+        }
+    }
+
+    /// Runs `job` on the worker and `mine` on the calling thread at once; returns when both are
+    /// done. Without a worker thread (it failed to start) both run here, one after the other.
+    fn run(&mut self, job: &mut (dyn FnMut() + Send), mine: impl FnOnce()) {
+        if self.handle.is_none() {
+            mine();
+            job();
+            return;
+        }
+        let ptr: *mut (dyn FnMut() + Send + '_) = job;
+        // SAFETY: only the lifetime is erased; the guard below waits for the worker to finish
+        // with the closure before this function returns or unwinds, so the pointer never
+        // outlives the borrow.
+        let ptr: *mut (dyn FnMut() + Send + 'static) = unsafe { std::mem::transmute(ptr) };
+        // SAFETY: state is IDLE: the worker does not read the slot (see `PairShared`).
+        unsafe { *self.shared.job.get() = Some(JobPtr(ptr)) };
+        self.shared.state.store(JOB, Ordering::Release);
+        self.shared.worker_unparker.unpark();
+        struct Wait<'a>(&'a PairShared, &'a Parker);
+        impl Drop for Wait<'_> {
+            fn drop(&mut self) {
+                let backoff = Backoff::new();
+                while self.0.state.load(Ordering::Acquire) != DONE {
+                    if backoff.is_completed() {
+                        self.1.park_timeout(std::time::Duration::from_millis(1));
+                    } else {
+                        backoff.snooze();
+                    }
+                }
+                self.0.state.store(IDLE, Ordering::Release);
+            }
+        }
+        {
+            let _wait = Wait(&self.shared, &self.caller_parker);
+            mine();
+        }
+        if self.shared.panicked.swap(false, Ordering::AcqRel) {
+            // A panic in the worker's part is a bug of this module; pass it on.
+            panic!("aero worker thread panicked");
+        }
+    }
+}
+
+fn worker_loop(sh: &PairShared, parker: &Parker) {
+    let backoff = Backoff::new();
+    loop {
+        match sh.state.load(Ordering::Acquire) {
+            JOB => {
+                // SAFETY: state is JOB: the caller published the slot and waits (see `PairShared`).
+                let job = unsafe { (*sh.job.get()).take() };
+                if let Some(JobPtr(f)) = job {
+                    // SAFETY: the closure outlives this call (the caller waits for DONE).
+                    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| unsafe {
+                        (*f)()
+                    }));
+                    if r.is_err() {
+                        sh.panicked.store(true, Ordering::Release);
+                    }
+                }
+                sh.state.store(DONE, Ordering::Release);
+                sh.caller_unparker.unpark();
+                backoff.reset();
+            }
+            QUIT => return,
+            _ => {
+                if backoff.is_completed() {
+                    parker.park();
+                    backoff.reset();
+                } else {
+                    backoff.snooze();
+                }
+            }
+        }
+    }
+}
+
+impl Drop for WorkerPair {
+    fn drop(&mut self) {
+        if let Some(h) = self.handle.take() {
+            self.shared.state.store(QUIT, Ordering::Release);
+            self.shared.worker_unparker.unpark();
+            let _ = h.join();
+        }
+    }
 }

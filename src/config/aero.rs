@@ -124,6 +124,21 @@ pub struct RawAero {
     pub surface_core_radius_m: Option<f64>,
     /// Core radius of the wake segments, m (default 0).
     pub wake_core_radius_m: Option<f64>,
+    /// Free wakes only: evaluate the roll-up velocity at the wake points with the Barnes–Hut
+    /// treecode ([`crate::aero::treecode`]) instead of the direct sum. Default true for free
+    /// wakes (it has no effect on a frozen wake).
+    pub treecode: Option<bool>,
+    /// Opening parameter θ of the treecode, in (0, 1] (default
+    /// [`crate::aero::treecode::DEFAULT_THETA`] = 0.25, the accuracy-tested value).
+    pub treecode_theta: Option<f64>,
+    /// Segments (and targets) per treecode leaf, >= 1 (default
+    /// [`crate::aero::treecode::DEFAULT_LEAF_SIZE`] = 32).
+    pub treecode_leaf_size: Option<usize>,
+    /// Fewest field segments (bound + wake) for which the treecode is used; below it the direct
+    /// sum is exact and as fast (default [`DEFAULT_TREECODE_MIN_SEGMENTS`]).
+    pub treecode_min_segments: Option<usize>,
+    /// Threads of the aerodynamic step, 1 or 2 (default 1). Results are bit-identical.
+    pub threads: Option<usize>,
 }
 
 /// A validated planform station.
@@ -171,6 +186,16 @@ pub struct AeroConfig {
     pub core_model: CoreModel,
     pub surface_core_radius_m: f64,
     pub wake_core_radius_m: f64,
+    /// Use the treecode for the free-wake roll-up velocities.
+    pub treecode: bool,
+    /// Treecode opening parameter θ.
+    pub treecode_theta: f64,
+    /// Treecode leaf size.
+    pub treecode_leaf_size: usize,
+    /// Fewest field segments for the treecode.
+    pub treecode_min_segments: usize,
+    /// Threads of the aerodynamic step (1 or 2).
+    pub threads: usize,
 }
 
 /// Default of `wake_rows`.
@@ -181,6 +206,13 @@ pub const DEFAULT_MAX_DEFLECTION_DEG: f64 = 30.0;
 pub const MAX_PANELS_PER_DIRECTION: usize = 4096;
 /// Most wake rows accepted.
 pub const MAX_WAKE_ROWS: usize = 100_000;
+/// Default of `threads`: one, so that the determinism tests keep their meaning.
+pub const DEFAULT_THREADS: usize = 1;
+/// Default of `treecode_min_segments`: below about two thousand segments the treecode's build
+/// costs what its far field saves, and the direct sum is exact.
+pub const DEFAULT_TREECODE_MIN_SEGMENTS: usize = 2048;
+/// Largest treecode leaf accepted.
+pub const MAX_TREECODE_LEAF_SIZE: usize = 4096;
 
 pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroConfig> {
     let n0 = v.len();
@@ -365,6 +397,26 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
         wake_core_radius_m,
         "metres",
     );
+    let treecode_theta = raw
+        .treecode_theta
+        .unwrap_or(crate::aero::treecode::DEFAULT_THETA);
+    if !(treecode_theta > 0.0 && treecode_theta <= 1.0) {
+        v.push(
+            format!("{path}.treecode_theta"),
+            format!("must be an opening parameter in (0, 1] (got {treecode_theta})"),
+        );
+    }
+    let treecode_leaf_size = raw
+        .treecode_leaf_size
+        .unwrap_or(crate::aero::treecode::DEFAULT_LEAF_SIZE);
+    v.count_in(
+        &format!("{path}.treecode_leaf_size"),
+        treecode_leaf_size,
+        1,
+        MAX_TREECODE_LEAF_SIZE,
+    );
+    let threads = raw.threads.unwrap_or(DEFAULT_THREADS);
+    v.count_in(&format!("{path}.threads"), threads, 1, 2);
     (v.len() == n0).then(|| AeroConfig {
         surfaces,
         wake_rows,
@@ -374,6 +426,13 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
         core_model: raw.core_model.unwrap_or_default(),
         surface_core_radius_m,
         wake_core_radius_m,
+        treecode: raw.treecode.unwrap_or(true),
+        treecode_theta,
+        treecode_leaf_size,
+        treecode_min_segments: raw
+            .treecode_min_segments
+            .unwrap_or(DEFAULT_TREECODE_MIN_SEGMENTS),
+        threads,
     })
 }
 
