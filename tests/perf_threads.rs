@@ -1,0 +1,99 @@
+//! Two threads give bit-identical results and the step allocates nothing (issue 6: "results
+//! identical whatever the thread count"; "a step that allocates nothing after start-up, proved
+//! by a test with a counting global allocator").
+//!
+//! Reference: the same run with `[aero] threads = 1`; the comparison is exact (`==` on every
+//! wake point, circulation and panel force), because each evaluation point's sum is the same
+//! arithmetic on either thread. The counting allocator counts every thread's allocations,
+//! so the persistent worker is watched too.
+
+use aeroplant::aero::{FlowState, Uvlm};
+use aeroplant::config;
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+struct Counting;
+static COUNTING: AtomicBool = AtomicBool::new(false);
+static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        if COUNTING.load(Ordering::Relaxed) {
+            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        }
+        // SAFETY: forwarded unchanged to the system allocator.
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// The UVLM benchmark wing (`config/rect-wing-ar8.toml`, 8 x 32 panels), free wake of up to
+/// 60 rows with the horseshoe ending, from its steady state.
+fn build(extra: &[&str]) -> (Uvlm, FlowState, f64) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/rect-wing-ar8.toml");
+    let mut all: Vec<String> = vec![
+        "aero.wake_rows=60".into(),
+        "aero.wake_convection=\"free\"".into(),
+        "aero.wake_core_radius_m=0.02".into(),
+    ];
+    all.extend(extra.iter().map(|s| s.to_string()));
+    let cfg = config::load_with_overrides(std::path::Path::new(path), &all).expect("config");
+    let flight = cfg.flight.expect("flight");
+    let mut uvlm = Uvlm::new(cfg.aero.as_ref().expect("aero"), &flight).expect("lattice");
+    let mut flow = FlowState::steady(&flight);
+    // A roll rate, so that the solution is not symmetric and every point differs.
+    flow.body_rate_a.x = 0.2;
+    let dt = 1.0 / 8.0 / flight.airspeed_m_s;
+    uvlm.solve_steady(&flow, dt).expect("steady");
+    (uvlm, flow, dt)
+}
+
+fn run(extra: &[&str], steps: usize) -> Uvlm {
+    let (mut uvlm, flow, dt) = build(extra);
+    for _ in 0..steps {
+        uvlm.step(&flow, dt).expect("step");
+    }
+    uvlm
+}
+
+#[test]
+fn two_threads_are_bit_identical_and_allocation_free() {
+    for tree in ["true", "false"] {
+        let t = format!("aero.treecode={tree}");
+        let one = run(&[&t, "aero.threads=1"], 12);
+        let two = run(&[&t, "aero.threads=2"], 12);
+        assert_eq!((one.threads(), two.threads()), (1, 2));
+        assert_eq!(one.treecode_active(), tree == "true");
+        assert!(one.wake_grid_a(0) == two.wake_grid_a(0), "wake points, treecode {tree}");
+        assert!(one.circulation(0) == two.circulation(0), "circulation, treecode {tree}");
+        assert!(one.panel_forces_a(0) == two.panel_forces_a(0), "forces, treecode {tree}");
+    }
+    // In the same test: the counting allocator is global, a test running beside it would count.
+    two_thread_treecode_step_does_not_allocate();
+}
+
+fn two_thread_treecode_step_does_not_allocate() {
+    let (mut uvlm, flow, dt) = build(&["aero.treecode=true", "aero.threads=2"]);
+    uvlm.step(&flow, dt).expect("warm-up");
+    ALLOCATIONS.store(0, Ordering::Relaxed);
+    COUNTING.store(true, Ordering::Relaxed);
+    for _ in 0..5 {
+        uvlm.step(&flow, dt).expect("step");
+    }
+    COUNTING.store(false, Ordering::Relaxed);
+    assert!(uvlm.treecode_active() && uvlm.threads() == 2);
+    assert_eq!(ALLOCATIONS.load(Ordering::Relaxed), 0);
+}
