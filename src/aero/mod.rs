@@ -794,7 +794,7 @@ impl Uvlm {
     /// Velocity induced at `p_a` by every surface and wake (with the last circulations), m/s.
     /// Not for the step path (it walks all segments once).
     pub fn induced_velocity_a(&mut self, p_a: Vector3<f64>) -> Vector3<f64> {
-        self.build_field_segments();
+        self.build_field_segments(false);
         let p = [p_a.x, p_a.y, p_a.z];
         let mut v = biot_savart::velocity_at(self.model, &self.field_segs, p, self.cutoff_m);
         for leg in &self.legs {

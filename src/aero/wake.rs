@@ -98,7 +98,7 @@ impl Uvlm {
         }
         if free {
             self.build_wake_segments(true);
-            self.build_field_segments();
+            self.build_field_segments(true);
             self.add_field_velocities(np)?;
             self.add_leg_velocities(np);
         }
@@ -237,10 +237,19 @@ impl Uvlm {
 
     /// Fills the field set: bound segments with their net circulations plus the wake set.
     /// Call after [`Uvlm::build_wake_segments`].
-    pub(crate) fn build_field_segments(&mut self) {
+    ///
+    /// `for_wake_points`: the set convects the wake, so the bound segments act through the
+    /// larger of the surface and the wake core radius. A wake point that the roll-up carries
+    /// through a surface (the paper's wake–tail crossing) then sees a regularised bound vortex,
+    /// as it sees every wake filament; without it a point passing within millimetres of a
+    /// core-free bound segment of the tail is flung away and the free-wake HALE aircraft
+    /// diverged one plunge period in. The collocation points (influence matrix) keep the
+    /// surface core, as `../shared/REFERENCE.md` requires.
+    pub(crate) fn build_field_segments(&mut self, for_wake_points: bool) {
         let f = &mut self.field_segs;
         f.clear();
         let b = &self.bound_segs;
+        let (core, rc) = (self.core, self.wake_core_m.max(self.surface_core_m));
         for (i, info) in self.bound_info.iter().enumerate() {
             let gp = if info.plus != usize::MAX {
                 self.gamma[info.plus]
@@ -252,12 +261,13 @@ impl Uvlm {
             } else {
                 0.0
             };
-            f.push(
-                [b.xa[i], b.ya[i], b.za[i]],
-                [b.xb[i], b.yb[i], b.zb[i]],
-                gp - gm,
-                b.core[i],
-            );
+            let (pa, pb) = ([b.xa[i], b.ya[i], b.za[i]], [b.xb[i], b.yb[i], b.zb[i]]);
+            let c = if for_wake_points {
+                core.parameter(rc, norm(super::lattice::sub(pb, pa)))
+            } else {
+                b.core[i]
+            };
+            f.push(pa, pb, gp - gm, c);
         }
         let w = &self.wake_segs;
         for i in 0..w.len() {

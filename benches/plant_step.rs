@@ -1,0 +1,214 @@
+//! Step-time distributions of the real-time cases of issue 6, in `fast` mode (steps back to
+//! back, no timer): after a warm-up, `CoupledPlant::step` (or `Uvlm::step`) is timed one call at
+//! a time and the p50 / p90 / p99 / p99.9 / max of the compute time are printed with their
+//! fraction of the case's dt.
+//!
+//! (a) `config/hale-aircraft-free-wake.toml`: the stiffened HALE aircraft, free wake of 100
+//!     rows, treecode, 2 threads, plunging (target: p99.9 < dt, goal dt/2);
+//! (b) Patil's HALE wing as SHARPy ran it, `config/hale-wing.toml` as shipped (8 x 32 panels and
+//!     16 elements per half-span, 80 frozen rows, dt 5 ms) flying through a 1-cos gust
+//!     (target: p99.9 < 5 ms; SHARPy 1.53 s a step);
+//! (c) the UVLM benchmark of issue 3 alone: 8 x 32 rectangular wing, 160 free rows, treecode,
+//!     with 1 and 2 threads, and the direct sum for the treecode's error (target: < 3.9 ms,
+//!     100 x faster than SHARPy's 386 ms).
+//!
+//! Run: `cargo bench --bench plant_step` (a few minutes). `PLANT_STEP_STEPS=N` changes the
+//! timed steps per case (default 2000 for (a) and (b), 300 for (c)).
+
+use aeroplant::aero::{FlowState, Uvlm};
+use aeroplant::config;
+use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
+use std::path::Path;
+use std::time::Instant;
+
+fn root(p: &str) -> String {
+    format!("{}/{p}", env!("CARGO_MANIFEST_DIR"))
+}
+
+fn steps_env(default: usize) -> usize {
+    std::env::var("PLANT_STEP_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
+/// Prints one row of percentiles (ms) and their fraction of dt.
+fn report(name: &str, mut t_ms: Vec<f64>, dt_ms: f64) {
+    t_ms.sort_by(f64::total_cmp);
+    let q = |p: f64| t_ms[(((t_ms.len() - 1) as f64) * p).round() as usize];
+    let (p50, p90, p99, p999, max) = (q(0.5), q(0.9), q(0.99), q(0.999), t_ms[t_ms.len() - 1]);
+    println!(
+        "{name:44} n={:5} dt={dt_ms:6.3} ms | p50 {p50:7.3} p90 {p90:7.3} p99 {p99:7.3} p99.9 {p999:7.3} max {max:7.3} ms | p99.9/dt {:5.2} max/dt {:5.2}",
+        t_ms.len(),
+        p999 / dt_ms,
+        max / dt_ms
+    );
+}
+
+/// Times `steps` coupled steps after `warm` untimed ones.
+fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usize, steps: usize) {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let cfg = match config::load_with_overrides(Path::new(&root(cfg_path)), &o) {
+        Ok(c) => c,
+        Err(e) => panic!("{cfg_path}: {e}"),
+    };
+    let t_build = Instant::now();
+    let mut plant = match aeroplant::coupling::plant::build(&cfg) {
+        Ok(p) => p,
+        Err(e) => panic!("{cfg_path}: {e}"),
+    };
+    let build_s = t_build.elapsed().as_secs_f64();
+    let dt_ms = plant.dt_s() * 1e3;
+    let mut inputs = PlantInputs::default();
+    if gust {
+        // A 1-cos gust of 10 chords (10 m), 1 m/s, whose front reaches the wing after 0.2 s
+        // and which takes 0.4 s to pass: the timed window covers it (2000 steps = 10 s).
+        let v = cfg.flight.map(|f| f.airspeed_m_s).unwrap_or(25.0);
+        inputs.gust = GustCommand {
+            kind: GustKind::OneMinusCosine,
+            amplitude_m_s: 1.0,
+            length_m: 10.0,
+            front_x_m: -0.2 * v - (warm as f64) * plant.dt_s() * v,
+        };
+    }
+    let mut out = PlantOutputs::default();
+    for k in 0..warm {
+        if let Err(e) = plant.step(&inputs, &mut out) {
+            panic!("{name}: warm-up step {k}: {e:?}");
+        }
+    }
+    let mut t = Vec::with_capacity(steps);
+    let (mut aero_ns, mut struct_ns) = (0u64, 0u64);
+    for k in 0..steps {
+        let t0 = Instant::now();
+        if let Err(e) = plant.step(&inputs, &mut out) {
+            panic!("{name}: timed step {k} (after {warm} warm-up steps): {e:?}");
+        }
+        t.push(t0.elapsed().as_secs_f64() * 1e3);
+        aero_ns += out.stage_times.aero_solve_ns;
+        struct_ns += out.stage_times.structure_ns;
+    }
+    let u = plant.uvlm();
+    println!(
+        "{name}: built in {build_s:.2} s; wake rows {:?}; treecode {}, threads {}; mean aero {:.3} ms, structure {:.3} ms",
+        (0..u.surface_count()).map(|s| u.wake_rows(s)).collect::<Vec<_>>(),
+        u.treecode_active(),
+        u.threads(),
+        aero_ns as f64 / steps as f64 * 1e-6,
+        struct_ns as f64 / steps as f64 * 1e-6
+    );
+    report(name, t, dt_ms);
+}
+
+/// The UVLM benchmark wing alone (issue 3): 8 x 32, dt = panel chord / speed, `rows` free rows
+/// kept full from the steady state.
+fn uvlm_case(rows: usize, extra: &[&str]) -> (Uvlm, FlowState, f64) {
+    let mut o = vec![
+        format!("aero.wake_rows={rows}"),
+        "aero.wake_convection=\"free\"".to_string(),
+        "aero.wake_horseshoe=false".to_string(),
+    ];
+    o.extend(extra.iter().map(|s| s.to_string()));
+    let cfg = config::load_with_overrides(Path::new(&root("config/rect-wing-ar8.toml")), &o)
+        .expect("config");
+    let flight = cfg.flight.expect("flight");
+    let mut uvlm = Uvlm::new(cfg.aero.as_ref().expect("aero"), &flight).expect("lattice");
+    let flow = FlowState::steady(&flight);
+    let dt = 1.0 / 8.0 / flight.airspeed_m_s;
+    uvlm.solve_steady(&flow, dt).expect("steady");
+    (uvlm, flow, dt)
+}
+
+fn uvlm_bench(steps: usize) {
+    let rows = 160;
+    let mut runs: Vec<(String, Uvlm)> = Vec::new();
+    for (label, extra) in [
+        ("treecode, 1 thread", vec!["aero.treecode=true", "aero.threads=1"]),
+        ("treecode, 2 threads", vec!["aero.treecode=true", "aero.threads=2"]),
+    ] {
+        let (mut uvlm, flow, dt) = uvlm_case(rows, &extra);
+        for _ in 0..10 {
+            uvlm.step(&flow, dt).expect("warm-up");
+        }
+        let mut t = Vec::with_capacity(steps);
+        for _ in 0..steps {
+            let t0 = Instant::now();
+            uvlm.step(&flow, dt).expect("step");
+            t.push(t0.elapsed().as_secs_f64() * 1e3);
+        }
+        report(
+            &format!("(c) UVLM 8x32, {rows} free rows, {label}"),
+            t,
+            dt * 1e3,
+        );
+        runs.push((label.to_string(), uvlm));
+    }
+    // Treecode error: the same number of steps from the same steady state with the direct sum.
+    let n_err = 20;
+    let (mut direct, flow, dt) = uvlm_case(rows, &["aero.treecode=false"]);
+    let (mut tree, _, _) = uvlm_case(rows, &["aero.treecode=true"]);
+    let mut t_direct = Vec::with_capacity(n_err);
+    for _ in 0..n_err {
+        let t0 = Instant::now();
+        direct.step(&flow, dt).expect("direct");
+        t_direct.push(t0.elapsed().as_secs_f64() * 1e3);
+        tree.step(&flow, dt).expect("tree");
+    }
+    report(
+        &format!("(c) UVLM 8x32, {rows} free rows, direct sum"),
+        t_direct,
+        dt * 1e3,
+    );
+    let (wd, wt) = (direct.wake_grid_a(0), tree.wake_grid_a(0));
+    let mut frozen = uvlm_case(rows, &["aero.wake_convection=\"frozen\""]);
+    for _ in 0..n_err {
+        frozen.0.step(&frozen.1, frozen.2).expect("frozen");
+    }
+    let wf = frozen.0.wake_grid_a(0);
+    let dmax = |a: &[nalgebra::Vector3<f64>], b: &[nalgebra::Vector3<f64>]| {
+        a.iter().zip(b).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max)
+    };
+    let roll = dmax(wd, wf);
+    let diff = dmax(wd, wt);
+    let (ld, lt) = (direct.surface_loads(0), tree.surface_loads(0));
+    println!(
+        "(c) treecode error after {n_err} steps: wake points {diff:.2e} m = {:.2e} of the largest roll-up displacement ({roll:.3e} m); lift {:.2e}, induced drag {:.2e} (relative)",
+        diff / roll,
+        ((lt.lift_n - ld.lift_n) / ld.lift_n).abs(),
+        ((lt.drag_induced_n - ld.drag_induced_n) / ld.drag_induced_n).abs()
+    );
+    let _ = runs;
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; nothing else is read from the command line.
+    let steps = steps_env(2000);
+    println!("plant_step: fast mode, compute time per step (Instant around step), {steps} timed steps per coupled case");
+    let extra_a: Vec<String> = std::env::var("PLANT_STEP_A_SET")
+        .map(|s| s.split(',').map(String::from).collect())
+        .unwrap_or_default();
+    let extra_a: Vec<&str> = extra_a.iter().map(|s| s.as_str()).collect();
+    coupled(
+        "(a) HALE aircraft, free wake 100 rows",
+        "config/hale-aircraft-free-wake.toml",
+        &extra_a,
+        false,
+        150,
+        steps,
+    );
+    if std::env::var("PLANT_STEP_ONLY_A").is_ok() {
+        return;
+    }
+    coupled(
+        "(b) Patil HALE wing, 80 frozen rows, 1-cos gust",
+        "config/hale-wing.toml",
+        &[],
+        true,
+        100,
+        steps,
+    );
+    if std::env::var("PLANT_STEP_ONLY_A").is_ok() {
+        return;
+    }
+    uvlm_bench(steps_env(300).min(300));
+}
