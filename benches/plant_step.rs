@@ -123,8 +123,14 @@ fn uvlm_bench(steps: usize) {
     let rows = 160;
     let mut runs: Vec<(String, Uvlm)> = Vec::new();
     for (label, extra) in [
-        ("treecode, 1 thread", vec!["aero.treecode=true", "aero.threads=1"]),
-        ("treecode, 2 threads", vec!["aero.treecode=true", "aero.threads=2"]),
+        (
+            "treecode, 1 thread",
+            vec!["aero.treecode=true", "aero.threads=1"],
+        ),
+        (
+            "treecode, 2 threads",
+            vec!["aero.treecode=true", "aero.threads=2"],
+        ),
     ] {
         let (mut uvlm, flow, dt) = uvlm_case(rows, &extra);
         for _ in 0..10 {
@@ -166,7 +172,10 @@ fn uvlm_bench(steps: usize) {
     }
     let wf = frozen.0.wake_grid_a(0);
     let dmax = |a: &[nalgebra::Vector3<f64>], b: &[nalgebra::Vector3<f64>]| {
-        a.iter().zip(b).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max)
+        a.iter()
+            .zip(b)
+            .map(|(p, q)| (p - q).norm())
+            .fold(0.0, f64::max)
     };
     let roll = dmax(wd, wf);
     let diff = dmax(wd, wt);

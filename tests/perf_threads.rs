@@ -77,9 +77,18 @@ fn two_threads_are_bit_identical_and_allocation_free() {
         let two = run(&[&t, "aero.threads=2"], 12);
         assert_eq!((one.threads(), two.threads()), (1, 2));
         assert_eq!(one.treecode_active(), tree == "true");
-        assert!(one.wake_grid_a(0) == two.wake_grid_a(0), "wake points, treecode {tree}");
-        assert!(one.circulation(0) == two.circulation(0), "circulation, treecode {tree}");
-        assert!(one.panel_forces_a(0) == two.panel_forces_a(0), "forces, treecode {tree}");
+        assert!(
+            one.wake_grid_a(0) == two.wake_grid_a(0),
+            "wake points, treecode {tree}"
+        );
+        assert!(
+            one.circulation(0) == two.circulation(0),
+            "circulation, treecode {tree}"
+        );
+        assert!(
+            one.panel_forces_a(0) == two.panel_forces_a(0),
+            "forces, treecode {tree}"
+        );
     }
     // In the same test: the counting allocator is global, a test running beside it would count.
     two_thread_treecode_step_does_not_allocate();

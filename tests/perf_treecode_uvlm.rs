@@ -36,7 +36,10 @@ fn run(overrides: &[&str]) -> Uvlm {
 }
 
 fn max_dist(a: &[nalgebra::Vector3<f64>], b: &[nalgebra::Vector3<f64>]) -> f64 {
-    a.iter().zip(b).map(|(p, q)| (p - q).norm()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -49,12 +52,22 @@ fn treecode_free_wake_matches_direct_sum() {
     assert_eq!(direct.wake_rows(0), STEPS - 1);
     assert_eq!(tree.wake_rows(0), STEPS - 1);
 
-    let (wd, wt, wf) = (direct.wake_grid_a(0), tree.wake_grid_a(0), frozen.wake_grid_a(0));
+    let (wd, wt, wf) = (
+        direct.wake_grid_a(0),
+        tree.wake_grid_a(0),
+        frozen.wake_grid_a(0),
+    );
     let roll_up = max_dist(wd, wf);
     let diff = max_dist(wd, wt);
-    println!("largest roll-up displacement {roll_up:.4e} m, treecode - direct {diff:.3e} m ({:.2e})", diff / roll_up);
+    println!(
+        "largest roll-up displacement {roll_up:.4e} m, treecode - direct {diff:.3e} m ({:.2e})",
+        diff / roll_up
+    );
     assert!(roll_up > 1e-3, "the wake did roll up ({roll_up} m)");
-    assert!(diff <= 1e-3 * roll_up, "wake points: {diff} m vs 0.1% of {roll_up} m");
+    assert!(
+        diff <= 1e-3 * roll_up,
+        "wake points: {diff} m vs 0.1% of {roll_up} m"
+    );
 
     let (ld, lt) = (direct.surface_loads(0), tree.surface_loads(0));
     let rel = |a: f64, b: f64| ((a - b) / a).abs();
@@ -72,6 +85,9 @@ fn treecode_free_wake_matches_direct_sum() {
     let (fd, ft) = (direct.panel_forces_a(0), tree.panel_forces_a(0));
     let fmax = fd.iter().map(|f| f.norm()).fold(0.0, f64::max);
     let fdiff = max_dist(fd, ft);
-    println!("panel forces: largest {fmax:.4e} N, largest difference {fdiff:.3e} N ({:.2e})", fdiff / fmax);
+    println!(
+        "panel forces: largest {fmax:.4e} N, largest difference {fdiff:.3e} N ({:.2e})",
+        fdiff / fmax
+    );
     assert!(fdiff <= 1e-3 * fmax);
 }

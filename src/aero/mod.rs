@@ -693,7 +693,8 @@ impl Uvlm {
         self.gamma_prev.copy_from_slice(&self.gamma);
         self.has_solution = true;
         self.build_wake_segments(false);
-        self.evaluate_wake_at_collocation();
+        // The steady start stays on the direct sum: it is not on the step path.
+        self.evaluate_wake_at_collocation_with(false);
         self.compute_loads(flow, None)?;
         self.last_flow = Some(*flow);
         self.last_dt_s = dt_s;

@@ -22,9 +22,9 @@
 
 use super::biot_savart;
 use super::lattice::{norm, scale, P3};
-use super::{air_velocity, AeroStage, AeroStepError, FlowState, Uvlm};
 use super::simd::{PointSlices, SegmentSlices, VelocitySlicesMut};
 use super::treecode::{Treecode, TreecodeStats};
+use super::{air_velocity, AeroStage, AeroStepError, FlowState, Uvlm};
 use crate::config::aero::{CoreModel, WakeConvection};
 use crossbeam::sync::{Parker, Unparker};
 use crossbeam::utils::Backoff;
@@ -340,75 +340,28 @@ impl Uvlm {
                 return Ok(());
             }
         };
-        let f = &self.field_segs;
-        let segs = SegmentSlices {
-            x1: &f.xa[..ns],
-            y1: &f.ya[..ns],
-            z1: &f.za[..ns],
-            x2: &f.xb[..ns],
-            y2: &f.yb[..ns],
-            z2: &f.zb[..ns],
-            gamma: &f.gamma[..ns],
-        };
-        tw.tc
-            .build_with_core_params(&segs, &f.core[..ns])
-            .map_err(AeroStepError::Treecode)?;
-        for (k, p) in self.points[..np].iter().enumerate() {
-            tw.tx[k] = p[0];
-            tw.ty[k] = p[1];
-            tw.tz[k] = p[2];
-        }
-        let targets = PointSlices {
-            x: &tw.tx[..np],
-            y: &tw.ty[..np],
-            z: &tw.tz[..np],
-        };
-        let (theta, rc) = (tw.theta, self.wake_core_m);
-        let mut out = VelocitySlicesMut {
-            u: &mut tw.u[..np],
-            v: &mut tw.v[..np],
-            w: &mut tw.w[..np],
-        };
-        match pair {
-            None => {
-                tw.tc
-                    .velocities(&targets, theta, rc, &mut out)
-                    .map_err(AeroStepError::Treecode)?;
-            }
-            Some(pair) => {
-                tw.tc
-                    .prepare_targets(&targets, np)
-                    .map_err(AeroStepError::Treecode)?;
-                let mut r0: Result<TreecodeStats, _> = Ok(TreecodeStats::default());
-                let mut r1: Result<TreecodeStats, _> = Ok(TreecodeStats::default());
-                {
-                    let (view, part0, part1) = tw.tc.split_outputs_two();
-                    let mut part1 = Some(part1);
-                    let r1 = &mut r1;
-                    let mut job = || {
-                        if let Some(p) = part1.take() {
-                            *r1 = view.evaluate_part(1, 2, theta, rc, p);
-                        }
-                    };
-                    pair.run(&mut job, || {
-                        r0 = view.evaluate_part(0, 2, theta, rc, part0);
-                    });
-                }
-                r0.map_err(AeroStepError::Treecode)?;
-                r1.map_err(AeroStepError::Treecode)?;
-                tw.tc.finish(&mut out);
-            }
-        }
-        for (k, v) in self.point_velocity[..np].iter_mut().enumerate() {
-            v[0] += out.u[k];
-            v[1] += out.v[k];
-            v[2] += out.w[k];
-        }
-        Ok(())
+        add_tree_velocities(
+            tw,
+            pair,
+            &self.field_segs,
+            &self.points[..np],
+            self.wake_core_m,
+            &mut self.point_velocity[..np],
+        )
     }
 
-    /// Velocity induced by all wakes (and horseshoe legs) at every collocation point.
+    /// Velocity induced by all wakes (and horseshoe legs) at every collocation point. With
+    /// `allow_tree` and the treecode in use ([`Uvlm::uses_treecode`], at least
+    /// `treecode_min_segments` wake segments) the wake segments act through the treecode,
+    /// otherwise by the direct sum (Eq. (10)); the legs always directly.
     pub(crate) fn evaluate_wake_at_collocation(&mut self) {
+        self.evaluate_wake_at_collocation_with(true);
+    }
+
+    /// [`Uvlm::evaluate_wake_at_collocation`], the treecode allowed or not. A treecode error
+    /// (only a non-finite wake, since every capacity is sized at construction) falls back to
+    /// the direct sum, whose non-finite result the solve stage reports.
+    pub(crate) fn evaluate_wake_at_collocation_with(&mut self, allow_tree: bool) {
         let mut np = 0;
         for s in &self.surfaces {
             for c in &s.rings.colloc {
@@ -417,7 +370,26 @@ impl Uvlm {
             }
         }
         self.point_velocity[..np].fill([0.0; 3]);
-        if !self.wake_segs.is_empty() {
+        let use_tree = allow_tree && self.uses_treecode();
+        let ns = self.wake_segs.len();
+        let tree = match self.accel.tree.as_mut() {
+            Some(tw) if use_tree && ns >= tw.min_segments => Some(tw),
+            _ => None,
+        };
+        let tree_done = match tree {
+            Some(tw) => add_tree_velocities(
+                tw,
+                self.accel.pair.as_mut(),
+                &self.wake_segs,
+                &self.points[..np],
+                self.wake_core_m,
+                &mut self.point_velocity[..np],
+            )
+            .is_ok(),
+            None => false,
+        };
+        if !tree_done && !self.wake_segs.is_empty() {
+            self.point_velocity[..np].fill([0.0; 3]);
             add_velocities_split(
                 self.accel.pair.as_mut(),
                 self.model,
@@ -540,9 +512,8 @@ impl WakeAccel {
         threads: usize,
     ) -> Self {
         Self {
-            tree: use_tree.then(|| {
-                TreeWork::new(max_segments, max_targets, leaf_size, theta, min_segments)
-            }),
+            tree: use_tree
+                .then(|| TreeWork::new(max_segments, max_targets, leaf_size, theta, min_segments)),
             pair: (threads >= 2).then(WorkerPair::new),
         }
     }
@@ -578,7 +549,10 @@ impl Clone for WakeAccel {
 impl std::fmt::Debug for WakeAccel {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("WakeAccel")
-            .field("treecode", &self.tree.as_ref().map(|t| (t.theta, t.leaf_size)))
+            .field(
+                "treecode",
+                &self.tree.as_ref().map(|t| (t.theta, t.leaf_size)),
+            )
             .field("threads", &self.threads())
             .finish()
     }
@@ -618,6 +592,85 @@ fn add_velocities_split(
         }
         _ => biot_savart::add_velocities(model, segs, points, cutoff_m, out),
     }
+}
+
+/// `out[k] += v(points[k])` from `segs` through the treecode (Barnes–Hut, quadrupole
+/// moments, near field with each segment's offset core), on one or two threads; the two-thread
+/// result is bit-identical ([`super::treecode`] module docs, "Determinism and threads").
+fn add_tree_velocities(
+    tw: &mut TreeWork,
+    pair: Option<&mut WorkerPair>,
+    f: &biot_savart::Segments,
+    points: &[P3],
+    rc: f64,
+    point_velocity: &mut [P3],
+) -> Result<(), AeroStepError> {
+    let np = points.len();
+    let ns = f.len();
+    let segs = SegmentSlices {
+        x1: &f.xa[..ns],
+        y1: &f.ya[..ns],
+        z1: &f.za[..ns],
+        x2: &f.xb[..ns],
+        y2: &f.yb[..ns],
+        z2: &f.zb[..ns],
+        gamma: &f.gamma[..ns],
+    };
+    tw.tc
+        .build_with_core_params(&segs, &f.core[..ns])
+        .map_err(AeroStepError::Treecode)?;
+    for (k, p) in points.iter().enumerate() {
+        tw.tx[k] = p[0];
+        tw.ty[k] = p[1];
+        tw.tz[k] = p[2];
+    }
+    let targets = PointSlices {
+        x: &tw.tx[..np],
+        y: &tw.ty[..np],
+        z: &tw.tz[..np],
+    };
+    let theta = tw.theta;
+    let mut out = VelocitySlicesMut {
+        u: &mut tw.u[..np],
+        v: &mut tw.v[..np],
+        w: &mut tw.w[..np],
+    };
+    match pair {
+        None => {
+            tw.tc
+                .velocities(&targets, theta, rc, &mut out)
+                .map_err(AeroStepError::Treecode)?;
+        }
+        Some(pair) => {
+            tw.tc
+                .prepare_targets(&targets, np)
+                .map_err(AeroStepError::Treecode)?;
+            let mut r0: Result<TreecodeStats, _> = Ok(TreecodeStats::default());
+            let mut r1: Result<TreecodeStats, _> = Ok(TreecodeStats::default());
+            {
+                let (view, part0, part1) = tw.tc.split_outputs_two();
+                let mut part1 = Some(part1);
+                let r1 = &mut r1;
+                let mut job = || {
+                    if let Some(p) = part1.take() {
+                        *r1 = view.evaluate_part(1, 2, theta, rc, p);
+                    }
+                };
+                pair.run(&mut job, || {
+                    r0 = view.evaluate_part(0, 2, theta, rc, part0);
+                });
+            }
+            r0.map_err(AeroStepError::Treecode)?;
+            r1.map_err(AeroStepError::Treecode)?;
+            tw.tc.finish(&mut out);
+        }
+    }
+    for (k, v) in point_velocity.iter_mut().enumerate() {
+        v[0] += out.u[k];
+        v[1] += out.v[k];
+        v[2] += out.w[k];
+    }
+    Ok(())
 }
 
 /// `v[k] += Σ legs` at `points[k]` (semi-infinite horseshoe legs, Katz & Plotkin Eq. 10.117
