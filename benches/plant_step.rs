@@ -121,7 +121,6 @@ fn uvlm_case(rows: usize, extra: &[&str]) -> (Uvlm, FlowState, f64) {
 
 fn uvlm_bench(steps: usize) {
     let rows = 160;
-    let mut runs: Vec<(String, Uvlm)> = Vec::new();
     for (label, extra) in [
         (
             "treecode, 1 thread",
@@ -147,7 +146,6 @@ fn uvlm_bench(steps: usize) {
             t,
             dt * 1e3,
         );
-        runs.push((label.to_string(), uvlm));
     }
     // Treecode error: the same number of steps from the same steady state with the direct sum.
     let n_err = 20;
@@ -186,7 +184,6 @@ fn uvlm_bench(steps: usize) {
         ((lt.lift_n - ld.lift_n) / ld.lift_n).abs(),
         ((lt.drag_induced_n - ld.drag_induced_n) / ld.drag_induced_n).abs()
     );
-    let _ = runs;
 }
 
 fn main() {

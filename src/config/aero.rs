@@ -488,4 +488,36 @@ mod tests {
         .unwrap_err();
         assert_eq!(err.items()[0].path, "aero.surface_core_radius_m");
     }
+
+    /// The numerical keys of issue 6: defaults as documented in `config/README.md`, and every
+    /// out-of-range value reported at once with its path.
+    #[test]
+    fn treecode_and_thread_keys() {
+        let wing = r#"
+            [[surfaces]]
+            name = "wing"
+            chordwise_panels = 1
+            spanwise_panels = 1
+            stations = [{ leading_edge_m = [0, 0, 0], chord_m = 1.0, twist_deg = 0 },
+                        { leading_edge_m = [0, 1, 0], chord_m = 1.0, twist_deg = 0 }]
+            "#;
+        let ok = parse(wing).unwrap();
+        assert!(ok.treecode);
+        assert_eq!(ok.treecode_theta, 0.25);
+        assert_eq!(ok.treecode_leaf_size, 32);
+        assert_eq!(ok.treecode_min_segments, DEFAULT_TREECODE_MIN_SEGMENTS);
+        assert_eq!(ok.threads, 1);
+        let err = parse(&format!(
+            "threads = 3\ntreecode_theta = 0.0\ntreecode_leaf_size = 0\n{wing}"
+        ))
+        .unwrap_err();
+        let paths: Vec<&str> = err.items().iter().map(|x| x.path.as_str()).collect();
+        for p in [
+            "aero.threads",
+            "aero.treecode_theta",
+            "aero.treecode_leaf_size",
+        ] {
+            assert!(paths.contains(&p), "missing {p} in {err}");
+        }
+    }
 }
