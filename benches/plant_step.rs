@@ -8,12 +8,16 @@
 //! (b) Patil's HALE wing as SHARPy ran it, `config/hale-wing.toml` as shipped (8 x 32 panels and
 //!     16 elements per half-span, 80 frozen rows, dt 5 ms) flying through a 1-cos gust
 //!     (target: p99.9 < 5 ms; SHARPy 1.53 s a step);
+//! (b') the same with `--set aero.treecode=true aero.threads=2` (wake-on-wing through the
+//!     treecode, both cores);
 //! (c) the UVLM benchmark of issue 3 alone: 8 x 32 rectangular wing, 160 free rows, treecode,
 //!     with 1 and 2 threads, and the direct sum for the treecode's error (target: < 3.9 ms,
 //!     100 x faster than SHARPy's 386 ms).
 //!
 //! Run: `cargo bench --bench plant_step` (a few minutes). `PLANT_STEP_STEPS=N` changes the
-//! timed steps per case (default 2000 for (a) and (b), 300 for (c)).
+//! timed steps per case (default 2000 for (a) and (b), at most 300 for (c));
+//! `PLANT_STEP_CASES=a` (any of `abc`) runs only those cases; `PLANT_STEP_A_SET=key=value,...`
+//! adds `--set`-style overrides to case (a) (e.g. `aero.threads=1`).
 
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
@@ -194,27 +198,38 @@ fn main() {
         .map(|s| s.split(',').map(String::from).collect())
         .unwrap_or_default();
     let extra_a: Vec<&str> = extra_a.iter().map(|s| s.as_str()).collect();
-    coupled(
-        "(a) HALE aircraft, free wake 100 rows",
-        "config/hale-aircraft-free-wake.toml",
-        &extra_a,
-        false,
-        150,
-        steps,
-    );
-    if std::env::var("PLANT_STEP_ONLY_A").is_ok() {
-        return;
+    // `PLANT_STEP_CASES=ab` runs only the cases named (default: all three).
+    let cases = std::env::var("PLANT_STEP_CASES").unwrap_or_else(|_| "abc".into());
+    let want = |c: char| cases.contains(c);
+    if want('a') {
+        coupled(
+            "(a) HALE aircraft, free wake 100 rows",
+            "config/hale-aircraft-free-wake.toml",
+            &extra_a,
+            false,
+            150,
+            steps,
+        );
     }
-    coupled(
-        "(b) Patil HALE wing, 80 frozen rows, 1-cos gust",
-        "config/hale-wing.toml",
-        &[],
-        true,
-        100,
-        steps,
-    );
-    if std::env::var("PLANT_STEP_ONLY_A").is_ok() {
-        return;
+    if want('b') {
+        coupled(
+            "(b) Patil HALE wing, 80 frozen rows, 1-cos gust",
+            "config/hale-wing.toml",
+            &[],
+            true,
+            100,
+            steps,
+        );
+        coupled(
+            "(b') same, treecode on, 2 threads",
+            "config/hale-wing.toml",
+            &["aero.treecode=true", "aero.threads=2"],
+            true,
+            100,
+            steps,
+        );
     }
-    uvlm_bench(steps_env(300).min(300));
+    if want('c') {
+        uvlm_bench(steps_env(300).min(300));
+    }
 }

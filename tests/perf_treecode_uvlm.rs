@@ -91,3 +91,25 @@ fn treecode_free_wake_matches_direct_sum() {
     );
     assert!(fdiff <= 1e-3 * fmax);
 }
+
+/// A frozen wake with `treecode = true`: only the wake-on-collocation velocities go through the
+/// treecode. Reference: the direct sum (`treecode = false`, the frozen default); lift, induced
+/// drag and every panel force within 0.1% (issue 6).
+#[test]
+fn treecode_frozen_wake_loads_match_direct_sum() {
+    let direct = run(&["aero.wake_convection=\"frozen\""]);
+    let tree = run(&["aero.wake_convection=\"frozen\"", "aero.treecode=true"]);
+    assert!(tree.treecode_active() && !direct.treecode_active());
+    let (ld, lt) = (direct.surface_loads(0), tree.surface_loads(0));
+    let rel = |a: f64, b: f64| ((a - b) / a).abs();
+    println!(
+        "frozen: lift {:.2e}, induced drag {:.2e} relative difference",
+        rel(ld.lift_n, lt.lift_n),
+        rel(ld.drag_induced_n, lt.drag_induced_n)
+    );
+    assert!(rel(ld.lift_n, lt.lift_n) <= 1e-3);
+    assert!(rel(ld.drag_induced_n, lt.drag_induced_n) <= 1e-3);
+    let (fd, ft) = (direct.panel_forces_a(0), tree.panel_forces_a(0));
+    let fmax = fd.iter().map(|f| f.norm()).fold(0.0, f64::max);
+    assert!(max_dist(fd, ft) <= 1e-3 * fmax);
+}

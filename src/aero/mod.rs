@@ -447,7 +447,7 @@ impl Uvlm {
             last_flow: None,
             last_dt_s: 0.0,
             accel: wake::WakeAccel::new(
-                cfg.treecode && cfg.wake_convection == WakeConvection::Free,
+                cfg.treecode,
                 bound_info_len + wake_seg_cap,
                 max_points,
                 (
@@ -730,9 +730,11 @@ impl Uvlm {
         let su = &self.surfaces[s];
         &self.gamma[su.ring_offset..su.ring_offset + su.m * su.n]
     }
-    /// Whether the free-wake roll-up velocities come from the treecode ([`treecode`]).
+    /// Whether the treecode ([`treecode`]) gives the wake's velocities on the step path (at
+    /// the collocation points, and at the wake points of a free wake) once the field holds
+    /// `treecode_min_segments` segments.
     pub fn treecode_active(&self) -> bool {
-        self.convection == WakeConvection::Free && self.uses_treecode()
+        self.uses_treecode()
     }
     /// Threads the step runs on (`[aero] threads`).
     pub fn threads(&self) -> usize {

@@ -124,9 +124,9 @@ pub struct RawAero {
     pub surface_core_radius_m: Option<f64>,
     /// Core radius of the wake segments, m (default 0).
     pub wake_core_radius_m: Option<f64>,
-    /// Free wakes only: evaluate the roll-up velocity at the wake points with the Barnes–Hut
-    /// treecode ([`crate::aero::treecode`]) instead of the direct sum. Default true for free
-    /// wakes (it has no effect on a frozen wake).
+    /// Evaluate the wake's velocity at the collocation points and (free wakes) the roll-up
+    /// velocity at the wake points with the Barnes–Hut treecode ([`crate::aero::treecode`])
+    /// instead of the direct sum. Default: true for free wakes, false for frozen ones.
     pub treecode: Option<bool>,
     /// Opening parameter θ of the treecode, in (0, 1] (default
     /// [`crate::aero::treecode::DEFAULT_THETA`] = 0.25, the accuracy-tested value).
@@ -426,7 +426,9 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
         core_model: raw.core_model.unwrap_or_default(),
         surface_core_radius_m,
         wake_core_radius_m,
-        treecode: raw.treecode.unwrap_or(true),
+        treecode: raw
+            .treecode
+            .unwrap_or(raw.wake_convection == Some(WakeConvection::Free)),
         treecode_theta,
         treecode_leaf_size,
         treecode_min_segments: raw
@@ -502,7 +504,9 @@ mod tests {
                         { leading_edge_m = [0, 1, 0], chord_m = 1.0, twist_deg = 0 }]
             "#;
         let ok = parse(wing).unwrap();
-        assert!(ok.treecode);
+        assert!(!ok.treecode, "frozen wake: direct sum by default");
+        let free = parse(&format!("wake_convection = \"free\"\n{wing}")).unwrap();
+        assert!(free.treecode, "free wake: treecode by default");
         assert_eq!(ok.treecode_theta, 0.25);
         assert_eq!(ok.treecode_leaf_size, 32);
         assert_eq!(ok.treecode_min_segments, DEFAULT_TREECODE_MIN_SEGMENTS);
