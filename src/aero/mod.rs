@@ -120,6 +120,9 @@ pub enum AeroStepError {
     /// The time step is not a positive finite number.
     #[error("time step must be positive and finite (got {dt_s})")]
     BadTimeStep { dt_s: f64 },
+    /// The free-wake treecode failed (a capacity or a non-finite wake point).
+    #[error("free-wake treecode: {0}")]
+    Treecode(treecode::TreecodeError),
 }
 
 /// The flow and body motion for one evaluation, all in body-frame (a) components except
@@ -293,6 +296,8 @@ pub struct Uvlm {
     point_velocity: Vec<P3>,
     last_flow: Option<FlowState>,
     last_dt_s: f64,
+    /// Treecode and second-thread workspaces of the wake evaluations ([`wake::WakeAccel`]).
+    accel: wake::WakeAccel,
 }
 
 fn bad_length(what: &'static str, value: f64) -> AeroError {
@@ -409,6 +414,7 @@ impl Uvlm {
             .sum::<usize>()
             .max(k_total);
         let legs_cap: usize = surfaces.iter().map(|s| s.n + 1).sum();
+        let bound_info_len = bound_info.len();
         let deflection_rad = vec![0.0; controls.len()];
         let mut uvlm = Self {
             air_density_kg_m3: flight.air_density_kg_m3,
@@ -442,6 +448,17 @@ impl Uvlm {
             point_velocity: vec![[0.0; 3]; max_points],
             last_flow: None,
             last_dt_s: 0.0,
+            accel: wake::WakeAccel::new(
+                cfg.treecode,
+                bound_info_len + wake_seg_cap,
+                max_points,
+                (
+                    cfg.treecode_leaf_size,
+                    cfg.treecode_theta,
+                    cfg.treecode_min_segments,
+                ),
+                cfg.threads,
+            ),
         };
         // Assemble once now so that degenerate geometry is reported at construction.
         uvlm.update_geometry().map_err(|e| uvlm.describe(e))?;
@@ -681,7 +698,8 @@ impl Uvlm {
         self.gamma_prev.copy_from_slice(&self.gamma);
         self.has_solution = true;
         self.build_wake_segments(false);
-        self.evaluate_wake_at_collocation();
+        // The steady start stays on the direct sum: it is not on the step path.
+        self.evaluate_wake_at_collocation_with(false);
         self.compute_loads(flow, None)?;
         self.last_flow = Some(*flow);
         self.last_dt_s = dt_s;
@@ -716,6 +734,16 @@ impl Uvlm {
     pub fn circulation(&self, s: usize) -> &[f64] {
         let su = &self.surfaces[s];
         &self.gamma[su.ring_offset..su.ring_offset + su.m * su.n]
+    }
+    /// Whether the treecode ([`treecode`]) gives the wake's velocities on the step path (at
+    /// the collocation points, and at the wake points of a free wake) once the field holds
+    /// `treecode_min_segments` segments.
+    pub fn treecode_active(&self) -> bool {
+        self.uses_treecode()
+    }
+    /// Threads the step runs on (`[aero] threads`).
+    pub fn threads(&self) -> usize {
+        self.accel.threads()
     }
     /// Most wake rows a surface keeps (configured `wake_rows`).
     pub fn max_wake_rows(&self) -> usize {
@@ -774,7 +802,7 @@ impl Uvlm {
     /// Velocity induced at `p_a` by every surface and wake (with the last circulations), m/s.
     /// Not for the step path (it walks all segments once).
     pub fn induced_velocity_a(&mut self, p_a: Vector3<f64>) -> Vector3<f64> {
-        self.build_field_segments();
+        self.build_field_segments(false);
         let p = [p_a.x, p_a.y, p_a.z];
         let mut v = biot_savart::velocity_at(self.model, &self.field_segs, p, self.cutoff_m);
         for leg in &self.legs {
