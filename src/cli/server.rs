@@ -225,6 +225,7 @@ pub fn report_json(
         "overruns": report.counters.overruns,
         "compute_overruns": report.counters.compute_overruns,
         "late_start_overruns": report.counters.late_start_overruns,
+        "preempted_overruns": report.counters.preempted_overruns,
         "grace_overruns": report.counters.grace_overruns,
         "histograms": hist,
         "mode": report.mode,
@@ -331,10 +332,11 @@ pub fn serve_with_plant(
     if opts.print_table {
         println!("{}", percentile_table(&report, floor.as_ref()));
         println!(
-            "steps {}  overruns {} (compute {}, late start {}, in grace {})  skipped ticks {}  inputs accepted {} rejected {}  stop: {}",
+            "steps {}  overruns {} (compute {}, preempted {}, late start {}, in grace {})  skipped ticks {}  inputs accepted {} rejected {}  stop: {}",
             report.counters.steps,
             report.counters.overruns,
             report.counters.compute_overruns,
+            report.counters.preempted_overruns,
             report.counters.late_start_overruns,
             report.counters.grace_overruns,
             report.counters.skipped_ticks,

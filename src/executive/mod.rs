@@ -19,7 +19,10 @@
 //!
 //! ## Overruns (realtime only)
 //! A step overruns when it ends after the next tick was due. It is a *compute* overrun when the
-//! step itself took longer than a period, otherwise a *late start* (the machine woke it late).
+//! step itself took longer than a period on the CPU; a *preempted* one when it took longer than
+//! a period of wall time but not of its thread's CPU time (the machine took the CPU away
+//! mid-step); otherwise a *late start* (the machine woke it late). Preempted and late-start
+//! overruns are the machine's; compute overruns are the plant's.
 //! Missed ticks are skipped, or run back to back up to `max_burst` (`catch_up`). Overruns within
 //! the first `startup_grace_steps` are counted apart and never stop the run; after that the run
 //! stops after `stop_after_consecutive` in a row or `stop_after_total` in all (0 = never).
@@ -169,6 +172,8 @@ pub struct Counters {
     pub overruns: u64,
     pub compute_overruns: u64,
     pub late_start_overruns: u64,
+    /// Steps longer than a period of wall time but not of CPU time (see the module docs).
+    pub preempted_overruns: u64,
     /// Overruns within the start-up grace period (not in `overruns`).
     pub grace_overruns: u64,
     pub max_consecutive_overruns: u64,
@@ -459,6 +464,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
         }
 
         let start = clock.now_ns();
+        let cpu_start = clock.thread_cpu_ns();
         if s.mode != ServeMode::Realtime {
             scheduled = start;
         }
@@ -539,7 +545,12 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
                     consecutive += 1;
                     lp.c.max_consecutive_overruns = lp.c.max_consecutive_overruns.max(consecutive);
                     if end - start > s.period_ns {
-                        lp.c.compute_overruns += 1;
+                        let cpu = cpu_start.zip(clock.thread_cpu_ns()).map(|(a, b)| b - a);
+                        if cpu.is_some_and(|c| c <= s.period_ns) {
+                            lp.c.preempted_overruns += 1;
+                        } else {
+                            lp.c.compute_overruns += 1;
+                        }
                     } else {
                         lp.c.late_start_overruns += 1;
                     }

@@ -11,6 +11,12 @@ pub trait Clock {
     fn now_ns(&self) -> u64;
     /// Returns at or after `deadline_ns`: sleeps until `deadline_ns - spin_ns`, then spins.
     fn wait_until_ns(&self, deadline_ns: u64, spin_ns: u64);
+    /// CPU time consumed by the calling thread, ns, when the clock can tell (it lets a step
+    /// that took long because the machine took the CPU away be told from one that computed
+    /// long). `None` by default (mock clocks).
+    fn thread_cpu_ns(&self) -> Option<u64> {
+        None
+    }
 }
 
 /// `CLOCK_MONOTONIC`, the clock every process on the machine shares: a publish time taken in
@@ -55,6 +61,15 @@ pub fn sleep_until_ns(deadline_ns: u64) {
 impl Clock for MonotonicClock {
     fn now_ns(&self) -> u64 {
         monotonic_now_ns()
+    }
+    fn thread_cpu_ns(&self) -> Option<u64> {
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid, writable timespec; the clock id is a Linux constant.
+        let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+        (rc == 0).then(|| ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64)
     }
     fn wait_until_ns(&self, deadline_ns: u64, spin_ns: u64) {
         let wake = deadline_ns.saturating_sub(spin_ns);
