@@ -30,7 +30,9 @@ pub const HALE_AIRCRAFT_TOML: &str = include_str!("../../config/hale-aircraft.to
 ///   and a step costs about 1.5 ms;
 /// - 12 wake rows (3 chords) ended by a semi-infinite horseshoe, which removes the steady
 ///   truncation error (`/work/shared/REFERENCE.md`, wake truncation). The wake then no longer
-///   reaches the tail; the tail's downwash comes from the horseshoe legs.
+///   reaches the tail; the tail's downwash comes from the horseshoe legs;
+/// - a 1 ms spin before each tick (10% of a core at dt 10 ms): a 60 s run here woke late by
+///   p99 12 µs with it, against 143 µs with the 200 µs default.
 pub const DEFAULT_OVERRIDES: &[&str] = &[
     "flight.airspeed_m_s=25.0",
     "coupling.motion.kind=\"none\"",
@@ -41,6 +43,7 @@ pub const DEFAULT_OVERRIDES: &[&str] = &[
     "aero.surfaces.1.spanwise_panels=4",
     "aero.wake_rows=12",
     "aero.wake_horseshoe=true",
+    "server.spin_us=1000",
 ];
 
 /// The server's built-in default configuration (see [`DEFAULT_OVERRIDES`]).
