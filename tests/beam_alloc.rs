@@ -3,42 +3,10 @@
 use aeroplant::config;
 use aeroplant::structure::{Beam, BeamState, BodyMotion, Newmark, NewmarkOptions, NodalLoads};
 use nalgebra::Vector3;
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-thread_local! {
-    /// Counting is switched on for the measuring thread only: the test harness's own threads
-    /// allocate now and then (output capture, timers) and must not be counted.
-    static COUNTING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
-}
-
-fn count() {
-    if COUNTING.with(|c| c.get()) {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+mod common;
+use common::counting_alloc::allocations_during;
 
 /// The step path's rule (common rules, "Step path"): the workspace is built once in
 /// `Newmark::new`, and neither a step nor a state snapshot by `clone_from` allocates. Reference:
@@ -64,28 +32,24 @@ fn newmark_step_does_not_allocate() {
     newmark
         .step(&beam, &mut state, &loads, &body)
         .expect("step");
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    COUNTING.with(|c| c.set(true));
     let mut iterations = 0;
-    for k in 0..50 {
-        loads.clear();
-        for f in loads.force_a.iter_mut() {
-            f.z = 5.0 * (1.0 + 0.1 * (k as f64 * 0.1).sin());
+    let ((), allocations) = allocations_during(|| {
+        for k in 0..50 {
+            loads.clear();
+            for f in loads.force_a.iter_mut() {
+                f.z = 5.0 * (1.0 + 0.1 * (k as f64 * 0.1).sin());
+            }
+            iterations += newmark
+                .step(&beam, &mut state, &loads, &body)
+                .expect("step")
+                .iterations;
+            snapshot.clone_from(&state);
         }
-        iterations += newmark
-            .step(&beam, &mut state, &loads, &body)
-            .expect("step")
-            .iterations;
-        snapshot.clone_from(&state);
-    }
-    COUNTING.with(|c| c.set(false));
-    let after = ALLOCATIONS.load(Ordering::SeqCst);
+    });
     assert!(iterations > 50, "the steps must iterate ({iterations})");
-    assert_eq!(after - before, 0, "allocations during 50 steps");
-    // The counter does see this thread's allocations (the check above is not vacuous).
-    COUNTING.with(|c| c.set(true));
-    let probe = std::hint::black_box(Vec::<u8>::with_capacity(64));
-    COUNTING.with(|c| c.set(false));
+    assert_eq!(allocations, 0, "allocations during 50 steps");
+    // The counter does see allocations (the check above is not vacuous).
+    let (probe, seen) = allocations_during(|| std::hint::black_box(Vec::<u8>::with_capacity(64)));
     drop(probe);
-    assert_eq!(ALLOCATIONS.load(Ordering::SeqCst), after + 1);
+    assert_eq!(seen, 1);
 }

@@ -5,27 +5,10 @@
 
 use aeroplant::config;
 use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
-use std::alloc::{GlobalAlloc, Layout, System};
 use std::path::Path;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+mod common;
+use common::counting_alloc::allocations_during;
 
 #[test]
 fn a_coupled_step_allocates_nothing() {
@@ -59,12 +42,12 @@ fn a_coupled_step_allocates_nothing() {
         for _ in 0..25 {
             plant.step(&inputs, &mut out).unwrap();
         }
-        let before = ALLOCATIONS.load(Ordering::SeqCst);
-        for k in 0..20 {
-            inputs.control_deflection_rad[0] = 0.01 * k as f64;
-            plant.step(&inputs, &mut out).unwrap();
-        }
-        let after = ALLOCATIONS.load(Ordering::SeqCst);
-        assert_eq!(after - before, 0, "allocations in 20 steps ({extra:?})");
+        let ((), allocations) = allocations_during(|| {
+            for k in 0..20 {
+                inputs.control_deflection_rad[0] = 0.01 * k as f64;
+                plant.step(&inputs, &mut out).unwrap();
+            }
+        });
+        assert_eq!(allocations, 0, "allocations in 20 steps ({extra:?})");
     }
 }

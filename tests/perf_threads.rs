@@ -9,36 +9,9 @@
 
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-struct Counting;
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+mod common;
+use common::counting_alloc::allocations_during;
 
 /// The UVLM benchmark wing (`config/rect-wing-ar8.toml`, 8 x 32 panels), free wake of up to
 /// 60 rows with the horseshoe ending, from its steady state.
@@ -97,12 +70,11 @@ fn two_threads_are_bit_identical_and_allocation_free() {
 fn two_thread_treecode_step_does_not_allocate() {
     let (mut uvlm, flow, dt) = build(&["aero.treecode=true", "aero.threads=2"]);
     uvlm.step(&flow, dt).expect("warm-up");
-    ALLOCATIONS.store(0, Ordering::Relaxed);
-    COUNTING.store(true, Ordering::Relaxed);
-    for _ in 0..5 {
-        uvlm.step(&flow, dt).expect("step");
-    }
-    COUNTING.store(false, Ordering::Relaxed);
+    let ((), allocations) = allocations_during(|| {
+        for _ in 0..5 {
+            uvlm.step(&flow, dt).expect("step");
+        }
+    });
     assert!(uvlm.treecode_active() && uvlm.threads() == 2);
-    assert_eq!(ALLOCATIONS.load(Ordering::Relaxed), 0);
+    assert_eq!(allocations, 0);
 }

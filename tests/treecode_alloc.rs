@@ -6,36 +6,9 @@
 
 use aeroplant::aero::simd::VelocitySlicesMut;
 use aeroplant::aero::treecode::{SyntheticWake, Treecode, DEFAULT_LEAF_SIZE, DEFAULT_THETA};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
-struct Counting;
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.with(Cell::get) {
-            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-        }
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+mod common;
+use common::counting_alloc::allocations_during;
 
 /// Construct once for the largest wake, then run `build` + `velocities` (single thread) and the
 /// caller-threaded path (`prepare_targets`, `split_outputs_two`, `evaluate_part`, `finish`, here
@@ -63,28 +36,27 @@ fn build_and_velocities_allocate_nothing() {
         })
         .collect();
 
-    COUNTING.with(|c| c.set(true));
-    for step in 0..3 {
-        for k in 0..wakes.len() {
-            tc.build(&segs[k].as_slices()).expect("build");
-            let [u, v, w] = &mut outs[k];
-            let mut out = VelocitySlicesMut { u, v, w };
-            tc.velocities(&wakes[k].corners(), DEFAULT_THETA, 0.025, &mut out)
-                .expect("velocities");
-            if step == 2 {
-                let n = wakes[k].x.len();
-                tc.prepare_targets(&wakes[k].corners(), n).expect("prepare");
-                let (view, p0, p1) = tc.split_outputs_two();
-                view.evaluate_part(0, 2, DEFAULT_THETA, 0.025, p0)
-                    .expect("part 0");
-                view.evaluate_part(1, 2, DEFAULT_THETA, 0.025, p1)
-                    .expect("part 1");
-                tc.finish(&mut out);
+    let ((), counted) = allocations_during(|| {
+        for step in 0..3 {
+            for k in 0..wakes.len() {
+                tc.build(&segs[k].as_slices()).expect("build");
+                let [u, v, w] = &mut outs[k];
+                let mut out = VelocitySlicesMut { u, v, w };
+                tc.velocities(&wakes[k].corners(), DEFAULT_THETA, 0.025, &mut out)
+                    .expect("velocities");
+                if step == 2 {
+                    let n = wakes[k].x.len();
+                    tc.prepare_targets(&wakes[k].corners(), n).expect("prepare");
+                    let (view, p0, p1) = tc.split_outputs_two();
+                    view.evaluate_part(0, 2, DEFAULT_THETA, 0.025, p0)
+                        .expect("part 0");
+                    view.evaluate_part(1, 2, DEFAULT_THETA, 0.025, p1)
+                        .expect("part 1");
+                    tc.finish(&mut out);
+                }
             }
         }
-    }
-    COUNTING.with(|c| c.set(false));
-    let counted = ALLOCATIONS.load(Ordering::SeqCst);
+    });
     assert_eq!(counted, 0, "{counted} allocations on the step path");
     // The work was real: the largest wake has non-zero induced velocities.
     assert!(outs[2][2].iter().any(|&w| w != 0.0));

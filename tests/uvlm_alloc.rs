@@ -6,36 +6,9 @@
 
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::plant_io::{GustCommand, GustKind};
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-struct Counting;
-static COUNTING: AtomicBool = AtomicBool::new(false);
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if COUNTING.load(Ordering::Relaxed) {
-            ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: forwarded unchanged to the system allocator.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
+mod common;
+use common::counting_alloc::allocations_during;
 
 #[test]
 fn step_path_does_not_allocate() {
@@ -91,20 +64,19 @@ mirror = true
             front_x_m: 0.0,
         };
         u.step(&flow, 0.02).unwrap();
-        COUNTING.store(true, Ordering::SeqCst);
-        for n in 0..20 {
-            for (k, (p, v)) in grid.iter_mut().zip(vel.iter_mut()).enumerate() {
-                p.z += 1e-3 * (k as f64 * 0.1 + n as f64).sin();
-                v.z = 0.01 * (n as f64).cos();
+        let ((), count) = allocations_during(|| {
+            for n in 0..20 {
+                for (k, (p, v)) in grid.iter_mut().zip(vel.iter_mut()).enumerate() {
+                    p.z += 1e-3 * (k as f64 * 0.1 + n as f64).sin();
+                    v.z = 0.01 * (n as f64).cos();
+                }
+                u.set_grid(0, &grid, &vel).unwrap();
+                u.set_control_deflections(&[0.01 * n as f64]);
+                flow.time_s = n as f64 * 0.02;
+                let info = u.step(&flow, 0.02).unwrap();
+                assert!(info.refactored);
             }
-            u.set_grid(0, &grid, &vel).unwrap();
-            u.set_control_deflections(&[0.01 * n as f64]);
-            flow.time_s = n as f64 * 0.02;
-            let info = u.step(&flow, 0.02).unwrap();
-            assert!(info.refactored);
-        }
-        COUNTING.store(false, Ordering::SeqCst);
-        let count = ALLOCATIONS.swap(0, Ordering::SeqCst);
+        });
         assert_eq!(count, 0, "{convection}: {count} allocations in 20 steps");
     }
 }
