@@ -298,36 +298,18 @@ fn validate_section(raw: &RawSection, path: &str, v: &mut Violations) -> Option<
         ("ei_flap_n_m2", raw.ei_flap_n_m2, "newton square metres"),
         ("ei_edge_n_m2", raw.ei_edge_n_m2, "newton square metres"),
     ];
+    let d = convenience_keys(
+        path,
+        &conv_k,
+        "stiffness_matrix_si",
+        raw.stiffness_matrix_si.is_some(),
+        v,
+    );
     let stiffness = match &raw.stiffness_matrix_si {
-        Some(rows) => {
-            for (k, val, _) in conv_k.iter() {
-                if val.is_some() {
-                    v.push(
-                        format!("{path}.{k}"),
-                        "must not be given together with stiffness_matrix_si",
-                    );
-                }
-            }
-            matrix6(rows, &format!("{path}.stiffness_matrix_si"), v)
-        }
-        None => {
-            let mut d = [0.0; 6];
-            for (i, (k, val, unit)) in conv_k.iter().enumerate() {
-                match val {
-                    Some(x) => {
-                        v.positive(&format!("{path}.{k}"), *x, unit);
-                        d[i] = *x;
-                    }
-                    None => v.push(
-                        format!("{path}.{k}"),
-                        "is required unless stiffness_matrix_si is given (missing)",
-                    ),
-                }
-            }
-            Some(Matrix6::from_diagonal(&nalgebra::Vector6::from_row_slice(
-                &d,
-            )))
-        }
+        Some(rows) => matrix6(rows, &format!("{path}.stiffness_matrix_si"), v),
+        None => Some(Matrix6::from_diagonal(&nalgebra::Vector6::from_row_slice(
+            &d,
+        ))),
     };
     if let Some(k) = &stiffness {
         if v.len() == n0 {
@@ -358,16 +340,15 @@ fn validate_section(raw: &RawSection, path: &str, v: &mut Violations) -> Option<
             "kilogram metres",
         ),
     ];
+    let d = convenience_keys(
+        path,
+        &conv_m,
+        "mass_matrix_si",
+        raw.mass_matrix_si.is_some(),
+        v,
+    );
     let mass = match &raw.mass_matrix_si {
         Some(rows) => {
-            for (k, val, _) in conv_m.iter() {
-                if val.is_some() {
-                    v.push(
-                        format!("{path}.{k}"),
-                        "must not be given together with mass_matrix_si",
-                    );
-                }
-            }
             if raw.mass_axis_offset_m.is_some() {
                 v.push(
                     format!("{path}.mass_axis_offset_m"),
@@ -377,19 +358,6 @@ fn validate_section(raw: &RawSection, path: &str, v: &mut Violations) -> Option<
             matrix6(rows, &format!("{path}.mass_matrix_si"), v)
         }
         None => {
-            let mut d = [0.0; 4];
-            for (i, (k, val, unit)) in conv_m.iter().enumerate() {
-                match val {
-                    Some(x) => {
-                        v.positive(&format!("{path}.{k}"), *x, unit);
-                        d[i] = *x;
-                    }
-                    None => v.push(
-                        format!("{path}.{k}"),
-                        "is required unless mass_matrix_si is given (missing)",
-                    ),
-                }
-            }
             let off = match raw.mass_axis_offset_m {
                 Some(o) => {
                     v.finite_vec(&format!("{path}.mass_axis_offset_m"), &o, "metres");
@@ -775,4 +743,35 @@ pub fn validate(raw: &RawStructure, path: &str, v: &mut Violations) -> Option<St
         loads,
         static_solver: solver,
     })
+}
+
+/// The convenience keys of a section property that can instead be given as a full 6x6 matrix
+/// (`matrix_key`): with the matrix, each key given is a violation; without it, each must be a
+/// positive number. Returns their values (0 where missing or when the matrix is used).
+fn convenience_keys<const N: usize>(
+    path: &str,
+    keys: &[(&str, Option<f64>, &str); N],
+    matrix_key: &str,
+    matrix_given: bool,
+    v: &mut Violations,
+) -> [f64; N] {
+    let mut values = [0.0; N];
+    for (i, (k, val, unit)) in keys.iter().enumerate() {
+        match (val, matrix_given) {
+            (Some(_), true) => v.push(
+                format!("{path}.{k}"),
+                format!("must not be given together with {matrix_key}"),
+            ),
+            (Some(x), false) => {
+                v.positive(&format!("{path}.{k}"), *x, unit);
+                values[i] = *x;
+            }
+            (None, false) => v.push(
+                format!("{path}.{k}"),
+                format!("is required unless {matrix_key} is given (missing)"),
+            ),
+            (None, true) => {}
+        }
+    }
+    values
 }
