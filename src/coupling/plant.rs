@@ -518,19 +518,10 @@ impl CoupledPlant {
             }
             self.gather_loads();
             let st = self.structure.as_mut().expect("checked above");
-            for (l, n) in st.loads.force_a.iter_mut().zip(&st.loads_new.force_a) {
-                *l = if it == 1 {
-                    *n
-                } else {
-                    *l + (n - *l) * relaxation
-                };
-            }
-            for (l, n) in st.loads.moment_a.iter_mut().zip(&st.loads_new.moment_a) {
-                *l = if it == 1 {
-                    *n
-                } else {
-                    *l + (n - *l) * relaxation
-                };
+            if it == 1 {
+                copy_loads(&mut st.loads, &st.loads_new);
+            } else {
+                relax_loads(&mut st.loads, &st.loads_new, relaxation);
             }
             st.start.clone_from(&st.state);
             let solver = if it == 1 {
@@ -729,6 +720,26 @@ fn leading_segment_midpoints(grid: &[Vector3<f64>], m: usize, n: usize) -> Vec<V
     out
 }
 
+/// `loads += factor (new - loads)`, forces and moments.
+fn relax_loads(loads: &mut NodalLoads, new: &NodalLoads, factor: f64) {
+    for (l, n) in loads.force_a.iter_mut().zip(&new.force_a) {
+        *l += (n - *l) * factor;
+    }
+    for (l, n) in loads.moment_a.iter_mut().zip(&new.moment_a) {
+        *l += (n - *l) * factor;
+    }
+}
+
+/// The plant's view of an aerodynamic step error.
+fn aero_error(e: crate::aero::AeroStepError) -> StepError {
+    match e {
+        crate::aero::AeroStepError::Singular { .. } => StepError::AeroSingular,
+        _ => StepError::NonFinite {
+            stage: Stage::AeroSolve,
+        },
+    }
+}
+
 /// `dst = src` without allocating (the derived `clone_from` of `NodalLoads` reallocates).
 fn copy_loads(dst: &mut NodalLoads, src: &NodalLoads) {
     dst.force_a.copy_from_slice(&src.force_a);
@@ -795,12 +806,7 @@ impl Plant for CoupledPlant {
         self.controls_rad[..nc].copy_from_slice(&inputs.control_deflection_rad[..nc]);
         self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
         let flow = flow_state(&kin, t_s, inputs.gust);
-        let aero_info = self.uvlm.step(&flow, self.dt_s).map_err(|e| match e {
-            crate::aero::AeroStepError::Singular { .. } => StepError::AeroSingular,
-            _ => StepError::NonFinite {
-                stage: Stage::AeroSolve,
-            },
-        })?;
+        let aero_info = self.uvlm.step(&flow, self.dt_s).map_err(aero_error)?;
         let t2 = Instant::now();
 
         // Loads back to the beam. Strong coupling: re-solve the structure from the start of
@@ -813,13 +819,7 @@ impl Plant for CoupledPlant {
             let Some(st) = self.structure.as_mut() else {
                 break;
             };
-            let relaxation = self.coupling.relaxation;
-            for (l, n) in st.loads.force_a.iter_mut().zip(&st.loads_new.force_a) {
-                *l += (n - *l) * relaxation;
-            }
-            for (l, n) in st.loads.moment_a.iter_mut().zip(&st.loads_new.moment_a) {
-                *l += (n - *l) * relaxation;
-            }
+            relax_loads(&mut st.loads, &st.loads_new, self.coupling.relaxation);
             // `st.position_a` still holds the positions the lattice was last placed with.
             let scale = st.state.max_displacement_m().max(1e-9);
             let ts = Instant::now();
@@ -834,12 +834,7 @@ impl Plant for CoupledPlant {
             let ta = Instant::now();
             structure_ns += (ta - ts).as_nanos() as u64;
             self.place_lattices()?;
-            self.uvlm.resolve(&flow, self.dt_s).map_err(|e| match e {
-                crate::aero::AeroStepError::Singular { .. } => StepError::AeroSingular,
-                _ => StepError::NonFinite {
-                    stage: Stage::AeroSolve,
-                },
-            })?;
+            self.uvlm.resolve(&flow, self.dt_s).map_err(aero_error)?;
             aero_ns += ta.elapsed().as_nanos() as u64;
             self.gather_loads();
             if change < self.coupling.tolerance {
