@@ -5,8 +5,9 @@ use aeroplant::structure::{Beam, BeamState, BodyMotion, Newmark, NewmarkOptions,
 use nalgebra::Vector3;
 use std::path::Path;
 
-mod common;
-use common::counting_alloc::allocations_during;
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations_during;
 
 /// The step path's rule (common rules, "Step path"): the workspace is built once in
 /// `Newmark::new`, and neither a step nor a state snapshot by `clone_from` allocates. Reference:

@@ -7,8 +7,9 @@ use aeroplant::config;
 use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
 use std::path::Path;
 
-mod common;
-use common::counting_alloc::allocations_during;
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations_during;
 
 #[test]
 fn a_coupled_step_allocates_nothing() {

@@ -10,8 +10,9 @@
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
 
-mod common;
-use common::counting_alloc::allocations_during;
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations_during;
 
 /// The UVLM benchmark wing (`config/rect-wing-ar8.toml`, 8 x 32 panels), free wake of up to
 /// 60 rows with the horseshoe ending, from its steady state.

@@ -8,47 +8,14 @@
 //! rolled-up wake sheet of 32 spanwise × 160 rows of rings (the UVLM benchmark's wake, 8 × 32
 //! wing, chord 1 m, aspect ratio 8, row length = panel chord 0.125 m) and a random cloud.
 
-use aeroplant::aero::simd::{add_velocities, PointSlices, SegmentSlices, VelocitySlicesMut};
+use aeroplant::aero::simd::{add_velocities, PointSlices, SegmentSlices};
 use aeroplant::aero::treecode::{
     SegmentBuffer, SyntheticWake, Treecode, TreecodeError, DEFAULT_LEAF_SIZE, DEFAULT_THETA,
 };
 
-struct Vel {
-    u: Vec<f64>,
-    v: Vec<f64>,
-    w: Vec<f64>,
-}
-
-impl Vel {
-    fn zeros(n: usize) -> Self {
-        Self {
-            u: vec![0.0; n],
-            v: vec![0.0; n],
-            w: vec![0.0; n],
-        }
-    }
-    fn view(&mut self) -> VelocitySlicesMut<'_> {
-        VelocitySlicesMut {
-            u: &mut self.u,
-            v: &mut self.v,
-            w: &mut self.w,
-        }
-    }
-    /// Largest |a − b| over points divided by the largest |b|.
-    fn error_vs(&self, reference: &Vel) -> f64 {
-        let mut max_d: f64 = 0.0;
-        let mut max_v: f64 = 0.0;
-        for i in 0..self.u.len() {
-            let d = (self.u[i] - reference.u[i]).powi(2)
-                + (self.v[i] - reference.v[i]).powi(2)
-                + (self.w[i] - reference.w[i]).powi(2);
-            let v = reference.u[i].powi(2) + reference.v[i].powi(2) + reference.w[i].powi(2);
-            max_d = max_d.max(d.sqrt());
-            max_v = max_v.max(v.sqrt());
-        }
-        max_d / max_v
-    }
-}
+#[path = "common/velocities.rs"]
+mod velocities;
+use velocities::Vel;
 
 fn direct(segs: &SegmentSlices<'_>, targets: &PointSlices<'_>, rc: f64) -> Vel {
     let mut out = Vel::zeros(targets.len());

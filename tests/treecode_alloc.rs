@@ -7,8 +7,9 @@
 use aeroplant::aero::simd::VelocitySlicesMut;
 use aeroplant::aero::treecode::{SyntheticWake, Treecode, DEFAULT_LEAF_SIZE, DEFAULT_THETA};
 
-mod common;
-use common::counting_alloc::allocations_during;
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations_during;
 
 /// Construct once for the largest wake, then run `build` + `velocities` (single thread) and the
 /// caller-threaded path (`prepare_targets`, `split_outputs_two`, `evaluate_part`, `finish`, here

@@ -1,7 +1,7 @@
 //! The Biot–Savart segment kernels of `aero::simd` against closed forms and against each other.
 
 use aeroplant::aero::simd::{
-    add_velocities, add_velocities_f32, add_velocities_scalar, PointSlices, VelocitySlicesMut,
+    add_velocities, add_velocities_f32, add_velocities_scalar, PointSlices,
 };
 use aeroplant::aero::treecode::SegmentBuffer;
 use std::f64::consts::PI;
@@ -16,34 +16,9 @@ impl Rng {
     }
 }
 
-struct Vel {
-    u: Vec<f64>,
-    v: Vec<f64>,
-    w: Vec<f64>,
-}
-impl Vel {
-    fn zeros(n: usize) -> Self {
-        Self {
-            u: vec![0.0; n],
-            v: vec![0.0; n],
-            w: vec![0.0; n],
-        }
-    }
-    fn view(&mut self) -> VelocitySlicesMut<'_> {
-        VelocitySlicesMut {
-            u: &mut self.u,
-            v: &mut self.v,
-            w: &mut self.w,
-        }
-    }
-    fn norm(&self, i: usize) -> f64 {
-        (self.u[i].powi(2) + self.v[i].powi(2) + self.w[i].powi(2)).sqrt()
-    }
-    fn diff(&self, o: &Vel, i: usize) -> f64 {
-        ((self.u[i] - o.u[i]).powi(2) + (self.v[i] - o.v[i]).powi(2) + (self.w[i] - o.w[i]).powi(2))
-            .sqrt()
-    }
-}
+#[path = "common/velocities.rs"]
+mod velocities;
+use velocities::Vel;
 
 /// Random cloud: 600 segments in a unit cube, 203 targets (not a multiple of any lane count, so
 /// the masked tails are exercised), a tenth of them placed exactly on segment end points, on a

@@ -7,8 +7,9 @@
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::plant_io::{GustCommand, GustKind};
 
-mod common;
-use common::counting_alloc::allocations_during;
+#[path = "common/counting_alloc.rs"]
+mod counting_alloc;
+use counting_alloc::allocations_during;
 
 #[test]
 fn step_path_does_not_allocate() {

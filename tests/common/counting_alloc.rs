@@ -1,3 +1,5 @@
+#![allow(dead_code)] // not every binary uses every helper
+
 //! A counting global allocator for the allocation-free tests of the step paths. Including this
 //! module installs it for the whole test binary; [`allocations_during`] counts the allocations
 //! (and reallocations) every thread makes while a closure runs, so worker threads are caught
