@@ -285,11 +285,11 @@ fn write_vtk(dir: &std::path::Path, plant: &CoupledPlant, step: u64) -> anyhow::
     for s in 0..uvlm.surface_count() {
         let name = uvlm.surface_name(s);
         let (m, n) = uvlm.grid_shape(s);
-        let grid = lattice_points(plant, s);
+        let grid = plant.current_grid_a(s);
         vtk::write_grid(
             &dir.join(format!("{name}_lattice_{step:06}.vtk")),
             &format!("{name} lattice, step {step}"),
-            &grid,
+            grid,
             m + 1,
             n + 1,
             "circulation_m2_s",
@@ -327,12 +327,6 @@ fn write_vtk(dir: &std::path::Path, plant: &CoupledPlant, step: u64) -> anyhow::
         )?;
     }
     Ok(())
-}
-
-/// The current lattice of surface `s`: the deformed grid of an attached surface, the reference
-/// grid of a rigid one.
-fn lattice_points(plant: &CoupledPlant, s: usize) -> Vec<nalgebra::Vector3<f64>> {
-    plant.current_grid_a(s).to_vec()
 }
 
 /// Marches the plant with the config's prescribed motion and no IPC.

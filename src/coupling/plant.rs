@@ -170,14 +170,14 @@ pub struct CoupledPlant {
 fn time_step_s(coupling: &CouplingConfig, flight: &Flight, uvlm: &Uvlm) -> f64 {
     let (m, n) = uvlm.grid_shape(0);
     let grid = uvlm.reference_grid_a(0);
-    // Root strip: the middle column of a mirrored surface, the first otherwise; take the
-    // longest chordwise panel edge of the first column as a robust Δc.
-    let _ = n;
+    let cols = n + 1;
+    // The root strip: the grid column nearest the plane of symmetry y = 0.
+    let root = (0..cols)
+        .min_by(|&a, &b| grid[a].y.abs().total_cmp(&grid[b].y.abs()))
+        .unwrap_or(0);
+    // Its longest chordwise panel edge (equal to the others with uniform spacing).
     let panel_chord = (0..m)
-        .map(|i| {
-            let cols = grid.len() / (m + 1);
-            (grid[(i + 1) * cols] - grid[i * cols]).norm()
-        })
+        .map(|i| (grid[(i + 1) * cols + root] - grid[i * cols + root]).norm())
         .fold(0.0, f64::max);
     match coupling.time_step {
         Some(TimeStep::Seconds(dt)) => dt,
