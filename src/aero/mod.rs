@@ -252,8 +252,6 @@ pub(crate) struct BoundSegment {
     plus: usize,
     /// Ring with the segment in its negative sense, or `usize::MAX`.
     minus: usize,
-    surface: usize,
-    chordwise: bool,
 }
 
 /// The unsteady vortex-lattice model of all lifting surfaces of a configuration.
@@ -401,8 +399,8 @@ impl Uvlm {
         }
         let k_total = offset;
         let mut bound_info = Vec::new();
-        for (si, s) in surfaces.iter().enumerate() {
-            non_penetration::enumerate_bound_segments(si, s.m, s.n, s.ring_offset, &mut bound_info);
+        for s in &surfaces {
+            non_penetration::enumerate_bound_segments(s.m, s.n, s.ring_offset, &mut bound_info);
         }
         let wake_seg_cap: usize = surfaces
             .iter()
@@ -415,6 +413,7 @@ impl Uvlm {
             .max(k_total);
         let legs_cap: usize = surfaces.iter().map(|s| s.n + 1).sum();
         let bound_info_len = bound_info.len();
+        let shapes: Vec<(usize, usize)> = surfaces.iter().map(|s| (s.m, s.n)).collect();
         let deflection_rad = vec![0.0; controls.len()];
         let mut uvlm = Self {
             air_density_kg_m3: flight.air_density_kg_m3,
@@ -441,7 +440,7 @@ impl Uvlm {
             strip_segs: Segments::with_capacity(2 * cfg.wake_rows + 4),
             legs: Vec::with_capacity(legs_cap),
             horseshoe_dir: [1.0, 0.0, 0.0],
-            solver: non_penetration::Solver::new(k_total),
+            solver: non_penetration::Solver::new(&shapes),
             air_colloc: vec![[0.0; 3]; k_total],
             wake_colloc: vec![[0.0; 3]; k_total],
             points: vec![[0.0; 3]; max_points],
@@ -460,6 +459,7 @@ impl Uvlm {
                 cfg.threads,
             ),
         };
+        uvlm.solver.set_reuse(cfg.reuse_factors);
         // Assemble once now so that degenerate geometry is reported at construction.
         uvlm.update_geometry().map_err(|e| uvlm.describe(e))?;
         for s in &mut uvlm.surfaces {
@@ -738,6 +738,12 @@ impl Uvlm {
     /// Whether the treecode ([`treecode`]) gives the wake's velocities on the step path (at
     /// the collocation points, and at the wake points of a free wake) once the field holds
     /// `treecode_min_segments` segments.
+    /// Counters of the unsteady non-penetration solve (factorisations, solves by refinement on
+    /// earlier factors, refinement iterations) since construction.
+    pub fn solver_stats(&self) -> non_penetration::SolverStats {
+        self.solver.stats()
+    }
+
     pub fn treecode_active(&self) -> bool {
         self.uses_treecode()
     }

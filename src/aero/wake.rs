@@ -517,6 +517,10 @@ impl WakeAccel {
             pair: (threads >= 2).then(WorkerPair::new),
         }
     }
+    /// The persistent second worker, if the step runs on two threads.
+    pub(crate) fn pair_mut(&mut self) -> Option<&mut WorkerPair> {
+        self.pair.as_mut()
+    }
     /// Number of threads the step runs on.
     pub(crate) fn threads(&self) -> usize {
         if self.pair.is_some() {
@@ -760,7 +764,7 @@ impl WorkerPair {
 
     /// Runs `job` on the worker and `mine` on the calling thread at once; returns when both are
     /// done. Without a worker thread (it failed to start) both run here, one after the other.
-    fn run(&mut self, job: &mut (dyn FnMut() + Send), mine: impl FnOnce()) {
+    pub(crate) fn run(&mut self, job: &mut (dyn FnMut() + Send), mine: impl FnOnce()) {
         if self.handle.is_none() {
             mine();
             job();

@@ -139,6 +139,10 @@ pub struct RawAero {
     pub treecode_min_segments: Option<usize>,
     /// Threads of the aerodynamic step, 1 or 2 (default 1). Results are bit-identical.
     pub threads: Option<usize>,
+    /// Keep the influence matrix's LU factors across geometry changes and solve by iterative
+    /// refinement on them, refactorising only when they no longer contract fast (default true;
+    /// see [`crate::aero::non_penetration::Solver`]). False refactorises at every change.
+    pub reuse_factors: Option<bool>,
 }
 
 /// A validated planform station.
@@ -196,6 +200,8 @@ pub struct AeroConfig {
     pub treecode_min_segments: usize,
     /// Threads of the aerodynamic step (1 or 2).
     pub threads: usize,
+    /// Reuse LU factors across geometry changes (iterative refinement).
+    pub reuse_factors: bool,
 }
 
 /// Default of `wake_rows`.
@@ -435,6 +441,7 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
             .treecode_min_segments
             .unwrap_or(DEFAULT_TREECODE_MIN_SEGMENTS),
         threads,
+        reuse_factors: raw.reuse_factors.unwrap_or(true),
     })
 }
 
