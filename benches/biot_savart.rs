@@ -94,7 +94,16 @@ fn main() {
     let t_simd = best_of(7, || run(1));
     let t_f32 = best_of(7, || run(2));
 
-    let lanes_used = if avx2 && fma { 4.0 } else { 2.0 };
+    // The width pulp's runtime dispatch picked (the crate enables pulp's x86-v4 level, so an
+    // AVX-512 machine runs 8 f64 lanes).
+    struct Lanes;
+    impl pulp::WithSimd for Lanes {
+        type Output = usize;
+        fn with_simd<S: pulp::Simd>(self, _simd: S) -> usize {
+            core::mem::size_of::<S::f64s>() / 8
+        }
+    }
+    let lanes_used = arch.dispatch(Lanes) as f64;
     let ghz = mhz / 1000.0;
     let peak_used = ghz * 2.0 * lanes_used * 2.0;
     let peak_512 = if avx512 {
@@ -104,7 +113,7 @@ fn main() {
     };
     println!("CPU: {model}, {mhz:.0} MHz nominal; avx2 {avx2}, fma {fma}, avx512f {avx512}");
     println!(
-        "pulp dispatch: {} f64 lanes (pulp's default x86-v3 level; AVX-512 would need its x86-v4 feature)",
+        "pulp dispatch: {} f64 lanes (avx2 {avx2}, fma {fma})",
         lanes_used
     );
     println!(

@@ -16,7 +16,7 @@
 //!
 //! Run: `cargo bench --bench plant_step` (a few minutes). `PLANT_STEP_STEPS=N` changes the
 //! timed steps per case (default 2000 for (a) and (b), at most 300 for (c));
-//! `PLANT_STEP_CASES=a` (any of `abc`) runs only those cases; `PLANT_STEP_A_SET=key=value,...`
+//! `PLANT_STEP_CASES=a` (any of `abc`; `B` is (b') alone) runs only those cases; `PLANT_STEP_A_SET=key=value,...`
 //! adds `--set`-style overrides to case (a) (e.g. `aero.threads=1`).
 
 use aeroplant::aero::{FlowState, Uvlm};
@@ -47,6 +47,18 @@ fn report(name: &str, mut t_ms: Vec<f64>, dt_ms: f64) {
         p999 / dt_ms,
         max / dt_ms
     );
+}
+
+/// CPU time of this process (all threads), s: with the machine shared, the CPU time per step
+/// is the load-independent measure of the work done (wall time is what the deadline sees).
+fn process_cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid timespec for the call to write.
+    unsafe { libc::clock_gettime(libc::CLOCK_PROCESS_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
 /// Times `steps` coupled steps after `warm` untimed ones.
@@ -83,6 +95,7 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
     }
     let mut t = Vec::with_capacity(steps);
     let (mut aero_ns, mut struct_ns) = (0u64, 0u64);
+    let cpu0 = process_cpu_s();
     for k in 0..steps {
         let t0 = Instant::now();
         if let Err(e) = plant.step(&inputs, &mut out) {
@@ -92,14 +105,16 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
         aero_ns += out.stage_times.aero_solve_ns;
         struct_ns += out.stage_times.structure_ns;
     }
+    let cpu_ms = (process_cpu_s() - cpu0) / steps as f64 * 1e3;
     let u = plant.uvlm();
     println!(
-        "{name}: built in {build_s:.2} s; wake rows {:?}; treecode {}, threads {}; mean aero {:.3} ms, structure {:.3} ms",
+        "{name}: built in {build_s:.2} s; wake rows {:?}; treecode {}, threads {}; mean aero {:.3} ms, structure {:.3} ms; CPU {cpu_ms:.3} ms/step (all threads); solver {:?}",
         (0..u.surface_count()).map(|s| u.wake_rows(s)).collect::<Vec<_>>(),
         u.treecode_active(),
         u.threads(),
         aero_ns as f64 / steps as f64 * 1e-6,
-        struct_ns as f64 / steps as f64 * 1e-6
+        struct_ns as f64 / steps as f64 * 1e-6,
+        u.solver_stats()
     );
     report(name, t, dt_ms);
 }
@@ -220,6 +235,8 @@ fn main() {
             100,
             steps,
         );
+    }
+    if want('b') || want('B') {
         coupled(
             "(b') same, treecode on, 2 threads",
             "config/hale-wing.toml",

@@ -53,7 +53,14 @@ impl Uvlm {
             }
         };
         let q = 0.5 * rho * speed * speed;
-        let bv = &self.solver.bound_velocity;
+        // Velocity the bound rings induce at every collocation point (3k × k times k, one
+        // matrix–vector product).
+        {
+            let bv = faer::MatRef::from_row_major_slice(&self.solver.bound_velocity, 3 * k, k);
+            let g = faer::MatRef::from_column_major_slice(&self.gamma, k, 1);
+            let out = faer::MatMut::from_column_major_slice_mut(&mut self.bound_induced, 3 * k, 1);
+            faer::linalg::matmul::matmul(out, faer::Accum::Replace, bv, g, 1.0, faer::Par::Seq);
+        }
         let gamma = &self.gamma;
         for (si, s) in self.surfaces.iter_mut().enumerate() {
             let (m, n) = (s.m, s.n);
@@ -68,19 +75,7 @@ impl Uvlm {
                     let kg = s.ring_offset + kl;
                     let mut v: P3 = add(self.air_colloc[kg], self.wake_colloc[kg]);
                     for (comp, vc) in v.iter_mut().enumerate() {
-                        let row = &bv[(kg * 3 + comp) * k..(kg * 3 + comp + 1) * k];
-                        let mut acc = [0.0f64; 4];
-                        let chunks = k / 4;
-                        for ch in 0..chunks {
-                            for l in 0..4 {
-                                acc[l] += row[ch * 4 + l] * gamma[ch * 4 + l];
-                            }
-                        }
-                        let mut sum = acc[0] + acc[1] + acc[2] + acc[3];
-                        for l in chunks * 4..k {
-                            sum += row[l] * gamma[l];
-                        }
-                        *vc += sum;
+                        *vc += self.bound_induced[kg * 3 + comp];
                     }
                     let g = gamma[kg];
                     let g_front = if i > 0 { gamma[kg - n] } else { 0.0 };

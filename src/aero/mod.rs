@@ -289,6 +289,9 @@ pub struct Uvlm {
     air_colloc: Vec<P3>,
     /// Velocity induced by all wakes at each collocation point.
     wake_colloc: Vec<P3>,
+    /// Velocity the bound rings induce at each collocation point for the loads, `3k`
+    /// (`kg * 3 + c`).
+    bound_induced: Vec<f64>,
     /// Scratch for evaluation points.
     points: Vec<P3>,
     point_velocity: Vec<P3>,
@@ -443,6 +446,7 @@ impl Uvlm {
             solver: non_penetration::Solver::new(&shapes),
             air_colloc: vec![[0.0; 3]; k_total],
             wake_colloc: vec![[0.0; 3]; k_total],
+            bound_induced: vec![0.0; 3 * k_total],
             points: vec![[0.0; 3]; max_points],
             point_velocity: vec![[0.0; 3]; max_points],
             last_flow: None,

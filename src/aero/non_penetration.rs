@@ -27,6 +27,9 @@ use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::lu::partial_pivoting::{factor, solve};
 use faer::{MatMut, MatRef, Par};
 
+/// Lanes of the vectorised clearance pre-test.
+const LANES: usize = 8;
+
 /// Relative distance below which a collocation point counts as lying on a segment.
 const ON_SEGMENT_TOL: f64 = 1e-9;
 
@@ -123,6 +126,9 @@ pub struct Solver {
     colloc: Vec<P3>,
     normal: Vec<P3>,
     clearance: Clearance,
+    /// The full clearance test has passed once (at construction); later assemblies test each
+    /// point against its own and the neighbouring rings' segments only.
+    clearance_checked: bool,
     /// Row scratch of the calling thread and of the worker.
     scratch: [RowScratch; 2],
     stats: SolverStats,
@@ -201,6 +207,7 @@ impl Solver {
                 mz: vec![0.0; ns],
                 h2: vec![0.0; ns],
             },
+            clearance_checked: false,
             scratch: [row(), row()],
             stats: SolverStats::default(),
         }
@@ -393,6 +400,9 @@ struct RowInput<'a> {
     colloc: &'a [P3],
     normal: &'a [P3],
     clearance: &'a Clearance,
+    /// Test every collocation point against every bound segment (else only the segments of
+    /// its own ring and the eight around it).
+    full_clearance: bool,
     k: usize,
 }
 
@@ -415,28 +425,28 @@ fn assemble_rows(
     for (r, kg) in rows.enumerate() {
         let p = inp.colloc[kg];
         let nrm = inp.normal[kg];
-        // Degenerate geometry: the point on a bound segment (exact test only inside the sphere
-        // on the segment; the count is branch-free so that it vectorises).
-        let near: usize = (0..ns)
-            .map(|i| {
-                let (dx, dy, dz) = (p[0] - c.mx[i], p[1] - c.my[i], p[2] - c.mz[i]);
-                usize::from(dx * dx + dy * dy + dz * dz <= c.h2[i])
-            })
-            .sum();
-        if near > 0 {
-            let s = inp.segs;
-            for i in 0..ns {
-                let a = [s.xa[i], s.ya[i], s.za[i]];
-                let b = [s.xb[i], s.yb[i], s.zb[i]];
-                let l0 = norm(sub(b, a));
-                if norm(sub(p, a)) + norm(sub(p, b)) - l0 <= ON_SEGMENT_TOL * l0 {
-                    return Err(kg);
-                }
-            }
+        let l = inp
+            .layout
+            .iter()
+            .find(|l| (l.ring_offset..l.ring_offset + l.m * l.n).contains(&kg))
+            .copied()
+            .unwrap_or(inp.layout[0]);
+        let on_segment = if inp.full_clearance {
+            on_any_segment(inp.segs, c, p, ns)
+        } else {
+            on_neighbour_segment(inp.segs, &l, kg - l.ring_offset, p)
+        };
+        if on_segment {
+            return Err(kg);
         }
         biot_savart::unit_velocities(inp.model, inp.segs, p, &mut sc.vx, &mut sc.vy, &mut sc.vz);
-        for i in 0..ns {
-            sc.d[i] = sc.vx[i] * nrm[0] + sc.vy[i] * nrm[1] + sc.vz[i] * nrm[2];
+        for (((d, x), y), z) in sc.d[..ns]
+            .iter_mut()
+            .zip(&sc.vx[..ns])
+            .zip(&sc.vy[..ns])
+            .zip(&sc.vz[..ns])
+        {
+            *d = x * nrm[0] + y * nrm[1] + z * nrm[2];
         }
         let row = &mut aic[r * k..(r + 1) * k];
         let bvr = &mut bv[r * 3 * k..(r + 1) * 3 * k];
@@ -454,6 +464,67 @@ fn assemble_rows(
         }
     }
     Ok(())
+}
+
+/// `|p − a| + |p − b| − l ≤ τ l` for segment `i`.
+#[inline]
+fn on_segment(s: &biot_savart::Segments, i: usize, p: P3) -> bool {
+    let a = [s.xa[i], s.ya[i], s.za[i]];
+    let b = [s.xb[i], s.yb[i], s.zb[i]];
+    let l0 = norm(sub(b, a));
+    norm(sub(p, a)) + norm(sub(p, b)) - l0 <= ON_SEGMENT_TOL * l0
+}
+
+/// Whether `p` lies on any bound segment. The pre-test keeps the smallest `d² − h²` per lane
+/// (`d` the distance to a segment's midpoint, `h²` its inflated squared half-length), branch-free
+/// so that it vectorises; the exact test runs only for the segments whose sphere holds `p`.
+fn on_any_segment(s: &biot_savart::Segments, c: &Clearance, p: P3, ns: usize) -> bool {
+    let mut closest = [f64::INFINITY; LANES];
+    let (mx, my, mz, h2) = (&c.mx[..ns], &c.my[..ns], &c.mz[..ns], &c.h2[..ns]);
+    for (((xs, ys), zs), hs) in mx
+        .chunks(LANES)
+        .zip(my.chunks(LANES))
+        .zip(mz.chunks(LANES))
+        .zip(h2.chunks(LANES))
+    {
+        for l in 0..xs.len() {
+            let (dx, dy, dz) = (p[0] - xs[l], p[1] - ys[l], p[2] - zs[l]);
+            closest[l] = closest[l].min(dx * dx + dy * dy + dz * dz - hs[l]);
+        }
+    }
+    if closest.iter().all(|&x| x > 0.0) {
+        return false;
+    }
+    (0..ns).any(|i| {
+        let (dx, dy, dz) = (p[0] - c.mx[i], p[1] - c.my[i], p[2] - c.mz[i]);
+        !(dx * dx + dy * dy + dz * dz > c.h2[i]) && on_segment(s, i, p)
+    })
+}
+
+/// Whether `p`, the collocation point of ring `kl` of surface `l`, lies on a segment of its own
+/// ring or of the (up to) eight rings around it: where a distorted, folded or deflected lattice
+/// puts a point on a segment. A point reaching a distant segment needs a lattice folded through
+/// itself, which the full test at construction and the solve's finiteness and pivot checks
+/// report.
+fn on_neighbour_segment(s: &biot_savart::Segments, l: &SurfaceLayout, kl: usize, p: P3) -> bool {
+    let (m, n, o) = (l.m, l.n, l.seg_offset);
+    let (i, j) = (kl / n, kl % n);
+    let span = |i: usize, j: usize| o + i * n + j;
+    let chord = |i: usize, g: usize| o + (m + 1) * n + i * (n + 1) + g;
+    for ii in i.saturating_sub(1)..(i + 2).min(m) {
+        for jj in j.saturating_sub(1)..(j + 2).min(n) {
+            let ring = [
+                span(ii, jj),
+                span(ii + 1, jj),
+                chord(ii, jj),
+                chord(ii, jj + 1),
+            ];
+            if ring.into_iter().any(|seg| on_segment(s, seg, p)) {
+                return true;
+            }
+        }
+    }
+    false
 }
 
 /// Ring values of one surface from its segment values `v`: ring `(i, j)` takes
@@ -559,7 +630,9 @@ impl Uvlm {
                 sv.colloc[o..o + s.m * s.n].copy_from_slice(&s.rings.colloc);
                 sv.normal[o..o + s.m * s.n].copy_from_slice(&s.rings.normal);
             }
-            sv.prepare_clearance(&self.bound_segs);
+            if !sv.clearance_checked {
+                sv.prepare_clearance(&self.bound_segs);
+            }
         }
         let sv = &mut self.solver;
         let input = RowInput {
@@ -569,6 +642,7 @@ impl Uvlm {
             colloc: &sv.colloc,
             normal: &sv.normal,
             clearance: &sv.clearance,
+            full_clearance: !sv.clearance_checked,
             k,
         };
         let [scratch_main, scratch_worker] = &mut sv.scratch;
@@ -602,6 +676,7 @@ impl Uvlm {
             return Err(AeroStepError::CollocationOnSegment { surface, panel });
         }
         let sv = &mut self.solver;
+        sv.clearance_checked = true;
         if !sv.aic.iter().all(|x| x.is_finite()) {
             return Err(AeroStepError::NonFinite {
                 stage: AeroStage::Solve,
@@ -777,6 +852,7 @@ impl Clone for Solver {
             colloc: self.colloc.clone(),
             normal: self.normal.clone(),
             clearance: self.clearance.clone(),
+            clearance_checked: self.clearance_checked,
             scratch: self.scratch.clone(),
             stats: self.stats,
         }
