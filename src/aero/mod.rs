@@ -464,6 +464,7 @@ impl Uvlm {
             ),
         };
         uvlm.solver.set_reuse(cfg.reuse_factors);
+        uvlm.accel.set_topology_steps(cfg.treecode_topology_steps);
         // Assemble once now so that degenerate geometry is reported at construction.
         uvlm.update_geometry().map_err(|e| uvlm.describe(e))?;
         for s in &mut uvlm.surfaces {

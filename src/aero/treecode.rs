@@ -534,6 +534,11 @@ struct SourceTree {
     core_param: Vec<f64>,
     per_segment_core: bool,
     built: bool,
+    /// Topology (permutation and nodes) kept for reuse: for `topo_n` segments in groups of
+    /// `topo_g`, used by `topo_age` builds so far.
+    topo_n: usize,
+    topo_g: usize,
+    topo_age: u32,
 }
 
 /// The target side: targets in tree order and the leaves (groups) of their tree.
@@ -543,6 +548,9 @@ struct TargetTree {
     perm: Vec<u32>,
     nodes: Vec<Node>,
     leaves: Vec<u32>,
+    /// Topology kept for reuse: for `topo_n` targets, used by `topo_age` preparations so far.
+    topo_n: usize,
+    topo_age: u32,
 }
 
 /// Barnes–Hut treecode over vortex segments (module docs). Build once per step with
@@ -555,9 +563,34 @@ pub struct Treecode {
     max_targets: usize,
     f32_theta: f64,
     f32_far: bool,
+    /// Builds (and target preparations) that share one tree topology (1: rebuild every time).
+    topology_steps: u32,
     src: SourceTree,
     tgt: TargetTree,
     out_sorted: [Vec<f64>; 3],
+}
+
+/// A copy of the same capacities and settings that carries the tree topology (the partition
+/// reused by [`Treecode::set_topology_steps`]), so that a copied plant continues exactly as the
+/// original; everything else is rebuilt from the geometry at the next build.
+impl Clone for Treecode {
+    fn clone(&self) -> Self {
+        let mut c = Treecode::with_capacities(self.max_segments, self.max_targets, self.leaf_size);
+        c.f32_theta = self.f32_theta;
+        c.f32_far = self.f32_far;
+        c.topology_steps = self.topology_steps;
+        c.src.perm.clone_from(&self.src.perm);
+        c.src.nodes.clone_from(&self.src.nodes);
+        c.src.topo_n = self.src.topo_n;
+        c.src.topo_g = self.src.topo_g;
+        c.src.topo_age = self.src.topo_age;
+        c.tgt.perm.clone_from(&self.tgt.perm);
+        c.tgt.nodes.clone_from(&self.tgt.nodes);
+        c.tgt.leaves.clone_from(&self.tgt.leaves);
+        c.tgt.topo_n = self.tgt.topo_n;
+        c.tgt.topo_age = self.tgt.topo_age;
+        c
+    }
 }
 
 impl Treecode {
@@ -578,6 +611,7 @@ impl Treecode {
             max_targets: 0,
             f32_theta: DEFAULT_F32_THETA,
             f32_far: DEFAULT_F32_FAR_FIELD,
+            topology_steps: 1,
             src: SourceTree {
                 segs: SegmentBuffer::default(),
                 key: [Vec::new(), Vec::new(), Vec::new()],
@@ -588,12 +622,17 @@ impl Treecode {
                 core_param: Vec::new(),
                 per_segment_core: false,
                 built: false,
+                topo_n: 0,
+                topo_g: 0,
+                topo_age: 0,
             },
             tgt: TargetTree {
                 pts: [Vec::new(), Vec::new(), Vec::new()],
                 perm: Vec::new(),
                 nodes: Vec::new(),
                 leaves: Vec::new(),
+                topo_n: 0,
+                topo_age: 0,
             },
             out_sorted: [Vec::new(), Vec::new(), Vec::new()],
         };
@@ -651,6 +690,24 @@ impl Treecode {
     /// `F32_FAR_FLUSH` = 16 cells added into f64), or f64 throughout.
     pub fn set_f32_far_field(&mut self, on: bool) {
         self.f32_far = on;
+    }
+
+    /// Reuses a tree's topology (the k-d partition: which segments, or targets, share a cell)
+    /// for `steps` consecutive builds (target preparations) of the same count before
+    /// partitioning afresh; 0 or 1 partitions at every build. A lattice wake is stored in a
+    /// fixed order (row, column) whose positions move little from one step to the next, so the
+    /// old partition still groups neighbours; the cells' centres, radii, boxes and moments are
+    /// always recomputed from the current geometry, so the acceptance test, and with it the
+    /// accuracy, is that of a fresh build: only the efficiency drifts, slowly, until the next
+    /// partition. The schedule counts builds only, so results stay deterministic and the
+    /// same whatever the thread count.
+    pub fn set_topology_steps(&mut self, steps: u32) {
+        self.topology_steps = steps.max(1);
+    }
+
+    /// Builds (target preparations) that share one topology.
+    pub fn topology_steps(&self) -> u32 {
+        self.topology_steps
     }
 
     /// Whether the far field runs in f32.
@@ -768,41 +825,50 @@ impl Treecode {
             });
         }
         s.built = false;
-        s.perm.clear();
-        s.perm.extend(0..n_groups as u32);
-        for d in 0..3 {
-            s.key[d].clear();
-        }
-        let inv = 0.5 / g as f64;
-        for q in 0..n_groups {
-            let (mut kx, mut ky, mut kz) = (0.0, 0.0, 0.0);
-            for k in q * g..(q + 1) * g {
-                kx += segments.x1[k] + segments.x2[k];
-                ky += segments.y1[k] + segments.y2[k];
-                kz += segments.z1[k] + segments.z2[k];
+        let reuse =
+            s.topo_age > 0 && s.topo_age < self.topology_steps && s.topo_n == n && s.topo_g == g;
+        if reuse {
+            s.topo_age += 1;
+        } else {
+            s.perm.clear();
+            s.perm.extend(0..n_groups as u32);
+            for d in 0..3 {
+                s.key[d].clear();
             }
-            s.key[0].push(kx * inv);
-            s.key[1].push(ky * inv);
-            s.key[2].push(kz * inv);
-        }
-        s.nodes.clear();
-        s.cells.clear();
-        s.cells32.clear();
-        if n_groups > 0 {
-            let [kx, ky, kz] = &s.key;
-            build_kd(
-                &mut s.nodes,
-                &mut s.perm,
-                [kx, ky, kz],
-                0,
-                n_groups,
-                leaf_groups,
-            );
-        }
-        // Node ranges from groups to segments.
-        for node in &mut s.nodes {
-            node.start *= g as u32;
-            node.end *= g as u32;
+            let inv = 0.5 / g as f64;
+            for q in 0..n_groups {
+                let (mut kx, mut ky, mut kz) = (0.0, 0.0, 0.0);
+                for k in q * g..(q + 1) * g {
+                    kx += segments.x1[k] + segments.x2[k];
+                    ky += segments.y1[k] + segments.y2[k];
+                    kz += segments.z1[k] + segments.z2[k];
+                }
+                s.key[0].push(kx * inv);
+                s.key[1].push(ky * inv);
+                s.key[2].push(kz * inv);
+            }
+            s.nodes.clear();
+            s.cells.clear();
+            s.cells32.clear();
+            if n_groups > 0 {
+                let [kx, ky, kz] = &s.key;
+                build_kd(
+                    &mut s.nodes,
+                    &mut s.perm,
+                    [kx, ky, kz],
+                    0,
+                    n_groups,
+                    leaf_groups,
+                );
+            }
+            // Node ranges from groups to segments.
+            for node in &mut s.nodes {
+                node.start *= g as u32;
+                node.end *= g as u32;
+            }
+            s.topo_n = n;
+            s.topo_g = g;
+            s.topo_age = 1;
         }
         // Segments in tree order, each group's segments in their given order.
         s.segs.clear();
@@ -1000,24 +1066,31 @@ impl Treecode {
             }
         }
         let t = &mut self.tgt;
-        t.perm.clear();
-        t.perm.extend(0..n as u32);
-        t.nodes.clear();
-        t.leaves.clear();
-        if n > 0 {
-            build_kd(
-                &mut t.nodes,
-                &mut t.perm,
-                [targets.x, targets.y, targets.z],
-                0,
-                n,
-                self.leaf_size,
-            );
-        }
-        for (ni, node) in t.nodes.iter().enumerate() {
-            if node.left == NO_CHILD {
-                t.leaves.push(ni as u32);
+        let reuse = t.topo_age > 0 && t.topo_age < self.topology_steps && t.topo_n == n;
+        if reuse {
+            t.topo_age += 1;
+        } else {
+            t.perm.clear();
+            t.perm.extend(0..n as u32);
+            t.nodes.clear();
+            t.leaves.clear();
+            if n > 0 {
+                build_kd(
+                    &mut t.nodes,
+                    &mut t.perm,
+                    [targets.x, targets.y, targets.z],
+                    0,
+                    n,
+                    self.leaf_size,
+                );
             }
+            for (ni, node) in t.nodes.iter().enumerate() {
+                if node.left == NO_CHILD {
+                    t.leaves.push(ni as u32);
+                }
+            }
+            t.topo_n = n;
+            t.topo_age = 1;
         }
         // Pre-order visits leaves left to right, so the leaves tile 0..n in order.
         for d in 0..3 {
@@ -1027,6 +1100,30 @@ impl Treecode {
         for &p in &t.perm {
             for d in 0..3 {
                 t.pts[d].push(src[d][p as usize]);
+            }
+        }
+        if reuse {
+            // The boxes (the acceptance test's distance) from the current points, children
+            // before parents (pre-order reversed).
+            for ni in (0..t.nodes.len()).rev() {
+                let node = t.nodes[ni];
+                let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+                if node.left == NO_CHILD {
+                    for i in node.start as usize..node.end as usize {
+                        for d in 0..3 {
+                            lo[d] = lo[d].min(t.pts[d][i]);
+                            hi[d] = hi[d].max(t.pts[d][i]);
+                        }
+                    }
+                } else {
+                    let (l, r) = (t.nodes[node.left as usize], t.nodes[node.right as usize]);
+                    for d in 0..3 {
+                        lo[d] = l.lo[d].min(r.lo[d]);
+                        hi[d] = l.hi[d].max(r.hi[d]);
+                    }
+                }
+                t.nodes[ni].lo = lo;
+                t.nodes[ni].hi = hi;
             }
         }
         for v in &mut self.out_sorted {

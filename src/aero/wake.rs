@@ -372,7 +372,7 @@ impl Uvlm {
         self.point_velocity[..np].fill([0.0; 3]);
         let use_tree = allow_tree && self.uses_treecode();
         let ns = self.wake_segs.len();
-        let tree = match self.accel.tree.as_mut() {
+        let tree = match self.accel.tree_colloc.as_mut() {
             Some(tw) if use_tree && ns >= tw.min_segments => Some(tw),
             _ => None,
         };
@@ -458,11 +458,16 @@ pub(crate) fn horseshoe_direction(flow: &FlowState) -> P3 {
 pub(crate) struct WakeAccel {
     /// Treecode of the free-wake roll-up (`None`: direct sum).
     tree: Option<TreeWork>,
+    /// Treecode of the wake's velocity at the collocation points: a second instance, so that
+    /// each keeps the topology of its own segment and target sets
+    /// ([`Treecode::set_topology_steps`]).
+    tree_colloc: Option<TreeWork>,
     /// Persistent second worker (`None`: one thread).
     pair: Option<WorkerPair>,
 }
 
 /// The treecode and its buffers.
+#[derive(Clone)]
 struct TreeWork {
     tc: Treecode,
     theta: f64,
@@ -514,7 +519,15 @@ impl WakeAccel {
         Self {
             tree: use_tree
                 .then(|| TreeWork::new(max_segments, max_targets, leaf_size, theta, min_segments)),
+            tree_colloc: use_tree
+                .then(|| TreeWork::new(max_segments, max_targets, leaf_size, theta, min_segments)),
             pair: (threads >= 2).then(WorkerPair::new),
+        }
+    }
+    /// Builds that share one treecode topology ([`Treecode::set_topology_steps`]).
+    pub(crate) fn set_topology_steps(&mut self, steps: u32) {
+        for tw in self.tree.iter_mut().chain(self.tree_colloc.iter_mut()) {
+            tw.tc.set_topology_steps(steps);
         }
     }
     /// The persistent second worker, if the step runs on two threads.
@@ -532,19 +545,12 @@ impl WakeAccel {
 }
 
 impl Clone for WakeAccel {
-    /// A fresh workspace of the same capacities (and a worker thread of its own); the contents
-    /// are scratch, rebuilt every step, so nothing else needs copying.
+    /// The same trees (with the topology they reuse, so that a copy continues exactly as the
+    /// original) and a worker thread of its own; the rest is scratch, rebuilt every step.
     fn clone(&self) -> Self {
         Self {
-            tree: self.tree.as_ref().map(|t| {
-                TreeWork::new(
-                    t.tc.max_segments(),
-                    t.tc.max_targets(),
-                    t.leaf_size,
-                    t.theta,
-                    t.min_segments,
-                )
-            }),
+            tree: self.tree.clone(),
+            tree_colloc: self.tree_colloc.clone(),
             pair: self.pair.as_ref().map(|_| WorkerPair::new()),
         }
     }

@@ -139,6 +139,10 @@ pub struct RawAero {
     pub treecode_min_segments: Option<usize>,
     /// Threads of the aerodynamic step, 1 or 2 (default 1). Results are bit-identical.
     pub threads: Option<usize>,
+    /// Builds that share one treecode topology (k-d partition) before it is partitioned
+    /// afresh, >= 1 (default [`DEFAULT_TREECODE_TOPOLOGY_STEPS`]; 1 = every build). Accuracy is
+    /// unaffected: cells are always recomputed from the current geometry.
+    pub treecode_topology_steps: Option<u32>,
     /// Keep the influence matrix's LU factors across geometry changes and solve by iterative
     /// refinement on them, refactorising only when they no longer contract fast (default true;
     /// see [`crate::aero::non_penetration::Solver`]). False refactorises at every change.
@@ -200,6 +204,8 @@ pub struct AeroConfig {
     pub treecode_min_segments: usize,
     /// Threads of the aerodynamic step (1 or 2).
     pub threads: usize,
+    /// Builds sharing one treecode topology.
+    pub treecode_topology_steps: u32,
     /// Reuse LU factors across geometry changes (iterative refinement).
     pub reuse_factors: bool,
 }
@@ -217,6 +223,11 @@ pub const DEFAULT_THREADS: usize = 1;
 /// Default of `treecode_min_segments`: below about two thousand segments the treecode's build
 /// costs what its far field saves, and the direct sum is exact.
 pub const DEFAULT_TREECODE_MIN_SEGMENTS: usize = 2048;
+/// Default of `treecode_topology_steps`: a wake moves a fraction of a panel per step, so ten
+/// steps of one partition cost little efficiency and save nine k-d partitions.
+pub const DEFAULT_TREECODE_TOPOLOGY_STEPS: u32 = 10;
+/// Largest `treecode_topology_steps` accepted.
+pub const MAX_TREECODE_TOPOLOGY_STEPS: u32 = 10_000;
 /// Largest treecode leaf accepted.
 pub const MAX_TREECODE_LEAF_SIZE: usize = 4096;
 
@@ -421,6 +432,15 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
         1,
         MAX_TREECODE_LEAF_SIZE,
     );
+    let treecode_topology_steps = raw
+        .treecode_topology_steps
+        .unwrap_or(DEFAULT_TREECODE_TOPOLOGY_STEPS);
+    v.count_in(
+        &format!("{path}.treecode_topology_steps"),
+        treecode_topology_steps as usize,
+        1,
+        MAX_TREECODE_TOPOLOGY_STEPS as usize,
+    );
     let threads = raw.threads.unwrap_or(DEFAULT_THREADS);
     v.count_in(&format!("{path}.threads"), threads, 1, 2);
     (v.len() == n0).then(|| AeroConfig {
@@ -441,6 +461,7 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
             .treecode_min_segments
             .unwrap_or(DEFAULT_TREECODE_MIN_SEGMENTS),
         threads,
+        treecode_topology_steps,
         reuse_factors: raw.reuse_factors.unwrap_or(true),
     })
 }
