@@ -54,12 +54,33 @@ impl Uvlm {
         };
         let q = 0.5 * rho * speed * speed;
         // Velocity the bound rings induce at every collocation point (3k × k times k, one
-        // matrix–vector product).
+        // matrix–vector product, its rows split over the two threads when the worker runs:
+        // each row is the same arithmetic on either thread).
         {
-            let bv = faer::MatRef::from_row_major_slice(&self.solver.bound_velocity, 3 * k, k);
-            let g = faer::MatRef::from_column_major_slice(&self.gamma, k, 1);
-            let out = faer::MatMut::from_column_major_slice_mut(&mut self.bound_induced, 3 * k, 1);
-            faer::linalg::matmul::matmul(out, faer::Accum::Replace, bv, g, 1.0, faer::Par::Seq);
+            let bv = &self.solver.bound_velocity;
+            let out = &mut self.bound_induced;
+            let gamma = &self.gamma;
+            let rows = |first: usize, out: &mut [f64]| {
+                let n = out.len();
+                let a = faer::MatRef::from_row_major_slice(&bv[first * k..(first + n) * k], n, k);
+                let g = faer::MatRef::from_column_major_slice(gamma, k, 1);
+                let o = faer::MatMut::from_column_major_slice_mut(out, n, 1);
+                faer::linalg::matmul::matmul(o, faer::Accum::Replace, a, g, 1.0, faer::Par::Seq);
+            };
+            match self.accel.pair_mut() {
+                Some(pair) if k >= 32 => {
+                    let r0 = 3 * k.div_ceil(2);
+                    let (o0, o1) = out.split_at_mut(r0);
+                    let mut o1 = Some(o1);
+                    let mut job = || {
+                        if let Some(o1) = o1.take() {
+                            rows(r0, o1);
+                        }
+                    };
+                    pair.run(&mut job, || rows(0, o0));
+                }
+                _ => rows(0, out),
+            }
         }
         let gamma = &self.gamma;
         for (si, s) in self.surfaces.iter_mut().enumerate() {
