@@ -385,7 +385,12 @@ impl Uvlm {
                 deflected: pf.grid.clone(),
                 rings,
                 ring_offset: offset,
-                wake: wake::Wake::new(cfg.wake_rows, n),
+                wake: wake::Wake::with_far_wake(
+                    cfg.wake_rows,
+                    cfg.far_wake_rows,
+                    cfg.far_wake_merge,
+                    n,
+                ),
                 reference_area_m2: ref_area,
                 reference_chord_m: ref_chord,
                 span_m: pf.span_m,
@@ -404,13 +409,15 @@ impl Uvlm {
         for (si, s) in surfaces.iter().enumerate() {
             non_penetration::enumerate_bound_segments(si, s.m, s.n, s.ring_offset, &mut bound_info);
         }
+        // Near and far rows share one grid per surface: every buffer is sized for both.
+        let wake_rows_total = cfg.wake_rows + cfg.far_wake_rows;
         let wake_seg_cap: usize = surfaces
             .iter()
-            .map(|s| (cfg.wake_rows + 1) * s.n + cfg.wake_rows * (s.n + 1))
+            .map(|s| (wake_rows_total + 1) * s.n + wake_rows_total * (s.n + 1))
             .sum();
         let max_points = surfaces
             .iter()
-            .map(|s| (cfg.wake_rows + 2) * (s.n + 1))
+            .map(|s| (wake_rows_total + 2) * (s.n + 1))
             .sum::<usize>()
             .max(k_total);
         let legs_cap: usize = surfaces.iter().map(|s| s.n + 1).sum();
@@ -425,7 +432,7 @@ impl Uvlm {
             cutoff_m: cfg.cutoff_distance_m,
             convection: cfg.wake_convection,
             horseshoe: cfg.wake_horseshoe,
-            max_rows: cfg.wake_rows,
+            max_rows: wake_rows_total,
             surfaces,
             controls,
             deflection_rad,
@@ -438,7 +445,7 @@ impl Uvlm {
             field_segs: Segments::with_capacity(bound_info.len() + wake_seg_cap),
             bound_info,
             wake_segs: Segments::with_capacity(wake_seg_cap),
-            strip_segs: Segments::with_capacity(2 * cfg.wake_rows + 4),
+            strip_segs: Segments::with_capacity(2 * wake_rows_total + 4),
             legs: Vec::with_capacity(legs_cap),
             horseshoe_dir: [1.0, 0.0, 0.0],
             solver: non_penetration::Solver::new(k_total),
@@ -745,16 +752,34 @@ impl Uvlm {
     pub fn threads(&self) -> usize {
         self.accel.threads()
     }
-    /// Most wake rows a surface keeps (configured `wake_rows`).
+    /// Most wake rows a surface keeps: the configured `wake_rows` full-resolution rows plus
+    /// `far_wake_rows` coarse ones.
     pub fn max_wake_rows(&self) -> usize {
         self.max_rows
     }
-    /// Wake rows kept by surface `s`.
+    /// Wake rows kept by surface `s`, near and far together (the rows of
+    /// [`Uvlm::wake_grid_a`]).
     pub fn wake_rows(&self, s: usize) -> usize {
         self.surfaces[s].wake.rows
     }
+    /// Coarse far-wake rows kept by surface `s` (the last ones of [`Uvlm::wake_grid_a`]); the
+    /// first `wake_rows(s) − far_wake_rows(s)` rows are the full-resolution near wake.
+    pub fn far_wake_rows(&self, s: usize) -> usize {
+        self.surfaces[s].wake.far_rows()
+    }
+    /// Near-wake rows the newest coarse far-wake row of surface `s` holds so far (1 to
+    /// `far_wake_merge`; 0 without a far-wake row).
+    pub fn newest_far_row_merged(&self, s: usize) -> usize {
+        let w = &self.surfaces[s].wake;
+        if w.far_rows() > 0 {
+            w.newest_merged
+        } else {
+            0
+        }
+    }
     /// Wake grid of surface `s` in a: `(rows + 1)(n + 1)` points, row 0 on the trailing edge of
-    /// the rings, index `r * (n + 1) + j`.
+    /// the rings, index `r * (n + 1) + j`; near-wake rows first, then the coarse far-wake rows
+    /// ([`Uvlm::far_wake_rows`]), all ordinary rings.
     pub fn wake_grid_a(&self, s: usize) -> &[Vector3<f64>] {
         let su = &self.surfaces[s];
         &su.wake.points[..(su.wake.rows + 1) * (su.n + 1)]

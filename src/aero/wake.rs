@@ -1,6 +1,6 @@
 //! The wake (Eq. (13) of the paper): shedding from the trailing edges, convection (frozen or
-//! free, forward Euler), truncation to the newest rows, the optional semi-infinite horseshoe
-//! ending and the far-field cut-off.
+//! free, forward Euler), truncation, the optional coarse far wake, the optional semi-infinite
+//! horseshoe ending and the far-field cut-off.
 //!
 //! Wake grid of a surface: `(rows + 1) × (n + 1)` points, row 0 on the trailing-edge segment
 //! of the last bound rings (a quarter panel chord behind the trailing edge), index
@@ -15,6 +15,41 @@
 //! leaves together with its closing segment. With the horseshoe ending the last row's closing
 //! segment is replaced by two semi-infinite legs along the free stream carrying its circulation,
 //! which restores the far wake that truncation removed.
+//!
+//! # Coarse far wake
+//!
+//! With `far_wake_rows > 0` the grid holds two parts: the near wake, ring rows
+//! `0..min(rows, wake_rows)`, one time step of wake each, and behind it up to `far_wake_rows`
+//! coarse rows, each made of up to `far_wake_merge` near-wake rows. The grid stays one
+//! structured sheet (a coarse ring is an ordinary ring whose chordwise sides are longer), so
+//! every reader of the wake — the wake and field segment sets, the roll-up targets, the steady
+//! strips folded into the influence matrix, the horseshoe legs, the VTK output, Kelvin's
+//! bookkeeping — sees the coarse rows without knowing of them. When a row leaves the near
+//! wake it is merged into the newest coarse row: the merged ring spans from the front edge of
+//! the row that left to the back edge of the coarse ring (the point row between them is
+//! removed), and carries, column by column, the area-weighted circulation
+//! `Γ = (Γ₁ A₁ + Γ₂ A₂) / (A₁ + A₂)` of the two rings it replaces. Applied once per absorbed
+//! row this is `Σ Γᵢ Aᵢ / Σ Aᵢ` over the merged rows (each weighted with its area when it was
+//! absorbed, the coarse ring with its current area). Once a coarse row holds `far_wake_merge`
+//! rows it is closed and the next row to leave the near wake opens a new one; beyond
+//! `far_wake_rows` coarse rows the oldest is dropped (or, with `wake_horseshoe`, the wake ends
+//! in the legs behind the oldest kept one).
+//!
+//! Why the area weighting: a vortex ring of circulation Γ is a constant-strength doublet panel
+//! of strength μ = Γ (Katz & Plotkin, *Low-Speed Aerodynamics*, 2nd ed., §10.4, the equivalence
+//! of the quadrilateral doublet panel and the vortex ring), and far from it the panel acts as a
+//! point doublet of moment `μ A n` (ibid., the far-field form of the doublet panel). Merging
+//! with `Σ Γᵢ Aᵢ / Σ Aᵢ` keeps the strip's dipole moment `Σ Γ A` exactly and so its far field
+//! to leading order, and leaves a strip of uniform circulation (a steady wake) unchanged. The
+//! paper only truncates its wake (Section III); this is the far-wake aggregation of the
+//! vortex-lattice literature built on that equivalence. Kelvin: the merged ring is closed; the
+//! spanwise vortex removed with the middle point row carried the jump `Γ₂ − Γ₁`, and the
+//! vortices at the merged ring's front and back edges change by `Γ − Γ₁` and `Γ₂ − Γ`, which
+//! sum to it: the total circulation of the kept spanwise vortices stays minus the bound
+//! circulation.
+//! Geometrically the merge is exact when the chordwise sides of the two rings are collinear
+//! (a prescribed planar wake); in a rolled-up wake it straightens each side over the merged
+//! length, which is the far wake's only approximation besides the averaged circulation.
 //!
 //! The segment of row 0 that lies on the bound trailing-edge segment is kept in the wake set
 //! (with the wake circulation and core), the bound one in the bound set: the pair is evaluated
@@ -33,17 +68,29 @@ use std::cell::UnsafeCell;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
 use std::sync::Arc;
 
-/// The wake of one surface.
+/// The wake of one surface: a near wake of full-resolution rows and, behind it, an optional
+/// coarse far wake (module docs, "Coarse far wake").
 #[derive(Debug, Clone)]
 pub struct Wake {
-    /// Rows currently kept.
+    /// Ring rows currently kept, near and far together.
     pub rows: usize,
+    /// Most ring rows kept: `near_max + far_max`.
     pub max_rows: usize,
     pub n: usize,
     /// `(max_rows + 2) × (n + 1)` points (one spare row for shifting).
     pub points: Vec<Vector3<f64>>,
     /// `(max_rows + 1) × n` ring circulations, row 0 the newest.
     pub gamma: Vec<f64>,
+    /// Most full-resolution near-wake rows (`wake_rows`). The near wake is ring rows
+    /// `0..min(rows, near_max)`: it fills first and never shrinks afterwards.
+    pub near_max: usize,
+    /// Most coarse far-wake rows (`far_wake_rows`; 0: none).
+    pub far_max: usize,
+    /// Near-wake rows merged into one coarse row (`far_wake_merge`, ≥ 2).
+    pub merge: usize,
+    /// Near-wake rows absorbed so far by the newest coarse row (ring row `near_max`); only
+    /// meaningful while a coarse row exists.
+    pub newest_merged: usize,
 }
 
 /// A semi-infinite vortex leg of the horseshoe ending.
@@ -55,14 +102,32 @@ pub struct Leg {
     pub gamma: f64,
 }
 
+/// Area of the quadrilateral `a, b, c, d` (in order), m²: half the norm of the cross product
+/// of its diagonals (its vector area for a non-planar quadrilateral).
+#[inline]
+pub fn quad_area_m2(a: Vector3<f64>, b: Vector3<f64>, c: Vector3<f64>, d: Vector3<f64>) -> f64 {
+    0.5 * (c - a).cross(&(d - b)).norm()
+}
+
 impl Wake {
+    /// A wake of at most `max_rows` full-resolution rows and no far wake.
     pub fn new(max_rows: usize, n: usize) -> Self {
+        Self::with_far_wake(max_rows, 0, 2, n)
+    }
+    /// A near wake of at most `near_rows` rows behind which up to `far_rows` coarse rows of
+    /// `merge` near rows each are kept (`far_rows` 0: none). Every buffer is sized here.
+    pub fn with_far_wake(near_rows: usize, far_rows: usize, merge: usize, n: usize) -> Self {
+        let max_rows = near_rows + far_rows;
         Self {
             rows: 0,
             max_rows,
             n,
             points: vec![Vector3::zeros(); (max_rows + 2) * (n + 1)],
             gamma: vec![0.0; (max_rows + 1) * n],
+            near_max: near_rows,
+            far_max: far_rows,
+            merge: merge.max(2),
+            newest_merged: 0,
         }
     }
     /// Puts row 0 on the trailing edge of the rings (`corner` row m).
@@ -72,6 +137,74 @@ impl Wake {
             let c = corner[m * w + j];
             self.points[j] = Vector3::new(c[0], c[1], c[2]);
         }
+    }
+    /// Full-resolution rows kept.
+    pub fn near_rows(&self) -> usize {
+        self.rows.min(self.near_max)
+    }
+    /// Coarse far-wake rows kept.
+    pub fn far_rows(&self) -> usize {
+        self.rows - self.near_rows()
+    }
+    /// Area of ring `(r, j)`, m².
+    pub fn ring_area_m2(&self, r: usize, j: usize) -> f64 {
+        let w = self.n + 1;
+        let p = |rr: usize, c: usize| self.points[rr * w + c];
+        quad_area_m2(p(r, j), p(r, j + 1), p(r + 1, j + 1), p(r + 1, j))
+    }
+
+    /// Shifts every kept row one place aft, attaches a new row 0 to the trailing edge
+    /// (`corner` row `m`) carrying `gamma_te`, and passes the row that leaves the near wake
+    /// on to the far wake (merged into the newest coarse row, or opening a new one) or, without
+    /// a far wake, drops it. Beyond `far_max` coarse rows the oldest is dropped. Allocation-free.
+    pub fn shed(&mut self, corner: &[P3], m: usize, gamma_te: &[f64]) {
+        let (n, w) = (self.n, self.n + 1);
+        // The buffers hold one spare row: rows ≤ max_rows before, so rows + 1 fit after.
+        self.points.copy_within(0..(self.rows + 1) * w, w);
+        self.gamma.copy_within(0..self.rows * n, n);
+        self.rows += 1;
+        self.attach(corner, m, n);
+        self.gamma[..n].copy_from_slice(gamma_te);
+        let leaving = self.near_max;
+        if self.rows <= leaving {
+            return; // the near wake is still filling
+        }
+        if self.far_max == 0 {
+            self.rows = self.near_max;
+        } else if self.rows > leaving + 1 && self.newest_merged < self.merge {
+            self.merge_with_next(leaving);
+            self.newest_merged += 1;
+        } else {
+            // The row that left opens a new coarse row.
+            self.newest_merged = 1;
+            if self.rows - self.near_max > self.far_max {
+                self.rows -= 1;
+            }
+        }
+    }
+
+    /// Merges ring row `r` with ring row `r + 1` (module docs, "Coarse far wake"): ring `r`
+    /// then spans point rows `r` to `r + 2` with the area-weighted circulation
+    /// `(Γ_r A_r + Γ_{r+1} A_{r+1}) / (A_r + A_{r+1})` per column, and point row `r + 1` and
+    /// ring row `r + 1` are removed (the rows behind move one place forward). Allocation-free.
+    pub fn merge_with_next(&mut self, r: usize) {
+        let (n, w) = (self.n, self.n + 1);
+        debug_assert!(r + 1 < self.rows);
+        for j in 0..n {
+            let (a1, a2) = (self.ring_area_m2(r, j), self.ring_area_m2(r + 1, j));
+            let (g1, g2) = (self.gamma[r * n + j], self.gamma[(r + 1) * n + j]);
+            let a = a1 + a2;
+            // Degenerate (zero-area) rings carry no dipole; keep the plain mean then.
+            self.gamma[r * n + j] = if a > 0.0 {
+                (g1 * a1 + g2 * a2) / a
+            } else {
+                0.5 * (g1 + g2)
+            };
+        }
+        self.points
+            .copy_within((r + 2) * w..(self.rows + 1) * w, (r + 1) * w);
+        self.gamma.copy_within((r + 2) * n..self.rows * n, (r + 1) * n);
+        self.rows -= 1;
     }
 }
 
@@ -113,16 +246,11 @@ impl Uvlm {
                 p.y += v[1] * dt_s;
                 p.z += v[2] * dt_s;
             }
-            // Shift one row aft, dropping the oldest beyond the maximum.
-            let keep_point_rows = (s.wake.rows + 1).min(s.wake.max_rows);
-            s.wake.points.copy_within(0..keep_point_rows * w, w);
-            let keep_rows = s.wake.rows.min(s.wake.max_rows - 1);
-            let n = s.n;
-            s.wake.gamma.copy_within(0..keep_rows * n, n);
-            s.wake.rows = (s.wake.rows + 1).min(s.wake.max_rows);
-            s.wake.attach(&s.rings.corner, s.m, s.n);
-            let te = s.ring_offset + (s.m - 1) * n;
-            s.wake.gamma[..n].copy_from_slice(&self.gamma[te..te + n]);
+            // Shift one row aft and shed; the row leaving the near wake goes to the far wake or
+            // is dropped.
+            let te = s.ring_offset + (s.m - 1) * s.n;
+            s.wake
+                .shed(&s.rings.corner, s.m, &self.gamma[te..te + s.n]);
             let count = (s.wake.rows + 1) * w;
             if !s.wake.points[..count]
                 .iter()
@@ -138,7 +266,10 @@ impl Uvlm {
     }
 
     /// Lays out the steady wake: row 0 on the trailing edge, each next row where the frozen
-    /// velocity carries the previous one in `dt_s`, `max_rows` rows.
+    /// velocity carries the previous one in `dt_s` (in the far wake in `merge · dt_s`: each
+    /// coarse row as long as the near rows it stands for), `max_rows` rows. Every coarse row is
+    /// laid out closed (holding `merge` rows), as the stepping leaves it just before it opens
+    /// the next one.
     pub(crate) fn lay_out_steady_wake(
         &mut self,
         flow: &FlowState,
@@ -148,13 +279,20 @@ impl Uvlm {
             s.wake.attach(&s.rings.corner, s.m, s.n);
             let w = s.n + 1;
             for r in 0..s.wake.max_rows {
+                let dt_row_s = if r < s.wake.near_max {
+                    dt_s
+                } else {
+                    dt_s * s.wake.merge as f64
+                };
                 for j in 0..w {
                     let p = s.wake.points[r * w + j];
                     let v = air_velocity(flow, [p.x, p.y, p.z], [0.0; 3], false);
-                    s.wake.points[(r + 1) * w + j] = p + Vector3::new(v[0], v[1], v[2]) * dt_s;
+                    s.wake.points[(r + 1) * w + j] =
+                        p + Vector3::new(v[0], v[1], v[2]) * dt_row_s;
                 }
             }
             s.wake.rows = s.wake.max_rows;
+            s.wake.newest_merged = s.wake.merge;
             if !s.wake.points[..(s.wake.rows + 1) * w]
                 .iter()
                 .all(|p| p.iter().all(|x| x.is_finite()))

@@ -111,8 +111,16 @@ pub struct RawSurface {
 pub struct RawAero {
     #[serde(default)]
     pub surfaces: Vec<RawSurface>,
-    /// Largest number of wake rows kept per surface (oldest dropped); >= 1.
+    /// Largest number of wake rows kept per surface (oldest dropped); >= 1. With a coarse far
+    /// wake: the full-resolution near-wake rows (one time step each).
     pub wake_rows: Option<usize>,
+    /// Coarse far-wake rows kept behind the near wake, each `far_wake_merge` near-wake rows
+    /// merged with area-weighted circulation ([`crate::aero::wake`]); 0 (the default) turns the
+    /// far wake off: rows leaving the near wake are dropped.
+    pub far_wake_rows: Option<usize>,
+    /// Near-wake rows merged into one coarse far-wake row, >= 2 (default
+    /// [`DEFAULT_FAR_WAKE_MERGE`]).
+    pub far_wake_merge: Option<usize>,
     pub wake_convection: Option<WakeConvection>,
     /// End the wake in semi-infinite legs carrying the last row's circulation. Default false.
     pub wake_horseshoe: Option<bool>,
@@ -179,7 +187,12 @@ pub struct SurfaceConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub struct AeroConfig {
     pub surfaces: Vec<SurfaceConfig>,
+    /// Full-resolution (near-wake) rows.
     pub wake_rows: usize,
+    /// Coarse far-wake rows behind the near wake (0: none).
+    pub far_wake_rows: usize,
+    /// Near-wake rows merged into one far-wake row (>= 2).
+    pub far_wake_merge: usize,
     pub wake_convection: WakeConvection,
     pub wake_horseshoe: bool,
     pub cutoff_distance_m: Option<f64>,
@@ -200,6 +213,14 @@ pub struct AeroConfig {
 
 /// Default of `wake_rows`.
 pub const DEFAULT_WAKE_ROWS: usize = 40;
+/// Default of `far_wake_rows`: no far wake, so that a configuration without the key keeps
+/// every row at full resolution.
+pub const DEFAULT_FAR_WAKE_ROWS: usize = 0;
+/// Default of `far_wake_merge`.
+pub const DEFAULT_FAR_WAKE_MERGE: usize = 3;
+/// Largest `far_wake_merge` accepted (a coarse row longer than this many time steps of wake
+/// would be far longer than any panel it acts on).
+pub const MAX_FAR_WAKE_MERGE: usize = 64;
 /// Default of a control's `max_deflection_deg`.
 pub const DEFAULT_MAX_DEFLECTION_DEG: f64 = 30.0;
 /// Most panels per surface direction accepted (keeps the dense influence matrix sane).
@@ -382,6 +403,21 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
     }
     let wake_rows = raw.wake_rows.unwrap_or(DEFAULT_WAKE_ROWS);
     v.count_in(&format!("{path}.wake_rows"), wake_rows, 1, MAX_WAKE_ROWS);
+    let far_wake_rows = raw.far_wake_rows.unwrap_or(DEFAULT_FAR_WAKE_ROWS);
+    // Near and far rows share the wake buffers: their sum is what MAX_WAKE_ROWS bounds.
+    v.count_in(
+        &format!("{path}.far_wake_rows"),
+        far_wake_rows,
+        0,
+        MAX_WAKE_ROWS.saturating_sub(wake_rows),
+    );
+    let far_wake_merge = raw.far_wake_merge.unwrap_or(DEFAULT_FAR_WAKE_MERGE);
+    v.count_in(
+        &format!("{path}.far_wake_merge"),
+        far_wake_merge,
+        2,
+        MAX_FAR_WAKE_MERGE,
+    );
     if let Some(c) = raw.cutoff_distance_m {
         v.positive(&format!("{path}.cutoff_distance_m"), c, "metres");
     }
@@ -420,6 +456,8 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
     (v.len() == n0).then(|| AeroConfig {
         surfaces,
         wake_rows,
+        far_wake_rows,
+        far_wake_merge,
         wake_convection: raw.wake_convection.unwrap_or_default(),
         wake_horseshoe: raw.wake_horseshoe.unwrap_or(false),
         cutoff_distance_m: raw.cutoff_distance_m,
