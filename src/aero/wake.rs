@@ -889,11 +889,17 @@ impl WorkerPair {
             .name("aero-worker".into())
             .spawn(move || worker_loop(&sh, &worker_parker))
             .ok();
-        Self {
+        let mut pair = Self {
             shared,
             caller_parker,
             handle,
-        }
+        };
+        // Hand the worker one empty job before returning: a new thread allocates while it
+        // starts (its handle and thread-local bookkeeping), and without this that start-up can
+        // fall into the first steps (the counting-allocator test caught one allocation there
+        // with `threads = 2`).
+        pair.run(&mut || {}, || {});
+        pair
     }
 
     /// Runs `job` on the worker and `mine` on the calling thread at once; returns when both are

@@ -562,4 +562,41 @@ mod tests {
             assert!(paths.contains(&p), "missing {p} in {err}");
         }
     }
+
+    /// The far-wake keys: off by default (`far_wake_rows = 0`, merge 3, as documented in
+    /// `config/README.md`), and a merge below 2, a merge above the limit and a far wake that
+    /// makes the total exceed `MAX_WAKE_ROWS` are each reported with their path.
+    #[test]
+    fn far_wake_keys() {
+        let wing = r#"
+            [[surfaces]]
+            name = "wing"
+            chordwise_panels = 1
+            spanwise_panels = 1
+            stations = [{ leading_edge_m = [0, 0, 0], chord_m = 1.0, twist_deg = 0 },
+                        { leading_edge_m = [0, 1, 0], chord_m = 1.0, twist_deg = 0 }]
+            "#;
+        let ok = parse(wing).unwrap();
+        assert_eq!(ok.far_wake_rows, 0);
+        assert_eq!(ok.far_wake_merge, DEFAULT_FAR_WAKE_MERGE);
+        let on = parse(&format!("far_wake_rows = 20\nfar_wake_merge = 4\n{wing}")).unwrap();
+        assert_eq!((on.far_wake_rows, on.far_wake_merge), (20, 4));
+        for (text, path, limit) in [
+            ("far_wake_merge = 1", "aero.far_wake_merge", "between 2 and 64"),
+            ("far_wake_merge = 65", "aero.far_wake_merge", "between 2 and 64"),
+            (
+                "wake_rows = 100\nfar_wake_rows = 99901",
+                "aero.far_wake_rows",
+                "between 0 and 99900",
+            ),
+        ] {
+            let err = parse(&format!("{text}\n{wing}")).unwrap_err();
+            let item = err
+                .items()
+                .iter()
+                .find(|x| x.path == path)
+                .unwrap_or_else(|| panic!("missing {path} in {err}"));
+            assert!(item.message.contains(limit), "{}", item.message);
+        }
+    }
 }
