@@ -93,6 +93,35 @@ fn impulsive_start_settles_on_the_steady_lift() {
     assert!(e_full.abs() < 0.02 && e_coarse.abs() < 0.02);
 }
 
+/// Trim-then-simulate with a coarse far wake: the steady layout leaves every coarse row closed,
+/// so the first step opens a new coarse row and drops the oldest — with the horseshoe ending
+/// that changes nothing (the legs continue the planar wake along the free stream), and stepping
+/// on from the steady solution keeps its lift to 1e-9 relative, as `tests/uvlm_unsteady.rs`
+/// checks for the full-resolution wake. Reference: the steady solution itself. Without the
+/// horseshoe the cut end moves by up to `far_wake_merge − 1` rows and the lift ripples by the
+/// change of the truncation error (REFERENCE.md: −0.18 % at 20 chords, falling like
+/// (span / length)²; unsteadily the dropped row also acts like a shed vortex): measured
+/// 0.017 %, asserted under 0.03 %.
+#[test]
+fn stepping_from_the_steady_state_has_no_transient() {
+    for (horseshoe, tol) in [(true, 1e-9), (false, 3e-4)] {
+        let (cfg, mut u) = ar8(&format!(
+            "wake_rows = 20\nfar_wake_rows = 20\nfar_wake_merge = 3\nwake_horseshoe = {horseshoe}"
+        ));
+        let flow = FlowState::steady(&cfg.flight.unwrap());
+        let dt = 0.025;
+        u.solve_steady(&flow, dt).unwrap();
+        let l0 = u.surface_loads(0).lift_n;
+        let mut worst = 0.0f64;
+        for _ in 0..10 {
+            u.step(&flow, dt).unwrap();
+            worst = worst.max((u.surface_loads(0).lift_n / l0 - 1.0).abs());
+        }
+        println!("horseshoe {horseshoe}: largest lift change over 10 steps {worst:.2e}");
+        assert!(worst < tol, "horseshoe {horseshoe}: {worst}");
+    }
+}
+
 /// Lift history of the AR 400 wing of `tests/uvlm_unsteady.rs` (chord 1 m, `m` chordwise
 /// panels, frozen wake, dt = panel chord / speed) under `h = h0 sin ωt` with ḣ0/U = 0.01 at
 /// reduced frequency `k` (or, with `k = None`, a sudden start at α = 1°), over `steps` steps.
@@ -443,4 +472,76 @@ fn coarse_far_wake_rolls_up_with_the_full_wake() {
     println!("largest roll-up displacement {roll_max:.4e} m; coarse vs full at most {worst:.3} of it");
     assert!(roll_max > 1e-2, "{roll_max}");
     assert!(worst < 0.01, "{worst}");
+}
+
+/// Lift coefficients (wing, tail) of `config/hale-aircraft-free-wake.toml` with `overrides`
+/// over the second of two plunge periods (5 rad/s), one sample per step.
+fn hale_free_wake_cl(overrides: &[&str]) -> Vec<(f64, f64)> {
+    use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs};
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/config/hale-aircraft-free-wake.toml"
+    );
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let cfg = aeroplant::config::load_with_overrides(std::path::Path::new(path), &o)
+        .unwrap_or_else(|e| panic!("{e}"));
+    let mut plant = aeroplant::coupling::plant::CoupledPlant::new(&cfg).unwrap();
+    plant.initialise().unwrap();
+    let period_steps = (2.0 * PI / 5.0 / plant.dt_s()).round() as usize;
+    let mut out = PlantOutputs::default();
+    let mut h = Vec::with_capacity(2 * period_steps);
+    for _ in 0..2 * period_steps {
+        plant.step(&PlantInputs::default(), &mut out).unwrap();
+        h.push((out.surfaces[0].cl, out.surfaces[1].cl));
+    }
+    h.split_off(period_steps)
+}
+
+/// Slow (three coupled free-wake runs of two plunge periods): the loads of the shipped free-wake
+/// HALE aircraft (`config/hale-aircraft-free-wake.toml`: 100 full rows) against the same wake
+/// length as 40 full rows + 20 coarse rows of 3, and against the 40 full rows alone. Reference:
+/// the 100-row full-resolution run. Over the second plunge period the largest CL difference of
+/// the wing and of the tail, as a fraction of that surface's CL swing (max − min) in the
+/// reference run, must be under 2 % for the coarse far wake and smaller than the truncated
+/// wake's. Measured: see the output (and the report of issue 6).
+/// Run: `cargo test --release --test uvlm_far_wake -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn hale_free_wake_loads_with_a_coarse_far_wake() {
+    let full = hale_free_wake_cl(&[]);
+    let coarse = hale_free_wake_cl(&[
+        "aero.wake_rows=40",
+        "aero.far_wake_rows=20",
+        "aero.far_wake_merge=3",
+    ]);
+    let cut = hale_free_wake_cl(&["aero.wake_rows=40"]);
+    let swing = |k: usize| {
+        let v = full.iter().map(|x| if k == 0 { x.0 } else { x.1 });
+        let (lo, hi) = v.fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(x), b.max(x)));
+        hi - lo
+    };
+    let worst = |other: &[(f64, f64)], k: usize| {
+        full.iter()
+            .zip(other)
+            .map(|(a, b)| if k == 0 { (a.0 - b.0).abs() } else { (a.1 - b.1).abs() })
+            .fold(0.0, f64::max)
+            / swing(k)
+    };
+    let mean = |h: &[(f64, f64)], k: usize| {
+        h.iter().map(|x| if k == 0 { x.0 } else { x.1 }).sum::<f64>() / h.len() as f64
+    };
+    for (k, name) in [(0, "wing"), (1, "tail")] {
+        let (ec, et) = (worst(&coarse, k), worst(&cut, k));
+        println!(
+            "{name}: CL swing {:.4} (mean {:.4}); largest |dCL| / swing: coarse far wake {:.3} %, truncated at 40 rows {:.3} %; mean CL full {:.5}, coarse {:.5}, truncated {:.5}",
+            swing(k),
+            mean(&full, k),
+            ec * 100.0,
+            et * 100.0,
+            mean(&full, k),
+            mean(&coarse, k),
+            mean(&cut, k)
+        );
+        assert!(ec < 0.02 && ec < et, "{name}: coarse {ec}, truncated {et}");
+    }
 }

@@ -213,7 +213,8 @@ pub struct CirculationTotals {
     /// segment at infinity), summed over the strips, m²/s. Kelvin: `bound + wake = 0`.
     pub wake_m2_s: f64,
     /// Net circulation of the oldest (closing) spanwise vortex of the wake, m²/s: the starting
-    /// vortex while no row has been dropped.
+    /// vortex while no row has been dropped (or, with a coarse far wake, merged: the merge
+    /// averages it with the rows after it).
     pub starting_vortex_m2_s: f64,
 }
 
