@@ -41,7 +41,11 @@ fn steady_coarse_far_wake_gives_the_full_wake_lift() {
     let m = 4;
     let reference = steady_lift(8.0, m, "wake_rows = 1\nwake_horseshoe = true");
     let full = steady_lift(8.0, m, "wake_rows = 80");
-    let coarse = steady_lift(8.0, m, "wake_rows = 20\nfar_wake_rows = 20\nfar_wake_merge = 3");
+    let coarse = steady_lift(
+        8.0,
+        m,
+        "wake_rows = 20\nfar_wake_rows = 20\nfar_wake_merge = 3",
+    );
     let e_full = (full / reference - 1.0) * 100.0;
     let e_coarse = (coarse / reference - 1.0) * 100.0;
     println!(
@@ -183,9 +187,16 @@ fn plunge_coarse_far_wake_matches_the_full_wake() {
     let dt = 1.0 / m as f64 / speed;
     let period = (2.0 * PI / omega / dt).round() as usize;
     let steps = 4 * period;
-    let run = |extra: &str| harmonic(&lift_history(m, extra, Some(k), steps), steps - period, omega * dt);
+    let run = |extra: &str| {
+        harmonic(
+            &lift_history(m, extra, Some(k), steps),
+            steps - period,
+            omega * dt,
+        )
+    };
     let full = run("wake_rows = 200\nwake_horseshoe = true");
-    let coarse = run("wake_rows = 40\nfar_wake_rows = 40\nfar_wake_merge = 4\nwake_horseshoe = true");
+    let coarse =
+        run("wake_rows = 40\nfar_wake_rows = 40\nfar_wake_merge = 4\nwake_horseshoe = true");
     let cut = run("wake_rows = 40\nwake_horseshoe = true");
     let de = |x: (f64, f64)| (x.0 / full.0 - 1.0, (x.1 - full.1).to_degrees());
     let (ea_c, ep_c) = de(coarse);
@@ -254,13 +265,20 @@ fn sudden_start_coarse_far_wake_matches_the_full_wake() {
     let flight = steady_cfg.flight.unwrap();
     let dt = 1.0 / m as f64 / flight.airspeed_m_s;
     let mut steady = uvlm(&steady_cfg);
-    steady.solve_steady(&FlowState::steady(&flight), dt).unwrap();
+    steady
+        .solve_steady(&FlowState::steady(&flight), dt)
+        .unwrap();
     let lift_steady = steady.surface_loads(0).lift_n;
     // Step n (1-based) is at t = (n − 1) dt, as in tests/uvlm_unsteady.rs.
     let step_at = |s: f64| (s * 0.5 / flight.airspeed_m_s / dt).round() as usize + 1;
     let last = step_at(20.0);
     let full = lift_history(m, "wake_rows = 200", None, last);
-    let coarse = lift_history(m, "wake_rows = 32\nfar_wake_rows = 42\nfar_wake_merge = 4", None, last);
+    let coarse = lift_history(
+        m,
+        "wake_rows = 32\nfar_wake_rows = 42\nfar_wake_merge = 4",
+        None,
+        last,
+    );
     let cut = lift_history(m, "wake_rows = 32", None, last);
     for (s, phi) in [(4.0, 0.758), (10.0, 0.875), (20.0, 0.937)] {
         let i = step_at(s) - 1;
@@ -276,7 +294,10 @@ fn sudden_start_coarse_far_wake_matches_the_full_wake() {
             et * 100.0
         );
         assert!(ec.abs() < 0.001, "s = {s}: coarse {lc} vs full {lf}");
-        assert!((lc / phi - 1.0).abs() < 0.03, "s = {s}: coarse {lc} vs Wagner {phi}");
+        assert!(
+            (lc / phi - 1.0).abs() < 0.03,
+            "s = {s}: coarse {lc} vs Wagner {phi}"
+        );
         if s > 4.0 {
             assert!(et.abs() > 5.0 * ec.abs(), "s = {s}: truncated {lt}");
         }
@@ -365,8 +386,8 @@ fn merging_keeps_every_strips_dipole_moment() {
         }
         let (p, g) = (u.wake_grid_a(0), u.wake_circulation(0));
         for j in 0..n {
-            let new_row = g[j]
-                * aeroplant::aero::wake::quad_area_m2(p[j], p[j + 1], p[w + j + 1], p[w + j]);
+            let new_row =
+                g[j] * aeroplant::aero::wake::quad_area_m2(p[j], p[j + 1], p[w + j + 1], p[w + j]);
             let expect = before[j] + new_row - if dropped { oldest[j] } else { 0.0 };
             let scale = after[j].abs().max(1e-300);
             assert!(
@@ -455,7 +476,11 @@ fn coarse_far_wake_rolls_up_with_the_full_wake() {
     assert_eq!(coarse.newest_far_row_merged(0), 3);
     let (_, n) = full.grid_shape(0);
     let w = n + 1;
-    let (pf, pz, pc) = (full.wake_grid_a(0), frozen.wake_grid_a(0), coarse.wake_grid_a(0));
+    let (pf, pz, pc) = (
+        full.wake_grid_a(0),
+        frozen.wake_grid_a(0),
+        coarse.wake_grid_a(0),
+    );
     let (mut worst, mut roll_max) = (0.0f64, 0.0f64);
     for i in 1..=8 {
         let (rc, rf) = (6 + i, 6 + 3 * i);
@@ -464,12 +489,16 @@ fn coarse_far_wake_rolls_up_with_the_full_wake() {
             let diff = (pc[rc * w + j] - pf[rf * w + j]).norm();
             roll_max = roll_max.max(roll);
             if j == 2 {
-                println!("coarse row {i}, column {j}: roll-up {roll:.3e} m, coarse - full {diff:.3e} m");
+                println!(
+                    "coarse row {i}, column {j}: roll-up {roll:.3e} m, coarse - full {diff:.3e} m"
+                );
             }
             worst = worst.max(diff / roll.max(1e-3));
         }
     }
-    println!("largest roll-up displacement {roll_max:.4e} m; coarse vs full at most {worst:.3} of it");
+    println!(
+        "largest roll-up displacement {roll_max:.4e} m; coarse vs full at most {worst:.3} of it"
+    );
     assert!(roll_max > 1e-2, "{roll_max}");
     assert!(worst < 0.01, "{worst}");
 }
@@ -517,24 +546,33 @@ fn hale_free_wake_loads_with_a_coarse_far_wake() {
     let cases: [(&str, &[&str], [f64; 2]); 3] = [
         (
             "40 + 20 x 3",
-            &["aero.wake_rows=40", "aero.far_wake_rows=20", "aero.far_wake_merge=3"],
+            &[
+                "aero.wake_rows=40",
+                "aero.far_wake_rows=20",
+                "aero.far_wake_merge=3",
+            ],
             [0.005, 0.05],
         ),
         (
             "64 + 12 x 3",
-            &["aero.wake_rows=64", "aero.far_wake_rows=12", "aero.far_wake_merge=3"],
+            &[
+                "aero.wake_rows=64",
+                "aero.far_wake_rows=12",
+                "aero.far_wake_merge=3",
+            ],
             [0.005, 0.01],
         ),
         ("40 truncated", &["aero.wake_rows=40"], [f64::MAX, f64::MAX]),
     ];
     let cl = |x: &(f64, f64), k: usize| if k == 0 { x.0 } else { x.1 };
     let swing = |k: usize| {
-        let (lo, hi) = full
-            .iter()
-            .fold((f64::MAX, f64::MIN), |(a, b), x| (a.min(cl(x, k)), b.max(cl(x, k))));
+        let (lo, hi) = full.iter().fold((f64::MAX, f64::MIN), |(a, b), x| {
+            (a.min(cl(x, k)), b.max(cl(x, k)))
+        });
         hi - lo
     };
-    let mean = |h: &[(f64, f64)], k: usize| h.iter().map(|x| cl(x, k)).sum::<f64>() / h.len() as f64;
+    let mean =
+        |h: &[(f64, f64)], k: usize| h.iter().map(|x| cl(x, k)).sum::<f64>() / h.len() as f64;
     let mut errors = Vec::new();
     for (name, overrides, tol) in cases {
         let h = hale_free_wake_cl(overrides);
@@ -557,7 +595,6 @@ fn hale_free_wake_loads_with_a_coarse_far_wake() {
         errors.push(e);
         assert!(e[0] < tol[0] && e[1] < tol[1], "{name}: {e:?}");
     }
-    for k in 0..2 {
-        assert!(errors[0][k] < errors[2][k] && errors[1][k] < errors[2][k]);
-    }
+    let (a, b, c) = (errors[0], errors[1], errors[2]);
+    assert!(a[0] < c[0] && b[0] < c[0] && a[1] < c[1] && b[1] < c[1]);
 }

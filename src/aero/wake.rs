@@ -203,7 +203,8 @@ impl Wake {
         }
         self.points
             .copy_within((r + 2) * w..(self.rows + 1) * w, (r + 1) * w);
-        self.gamma.copy_within((r + 2) * n..self.rows * n, (r + 1) * n);
+        self.gamma
+            .copy_within((r + 2) * n..self.rows * n, (r + 1) * n);
         self.rows -= 1;
     }
 }
@@ -249,8 +250,7 @@ impl Uvlm {
             // Shift one row aft and shed; the row leaving the near wake goes to the far wake or
             // is dropped.
             let te = s.ring_offset + (s.m - 1) * s.n;
-            s.wake
-                .shed(&s.rings.corner, s.m, &self.gamma[te..te + s.n]);
+            s.wake.shed(&s.rings.corner, s.m, &self.gamma[te..te + s.n]);
             let count = (s.wake.rows + 1) * w;
             if !s.wake.points[..count]
                 .iter()
@@ -287,8 +287,7 @@ impl Uvlm {
                 for j in 0..w {
                     let p = s.wake.points[r * w + j];
                     let v = air_velocity(flow, [p.x, p.y, p.z], [0.0; 3], false);
-                    s.wake.points[(r + 1) * w + j] =
-                        p + Vector3::new(v[0], v[1], v[2]) * dt_row_s;
+                    s.wake.points[(r + 1) * w + j] = p + Vector3::new(v[0], v[1], v[2]) * dt_row_s;
                 }
             }
             s.wake.rows = s.wake.max_rows;

@@ -582,8 +582,16 @@ mod tests {
         let on = parse(&format!("far_wake_rows = 20\nfar_wake_merge = 4\n{wing}")).unwrap();
         assert_eq!((on.far_wake_rows, on.far_wake_merge), (20, 4));
         for (text, path, limit) in [
-            ("far_wake_merge = 1", "aero.far_wake_merge", "between 2 and 64"),
-            ("far_wake_merge = 65", "aero.far_wake_merge", "between 2 and 64"),
+            (
+                "far_wake_merge = 1",
+                "aero.far_wake_merge",
+                "between 2 and 64",
+            ),
+            (
+                "far_wake_merge = 65",
+                "aero.far_wake_merge",
+                "between 2 and 64",
+            ),
             (
                 "wake_rows = 100\nfar_wake_rows = 99901",
                 "aero.far_wake_rows",
