@@ -4,7 +4,12 @@
 //! `Uvlm::step` while rows leave the near wake, merge into coarse rows, open new ones and the
 //! oldest coarse rows are dropped — frozen and free wake, with and without the horseshoe, the
 //! wake velocities through the treecode on two threads — after construction and one warm-up step.
-//! Alone in its binary, as `tests/common/counting_alloc.rs` asks.
+//! Alone in its binary, as `tests/common/counting_alloc.rs` asks, and without the libtest
+//! harness (`harness = false` in `Cargo.toml`, so `main` runs the check on the main thread): the
+//! counter counts every thread, and libtest's main thread allocates its bookkeeping of a test
+//! (a hash-map insert) just after it spawns the test's thread — on a loaded machine that lands
+//! inside the counted steps now and then (seen as 4 allocations in `tests/uvlm_alloc.rs`, about
+//! one run in four here). Run: `cargo test --test uvlm_far_wake_alloc`.
 
 use aeroplant::aero::{FlowState, Uvlm};
 
@@ -12,7 +17,11 @@ use aeroplant::aero::{FlowState, Uvlm};
 mod counting_alloc;
 use counting_alloc::allocations_during;
 
-#[test]
+fn main() {
+    far_wake_step_path_does_not_allocate();
+    println!("far_wake_step_path_does_not_allocate ... ok");
+}
+
 fn far_wake_step_path_does_not_allocate() {
     // The first case has no far wake: the first model built in this binary with two threads,
     // it caught the worker thread's start-up allocating inside the first steps (fixed in
