@@ -28,9 +28,11 @@
 //! wake it is merged into the newest coarse row: the merged ring spans from the front edge of
 //! the row that left to the back edge of the coarse ring (the point row between them is
 //! removed), and carries, column by column, the area-weighted circulation
-//! `Γ = (Γ₁ A₁ + Γ₂ A₂) / (A₁ + A₂)` of the two rings it replaces. Applied once per absorbed
-//! row this is `Σ Γᵢ Aᵢ / Σ Aᵢ` over the merged rows (each weighted with its area when it was
-//! absorbed, the coarse ring with its current area). Once a coarse row holds `far_wake_merge`
+//! `Γ = (Γ₁ A₁ + Γ₂ A₂) / (A₁ + A₂)` of the two rings it replaces, both areas taken as the rings
+//! are at that step. Applied once per absorbed row this is `Σ Γᵢ Aᵢ / Σ Aᵢ` over the merged
+//! rows (exactly so while the rings keep their areas, as in a prescribed wake in a uniform
+//! stream; in a stretching free wake the coarse ring enters each merge with its current area,
+//! so what is kept is the current dipole). Once a coarse row holds `far_wake_merge`
 //! rows it is closed and the next row to leave the near wake opens a new one; beyond
 //! `far_wake_rows` coarse rows the oldest is dropped (or, with `wake_horseshoe`, the wake ends
 //! in the legs behind the oldest kept one).
@@ -38,11 +40,12 @@
 //! Why the area weighting: a vortex ring of circulation Γ is a constant-strength doublet panel
 //! of strength μ = Γ (Katz & Plotkin, *Low-Speed Aerodynamics*, 2nd ed., §10.4, the equivalence
 //! of the quadrilateral doublet panel and the vortex ring), and far from it the panel acts as a
-//! point doublet of moment `μ A n` (ibid., the far-field form of the doublet panel). Merging
-//! with `Σ Γᵢ Aᵢ / Σ Aᵢ` keeps the strip's dipole moment `Σ Γ A` exactly and so its far field
-//! to leading order, and leaves a strip of uniform circulation (a steady wake) unchanged. The
-//! paper only truncates its wake (Section III); this is the far-wake aggregation of the
-//! vortex-lattice literature built on that equivalence. Kelvin: the merged ring is closed; the
+//! point doublet of moment `μ A n` (ibid., the far-field form of the doublet panel). The merge
+//! gives `Γ (A₁ + A₂) = Γ₁ A₁ + Γ₂ A₂`: the strip's dipole moment `Σ Γ A` is kept exactly (and
+//! the far field to leading order), and a strip of uniform circulation (a steady wake) is left
+//! unchanged. The paper only truncates its wake (Section III, "the wake can be truncated as
+//! the panels are convected far downstream"); no published merging scheme is copied here, the
+//! rule follows from the ring–doublet equivalence above. Kelvin: the merged ring is closed; the
 //! spanwise vortex removed with the middle point row carried the jump `Γ₂ − Γ₁`, and the
 //! vortices at the merged ring's front and back edges change by `Γ − Γ₁` and `Γ₂ − Γ`, which
 //! sum to it: the total circulation of the kept spanwise vortices stays minus the bound
