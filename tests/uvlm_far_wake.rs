@@ -526,24 +526,26 @@ fn hale_free_wake_cl(overrides: &[&str]) -> Vec<(f64, f64)> {
     h.split_off(period_steps)
 }
 
-/// Slow (four coupled free-wake runs of two plunge periods): the loads of the shipped free-wake
+/// Slow (five coupled free-wake runs of two plunge periods): the loads of the shipped free-wake
 /// HALE aircraft (`config/hale-aircraft-free-wake.toml`: 100 full rows, 16.7 m) against the same
 /// wake length as (a) 40 full rows + 20 coarse rows of 3, (b) 64 full rows + 12 coarse rows of 3,
-/// and (c) the 40 full rows alone. Reference: the 100-row full-resolution run. Over the second
+/// (b') 60 full rows + 10 coarse rows of 4, and (c) the 40 full rows alone. Reference: the 100-row full-resolution run. Over the second
 /// plunge period, the largest CL difference of the wing and of the tail as a fraction of that
 /// surface's CL swing (max − min) in the reference run. The tail (x ≈ 10 m, 9.5 m = 57 rows
 /// behind the wing's trailing edge) crosses the wing's wake twice a cycle: in (a) it meets
 /// coarse rows 0.5 m long, as long as its chord, and its lift follows them less closely than
-/// in (b), where the near wake reaches past it. Asserted: the wing within 0.5 % in (a) and (b),
-/// the tail within 5 % in (a) and 1 % in (b), and both better than (c).
-/// Measured: wing 0.10 % (a), 0.10 % (b), 3.7 % (c); tail 2.65 % (a), 0.28 % (b), 19.7 % (c);
-/// mean CL of the tail over the period −0.08 % (a), −0.16 % (b), +22 % (c).
+/// in (b), where the near wake reaches 0.8 m past it; in (b') it ends at the tail's trailing
+/// edge, which is not enough. Asserted: the wing within 0.5 % in (a), (b), (b'), the tail within
+/// 5 % in (a) and (b') and 1 % in (b), and (a) and (b) better than (c).
+/// Measured: wing 0.10 % (a), 0.10 % (b), 0.15 % (b'), 3.7 % (c); tail 2.65 % (a), 0.28 % (b),
+/// 2.30 % (b'), 19.7 % (c); mean CL of the tail over the period −0.08 % (a), −0.16 % (b),
+/// −0.47 % (b'), +22 % (c).
 /// Run: `cargo test --release --test uvlm_far_wake -- --ignored --nocapture`.
 #[test]
 #[ignore]
 fn hale_free_wake_loads_with_a_coarse_far_wake() {
     let full = hale_free_wake_cl(&[]);
-    let cases: [(&str, &[&str], [f64; 2]); 3] = [
+    let cases: [(&str, &[&str], [f64; 2]); 4] = [
         (
             "40 + 20 x 3",
             &[
@@ -561,6 +563,15 @@ fn hale_free_wake_loads_with_a_coarse_far_wake() {
                 "aero.far_wake_merge=3",
             ],
             [0.005, 0.01],
+        ),
+        (
+            "60 + 10 x 4",
+            &[
+                "aero.wake_rows=60",
+                "aero.far_wake_rows=10",
+                "aero.far_wake_merge=4",
+            ],
+            [0.005, 0.05],
         ),
         ("40 truncated", &["aero.wake_rows=40"], [f64::MAX, f64::MAX]),
     ];
@@ -595,6 +606,6 @@ fn hale_free_wake_loads_with_a_coarse_far_wake() {
         errors.push(e);
         assert!(e[0] < tol[0] && e[1] < tol[1], "{name}: {e:?}");
     }
-    let (a, b, c) = (errors[0], errors[1], errors[2]);
+    let (a, b, c) = (errors[0], errors[1], errors[3]);
     assert!(a[0] < c[0] && b[0] < c[0] && a[1] < c[1] && b[1] < c[1]);
 }
