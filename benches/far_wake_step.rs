@@ -23,7 +23,10 @@ fn main() {
         "/config/hale-aircraft-free-wake.toml"
     );
     let variants: [(&str, &[&str]); 3] = [
-        ("100 full rows (shipped)", &[]),
+        (
+            "100 full rows",
+            &["aero.wake_rows=100", "aero.far_wake_rows=0"],
+        ),
         (
             "40 full + 20 coarse x 3",
             &[

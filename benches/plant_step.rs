@@ -3,8 +3,8 @@
 //! a time and the p50 / p90 / p99 / p99.9 / max of the compute time are printed with their
 //! fraction of the case's dt.
 //!
-//! (a) `config/hale-aircraft-free-wake.toml`: the stiffened HALE aircraft, free wake of 100
-//!     rows, treecode, 2 threads, plunging (target: p99.9 < dt, goal dt/2);
+//! (a) `config/hale-aircraft-free-wake.toml`: the stiffened HALE aircraft, free wake 100 rows
+//!     long (64 full + 12 coarse rows of 3), treecode, 2 threads, plunging (target: p99.9 < dt, goal dt/2);
 //! (b) Patil's HALE wing as SHARPy ran it, `config/hale-wing.toml` as shipped (8 x 32 panels and
 //!     16 elements per half-span, 80 frozen rows, dt 5 ms) flying through a 1-cos gust
 //!     (target: p99.9 < 5 ms; SHARPy 1.53 s a step);
@@ -218,7 +218,7 @@ fn main() {
     let want = |c: char| cases.contains(c);
     if want('a') {
         coupled(
-            "(a) HALE aircraft, free wake 100 rows",
+            "(a) HALE aircraft, free wake (config)",
             "config/hale-aircraft-free-wake.toml",
             &extra_a,
             false,

@@ -544,7 +544,7 @@ fn hale_free_wake_cl(overrides: &[&str]) -> Vec<(f64, f64)> {
 #[test]
 #[ignore]
 fn hale_free_wake_loads_with_a_coarse_far_wake() {
-    let full = hale_free_wake_cl(&[]);
+    let full = hale_free_wake_cl(&["aero.wake_rows=100", "aero.far_wake_rows=0"]);
     let cases: [(&str, &[&str], [f64; 2]); 4] = [
         (
             "40 + 20 x 3",
