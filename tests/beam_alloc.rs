@@ -13,7 +13,6 @@ use counting_alloc::allocations_during;
 /// `Newmark::new`, and neither a step nor a state snapshot by `clone_from` allocates. Reference:
 /// zero allocations counted over 50 steps of the HALE wing under gravity and nodal loads with a
 /// prescribed body motion.
-#[test]
 fn newmark_step_does_not_allocate() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-wing.toml");
     let cfg = config::load(&path).expect("config");
@@ -53,4 +52,13 @@ fn newmark_step_does_not_allocate() {
     let (probe, seen) = allocations_during(|| std::hint::black_box(Vec::<u8>::with_capacity(64)));
     drop(probe);
     assert_eq!(seen, 1);
+}
+
+/// Without the libtest harness (`harness = false` in `Cargo.toml`): the counting allocator
+/// counts every thread, and libtest's main thread allocates its bookkeeping of a test just after
+/// spawning the test's thread, which a loaded machine now and then lets land inside the counted
+/// steps. Here the check runs on the main thread alone.
+fn main() {
+    newmark_step_does_not_allocate();
+    println!("newmark_step_does_not_allocate ... ok");
 }

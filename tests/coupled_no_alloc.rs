@@ -11,7 +11,6 @@ use std::path::Path;
 mod counting_alloc;
 use counting_alloc::allocations_during;
 
-#[test]
 fn a_coupled_step_allocates_nothing() {
     for extra in [None, Some("coupling.sub_iterations=2")] {
         let mut o: Vec<String> = [
@@ -51,4 +50,13 @@ fn a_coupled_step_allocates_nothing() {
         });
         assert_eq!(allocations, 0, "allocations in 20 steps ({extra:?})");
     }
+}
+
+/// Without the libtest harness (`harness = false` in `Cargo.toml`): the counting allocator
+/// counts every thread, and libtest's main thread allocates its bookkeeping of a test just after
+/// spawning the test's thread, which a loaded machine now and then lets land inside the counted
+/// steps. Here the check runs on the main thread alone.
+fn main() {
+    a_coupled_step_allocates_nothing();
+    println!("a_coupled_step_allocates_nothing ... ok");
 }

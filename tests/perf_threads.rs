@@ -43,7 +43,6 @@ fn run(extra: &[&str], steps: usize) -> Uvlm {
     uvlm
 }
 
-#[test]
 fn two_threads_are_bit_identical_and_allocation_free() {
     for tree in ["true", "false"] {
         let t = format!("aero.treecode={tree}");
@@ -78,4 +77,13 @@ fn two_thread_treecode_step_does_not_allocate() {
     });
     assert!(uvlm.treecode_active() && uvlm.threads() == 2);
     assert_eq!(allocations, 0);
+}
+
+/// Without the libtest harness (`harness = false` in `Cargo.toml`): the counting allocator
+/// counts every thread, and libtest's main thread allocates its bookkeeping of a test just after
+/// spawning the test's thread, which a loaded machine now and then lets land inside the counted
+/// steps. Here the check runs on the main thread alone.
+fn main() {
+    two_threads_are_bit_identical_and_allocation_free();
+    println!("two_threads_are_bit_identical_and_allocation_free ... ok");
 }

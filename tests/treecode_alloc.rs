@@ -15,7 +15,6 @@ use counting_alloc::allocations_during;
 /// caller-threaded path (`prepare_targets`, `split_outputs_two`, `evaluate_part`, `finish`, here
 /// on the same thread) on wakes of growing size up to the capacity, with every input pre-made:
 /// zero allocations counted.
-#[test]
 fn build_and_velocities_allocate_nothing() {
     let sizes = [20, 57, 100];
     let wakes: Vec<SyntheticWake> = sizes
@@ -61,4 +60,13 @@ fn build_and_velocities_allocate_nothing() {
     assert_eq!(counted, 0, "{counted} allocations on the step path");
     // The work was real: the largest wake has non-zero induced velocities.
     assert!(outs[2][2].iter().any(|&w| w != 0.0));
+}
+
+/// Without the libtest harness (`harness = false` in `Cargo.toml`): the counting allocator
+/// counts every thread, and libtest's main thread allocates its bookkeeping of a test just after
+/// spawning the test's thread, which a loaded machine now and then lets land inside the counted
+/// steps. Here the check runs on the main thread alone.
+fn main() {
+    build_and_velocities_allocate_nothing();
+    println!("build_and_velocities_allocate_nothing ... ok");
 }

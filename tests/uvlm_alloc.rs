@@ -11,7 +11,6 @@ use aeroplant::plant_io::{GustCommand, GustKind};
 mod counting_alloc;
 use counting_alloc::allocations_during;
 
-#[test]
 fn step_path_does_not_allocate() {
     for convection in ["frozen", "free"] {
         let text = format!(
@@ -80,4 +79,13 @@ mirror = true
         });
         assert_eq!(count, 0, "{convection}: {count} allocations in 20 steps");
     }
+}
+
+/// Without the libtest harness (`harness = false` in `Cargo.toml`): the counting allocator
+/// counts every thread, and libtest's main thread allocates its bookkeeping of a test just after
+/// spawning the test's thread, which a loaded machine now and then lets land inside the counted
+/// steps. Here the check runs on the main thread alone.
+fn main() {
+    step_path_does_not_allocate();
+    println!("step_path_does_not_allocate ... ok");
 }
