@@ -94,7 +94,7 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
         }
     }
     let mut t = Vec::with_capacity(steps);
-    let (mut aero_ns, mut struct_ns) = (0u64, 0u64);
+    let (mut aero_ns, mut struct_ns, mut wake_ns) = (0u64, 0u64, 0u64);
     let cpu0 = process_cpu_s();
     for k in 0..steps {
         let t0 = Instant::now();
@@ -104,15 +104,17 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
         t.push(t0.elapsed().as_secs_f64() * 1e3);
         aero_ns += out.stage_times.aero_solve_ns;
         struct_ns += out.stage_times.structure_ns;
+        wake_ns += out.stage_times.wake_ns;
     }
     let cpu_ms = (process_cpu_s() - cpu0) / steps as f64 * 1e3;
     let u = plant.uvlm();
     println!(
-        "{name}: built in {build_s:.2} s; wake rows {:?}; treecode {}, threads {}; mean aero {:.3} ms, structure {:.3} ms; CPU {cpu_ms:.3} ms/step (all threads); solver {:?}",
+        "{name}: built in {build_s:.2} s; wake rows {:?}; treecode {}, threads {}; mean aero solve {:.3} ms, wake {:.3} ms, structure {:.3} ms; CPU {cpu_ms:.3} ms/step (all threads); solver {:?}",
         (0..u.surface_count()).map(|s| u.wake_rows(s)).collect::<Vec<_>>(),
         u.treecode_active(),
         u.threads(),
         aero_ns as f64 / steps as f64 * 1e-6,
+        wake_ns as f64 / steps as f64 * 1e-6,
         struct_ns as f64 / steps as f64 * 1e-6,
         u.solver_stats()
     );
