@@ -11,7 +11,8 @@
 //! (b') the same with `--set aero.treecode=true aero.threads=2` (wake-on-wing through the
 //!     treecode, both cores);
 //! (c) the UVLM benchmark of issue 3 alone: 8 x 32 rectangular wing, 160 free rows, treecode,
-//!     with 1 and 2 threads, and the direct sum for the treecode's error (target: < 3.9 ms,
+//!     with 1 and 2 threads, with a coarse far wake of the same length (40 full rows then 40
+//!     coarse rows of 3), and the direct sum for the treecode's error (target: < 3.9 ms,
 //!     100 x faster than SHARPy's 386 ms).
 //!
 //! Run: `cargo bench --bench plant_step` (a few minutes). `PLANT_STEP_STEPS=N` changes the
@@ -151,6 +152,16 @@ fn uvlm_bench(steps: usize) {
             "treecode, 2 threads",
             vec!["aero.treecode=true", "aero.threads=2"],
         ),
+        (
+            "treecode, 2 threads, 40 full + 40 coarse x 3 rows",
+            vec![
+                "aero.treecode=true",
+                "aero.threads=2",
+                "aero.wake_rows=40",
+                "aero.far_wake_rows=40",
+                "aero.far_wake_merge=3",
+            ],
+        ),
     ] {
         let (mut uvlm, flow, dt) = uvlm_case(rows, &extra);
         for _ in 0..10 {
@@ -199,6 +210,24 @@ fn uvlm_bench(steps: usize) {
     let roll = dmax(wd, wf);
     let diff = dmax(wd, wt);
     let (ld, lt) = (direct.surface_loads(0), tree.surface_loads(0));
+    let (mut coarse, _, _) = uvlm_case(
+        rows,
+        &[
+            "aero.treecode=true",
+            "aero.wake_rows=40",
+            "aero.far_wake_rows=40",
+            "aero.far_wake_merge=3",
+        ],
+    );
+    for _ in 0..n_err {
+        coarse.step(&flow, dt).expect("coarse");
+    }
+    let lc = coarse.surface_loads(0);
+    println!(
+        "(c) 40 full + 40 coarse x 3 rows with the treecode against 160 full rows summed directly, after {n_err} steps: lift {:.2e}, induced drag {:.2e} (relative)",
+        ((lc.lift_n - ld.lift_n) / ld.lift_n).abs(),
+        ((lc.drag_induced_n - ld.drag_induced_n) / ld.drag_induced_n).abs()
+    );
     println!(
         "(c) treecode error after {n_err} steps: wake points {diff:.2e} m = {:.2e} of the largest roll-up displacement ({roll:.3e} m); lift {:.2e}, induced drag {:.2e} (relative)",
         diff / roll,
