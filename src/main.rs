@@ -29,6 +29,8 @@ enum Command {
     Simulate(aeroplant::cli::coupled::SimulateArgs),
     /// Steady vortex-lattice solution of the rigid configuration (lift, induced drag, moment).
     Aero(aeroplant::cli::aero::AeroArgs),
+    /// The longest wake whose p99.9 step time stays under a fraction of dt on this machine.
+    Calibrate(aeroplant::cli::calibrate::CalibrateArgs),
     /// Serve the plant over iceoryx2 at a fixed step (realtime, lockstep or fast).
     Serve(server::ServeArgs),
     /// Every state and input variable (name, unit, type, offset, causality, limits) and the services.
@@ -62,6 +64,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Flutter(args) => aeroplant::cli::coupled::run_flutter(&args),
         Command::Simulate(args) => aeroplant::cli::coupled::run_simulate(&args),
         Command::Aero(args) => aeroplant::cli::aero::run(&args),
+        Command::Calibrate(args) => aeroplant::cli::calibrate::run(&args),
         Command::Serve(a) => server::run_serve(&a),
         Command::Describe(a) => server::run_describe(&a),
         Command::TimerFloor(a) => server::run_timer_floor(&a),
