@@ -374,3 +374,42 @@ fn silent_controller_flagged_then_stop_policy() {
         r.error
     );
 }
+
+/// The tick grid can be put on a given origin (for the floor measured during serving, which
+/// keeps its deadlines half a period after the ticks): with the clock starting at 1.234567 ms
+/// and the origin at 0, the loop starts on the first grid point after the start (10 ms) and
+/// every tick is scheduled on a whole multiple of the 10 ms period, 20 ms for the first. The
+/// work flag is set during every step and clear once the run is over (the executive's docs).
+#[test]
+fn tick_grid_on_origin_and_busy_flag() {
+    let clock = MockClock::new(1_234_567);
+    let mut plant = BendingPlant::new(DT);
+    let busy = Arc::new(AtomicBool::new(false));
+    let seen_idle_in_step = Arc::new(AtomicBool::new(false));
+    let (b, seen) = (busy.clone(), seen_idle_in_step.clone());
+    plant.on_step = Some(Box::new(move || {
+        if !b.load(std::sync::atomic::Ordering::Relaxed) {
+            seen.store(true, std::sync::atomic::Ordering::Relaxed);
+        }
+    }));
+    let cfg = server_config("duration_s = 0.5\ntimer_floor_s = 0.0");
+    let mut s =
+        RunSettings::new(&cfg, aeroplant::plant_io::Plant::description(&plant), 25.0).unwrap();
+    s.tick_origin_ns = Some(0);
+    s.busy = Some(busy.clone());
+    let stop = AtomicBool::new(false);
+    let mut link = MemoryLink::default();
+    let r = executive::run(&mut plant, &clock, &mut link, &s, &stop, None).unwrap();
+    assert_eq!(r.counters.steps, 50);
+    let ticks: Vec<u64> = link
+        .published
+        .iter()
+        .filter(|st| st.header.step >= 1 && st.header.flags & flags::SHUTTING_DOWN == 0)
+        .map(|st| st.header.scheduled_tick_ns)
+        .collect();
+    assert_eq!(ticks.len(), 50);
+    assert_eq!(ticks[0], 20_000_000);
+    assert!(ticks.iter().all(|t| t % 10_000_000 == 0), "{ticks:?}");
+    assert!(!seen_idle_in_step.load(std::sync::atomic::Ordering::Relaxed));
+    assert!(!busy.load(std::sync::atomic::Ordering::Relaxed));
+}

@@ -239,6 +239,72 @@ fn realtime_run_report() {
     );
 }
 
+/// The environment record says what the kernel granted, read back, not what was asked for
+/// (sched_setaffinity(2) and sched_getaffinity(2) per thread; mlockall(2); `VmLck` of
+/// proc(5)). A 1 s realtime run asking for locked memory and for every CPU this test may use
+/// reports: with the lock granted, locked memory, the heap kept and 512 KiB of stack faulted in,
+/// and no major fault in the step loop (or, refused, the refusal in words); the step thread on
+/// the last CPU alone and the helpers on the others (config/README.md, `cpu_affinity`); the
+/// floor measured during serving on the step thread's CPU, with ticks recorded.
+#[test]
+fn environment_record_reports_grants() {
+    let cpus = aeroplant::timing::env::current_affinity();
+    let list = cpus
+        .iter()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(", ");
+    let sc = Scope::new("env-record");
+    let server = sc.spawn(
+        "server",
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            format!(
+                "duration_s = 1.0\ntimer_floor_s = 0.2\nspin_us = 200.0\nlock_memory = true\ncpu_affinity = [{list}]"
+            ),
+        )],
+    );
+    let s = wait(server, 60.0, "server");
+    assert_eq!(s.code, Some(0), "{}", s.stderr);
+    let r = report(&sc, "server.json");
+    let e = &r["environment"];
+    let refused = e["refused"].to_string();
+    if e["mlockall_granted"] == true {
+        assert_eq!(e["memory_locked"], true, "{e}");
+        assert!(e["memory_locked_kib"].as_u64().unwrap() > 0, "{e}");
+        assert_eq!(e["heap_trim_disabled"], true, "{e}");
+        assert_eq!(e["stack_prefaulted_kib"], 512, "{e}");
+        assert_eq!(
+            r["step_loop_usage"]["major_faults"], 0,
+            "{}",
+            r["step_loop_usage"]
+        );
+    } else {
+        assert!(refused.contains("mlockall"), "{e}");
+    }
+    let as_vec = |v: &serde_json::Value| -> Vec<usize> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c.as_u64().unwrap() as usize)
+            .collect()
+    };
+    let step = as_vec(&e["step_thread_cpu_affinity"]);
+    let helpers = as_vec(&e["helper_cpu_affinity"]);
+    let last = *cpus.last().unwrap();
+    assert_eq!(step, vec![last], "{e}");
+    if cpus.len() >= 2 {
+        assert_eq!(helpers, cpus[..cpus.len() - 1].to_vec(), "{e}");
+    } else {
+        assert_eq!(helpers, vec![last], "{e}");
+    }
+    assert_eq!(as_vec(&r["concurrent_floor"]["cpu_affinity"]), step);
+    let cf = &r["histograms"]["floor_concurrent_lateness_us"];
+    assert!(cf["count"].as_u64().unwrap() > 0, "{cf}");
+    assert!(r["lateness_over_concurrent_floor"].get("p99").is_some());
+    assert!(r["step_loop_usage"]["minor_faults"].is_u64());
+}
+
 /// SIGTERM (as Ctrl-C's SIGINT) ends a realtime server cleanly: it finishes the current step,
 /// publishes a final state flagged shutting down (the controller sees it and stops), writes
 /// its report with stop reason `signal` and exits 0.

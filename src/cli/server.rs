@@ -14,7 +14,10 @@ use crate::ipc::{IpcOptions, ServerPorts};
 use crate::plant_io::Plant;
 use crate::timing::histograms::{fixed_histogram, hgrm_text, Metric};
 use crate::timing::writer::ReportWriter;
-use crate::timing::{env, timer_floor, Environment, FloorReport, MonotonicClock, Percentiles};
+use crate::timing::{
+    env, timer_floor, Clock, ConcurrentFloor, ConcurrentFloorReport, Environment, FloorReport,
+    MonotonicClock, Percentiles,
+};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use serde_json::json;
@@ -165,42 +168,61 @@ fn stop_flag() -> Arc<AtomicBool> {
 #[derive(Debug, Clone)]
 pub struct ServeSummary {
     pub report: RunReport,
+    /// The floor measured before serving.
     pub floor: Option<FloorReport>,
+    /// The floor measured during serving (see [`crate::timing::floor`]).
+    pub concurrent_floor: Option<ConcurrentFloorReport>,
     pub environment: Environment,
     pub json: serde_json::Value,
 }
 
+/// The floors measured in one run, for the table and the JSON.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Floors<'a> {
+    pub before: Option<&'a FloorReport>,
+    pub concurrent: Option<&'a ConcurrentFloorReport>,
+}
+
 fn table_line(name: &str, p: &Percentiles) -> String {
     format!(
-        "{name:<22} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10}",
+        "{name:<28} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>10}",
         p.p50, p.p90, p.p99, p.p99_9, p.max, p.count
     )
 }
 
-/// The percentile table printed at exit, µs.
-pub fn percentile_table(report: &RunReport, floor: Option<&FloorReport>) -> String {
+/// The percentile table printed at exit, µs: the server's histograms, then the floor before
+/// serving (`floor_lateness_us`) and the floor during serving (`floor_concurrent_lateness_us`).
+pub fn percentile_table(report: &RunReport, floors: Floors) -> String {
     let mut out = format!(
-        "{:<22} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}\n",
+        "{:<28} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10}\n",
         "histogram (µs)", "p50", "p90", "p99", "p99.9", "max", "count"
     );
     for (k, p) in &report.histograms {
         out.push_str(&table_line(k, p));
         out.push('\n');
     }
-    if let Some(f) = floor {
+    if let Some(f) = floors.before {
         out.push_str(&table_line("floor_lateness_us", &f.lateness_us));
+        out.push('\n');
+    }
+    if let Some(f) = floors.concurrent {
+        out.push_str(&table_line("floor_concurrent_lateness_us", &f.lateness_us));
         out.push('\n');
     }
     out
 }
 
 /// The summary as JSON: the documented keys (`dt_s`, `steps`, `overruns`, `compute_overruns`,
-/// `histograms.{step_us,lateness_us,round_trip_us,floor_lateness_us}`) plus more.
+/// `histograms.{step_us,lateness_us,round_trip_us,floor_lateness_us}`) plus more:
+/// `histograms.floor_concurrent_lateness_us` (the floor measured during serving),
+/// `lateness_over_floor` and `lateness_over_concurrent_floor` (p99 and p99.9 ratios), the
+/// floors' own reports, the environment and the step loop's faults and context switches.
 pub fn report_json(
     report: &RunReport,
-    floor: Option<&FloorReport>,
+    floors: Floors,
     environment: &Environment,
 ) -> serde_json::Value {
+    let floor = floors.before;
     let mut hist = serde_json::Map::new();
     for (k, p) in &report.histograms {
         hist.insert(
@@ -212,6 +234,11 @@ pub fn report_json(
     hist.insert(
         "floor_lateness_us".into(),
         serde_json::to_value(floor_p).unwrap_or_default(),
+    );
+    let cfloor_p = floors.concurrent.map(|f| f.lateness_us).unwrap_or_default();
+    hist.insert(
+        "floor_concurrent_lateness_us".into(),
+        serde_json::to_value(cfloor_p).unwrap_or_default(),
     );
     let lat = report
         .histograms
@@ -238,10 +265,16 @@ pub fn report_json(
             "p99": ratio(lat.p99, floor_p.p99),
             "p99_9": ratio(lat.p99_9, floor_p.p99_9),
         },
+        "lateness_over_concurrent_floor": {
+            "p99": ratio(lat.p99, cfloor_p.p99),
+            "p99_9": ratio(lat.p99_9, cfloor_p.p99_9),
+        },
         "controllers": report.controllers,
         "stop_reason": report.stop_reason,
         "floor": floor,
+        "concurrent_floor": floors.concurrent,
         "environment": environment,
+        "step_loop_usage": report.loop_usage,
     })
 }
 
@@ -253,9 +286,15 @@ pub fn serve_with_plant(
     opts: &ServeOptions,
 ) -> anyhow::Result<ServeSummary> {
     let sc = &config.server;
+    let placement = env::Placement::from_config(&sc.cpu_affinity);
+    // Helpers first: this thread takes the helper CPUs so that the threads started from here
+    // on (ctrlc's signal thread, the report thread) inherit them; it moves to the step CPU
+    // once they run, and only then asks for the priority (so that they do not inherit it).
+    let mut refused = Vec::new();
+    if let Err(e) = env::set_thread_affinity(&placement.helper_cpus) {
+        refused.push(format!("helper threads: {e}"));
+    }
     let stop = stop_flag();
-    let refused = env::apply_requests(sc.realtime_priority, sc.lock_memory, &sc.cpu_affinity);
-    let environment = Environment::capture(refused);
     let free_stream = config.flight.map(|f| f.airspeed_m_s).unwrap_or(0.0);
     let mut settings = RunSettings::new(sc, plant.description(), free_stream)?;
     let ipc = IpcOptions {
@@ -279,7 +318,21 @@ pub fn serve_with_plant(
             spares.push(Box::new(fixed_histogram(settings.histogram_highest_ns)?));
         }
     }
-    let mut writer = ReportWriter::spawn(opts.print_status, interval_path, spares);
+    let mut writer = ReportWriter::spawn(
+        opts.print_status,
+        interval_path,
+        spares,
+        &placement.helper_cpus,
+    );
+    let mut grant =
+        env::request_step_thread(sc.realtime_priority, sc.lock_memory, &placement.step_cpus);
+    refused.append(&mut grant.refused);
+    if let Some(r) = writer.affinity_refused() {
+        refused.push(format!("report thread: {r}"));
+    }
+    grant.refused = refused;
+    let mut environment = Environment::capture_with(grant);
+    environment.helper_cpu_affinity = writer.affinity().to_vec();
     if opts.print_status {
         eprintln!(
             "aeroplant serve: {} mode, dt {} s, period {:.1} µs, services {}; {}",
@@ -290,7 +343,8 @@ pub fn serve_with_plant(
             environment.summary()
         );
     }
-    let floor = if sc.mode == ServeMode::Realtime && sc.timer_floor_s > 0.0 {
+    let measure_floor = sc.mode == ServeMode::Realtime && sc.timer_floor_s > 0.0;
+    let floor = if measure_floor {
         Some(timer_floor(
             &MonotonicClock,
             settings.period_ns,
@@ -304,6 +358,28 @@ pub fn serve_with_plant(
     if let Some(f) = &floor {
         settings.floor_lateness_us = f.lateness_us;
     }
+    // The floor during serving: its own thread on the step thread's CPUs, half a period out
+    // of phase with the ticks, on a grid the executive is told to keep.
+    let concurrent = if measure_floor {
+        let origin = MonotonicClock.now_ns() + settings.period_ns;
+        let busy = Arc::new(AtomicBool::new(true));
+        let f = ConcurrentFloor::spawn(
+            MonotonicClock,
+            origin,
+            settings.period_ns,
+            settings.spin_ns,
+            settings.histogram_highest_ns,
+            placement.step_cpus.clone(),
+            busy.clone(),
+        )?;
+        if f.is_some() {
+            settings.tick_origin_ns = Some(origin);
+            settings.busy = Some(busy);
+        }
+        f
+    } else {
+        None
+    };
     let report = executive::run(
         plant,
         &MonotonicClock,
@@ -311,8 +387,14 @@ pub fn serve_with_plant(
         &settings,
         &stop,
         Some(&mut writer),
-    )?;
-    let json = report_json(&report, floor.as_ref(), &environment);
+    );
+    let concurrent_floor = concurrent.and_then(|f| f.finish());
+    let report = report?;
+    let floors = Floors {
+        before: floor.as_ref(),
+        concurrent: concurrent_floor.as_ref(),
+    };
+    let json = report_json(&report, floors, &environment);
     if let Some(d) = &opts.report_dir {
         for m in Metric::ALL {
             writer.file(
@@ -323,6 +405,12 @@ pub fn serve_with_plant(
         if let Some(f) = &floor {
             writer.file(d.join("floor_lateness_us.hgrm"), hgrm_text(&f.histogram));
         }
+        if let Some(f) = &concurrent_floor {
+            writer.file(
+                d.join("floor_concurrent_lateness_us.hgrm"),
+                hgrm_text(&f.histogram),
+            );
+        }
         writer.file(d.join("report.json"), serde_json::to_string_pretty(&json)?);
     }
     if let Some(p) = &opts.report_json {
@@ -330,7 +418,7 @@ pub fn serve_with_plant(
     }
     writer.finish()?;
     if opts.print_table {
-        println!("{}", percentile_table(&report, floor.as_ref()));
+        println!("{}", percentile_table(&report, floors));
         println!(
             "steps {}  overruns {} (compute {}, preempted {}, late start {}, in grace {})  skipped ticks {}  inputs accepted {} rejected {}  stop: {}",
             report.counters.steps,
@@ -344,10 +432,20 @@ pub fn serve_with_plant(
             report.counters.inputs_rejected,
             report.stop_reason
         );
+        let u = &report.loop_usage;
+        println!(
+            "step loop: {} minor / {} major page faults, {} voluntary / {} involuntary context switches; {}",
+            u.minor_faults,
+            u.major_faults,
+            u.voluntary_switches,
+            u.involuntary_switches,
+            environment.summary()
+        );
     }
     Ok(ServeSummary {
         report,
         floor,
+        concurrent_floor,
         environment,
         json,
     })

@@ -47,12 +47,14 @@ use crate::plant_io::{
     Plant, PlantDescription, PlantInputs, PlantOutputs, StepError, MAX_BEAM_NODES, MAX_CONTROLS,
     MAX_SURFACES,
 };
+use crate::timing::env::ThreadUsage;
 use crate::timing::histograms::{fixed_histogram, record_ns, Metric};
 use crate::timing::writer::{Interval, ReportWriter, StatusLine};
 use crate::timing::{Clock, Percentiles, Recorders, TimingError};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 /// Errors of the executive. Those raised inside the loop carry only `Copy` data.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -124,6 +126,14 @@ pub struct RunSettings {
     pub free_stream_m_s: f64,
     /// The timer floor measured before the run, carried in the telemetry (zero if none).
     pub floor_lateness_us: Percentiles,
+    /// Realtime: put the tick grid on `origin + k · period` (the first tick at the first grid
+    /// point at least a period after the start), so that another thread can keep its own
+    /// deadlines at a known phase from the ticks (the concurrent timer floor). `None`: the
+    /// grid starts when the loop does.
+    pub tick_origin_ns: Option<u64>,
+    /// Set while the step thread works (from the end of its wait to the start of the next),
+    /// cleared while it waits, with relaxed atomic stores only.
+    pub busy: Option<Arc<AtomicBool>>,
 }
 
 impl RunSettings {
@@ -160,6 +170,8 @@ impl RunSettings {
             interval_log: cfg.interval_log,
             free_stream_m_s,
             floor_lateness_us: Percentiles::default(),
+            tick_origin_ns: None,
+            busy: None,
         })
     }
 }
@@ -200,6 +212,9 @@ pub struct RunReport {
     pub controllers: Vec<ControllerReport>,
     /// `duration`, `signal` or the error's text.
     pub stop_reason: String,
+    /// Page faults and context switches of the step thread from the first tick's wait to the
+    /// end of the loop (set-up excluded): a fault here is one the step path took.
+    pub loop_usage: ThreadUsage,
     #[serde(skip)]
     pub error: Option<ExecutiveError>,
     #[serde(skip)]
@@ -411,8 +426,22 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
         }
     }
 
-    let t_start = clock.now_ns();
+    let now = clock.now_ns();
+    let t_start = match s.tick_origin_ns {
+        Some(origin) if s.mode == ServeMode::Realtime && now > origin => {
+            origin + (now - origin).div_ceil(s.period_ns) * s.period_ns
+        }
+        Some(origin) if s.mode == ServeMode::Realtime => origin,
+        _ => now,
+    };
     let mut scheduled = t_start + s.period_ns;
+    let set_busy = |b: bool| {
+        if let Some(f) = &s.busy {
+            f.store(b, Ordering::Relaxed);
+        }
+    };
+    set_busy(true);
+    let usage0 = ThreadUsage::now();
     let mut step: u64 = 0;
     let mut consecutive: u64 = 0;
     let mut burst: u32 = 0;
@@ -434,7 +463,11 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
             ServeMode::Realtime => {
                 // The same wait as the timer floor (absolute sleep, then spin), so that the
                 // server's lateness compares with the floor; inputs are drained at the tick.
+                // Everything the step sends was sent before this wait: nothing but the wait
+                // sits between the previous step and the tick.
+                set_busy(false);
                 clock.wait_until_ns(scheduled, s.spin_ns);
+                set_busy(true);
             }
             ServeMode::Lockstep => {
                 match lp.wait_lockstep(stop, |t| t.first_behind(n - 1).is_none(), 0) {
@@ -644,6 +677,8 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
         }
     }
 
+    set_busy(false);
+    let loop_usage = ThreadUsage::now().since(&usage0);
     // The final state: the last step again, flagged as shutting down (and with the failure).
     if matches!(error, Some(ExecutiveError::Plant { .. })) {
         final_flags |= flags::DIVERGED;
@@ -696,6 +731,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
             Some(e) => format!("{stop_reason}: {e}"),
             None => stop_reason.to_string(),
         },
+        loop_usage,
         error,
         recorders: lp.rec,
     })

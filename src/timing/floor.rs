@@ -1,12 +1,32 @@
 //! The machine's timer floor: empty ticks at the serving period, measuring how late the wake-up
 //! is with nothing else to do. Any program on this machine sees at least this lateness, so the
-//! server's own lateness is read against it.
+//! server's own lateness is read against it. Two floors, both with the executive's wait
+//! (absolute `clock_nanosleep` to `deadline - spin`, then a spin on the clock):
+//!
+//! - [`timer_floor`], *before serving*: a few seconds of empty ticks on the step thread itself
+//!   (same CPU and policy), with the report thread running but no states published, so no
+//!   controller traffic. It is short (300 ticks at 10 ms for 3 s: its p99 is its third-worst
+//!   tick) and it is taken at another time than the run, so on a machine whose load changes
+//!   (other jobs compiling) it can be far from what the run met.
+//! - [`ConcurrentFloor`], *during serving*: a thread of its own, on the step thread's CPUs,
+//!   running empty ticks at the serving period for the whole run, its deadlines half a period
+//!   after the step thread's ticks, so that its spin window and the step thread's never meet.
+//!   It sees the same machine load, the same controller process and report thread, at the
+//!   same time and with as many ticks as the server: what any program with this wait would
+//!   have seen beside the server. Whatever lateness the server has beyond it is the server's
+//!   own. When its wake-up finds the step thread still working (a step longer than half a
+//!   period), it does not spin (it would take the CPU from the step): that tick is counted
+//!   in `skipped_busy` and not recorded, because it measures the server's step, not the
+//!   machine.
 
 use super::clock::Clock;
 use super::histograms::{fixed_histogram, record_ns, Percentiles};
 use super::TimingError;
 use hdrhistogram::Histogram;
 use serde::Serialize;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
 
 /// What the floor measurement found.
 #[derive(Debug, Clone, Serialize)]
@@ -61,6 +81,120 @@ pub fn timer_floor<C: Clock>(
     })
 }
 
+/// What the floor measured during serving found.
+#[derive(Debug, Clone, Serialize)]
+pub struct ConcurrentFloorReport {
+    pub period_us: f64,
+    pub spin_us: f64,
+    /// Its deadlines after the step thread's ticks, µs.
+    pub offset_us: f64,
+    /// Tick start versus scheduled tick, µs.
+    pub lateness_us: Percentiles,
+    pub late_over_100us: u64,
+    /// Ticks not measured because the step thread was still working at the wake-up.
+    pub skipped_busy: u64,
+    /// CPUs the floor thread ran on, as granted.
+    pub cpu_affinity: Vec<usize>,
+    #[serde(skip)]
+    pub histogram: Histogram<u64>,
+}
+
+/// The floor measured during serving (see the module docs): a thread started before the run
+/// and stopped after it.
+pub struct ConcurrentFloor {
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<ConcurrentFloorReport>>,
+}
+
+impl ConcurrentFloor {
+    /// Starts the floor thread on `cpus` (empty: anywhere), with deadlines at
+    /// `origin_ns + period_ns / 2 + k · period_ns`, the same wait as the step thread
+    /// (`spin_ns`), and `busy` the step thread's work flag. Refused (`None`) when the two spin
+    /// windows could meet (`2 · spin_ns ≥ period_ns`). The histogram is made here, before the
+    /// thread starts, so the thread never allocates.
+    #[allow(clippy::too_many_arguments)]
+    pub fn spawn<C: Clock + Send + 'static>(
+        clock: C,
+        origin_ns: u64,
+        period_ns: u64,
+        spin_ns: u64,
+        highest_ns: u64,
+        cpus: Vec<usize>,
+        busy: Arc<AtomicBool>,
+    ) -> Result<Option<Self>, TimingError> {
+        if period_ns == 0 || spin_ns.saturating_mul(2) >= period_ns {
+            return Ok(None);
+        }
+        let mut h = fixed_histogram(highest_ns)?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let stop2 = stop.clone();
+        let offset_ns = period_ns / 2;
+        let handle = std::thread::Builder::new()
+            .name("aeroplant-floor".into())
+            .spawn(move || {
+                let _ = super::env::set_thread_affinity(&cpus);
+                let cpu_affinity = super::env::current_affinity();
+                let (mut late_over_100us, mut skipped_busy) = (0u64, 0u64);
+                let mut next = origin_ns + offset_ns;
+                let now = clock.now_ns();
+                if now > next {
+                    next += (now - next).div_ceil(period_ns) * period_ns;
+                }
+                while !stop2.load(Ordering::Relaxed) {
+                    // The executive's wait, with a look at the step thread between the sleep
+                    // and the spin.
+                    clock.wait_until_ns(next.saturating_sub(spin_ns), 0);
+                    if busy.load(Ordering::Relaxed) {
+                        skipped_busy += 1;
+                    } else {
+                        // Past `next - spin_ns` already: no sleep, only the spin.
+                        clock.wait_until_ns(next, spin_ns);
+                        let late = clock.now_ns().saturating_sub(next);
+                        record_ns(&mut h, late);
+                        if late > 100_000 {
+                            late_over_100us += 1;
+                        }
+                    }
+                    next += period_ns;
+                    let now = clock.now_ns();
+                    if now > next {
+                        next += (now - next).div_ceil(period_ns) * period_ns;
+                    }
+                }
+                ConcurrentFloorReport {
+                    period_us: period_ns as f64 / 1000.0,
+                    spin_us: spin_ns as f64 / 1000.0,
+                    offset_us: offset_ns as f64 / 1000.0,
+                    lateness_us: Percentiles::of(&h),
+                    late_over_100us,
+                    skipped_busy,
+                    cpu_affinity,
+                    histogram: h,
+                }
+            })
+            .map_err(|source| TimingError::Thread { source })?;
+        Ok(Some(Self {
+            stop,
+            handle: Some(handle),
+        }))
+    }
+
+    /// Stops the thread (within a period) and returns what it measured.
+    pub fn finish(mut self) -> Option<ConcurrentFloorReport> {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle.take().and_then(|h| h.join().ok())
+    }
+}
+
+impl Drop for ConcurrentFloor {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -85,5 +219,53 @@ mod tests {
             r.lateness_us
         );
         assert_eq!(r.late_over_100us, 0);
+    }
+
+    /// The floor during serving records a tick only when the step thread is waiting: with the
+    /// work flag always clear, every wake-up is measured (one per period, none skipped); with
+    /// it always set, none is and every one is counted as skipped (module docs). Only counts
+    /// are asserted, never times.
+    #[test]
+    fn concurrent_floor_respects_the_busy_flag() {
+        use crate::timing::MonotonicClock;
+        let run = |busy: bool| {
+            let origin = MonotonicClock.now_ns();
+            let f = ConcurrentFloor::spawn(
+                MonotonicClock,
+                origin,
+                2_000_000,
+                200_000,
+                1_000_000_000,
+                Vec::new(),
+                Arc::new(AtomicBool::new(busy)),
+            )
+            .unwrap()
+            .expect("spin fits in half a period");
+            std::thread::sleep(std::time::Duration::from_millis(60));
+            f.finish().unwrap()
+        };
+        let idle = run(false);
+        assert!(idle.lateness_us.count >= 5, "{:?}", idle.lateness_us);
+        assert_eq!(idle.skipped_busy, 0);
+        assert_eq!(idle.offset_us, 1000.0);
+        let busy = run(true);
+        assert_eq!(busy.lateness_us.count, 0);
+        assert!(busy.skipped_busy >= 5, "{}", busy.skipped_busy);
+    }
+
+    /// Two spin windows of half a period or more would overlap: refused.
+    #[test]
+    fn concurrent_floor_refuses_overlapping_spins() {
+        let f = ConcurrentFloor::spawn(
+            crate::timing::MonotonicClock,
+            0,
+            1_000_000,
+            500_000,
+            1_000_000_000,
+            Vec::new(),
+            Arc::new(AtomicBool::new(false)),
+        )
+        .unwrap();
+        assert!(f.is_none());
     }
 }

@@ -5,7 +5,8 @@
 //!   processes), [`MockClock`] is advanced by hand in tests.
 //! - [`histograms`]: [`Recorders`], hdrhistogram recorders built once with fixed bounds that record
 //!   without allocating, and [`Percentiles`] (p50, p90, p99, p99.9, max, count).
-//! - [`floor`]: the timer floor, empty ticks at the serving period measuring wake-up lateness.
+//! - [`floor`]: the timer floor, empty ticks at the serving period measuring wake-up lateness,
+//!   before serving ([`timer_floor`]) and during serving on a thread of its own ([`ConcurrentFloor`]).
 //! - [`env`](mod@self::env): kernel, real-time patch, scheduling policy, CPU affinity and memory locking actually
 //!   granted.
 //! - [`writer`]: the report thread; everything written to files goes through its crossbeam channel,
@@ -19,7 +20,7 @@ pub mod writer;
 
 pub use clock::{Clock, MockClock, MonotonicClock};
 pub use env::Environment;
-pub use floor::{timer_floor, FloorReport};
+pub use floor::{timer_floor, ConcurrentFloor, ConcurrentFloorReport, FloorReport};
 pub use histograms::{Percentiles, Recorders};
 
 /// Errors of the timing area.
@@ -33,6 +34,12 @@ pub enum TimingError {
         highest: u64,
         #[source]
         source: hdrhistogram::CreationError,
+    },
+    /// A measuring thread could not be started.
+    #[error("cannot start a timing thread: {source}")]
+    Thread {
+        #[source]
+        source: std::io::Error,
     },
     /// A report file could not be written.
     #[error("cannot write {path}: {source}")]

@@ -1,6 +1,12 @@
 //! The report thread. The step thread only `try_send`s fixed-size values (or moves preallocated
 //! histograms) through bounded crossbeam channels, which never allocate and never block; this
 //! thread does the formatting, the printing and the file writing.
+//!
+//! The thread polls its channel ([`POLL_INTERVAL`]) instead of blocking on it. A blocked
+//! receiver would make every `try_send` of the step thread a `futex` wake-up system call plus a
+//! rescheduling IPI to the CPU the report thread sleeps on; with a poller that never parks on
+//! the channel, crossbeam's sender finds no waiter and the send is a few atomic operations.
+//! The report thread can be pinned to the helper CPUs ([`ReportWriter::spawn`]).
 
 use super::TimingError;
 use crossbeam::channel::{bounded, Receiver, Sender, TrySendError};
@@ -10,6 +16,12 @@ use hdrhistogram::Histogram;
 use std::io::Write;
 use std::path::PathBuf;
 use std::thread::JoinHandle;
+use std::time::Duration;
+
+/// How often the report thread looks at its channel: status lines come once per status
+/// interval (≥ 10 ms), so 5 ms adds no visible delay and costs a wake-up 200 times a second
+/// on a helper CPU.
+pub const POLL_INTERVAL: Duration = Duration::from_millis(5);
 
 /// The once-a-second status, a plain value.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -62,31 +74,57 @@ pub struct ReportWriter {
     spare_rx: Receiver<Box<Histogram<u64>>>,
     handle: Option<JoinHandle<Result<(), TimingError>>>,
     dropped: u64,
+    affinity: Vec<usize>,
+    affinity_refused: Option<String>,
 }
 
 impl ReportWriter {
     /// Starts the thread. `interval_log`: where to write the HdrHistogram interval log, if
-    /// asked; `spares` empty histograms are handed back and forth for it.
+    /// asked; `spares` empty histograms are handed back and forth for it; `cpus`: the CPUs the
+    /// thread restricts itself to (empty: where it was started). Returns once the thread runs
+    /// and has read back the affinity it was granted ([`Self::affinity`]).
     pub fn spawn(
         print_status: bool,
         interval_log: Option<PathBuf>,
         spares: Vec<Box<Histogram<u64>>>,
+        cpus: &[usize],
     ) -> Self {
         let (tx, rx) = bounded::<Msg>(64);
         let (spare_tx, spare_rx) = bounded::<Box<Histogram<u64>>>(spares.len().max(1));
         for s in spares {
             let _ = spare_tx.try_send(s);
         }
+        let (ready_tx, ready_rx) = bounded::<(Vec<usize>, Option<String>)>(1);
+        let cpus = cpus.to_vec();
         let handle = std::thread::Builder::new()
             .name("aeroplant-report".into())
-            .spawn(move || run(rx, spare_tx, print_status, interval_log))
+            .spawn(move || {
+                let refused = super::env::set_thread_affinity(&cpus).err();
+                let _ = ready_tx.send((super::env::current_affinity(), refused));
+                run(rx, spare_tx, print_status, interval_log)
+            })
             .expect("spawning the report thread");
+        let (affinity, affinity_refused) = ready_rx
+            .recv()
+            .unwrap_or_else(|_| (Vec::new(), Some("report thread ended at start".into())));
         Self {
             tx,
             spare_rx,
             handle: Some(handle),
             dropped: 0,
+            affinity,
+            affinity_refused,
         }
+    }
+
+    /// CPUs the report thread may run on, as granted.
+    pub fn affinity(&self) -> &[usize] {
+        &self.affinity
+    }
+
+    /// The refused CPU request of the report thread, in words.
+    pub fn affinity_refused(&self) -> Option<&str> {
+        self.affinity_refused.as_deref()
     }
 
     /// Step path: hands over the status line; drops it (counted) if the thread is behind.
@@ -160,7 +198,16 @@ fn run(
         None => None,
     };
     let mut first_error: Option<TimingError> = None;
-    for msg in rx.iter() {
+    loop {
+        // Poll, never park on the channel (see the module docs).
+        let msg = match rx.try_recv() {
+            Ok(m) => m,
+            Err(crossbeam::channel::TryRecvError::Empty) => {
+                std::thread::sleep(POLL_INTERVAL);
+                continue;
+            }
+            Err(crossbeam::channel::TryRecvError::Disconnected) => break,
+        };
         match msg {
             Msg::Status(s) => {
                 if print_status {
@@ -195,5 +242,60 @@ fn run(
     match first_error {
         Some(e) => Err(e),
         None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::timing::histograms::{fixed_histogram, record_ns};
+
+    /// The polling report thread delivers every message: 20 interval histograms all reach the
+    /// HdrHistogram interval log (one `Tag=` line each, the log format of HdrHistogram's
+    /// `HistogramLogWriter`) and every spare comes back; 5 files are all written; nothing is
+    /// dropped. The thread pinned to one allowed CPU reports exactly that CPU.
+    #[test]
+    fn polling_thread_delivers_every_record() {
+        let dir = std::env::temp_dir().join(format!("aeroplant-writer-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let log = dir.join("intervals.hlog");
+        let spares = (0..2)
+            .map(|_| Box::new(fixed_histogram(1_000_000_000).unwrap()))
+            .collect();
+        let cpu = *crate::timing::env::current_affinity().last().unwrap();
+        let mut w = ReportWriter::spawn(false, Some(log.clone()), spares, &[cpu]);
+        assert_eq!(w.affinity(), &[cpu]);
+        assert!(w.affinity_refused().is_none());
+        for k in 0..20u64 {
+            let mut h = loop {
+                if let Some(h) = w.take_spare() {
+                    break h;
+                }
+                std::thread::sleep(Duration::from_millis(1));
+            };
+            record_ns(&mut h, 1000 + k);
+            w.status(StatusLine::default());
+            w.interval(Interval {
+                tag: "step",
+                start_s: k as f64,
+                duration_s: 1.0,
+                hist: h,
+            });
+        }
+        for k in 0..5 {
+            w.file(dir.join(format!("f{k}.txt")), format!("{k}"));
+        }
+        assert_eq!(w.dropped(), 0);
+        w.finish().unwrap();
+        let text = std::fs::read_to_string(&log).unwrap();
+        assert_eq!(text.matches("Tag=step").count(), 20, "{text}");
+        for k in 0..5 {
+            assert_eq!(
+                std::fs::read_to_string(dir.join(format!("f{k}.txt"))).unwrap(),
+                format!("{k}")
+            );
+        }
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
