@@ -31,10 +31,18 @@ struct Args {
     /// Give up after this many wall-clock seconds.
     #[arg(long, default_value_t = 3600.0)]
     seconds: f64,
+    /// CPUs to run on, e.g. `--cpus 0` (default: anywhere). Keep the echo off the server's step
+    /// CPU: a state notification wakes it on the waker's CPU, where it would take the CPU from
+    /// the step thread for the length of its answer.
+    #[arg(long, value_delimiter = ',')]
+    cpus: Vec<usize>,
 }
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
+    if let Err(e) = aeroplant::timing::env::set_thread_affinity(&args.cpus) {
+        eprintln!("aeroplant-echo: {e}; running unpinned");
+    }
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
     ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst)).ok();
@@ -85,8 +93,14 @@ fn main() -> anyhow::Result<()> {
     }
     let p = Percentiles::of(&latency);
     println!(
-        "echo: answered {answered} states; state latency µs p50 {:.2} p90 {:.2} p99 {:.2} p99.9 {:.2} max {:.2} (count {})",
-        p.p50, p.p90, p.p99, p.p99_9, p.max, p.count
+        "echo: on CPUs {:?}; answered {answered} states; state latency µs p50 {:.2} p90 {:.2} p99 {:.2} p99.9 {:.2} max {:.2} (count {})",
+        aeroplant::timing::env::current_affinity(),
+        p.p50,
+        p.p90,
+        p.p99,
+        p.p99_9,
+        p.max,
+        p.count
     );
     Ok(())
 }
