@@ -244,7 +244,8 @@ fn realtime_run_report() {
 /// proc(5)). A 1 s realtime run asking for locked memory and for every CPU this test may use
 /// reports: with the lock granted, locked memory, the heap kept and 512 KiB of stack faulted in,
 /// and no major fault in the step loop (or, refused, the refusal in words); the step thread on
-/// the last CPU alone and the helpers on the others (config/README.md, `cpu_affinity`); the
+/// the last CPU alone and the helpers on the others (config/README.md, `cpu_affinity`), the
+/// report thread then polling (src/timing/writer.rs); the
 /// floor measured during serving on the step thread's CPU, with ticks recorded.
 #[test]
 fn environment_record_reports_grants() {
@@ -295,8 +296,10 @@ fn environment_record_reports_grants() {
     assert_eq!(step, vec![last], "{e}");
     if cpus.len() >= 2 {
         assert_eq!(helpers, cpus[..cpus.len() - 1].to_vec(), "{e}");
+        assert_eq!(e["report_thread_polls"], true, "{e}");
     } else {
         assert_eq!(helpers, vec![last], "{e}");
+        assert_eq!(e["report_thread_polls"], false, "{e}");
     }
     assert_eq!(as_vec(&r["concurrent_floor"]["cpu_affinity"]), step);
     let cf = &r["histograms"]["floor_concurrent_lateness_us"];

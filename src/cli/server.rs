@@ -318,11 +318,18 @@ pub fn serve_with_plant(
             spares.push(Box::new(fixed_histogram(settings.histogram_highest_ns)?));
         }
     }
+    // The report thread polls only when it has CPUs the step thread does not use.
+    let helpers_apart = !placement.helper_cpus.is_empty()
+        && placement
+            .helper_cpus
+            .iter()
+            .all(|c| !placement.step_cpus.contains(c));
     let mut writer = ReportWriter::spawn(
         opts.print_status,
         interval_path,
         spares,
         &placement.helper_cpus,
+        helpers_apart,
     );
     let mut grant =
         env::request_step_thread(sc.realtime_priority, sc.lock_memory, &placement.step_cpus);
@@ -333,6 +340,7 @@ pub fn serve_with_plant(
     grant.refused = refused;
     let mut environment = Environment::capture_with(grant);
     environment.helper_cpu_affinity = writer.affinity().to_vec();
+    environment.report_thread_polls = helpers_apart;
     if opts.print_status {
         eprintln!(
             "aeroplant serve: {} mode, dt {} s, period {:.1} µs, services {}; {}",

@@ -8,6 +8,12 @@
 //! `spin_us` before the tick, then spins on the clock: the same wait as the timer floor. Inputs
 //! that arrived by the tick are drained at its start; the round trip ends at the controller's
 //! send stamp (shared CLOCK_MONOTONIC), so it does not depend on when the server drains.
+//! Everything a step sends (state, telemetry, status) is sent before the wait, so that nothing
+//! but the wait lies between one step and the next tick. The grid can be put on a given origin
+//! ([`RunSettings::tick_origin_ns`]) and the loop's work shown in a flag
+//! ([`RunSettings::busy`]), so that the timer floor measured during serving
+//! ([`crate::timing::ConcurrentFloor`]) keeps its ticks half a period away and never spins
+//! while a step runs.
 //!
 //! ## Modes
 //! - `realtime`: wall-clock paced; inputs that arrived by a tick apply to it.

@@ -30,6 +30,9 @@ pub struct Environment {
     pub step_thread_cpu_affinity: Vec<usize>,
     /// CPUs the helper threads (report thread) may run on, as granted.
     pub helper_cpu_affinity: Vec<usize>,
+    /// The report thread polls its channel (it has CPUs apart from the step thread's) instead
+    /// of being woken by the step thread ([`crate::timing::writer`]).
+    pub report_thread_polls: bool,
     /// Real-time throttling: runtime per period, µs (`-1` = off).
     pub sched_rt_runtime_us: i64,
     pub sched_rt_period_us: i64,
@@ -297,9 +300,8 @@ impl Environment {
             kernel_release: read_trim("/proc/sys/kernel/osrelease"),
             kernel_version,
             realtime_patch,
-            cpus_online: std::thread::available_parallelism()
-                .map(|n| n.get())
-                .unwrap_or(1),
+            // SAFETY: plain sysconf query (available_parallelism would count the affinity).
+            cpus_online: unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize,
             scheduling_policy: policy_name(policy),
             scheduling_priority: prio,
             cpu_affinity: current_affinity(),
@@ -310,6 +312,7 @@ impl Environment {
             stack_prefaulted_kib: grant.stack_prefaulted_kib,
             step_thread_cpu_affinity: current_affinity(),
             helper_cpu_affinity: current_affinity(),
+            report_thread_polls: false,
             sched_rt_runtime_us: read_trim("/proc/sys/kernel/sched_rt_runtime_us")
                 .parse()
                 .unwrap_or(0),

@@ -2,11 +2,15 @@
 //! histograms) through bounded crossbeam channels, which never allocate and never block; this
 //! thread does the formatting, the printing and the file writing.
 //!
-//! The thread polls its channel ([`POLL_INTERVAL`]) instead of blocking on it. A blocked
-//! receiver would make every `try_send` of the step thread a `futex` wake-up system call plus a
-//! rescheduling IPI to the CPU the report thread sleeps on; with a poller that never parks on
-//! the channel, crossbeam's sender finds no waiter and the send is a few atomic operations.
-//! The report thread can be pinned to the helper CPUs ([`ReportWriter::spawn`]).
+//! When it has CPUs of its own (pinned to helper CPUs the step thread does not use), the thread
+//! polls its channel ([`POLL_INTERVAL`]) instead of blocking on it: a blocked receiver makes
+//! the step thread's `try_send` a `futex` wake-up system call plus a rescheduling IPI to the
+//! CPU the report thread sleeps on, while with a poller that never parks on the channel
+//! crossbeam's sender finds no waiter and the send is a few atomic operations. Unpinned, it
+//! blocks instead: a poller's own wake-ups (200 a second, at any phase of the period) could then
+//! land on the step thread's CPU inside its spin window and take the CPU from it, which is worse
+//! than one wake-up per status interval sent right after a step, when the next tick is most of
+//! a period away.
 
 use super::TimingError;
 use crossbeam::channel::{bounded, Receiver, Sender, TrySendError};
@@ -81,13 +85,15 @@ pub struct ReportWriter {
 impl ReportWriter {
     /// Starts the thread. `interval_log`: where to write the HdrHistogram interval log, if
     /// asked; `spares` empty histograms are handed back and forth for it; `cpus`: the CPUs the
-    /// thread restricts itself to (empty: where it was started). Returns once the thread runs
-    /// and has read back the affinity it was granted ([`Self::affinity`]).
+    /// thread restricts itself to (empty: where it was started); `poll`: poll the channel
+    /// instead of blocking on it (see the module docs). Returns once the thread runs and has
+    /// read back the affinity it was granted ([`Self::affinity`]).
     pub fn spawn(
         print_status: bool,
         interval_log: Option<PathBuf>,
         spares: Vec<Box<Histogram<u64>>>,
         cpus: &[usize],
+        poll: bool,
     ) -> Self {
         let (tx, rx) = bounded::<Msg>(64);
         let (spare_tx, spare_rx) = bounded::<Box<Histogram<u64>>>(spares.len().max(1));
@@ -101,7 +107,7 @@ impl ReportWriter {
             .spawn(move || {
                 let refused = super::env::set_thread_affinity(&cpus).err();
                 let _ = ready_tx.send((super::env::current_affinity(), refused));
-                run(rx, spare_tx, print_status, interval_log)
+                run(rx, spare_tx, print_status, interval_log, poll)
             })
             .expect("spawning the report thread");
         let (affinity, affinity_refused) = ready_rx
@@ -172,6 +178,7 @@ fn run(
     spare_tx: Sender<Box<Histogram<u64>>>,
     print_status: bool,
     interval_log: Option<PathBuf>,
+    poll: bool,
 ) -> Result<(), TimingError> {
     let mut log_file = match &interval_log {
         Some(p) => Some(std::fs::File::create(p).map_err(|source| TimingError::Io {
@@ -199,14 +206,21 @@ fn run(
     };
     let mut first_error: Option<TimingError> = None;
     loop {
-        // Poll, never park on the channel (see the module docs).
-        let msg = match rx.try_recv() {
-            Ok(m) => m,
-            Err(crossbeam::channel::TryRecvError::Empty) => {
-                std::thread::sleep(POLL_INTERVAL);
-                continue;
+        let msg = if poll {
+            // Never park on the channel (see the module docs).
+            match rx.try_recv() {
+                Ok(m) => m,
+                Err(crossbeam::channel::TryRecvError::Empty) => {
+                    std::thread::sleep(POLL_INTERVAL);
+                    continue;
+                }
+                Err(crossbeam::channel::TryRecvError::Disconnected) => break,
             }
-            Err(crossbeam::channel::TryRecvError::Disconnected) => break,
+        } else {
+            match rx.recv() {
+                Ok(m) => m,
+                Err(_) => break,
+            }
         };
         match msg {
             Msg::Status(s) => {
@@ -250,13 +264,21 @@ mod tests {
     use super::*;
     use crate::timing::histograms::{fixed_histogram, record_ns};
 
-    /// The polling report thread delivers every message: 20 interval histograms all reach the
+    /// The report thread, polling or blocking, delivers every message: 20 interval histograms all reach the
     /// HdrHistogram interval log (one `Tag=` line each, the log format of HdrHistogram's
     /// `HistogramLogWriter`) and every spare comes back; 5 files are all written; nothing is
     /// dropped. The thread pinned to one allowed CPU reports exactly that CPU.
     #[test]
-    fn polling_thread_delivers_every_record() {
-        let dir = std::env::temp_dir().join(format!("aeroplant-writer-{}", std::process::id()));
+    fn report_thread_delivers_every_record() {
+        delivers_every_record(true);
+        delivers_every_record(false);
+    }
+
+    fn delivers_every_record(poll: bool) {
+        let dir = std::env::temp_dir().join(format!(
+            "aeroplant-writer-{}-{poll}",
+            std::process::id()
+        ));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let log = dir.join("intervals.hlog");
@@ -264,7 +286,7 @@ mod tests {
             .map(|_| Box::new(fixed_histogram(1_000_000_000).unwrap()))
             .collect();
         let cpu = *crate::timing::env::current_affinity().last().unwrap();
-        let mut w = ReportWriter::spawn(false, Some(log.clone()), spares, &[cpu]);
+        let mut w = ReportWriter::spawn(false, Some(log.clone()), spares, &[cpu], poll);
         assert_eq!(w.affinity(), &[cpu]);
         assert!(w.affinity_refused().is_none());
         for k in 0..20u64 {
