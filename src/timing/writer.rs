@@ -275,10 +275,8 @@ mod tests {
     }
 
     fn delivers_every_record(poll: bool) {
-        let dir = std::env::temp_dir().join(format!(
-            "aeroplant-writer-{}-{poll}",
-            std::process::id()
-        ));
+        let dir =
+            std::env::temp_dir().join(format!("aeroplant-writer-{}-{poll}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let log = dir.join("intervals.hlog");
