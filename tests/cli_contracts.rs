@@ -199,3 +199,49 @@ fn simulate_flies_through_a_configured_gust() {
     assert!(hi - lo > 0.05, "the gust changes the lift ({lo}..{hi})");
     assert!(hi - lo < 2.0 * std::f64::consts::PI * (1.0f64 / 25.0).atan() * 1.5);
 }
+
+/// `calibrate` measures a shrinking sequence of wake extents and stops at the first whose p99.9
+/// fits; with the whole of dt allowed, Patil's wing on a small lattice (a step of well under a
+/// millisecond against dt = 12.5 ms) fits at once. A bad fraction names the option and its
+/// limit.
+#[test]
+fn calibrate_json_picks_a_wake_that_fits() {
+    let v = aeroplant(&[
+        "calibrate",
+        "config/hale-wing.toml",
+        "--set",
+        "aero.surfaces.0.chordwise_panels=2",
+        "--set",
+        "aero.surfaces.0.spanwise_panels=6",
+        "--set",
+        "aero.wake_rows=10",
+        "--steps",
+        "20",
+        "--fraction",
+        "1.0",
+        "--json",
+    ]);
+    let candidates = v["candidates"].as_array().expect("candidates");
+    assert!(!candidates.is_empty());
+    assert_eq!(candidates[0]["wake_rows"], 10, "{v}");
+    let rows: Vec<u64> = candidates
+        .iter()
+        .map(|c| c["wake_rows"].as_u64().unwrap())
+        .collect();
+    assert!(rows.windows(2).all(|w| w[1] < w[0]), "{rows:?}");
+    let chosen = &v["chosen"];
+    assert!(chosen.is_object(), "{v}");
+    assert!(num(&chosen["p99_9_ms"]) <= num(&v["dt_s"]) * 1e3, "{v}");
+    assert_eq!(
+        chosen["overrides"][0],
+        format!("aero.wake_rows={}", chosen["wake_rows"]),
+        "{v}"
+    );
+    let out = Command::new(env!("CARGO_BIN_EXE_aeroplant"))
+        .args(["calibrate", "config/hale-wing.toml", "--fraction", "1.5"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--fraction") && err.contains("1.5"), "{err}");
+}

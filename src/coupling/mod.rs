@@ -32,7 +32,12 @@ pub const HALE_AIRCRAFT_TOML: &str = include_str!("../../config/hale-aircraft.to
 ///   truncation error (`/work/shared/REFERENCE.md`, wake truncation). The wake then no longer
 ///   reaches the tail; the tail's downwash comes from the horseshoe legs;
 /// - a 1 ms spin before each tick (10% of a core at dt 10 ms): a 60 s run here woke late by
-///   p99 12 µs with it, against 143 µs with the 200 µs default.
+///   p99 12 µs with it, against 143 µs with the 200 µs default;
+/// - the step thread alone on CPU 0 and the server's helper threads on CPU 1
+///   (`server.cpu_affinity = [1, 0]`; one CPU online: no placement): with the controller and the
+///   report thread free to land on the step's CPU, 60 s runs here woke late by p99 212 µs against
+///   a floor of 7–14 µs, with the placement by p99 22–36 µs, inside the floor measured during
+///   serving (`benches/realtime-check.sh`).
 pub const DEFAULT_OVERRIDES: &[&str] = &[
     "flight.airspeed_m_s=25.0",
     "coupling.motion.kind=\"none\"",
@@ -44,6 +49,7 @@ pub const DEFAULT_OVERRIDES: &[&str] = &[
     "aero.wake_rows=12",
     "aero.wake_horseshoe=true",
     "server.spin_us=1000",
+    "server.cpu_affinity=[1, 0]",
 ];
 
 /// The server's built-in default configuration (see [`DEFAULT_OVERRIDES`]).

@@ -4,7 +4,7 @@
 # lateness, the floor before serving and the floor measured during serving) and the criterion
 # "server lateness within 10% of the floor at p99, no overrun caused by compute".
 #
-# usage: scripts/realtime-check.sh [--seconds S] [--tuned] [--fifo PRIO] [--no-build]
+# usage: benches/realtime-check.sh [--seconds S] [--tuned] [--fifo PRIO] [--no-build]
 #                                   [--set KEY=VALUE]...
 #   --seconds S   simulated (= wall, at real-time factor 1) seconds to serve (default 60)
 #   --tuned       lock memory (server.lock_memory=true) and place the threads:
