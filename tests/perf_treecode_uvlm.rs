@@ -14,6 +14,10 @@
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
 
+#[path = "common/points.rs"]
+mod points;
+use points::max_dist;
+
 const STEPS: usize = 60;
 
 fn run(overrides: &[&str]) -> Uvlm {
@@ -33,13 +37,6 @@ fn run(overrides: &[&str]) -> Uvlm {
         uvlm.step(&flow, dt).expect("step");
     }
     uvlm
-}
-
-fn max_dist(a: &[nalgebra::Vector3<f64>], b: &[nalgebra::Vector3<f64>]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(p, q)| (p - q).norm())
-        .fold(0.0, f64::max)
 }
 
 #[test]

@@ -13,6 +13,10 @@
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
 
+#[path = "common/points.rs"]
+mod points;
+use points::max_dist;
+
 const STEPS: usize = 30;
 
 fn build(overrides: &[&str]) -> (Uvlm, FlowState, f64) {
@@ -41,13 +45,6 @@ fn run(overrides: &[&str]) -> Uvlm {
         u.step(&flow, dt).expect("step");
     }
     u
-}
-
-fn max_dist(a: &[nalgebra::Vector3<f64>], b: &[nalgebra::Vector3<f64>]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(p, q)| (p - q).norm())
-        .fold(0.0, f64::max)
 }
 
 #[test]

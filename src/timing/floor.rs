@@ -58,18 +58,12 @@ pub fn timer_floor<C: Clock>(
     let mut next = clock.now_ns() + period_ns;
     for _ in 0..ticks {
         clock.wait_until_ns(next, spin_ns);
-        let late = clock.now_ns().saturating_sub(next);
-        record_ns(&mut h, late);
-        if late > 100_000 {
-            late_over_100us += 1;
-        }
-        next += period_ns;
-        // A wake-up more than a period late skips the ticks it missed, as the executive's
-        // `skip` policy does, so that one stall is counted once.
-        let now = clock.now_ns();
-        if now > next {
-            next += (now - next).div_ceil(period_ns) * period_ns;
-        }
+        record_lateness(
+            &mut h,
+            clock.now_ns().saturating_sub(next),
+            &mut late_over_100us,
+        );
+        next = following_tick(next, period_ns, clock.now_ns());
     }
     Ok(FloorReport {
         period_us: period_ns as f64 / 1000.0,
@@ -150,16 +144,9 @@ impl ConcurrentFloor {
                         // Past `next - spin_ns` already: no sleep, only the spin.
                         clock.wait_until_ns(next, spin_ns);
                         let late = clock.now_ns().saturating_sub(next);
-                        record_ns(&mut h, late);
-                        if late > 100_000 {
-                            late_over_100us += 1;
-                        }
+                        record_lateness(&mut h, late, &mut late_over_100us);
                     }
-                    next += period_ns;
-                    let now = clock.now_ns();
-                    if now > next {
-                        next += (now - next).div_ceil(period_ns) * period_ns;
-                    }
+                    next = following_tick(next, period_ns, clock.now_ns());
                 }
                 ConcurrentFloorReport {
                     period_us: period_ns as f64 / 1000.0,
@@ -192,6 +179,25 @@ impl Drop for ConcurrentFloor {
         if let Some(h) = self.handle.take() {
             let _ = h.join();
         }
+    }
+}
+
+/// Records one tick's lateness and counts it when over 100 µs.
+fn record_lateness(h: &mut Histogram<u64>, late_ns: u64, over_100us: &mut u64) {
+    record_ns(h, late_ns);
+    if late_ns > 100_000 {
+        *over_100us += 1;
+    }
+}
+
+/// The tick after `next`: a wake-up more than a period late skips the ticks it missed, as the
+/// executive's `skip` policy does, so that one stall is counted once.
+fn following_tick(next: u64, period_ns: u64, now_ns: u64) -> u64 {
+    let next = next + period_ns;
+    if now_ns > next {
+        next + (now_ns - next).div_ceil(period_ns) * period_ns
+    } else {
+        next
     }
 }
 
