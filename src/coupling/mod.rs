@@ -37,7 +37,9 @@ pub const HALE_AIRCRAFT_TOML: &str = include_str!("../../config/hale-aircraft.to
 ///   (`server.cpu_affinity = [1, 0]`; one CPU online: no placement): with the controller and the
 ///   report thread free to land on the step's CPU, 60 s runs here woke late by p99 212 µs against
 ///   a floor of 7–14 µs, with the placement by p99 22–36 µs, inside the floor measured during
-///   serving (`benches/realtime-check.sh`).
+///   serving (`benches/realtime-check.sh`);
+/// - memory locked (`server.lock_memory = true`: no page fault on the step path; skipped, and
+///   said in the report's `environment.refused`, when the process may not lock without limit).
 pub const DEFAULT_OVERRIDES: &[&str] = &[
     "flight.airspeed_m_s=25.0",
     "coupling.motion.kind=\"none\"",
@@ -50,6 +52,7 @@ pub const DEFAULT_OVERRIDES: &[&str] = &[
     "aero.wake_horseshoe=true",
     "server.spin_us=1000",
     "server.cpu_affinity=[1, 0]",
+    "server.lock_memory=true",
 ];
 
 /// The server's built-in default configuration (see [`DEFAULT_OVERRIDES`]).

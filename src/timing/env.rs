@@ -99,6 +99,13 @@ impl Placement {
     }
 }
 
+/// CPUs online (not those this thread may use: `available_parallelism` would count the
+/// affinity).
+pub fn online_cpus() -> usize {
+    // SAFETY: plain sysconf query.
+    unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize
+}
+
 /// Restricts the calling thread (not the whole process) to `cpus`; an empty list does nothing.
 pub fn set_thread_affinity(cpus: &[usize]) -> Result<(), String> {
     if cpus.is_empty() {
@@ -130,7 +137,30 @@ pub fn set_thread_affinity(cpus: &[usize]) -> Result<(), String> {
 /// on success tells glibc to keep freed heap instead of trimming or unmapping it, so that the
 /// heap stays locked and a free never costs an `munmap` with its TLB shoot-down IPIs to the
 /// other CPUs. Returns the refusal in words.
+///
+/// Not attempted when the locked-memory limit is finite and the process is not privileged
+/// (root, which holds `CAP_IPC_LOCK`, is exempt from the limit): `MCL_FUTURE` would then make
+/// any later allocation past the limit fail, which would turn a tuning option into a crash.
 pub fn lock_memory() -> Result<(), String> {
+    let mut lim = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: `lim` is a valid rlimit for the call to write; geteuid has no preconditions.
+    let (rc, euid) = unsafe {
+        (
+            libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut lim),
+            libc::geteuid(),
+        )
+    };
+    if rc == 0 && lim.rlim_cur != libc::RLIM_INFINITY && euid != 0 {
+        return Err(format!(
+            "mlockall not attempted: RLIMIT_MEMLOCK is {} bytes and the process is not root, so \
+             locking future pages could make later allocations fail (raise the limit, e.g. \
+             `ulimit -l unlimited`)",
+            lim.rlim_cur
+        ));
+    }
     // SAFETY: plain system call with flags.
     let rc = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
     if rc != 0 {
@@ -300,8 +330,7 @@ impl Environment {
             kernel_release: read_trim("/proc/sys/kernel/osrelease"),
             kernel_version,
             realtime_patch,
-            // SAFETY: plain sysconf query (available_parallelism would count the affinity).
-            cpus_online: unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) }.max(1) as usize,
+            cpus_online: online_cpus(),
             scheduling_policy: policy_name(policy),
             scheduling_priority: prio,
             cpu_affinity: current_affinity(),

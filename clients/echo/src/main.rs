@@ -31,16 +31,28 @@ struct Args {
     /// Give up after this many wall-clock seconds.
     #[arg(long, default_value_t = 3600.0)]
     seconds: f64,
-    /// CPUs to run on, e.g. `--cpus 0` (default: anywhere). Keep the echo off the server's step
-    /// CPU: a state notification wakes it on the waker's CPU, where it would take the CPU from
-    /// the step thread for the length of its answer.
+    /// CPUs to run on, e.g. `--cpus 1`. Default: every online CPU but CPU 0, the step thread's
+    /// CPU in the server's built-in default (`server.cpu_affinity = [1, 0]`), when there are two
+    /// or more; anywhere otherwise. Keep the echo off the server's step CPU: a state
+    /// notification wakes it on the waker's CPU, where it would take the CPU from the step thread
+    /// for the length of its answer.
     #[arg(long, value_delimiter = ',')]
     cpus: Vec<usize>,
 }
 
 fn main() -> anyhow::Result<()> {
     let args = Args::parse();
-    if let Err(e) = aeroplant::timing::env::set_thread_affinity(&args.cpus) {
+    let cpus = if args.cpus.is_empty() {
+        let online = aeroplant::timing::env::online_cpus();
+        if online >= 2 {
+            (1..online).collect()
+        } else {
+            Vec::new()
+        }
+    } else {
+        args.cpus.clone()
+    };
+    if let Err(e) = aeroplant::timing::env::set_thread_affinity(&cpus) {
         eprintln!("aeroplant-echo: {e}; running unpinned");
     }
     let stop = Arc::new(AtomicBool::new(false));
