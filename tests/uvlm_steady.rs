@@ -159,6 +159,9 @@ gravity_m_s2 = 0.0
 wake_rows = 30
 wake_convection = "free"
 wake_core_radius_m = 0.01
+# The exact (direct) sum: the treecode's k-d partition is not mirror-symmetric, so its 1e-4
+# truncation error would differ between the two mirror images.
+treecode = false
 [[aero.surfaces]]
 name = "wing"
 stations = [

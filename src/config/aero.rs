@@ -143,7 +143,7 @@ pub struct RawAero {
     /// [`crate::aero::treecode::DEFAULT_LEAF_SIZE`] = 32).
     pub treecode_leaf_size: Option<usize>,
     /// Fewest field segments (bound + wake) for which the treecode is used; below it the direct
-    /// sum is exact and as fast (default [`DEFAULT_TREECODE_MIN_SEGMENTS`]).
+    /// sum, exact and cheap at that size (default [`DEFAULT_TREECODE_MIN_SEGMENTS`]).
     pub treecode_min_segments: Option<usize>,
     /// Threads of the aerodynamic step, 1 or 2 (default 1). Results are bit-identical.
     pub threads: Option<usize>,
@@ -241,9 +241,14 @@ pub const MAX_PANELS_PER_DIRECTION: usize = 4096;
 pub const MAX_WAKE_ROWS: usize = 100_000;
 /// Default of `threads`: one, so that the determinism tests keep their meaning.
 pub const DEFAULT_THREADS: usize = 1;
-/// Default of `treecode_min_segments`: below about two thousand segments the treecode's build
-/// costs what its far field saves, and the direct sum is exact.
-pub const DEFAULT_TREECODE_MIN_SEGMENTS: usize = 2048;
+/// Default of `treecode_min_segments`: with the AVX-512 walk and the reused partition the
+/// treecode beats the direct sum from a few hundred segments on. The free-wake HALE aircraft
+/// with 3 + 1, 6 + 2 and 13 + 3 wake rows (about 0.5, 0.9 and 1.9 thousand field segments)
+/// stepped at p50 1.7 / 2.1 / 3.0 ms through the tree against 2.5 / 4.2 / 3.8 ms by the direct
+/// sum (`PLANT_STEP_CASES=a PLANT_STEP_A_SET=aero.wake_rows=6,aero.far_wake_rows=2,
+/// aero.treecode_min_segments=256 cargo bench --bench plant_step`); below 256 the direct sum
+/// is exact and its cost small.
+pub const DEFAULT_TREECODE_MIN_SEGMENTS: usize = 256;
 /// Default of `treecode_topology_steps`: a wake moves a fraction of a panel per step, so ten
 /// steps of one partition cost little efficiency and save nine k-d partitions.
 pub const DEFAULT_TREECODE_TOPOLOGY_STEPS: u32 = 10;
