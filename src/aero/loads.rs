@@ -67,20 +67,13 @@ impl Uvlm {
                 let o = faer::MatMut::from_column_major_slice_mut(out, n, 1);
                 faer::linalg::matmul::matmul(o, faer::Accum::Replace, a, g, 1.0, faer::Par::Seq);
             };
-            match self.accel.pair_mut() {
-                Some(pair) if k >= 32 => {
-                    let r0 = 3 * k.div_ceil(2);
-                    let (o0, o1) = out.split_at_mut(r0);
-                    let mut o1 = Some(o1);
-                    let mut job = || {
-                        if let Some(o1) = o1.take() {
-                            rows(r0, o1);
-                        }
-                    };
-                    pair.run(&mut job, || rows(0, o0));
-                }
-                _ => rows(0, out),
-            }
+            let r0 = 3 * k.div_ceil(2);
+            let (o0, o1) = out.split_at_mut(r0);
+            super::wake::fork_join(
+                self.accel.pair_mut().filter(|_| k >= 32),
+                || rows(r0, o1),
+                || rows(0, o0),
+            );
         }
         let gamma = &self.gamma;
         for (si, s) in self.surfaces.iter_mut().enumerate() {

@@ -256,17 +256,10 @@ impl Solver {
             Default::default(),
         );
         self.stats.factorisations += 1;
-        let scale = self.aic.iter().fold(0.0f64, |acc, x| acc.max(x.abs()));
-        for i in 0..k {
-            let d = self.lu[i * k + i];
-            if !(d.abs() > 1e-13 * scale) {
-                self.factors_current = false;
-                self.refactor_due = true;
-                return Err(AeroStepError::Singular {
-                    pivot: i as u32,
-                    value: d,
-                });
-            }
+        if let Err(e) = check_pivots(k, &self.aic, &self.lu) {
+            self.factors_current = false;
+            self.refactor_due = true;
+            return Err(e);
         }
         self.factors_current = true;
         self.refactor_due = !self.reuse;
@@ -355,17 +348,7 @@ impl Solver {
             MemStack::new(stack),
             Default::default(),
         );
-        let scale = src.iter().fold(0.0f64, |acc, x| acc.max(x.abs()));
-        for i in 0..k {
-            let d = lu[i * k + i];
-            if !(d.abs() > 1e-13 * scale) {
-                return Err(AeroStepError::Singular {
-                    pivot: i as u32,
-                    value: d,
-                });
-            }
-        }
-        Ok(())
+        check_pivots(k, src, lu)
     }
 
     fn solve_with(
@@ -381,6 +364,22 @@ impl Solver {
         let r = MatMut::from_column_major_slice_mut(rhs, k, 1);
         solve::solve_in_place(lu, lu, p, r, Par::Seq, MemStack::new(stack));
     }
+}
+
+/// Every pivot of the `k × k` factors `lu` (diagonal of U) must exceed 1e-13 of the largest
+/// entry of the matrix `a` factorised: a smaller one means a singular lattice.
+fn check_pivots(k: usize, a: &[f64], lu: &[f64]) -> Result<(), AeroStepError> {
+    let scale = a.iter().fold(0.0f64, |acc, x| acc.max(x.abs()));
+    for i in 0..k {
+        let d = lu[i * k + i];
+        if !(d.abs() > 1e-13 * scale) {
+            return Err(AeroStepError::Singular {
+                pivot: i as u32,
+                value: d,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// faer work memory of every factorisation and solve of a `k × k` system.
@@ -646,31 +645,16 @@ impl Uvlm {
             k,
         };
         let [scratch_main, scratch_worker] = &mut sv.scratch;
-        let result = match self.accel.pair_mut() {
-            Some(pair) if k >= 32 => {
-                let k0 = k.div_ceil(2);
-                let (aic0, aic1) = sv.aic.split_at_mut(k0 * k);
-                let (bv0, bv1) = sv.bound_velocity.split_at_mut(k0 * 3 * k);
-                let mut worker_result = Ok(());
-                let mut main_result = Ok(());
-                {
-                    let input = &input;
-                    let wr = &mut worker_result;
-                    let mut job = || *wr = assemble_rows(input, k0..k, aic1, bv1, scratch_worker);
-                    pair.run(&mut job, || {
-                        main_result = assemble_rows(input, 0..k0, aic0, bv0, scratch_main)
-                    });
-                }
-                main_result.and(worker_result)
-            }
-            _ => assemble_rows(
-                &input,
-                0..k,
-                &mut sv.aic,
-                &mut sv.bound_velocity,
-                scratch_main,
-            ),
-        };
+        let k0 = k.div_ceil(2);
+        let (aic0, aic1) = sv.aic.split_at_mut(k0 * k);
+        let (bv0, bv1) = sv.bound_velocity.split_at_mut(k0 * 3 * k);
+        let (mut main_result, mut worker_result) = (Ok(()), Ok(()));
+        super::wake::fork_join(
+            self.accel.pair_mut().filter(|_| k >= 32),
+            || worker_result = assemble_rows(&input, k0..k, aic1, bv1, scratch_worker),
+            || main_result = assemble_rows(&input, 0..k0, aic0, bv0, scratch_main),
+        );
+        let result = main_result.and(worker_result);
         if let Err(kg) = result {
             let (surface, panel) = self.locate_ring(kg);
             return Err(AeroStepError::CollocationOnSegment { surface, panel });

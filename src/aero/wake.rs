@@ -431,23 +431,14 @@ impl Uvlm {
         }
         let points = &self.points[..np];
         let out = &mut self.point_velocity[..np];
-        match self.accel.pair.as_mut() {
-            Some(pair) if np >= 16 => {
-                let k = split_point(np);
-                let (p0, p1) = points.split_at(k);
-                let (o0, o1) = out.split_at_mut(k);
-                let mut o1 = Some(o1);
-                let mut job = || {
-                    if let Some(o1) = o1.take() {
-                        add_leg_velocities_to(model, legs, rc, cutoff, p1, o1);
-                    }
-                };
-                pair.run(&mut job, || {
-                    add_leg_velocities_to(model, legs, rc, cutoff, p0, o0)
-                });
-            }
-            _ => add_leg_velocities_to(model, legs, rc, cutoff, points, out),
-        }
+        let k = split_point(np);
+        let (p0, p1) = points.split_at(k);
+        let (o0, o1) = out.split_at_mut(k);
+        fork_join(
+            self.accel.pair.as_mut().filter(|_| np >= 16),
+            || add_leg_velocities_to(model, legs, rc, cutoff, p1, o1),
+            || add_leg_velocities_to(model, legs, rc, cutoff, p0, o0),
+        );
     }
 
     /// Whether the free-wake roll-up goes through the treecode: configured, and the kernel is
@@ -725,23 +716,14 @@ fn add_velocities_split(
     cutoff_m: Option<f64>,
     out: &mut [P3],
 ) {
-    match pair {
-        Some(pair) if points.len() >= 16 => {
-            let k = split_point(points.len());
-            let (p0, p1) = points.split_at(k);
-            let (o0, o1) = out.split_at_mut(k);
-            let mut o1 = Some(o1);
-            let mut job = || {
-                if let Some(o1) = o1.take() {
-                    biot_savart::add_velocities(model, segs, p1, cutoff_m, o1);
-                }
-            };
-            pair.run(&mut job, || {
-                biot_savart::add_velocities(model, segs, p0, cutoff_m, o0)
-            });
-        }
-        _ => biot_savart::add_velocities(model, segs, points, cutoff_m, out),
-    }
+    let k = split_point(points.len());
+    let (p0, p1) = points.split_at(k);
+    let (o0, o1) = out.split_at_mut(k);
+    fork_join(
+        pair.filter(|_| points.len() >= 16),
+        || biot_savart::add_velocities(model, segs, p1, cutoff_m, o1),
+        || biot_savart::add_velocities(model, segs, p0, cutoff_m, o0),
+    );
 }
 
 /// `out[k] += v(points[k])` from `segs` through the treecode (Barnes–Hut, quadrupole
@@ -916,7 +898,7 @@ impl WorkerPair {
 
     /// Runs `job` on the worker and `mine` on the calling thread at once; returns when both are
     /// done. Without a worker thread (it failed to start) both run here, one after the other.
-    pub(crate) fn run(&mut self, job: &mut (dyn FnMut() + Send), mine: impl FnOnce()) {
+    fn run(&mut self, job: &mut (dyn FnMut() + Send), mine: impl FnOnce()) {
         if self.handle.is_none() {
             mine();
             job();
@@ -952,6 +934,32 @@ impl WorkerPair {
         if self.shared.panicked.swap(false, Ordering::AcqRel) {
             // A panic in the worker's part is a bug of this module; pass it on.
             panic!("aero worker thread panicked");
+        }
+    }
+}
+
+/// Runs `worker` on the pair's second thread and `mine` on this one, and returns when both are
+/// done; without a pair (one thread configured, or a split not worth making) both run here,
+/// `mine` first. Every caller splits work whose parts are independent, so the result is the
+/// same either way.
+pub(crate) fn fork_join(
+    pair: Option<&mut WorkerPair>,
+    worker: impl FnOnce() + Send,
+    mine: impl FnOnce(),
+) {
+    match pair {
+        Some(pair) => {
+            let mut worker = Some(worker);
+            let mut job = || {
+                if let Some(f) = worker.take() {
+                    f();
+                }
+            };
+            pair.run(&mut job, mine);
+        }
+        None => {
+            mine();
+            worker();
         }
     }
 }
