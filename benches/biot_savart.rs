@@ -139,7 +139,7 @@ fn main() {
         );
     }
     println!(
-        "(the kernel needs 2 square roots and 1 division per pair, which issue far slower than FMAs: the flop fraction is bounded by them, not by the FMA ports)"
+        "(45 flop/pair is the algorithmic count: 2 square roots and 1 division, which on AVX-512 run as 14-bit estimates refined by Newton steps on the FMA ports (simd::fast), so the instructions issued exceed it)"
     );
     std::hint::black_box((&u, &v, &w));
 }

@@ -18,7 +18,8 @@
 //! Run: `cargo bench --bench plant_step` (a few minutes). `PLANT_STEP_STEPS=N` changes the
 //! timed steps per case (default 2000 for (a) and (b), at most 300 for (c));
 //! `PLANT_STEP_CASES=a` (any of `abc`; `B` is (b') alone) runs only those cases; `PLANT_STEP_A_SET=key=value,...`
-//! adds `--set`-style overrides to case (a) (e.g. `aero.threads=1`).
+//! adds `--set`-style overrides to case (a) (e.g. `aero.threads=1`); `PLANT_STEP_DUMP=FILE` writes
+//! every timed step of the coupled cases (total and per stage, ms) to FILE (the last case run).
 
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
@@ -96,6 +97,7 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
     }
     let mut t = Vec::with_capacity(steps);
     let (mut aero_ns, mut struct_ns, mut wake_ns) = (0u64, 0u64, 0u64);
+    let mut per_step = Vec::with_capacity(steps);
     let cpu0 = process_cpu_s();
     for k in 0..steps {
         let t0 = Instant::now();
@@ -106,6 +108,19 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
         aero_ns += out.stage_times.aero_solve_ns;
         struct_ns += out.stage_times.structure_ns;
         wake_ns += out.stage_times.wake_ns;
+        per_step.push(out.stage_times);
+    }
+    if let Some(path) = std::env::var_os("PLANT_STEP_DUMP") {
+        let mut text = String::from("step total_ms aero_ms wake_ms structure_ms\n");
+        for (k, (ms, st)) in t.iter().zip(&per_step).enumerate() {
+            text += &format!(
+                "{k} {ms:.4} {:.4} {:.4} {:.4}\n",
+                st.aero_solve_ns as f64 * 1e-6,
+                st.wake_ns as f64 * 1e-6,
+                st.structure_ns as f64 * 1e-6
+            );
+        }
+        std::fs::write(&path, text).expect("PLANT_STEP_DUMP: write");
     }
     let cpu_ms = (process_cpu_s() - cpu0) / steps as f64 * 1e3;
     let u = plant.uvlm();

@@ -35,6 +35,192 @@
 
 use pulp::{Arch, Simd, WithSimd};
 
+/// Square roots and divisions without the divider unit, on AVX-512.
+///
+/// The segment kernels need two square roots and one division per pair, and on x86 those run
+/// on the one divider unit: on this machine's AVX-512 cores a pair cost about 8 cycles, nearly
+/// all of it waiting for `vsqrtpd`/`vdivpd` (`perf annotate` of the free-wake HALE step). AVX-512F
+/// has 14-bit estimates of `1/√x` and `1/x` (`vrsqrt14`, `vrcp14`, relative error < 2⁻¹⁴,
+/// Intel SDM) that run on the multiply ports; Newton–Raphson steps on the FMA units then double
+/// the correct bits each (`y ← y (3/2 − x y²/2)` for `1/√x`, `y ← y + y (1 − x y)` for `1/x`;
+/// Muller et al., *Handbook of Floating-Point Arithmetic*, 2nd ed., §4.2.4 and §5.3): two steps
+/// give f64 to a few ulp (2⁻¹⁴ → 2⁻²⁷ → 2⁻⁵³ plus rounding), one gives f32 to about one ulp.
+/// `√x` is then `x · (1/√x)` and `a / b` is `a · (1/b)`.
+///
+/// Only pulp's AVX-512 level takes this path: it is recognised by type (`TypeId` of the
+/// dispatched token, folded at compile time after monomorphisation). Every other level keeps the
+/// exact `sqrt` and `div`, so AVX2, SSE, NEON and scalar results are unchanged, and on any one
+/// machine the results are deterministic and independent of the thread split as before.
+pub(crate) mod fast {
+    use pulp::Simd;
+
+    /// The AVX-512 token, or an uninhabited type off x86-64.
+    #[cfg(target_arch = "x86_64")]
+    pub(crate) type Token = pulp::x86::V4;
+    /// The AVX-512 token, or an uninhabited type off x86-64.
+    #[cfg(not(target_arch = "x86_64"))]
+    #[derive(Clone, Copy)]
+    pub(crate) enum Token {}
+
+    /// `Some` when `S` is pulp's AVX-512 level.
+    #[inline(always)]
+    pub(crate) fn token<S: Simd>(simd: S) -> Option<Token> {
+        #[cfg(target_arch = "x86_64")]
+        if core::any::TypeId::of::<S>() == core::any::TypeId::of::<Token>() {
+            // SAFETY: `S` is `Token` (same `TypeId`), so this copies a value of its own type.
+            return Some(unsafe { core::mem::transmute_copy::<S, Token>(&simd) });
+        }
+        let _ = simd;
+        None
+    }
+
+    /// Reinterprets a vector of `S` as one of `T` (same type when `S` is the AVX-512 level).
+    #[cfg(target_arch = "x86_64")]
+    #[inline(always)]
+    fn same<A, B>(a: A) -> B {
+        assert!(core::mem::size_of::<A>() == core::mem::size_of::<B>());
+        // SAFETY: called only with `S::f64s` = `f64x8` ↔ `__m512d` and `S::f32s` = `f32x16` ↔
+        // `__m512` once `token` has established that `S` is the AVX-512 level: equal sizes
+        // (checked above) and every bit pattern valid for both.
+        unsafe { core::mem::transmute_copy::<A, B>(&a) }
+    }
+
+    /// `1/√x`, f64 lanes (two Newton steps). `x` must be positive and finite.
+    #[inline(always)]
+    pub(crate) fn rsqrt_f64s<S: Simd>(simd: S, t: Token, x: S::f64s) -> S::f64s {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let mut y: S::f64s = same(t.avx512f._mm512_rsqrt14_pd(same(x)));
+            let mhx = simd.mul_f64s(x, simd.splat_f64s(-0.5));
+            let c = simd.splat_f64s(1.5);
+            for _ in 0..2 {
+                y = simd.mul_f64s(y, simd.mul_add_f64s(mhx, simd.mul_f64s(y, y), c));
+            }
+            y
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        match t {}
+    }
+
+    /// `1/x`, f64 lanes (two Newton steps).
+    #[inline(always)]
+    pub(crate) fn recip_f64s<S: Simd>(simd: S, t: Token, x: S::f64s) -> S::f64s {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let mut y: S::f64s = same(t.avx512f._mm512_rcp14_pd(same(x)));
+            let mx = simd.neg_f64s(x);
+            let one = simd.splat_f64s(1.0);
+            for _ in 0..2 {
+                y = simd.mul_add_f64s(y, simd.mul_add_f64s(mx, y, one), y);
+            }
+            y
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        match t {}
+    }
+
+    /// `1/√x`, f32 lanes (one Newton step). `x` must be positive and finite.
+    #[inline(always)]
+    pub(crate) fn rsqrt_f32s<S: Simd>(simd: S, t: Token, x: S::f32s) -> S::f32s {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let y: S::f32s = same(t.avx512f._mm512_rsqrt14_ps(same(x)));
+            let mhx = simd.mul_f32s(x, simd.splat_f32s(-0.5));
+            simd.mul_f32s(
+                y,
+                simd.mul_add_f32s(mhx, simd.mul_f32s(y, y), simd.splat_f32s(1.5)),
+            )
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        match t {}
+    }
+
+    /// `1/x`, f32 lanes (one Newton step).
+    #[inline(always)]
+    pub(crate) fn recip_f32s<S: Simd>(simd: S, t: Token, x: S::f32s) -> S::f32s {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let y: S::f32s = same(t.avx512f._mm512_rcp14_ps(same(x)));
+            simd.mul_add_f32s(
+                y,
+                simd.mul_add_f32s(simd.neg_f32s(x), y, simd.splat_f32s(1.0)),
+                y,
+            )
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        match t {}
+    }
+
+    /// `√x` (x ≥ 0) through `x · 1/√max(x, tiny)` on AVX-512, else the exact square root.
+    #[inline(always)]
+    pub(crate) fn sqrt_f64s<S: Simd>(simd: S, t: Option<Token>, x: S::f64s) -> S::f64s {
+        match t {
+            Some(t) => simd.mul_f64s(
+                x,
+                rsqrt_f64s(
+                    simd,
+                    t,
+                    simd.max_f64s(x, simd.splat_f64s(f64::MIN_POSITIVE)),
+                ),
+            ),
+            None => simd.sqrt_f64s(x),
+        }
+    }
+
+    /// `a / b` through `a · 1/b` on AVX-512, else the exact division. A zero `b` gives a NaN
+    /// (not an infinity) on the fast path: callers mask degenerate lanes by a comparison.
+    #[inline(always)]
+    pub(crate) fn div_f64s<S: Simd>(simd: S, t: Option<Token>, a: S::f64s, b: S::f64s) -> S::f64s {
+        match t {
+            Some(t) => simd.mul_f64s(a, recip_f64s(simd, t, b)),
+            None => simd.div_f64s(a, b),
+        }
+    }
+
+    /// `1/√x` (x > 0) on AVX-512 or through the exact square root and division.
+    #[inline(always)]
+    pub(crate) fn inv_sqrt_f64s<S: Simd>(simd: S, t: Option<Token>, x: S::f64s) -> S::f64s {
+        match t {
+            Some(t) => rsqrt_f64s(simd, t, x),
+            None => simd.div_f64s(simd.splat_f64s(1.0), simd.sqrt_f64s(x)),
+        }
+    }
+
+    /// f32 [`sqrt_f64s`].
+    #[inline(always)]
+    pub(crate) fn sqrt_f32s<S: Simd>(simd: S, t: Option<Token>, x: S::f32s) -> S::f32s {
+        match t {
+            Some(t) => simd.mul_f32s(
+                x,
+                rsqrt_f32s(
+                    simd,
+                    t,
+                    simd.max_f32s(x, simd.splat_f32s(f32::MIN_POSITIVE)),
+                ),
+            ),
+            None => simd.sqrt_f32s(x),
+        }
+    }
+
+    /// f32 [`div_f64s`].
+    #[inline(always)]
+    pub(crate) fn div_f32s<S: Simd>(simd: S, t: Option<Token>, a: S::f32s, b: S::f32s) -> S::f32s {
+        match t {
+            Some(t) => simd.mul_f32s(a, recip_f32s(simd, t, b)),
+            None => simd.div_f32s(a, b),
+        }
+    }
+
+    /// f32 [`inv_sqrt_f64s`].
+    #[inline(always)]
+    pub(crate) fn inv_sqrt_f32s<S: Simd>(simd: S, t: Option<Token>, x: S::f32s) -> S::f32s {
+        match t {
+            Some(t) => rsqrt_f32s(simd, t, x),
+            None => simd.div_f32s(simd.splat_f32s(1.0), simd.sqrt_f32s(x)),
+        }
+    }
+}
+
 /// Relative denominator below which a pair is treated as degenerate (f64 kernels).
 pub const DEGENERATE_RATIO: f64 = 1e-12;
 
@@ -309,6 +495,7 @@ pub(crate) fn add_velocities_simd<S: Simd>(
     let zero = simd.splat_f64s(0.0);
     let degenerate = simd.splat_f64s(DEGENERATE_RATIO);
     let scale_v = simd.splat_f64s(scale);
+    let fast = fast::token(simd);
     let mut i = range.start;
     while i < range.end {
         let m = lanes.min(range.end - i);
@@ -339,8 +526,8 @@ pub(crate) fn add_velocities_simd<S: Simd>(
                 r2z,
                 simd.mul_add_f64s(r2y, r2y, simd.mul_f64s(r2x, r2x)),
             );
-            let r1 = simd.sqrt_f64s(r1sq);
-            let r2 = simd.sqrt_f64s(r2sq);
+            let r1 = fast::sqrt_f64s(simd, fast, r1sq);
+            let r2 = fast::sqrt_f64s(simd, fast, r2sq);
             let dot = simd.mul_add_f64s(
                 r1z,
                 r2z,
@@ -349,12 +536,26 @@ pub(crate) fn add_velocities_simd<S: Simd>(
             let r1r2 = simd.mul_f64s(r1, r2);
             let denom = simd.mul_add_f64s(r1r2, simd.add_f64s(r1r2, dot), core);
             let num = simd.mul_f64s(simd.splat_f64s(gamma[k]), simd.add_f64s(r1, r2));
-            let f = simd.div_f64s(num, denom);
+            let f = fast::div_f64s(simd, fast, num, denom);
             let cut = simd.mul_f64s(simd.mul_f64s(r1r2, r1r2), degenerate);
             let f = simd.select_f64s(simd.greater_than_f64s(denom, cut), f, zero);
-            let cx = simd.sub_f64s(simd.mul_f64s(r1y, r2z), simd.mul_f64s(r1z, r2y));
-            let cy = simd.sub_f64s(simd.mul_f64s(r1z, r2x), simd.mul_f64s(r1x, r2z));
-            let cz = simd.sub_f64s(simd.mul_f64s(r1x, r2y), simd.mul_f64s(r1y, r2x));
+            // r1 × r2 = r1 × (r1 − r0) = r0 × r1: two operations a component with r0 broadcast,
+            // and no cancellation between two long, nearly parallel vectors for a distant target.
+            let cx = simd.mul_add_f64s(
+                simd.splat_f64s(r0y),
+                r1z,
+                simd.mul_f64s(simd.splat_f64s(-r0z), r1y),
+            );
+            let cy = simd.mul_add_f64s(
+                simd.splat_f64s(r0z),
+                r1x,
+                simd.mul_f64s(simd.splat_f64s(-r0x), r1z),
+            );
+            let cz = simd.mul_add_f64s(
+                simd.splat_f64s(r0x),
+                r1y,
+                simd.mul_f64s(simd.splat_f64s(-r0y), r1x),
+            );
             au = simd.mul_add_f64s(f, cx, au);
             av = simd.mul_add_f64s(f, cy, av);
             aw = simd.mul_add_f64s(f, cz, aw);
@@ -477,9 +678,11 @@ pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
     let n_s = segments.len();
     let zero = simd.splat_f32s(0.0);
     let degenerate = simd.splat_f32s(DEGENERATE_RATIO_F32);
+    let fast = fast::token(simd);
     let (ox, oy, oz) = (tx[range.start], ty[range.start], tz[range.start]);
     let mut sa = [[0.0_f32; F32_BLOCK]; 3];
     let mut sb = [[0.0_f32; F32_BLOCK]; 3];
+    let mut sr = [[0.0_f32; F32_BLOCK]; 3];
     let mut sg = [0.0_f32; F32_BLOCK];
     let mut sc = [0.0_f32; F32_BLOCK];
     let mut local = [[0.0_f32; MAX_F32_LANES]; 3];
@@ -504,6 +707,9 @@ pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
                 sb[d][q] = b[d] as f32;
             }
             let r0 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            for d in 0..3 {
+                sr[d][q] = r0[d] as f32;
+            }
             sc[q] = core_term.value(k, r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2]) as f32;
             sg[q] = segments.gamma[k] as f32;
         }
@@ -539,8 +745,8 @@ pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
                     r2z,
                     simd.mul_add_f32s(r2y, r2y, simd.mul_f32s(r2x, r2x)),
                 );
-                let r1 = simd.sqrt_f32s(r1sq);
-                let r2 = simd.sqrt_f32s(r2sq);
+                let r1 = fast::sqrt_f32s(simd, fast, r1sq);
+                let r2 = fast::sqrt_f32s(simd, fast, r2sq);
                 let dot = simd.mul_add_f32s(
                     r1z,
                     r2z,
@@ -549,12 +755,25 @@ pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
                 let r1r2 = simd.mul_f32s(r1, r2);
                 let denom = simd.mul_add_f32s(r1r2, simd.add_f32s(r1r2, dot), core);
                 let num = simd.mul_f32s(simd.splat_f32s(sg[q]), simd.add_f32s(r1, r2));
-                let f = simd.div_f32s(num, denom);
+                let f = fast::div_f32s(simd, fast, num, denom);
                 let cut = simd.mul_f32s(simd.mul_f32s(r1r2, r1r2), degenerate);
                 let f = simd.select_f32s(simd.greater_than_f32s(denom, cut), f, zero);
-                let cx = simd.sub_f32s(simd.mul_f32s(r1y, r2z), simd.mul_f32s(r1z, r2y));
-                let cy = simd.sub_f32s(simd.mul_f32s(r1z, r2x), simd.mul_f32s(r1x, r2z));
-                let cz = simd.sub_f32s(simd.mul_f32s(r1x, r2y), simd.mul_f32s(r1y, r2x));
+                // r1 × r2 = r0 × r1, as in the f64 kernel.
+                let cx = simd.mul_add_f32s(
+                    simd.splat_f32s(sr[1][q]),
+                    r1z,
+                    simd.mul_f32s(simd.splat_f32s(-sr[2][q]), r1y),
+                );
+                let cy = simd.mul_add_f32s(
+                    simd.splat_f32s(sr[2][q]),
+                    r1x,
+                    simd.mul_f32s(simd.splat_f32s(-sr[0][q]), r1z),
+                );
+                let cz = simd.mul_add_f32s(
+                    simd.splat_f32s(sr[0][q]),
+                    r1y,
+                    simd.mul_f32s(simd.splat_f32s(-sr[1][q]), r1x),
+                );
                 au = simd.mul_add_f32s(f, cx, au);
                 av = simd.mul_add_f32s(f, cy, av);
                 aw = simd.mul_add_f32s(f, cz, aw);

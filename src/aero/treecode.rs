@@ -41,15 +41,28 @@
 //!
 //! # Precision
 //! Issue 6 allows f32 for far-field terms with f64 accumulation where results stay within
-//! tolerance. By default ([`DEFAULT_F32_FAR_FIELD`], [`DEFAULT_F32_THETA`]):
+//! tolerance. By default ([`DEFAULT_F32_FAR_FIELD`], [`DEFAULT_F32_THETA`],
+//! [`F32_CORE_RATIO_MAX`]):
 //! - far-field expansions run in f32 on coordinates relative to the target leaf's first target
 //!   (the subtraction done in f64), their partial sums over 16 cells added into the f64 result;
 //! - source leaves that fail the θ test but satisfy `b < 0.5 d` (every target at least `b` from
-//!   every point of the leaf's segments) are summed directly in f32 with f64 block accumulation;
-//! - the remaining near field (adjacent and overlapping leaves) is summed in f64.
+//!   every point of the leaf's segments) are summed directly in f32;
+//! - so are adjacent and overlapping leaves whose every segment has an offset core of at least
+//!   1/32 of its length: the core bounds the f32 cancellation next to a segment
+//!   ([`F32_CORE_RATIO_MAX`]);
+//! - the remaining near field (adjacent and overlapping leaves with a core-free or thin-cored
+//!   segment) is summed in f64.
 //!
-//! Against f64 throughout this changes the wake-sheet velocities by 1.4e-8 of the largest
-//! (with the core) and 1.6e-8 (without), far below the 3e-4 truncation error at the default θ.
+//! The f32 near field reads each segment from an f32 copy made at build, relative to its leaf's
+//! centre, and shifts the targets once per lane group, so no segment is converted during the
+//! walk; its partial sums join the far field's f32 accumulators, flushed into f64 at least
+//! every two leaves. Against f64 throughout this changes the wake-sheet velocities by 3.9e-6 of
+//! the largest with the 0.025 m core (every near pair in f32) and 1.1e-8 without a core
+//! (`tests/treecode_accuracy.rs`, `mixed_precision_keeps_accuracy`), far below the 4e-4
+//! truncation error at the default θ.
+//!
+//! Target leaves are split at multiples of 16 next to the median ([`split_at`]) so that they
+//! fill whole vector lane groups.
 //!
 //! # Accuracy and defaults
 //! Error = largest |treecode − direct| over all targets / largest |direct|. Rolled-up wake sheet
@@ -87,8 +100,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::aero::simd::{
-    add_velocities_f32_range_simd, add_velocities_simd, CoreTerm, PointSlices, SegmentSlices,
-    VelocitySlicesMut, INV_FOUR_PI,
+    add_velocities_f32_range_simd, add_velocities_simd, fast, CoreTerm, PointSlices, SegmentSlices,
+    VelocitySlicesMut, DEGENERATE_RATIO_F32, INV_FOUR_PI,
 };
 use pulp::{Arch, Simd, WithSimd};
 
@@ -107,8 +120,26 @@ pub const DEFAULT_THETA: f64 = 0.25;
 /// cannot occur and the relative error stays near f32 rounding. 0 turns it off. Measured on the
 /// 32 × 160 wake sheet against f64 throughout: 1.4e-8 of the largest velocity at 0.5, 1.9e-8 at
 /// 1.0 (about 8% faster); infinity (every non-overlapping leaf in f32) gives 1.1e-7 with the
-/// 0.025 m core but 7.4e-5 without one, which is why the default stays at the provable 0.5.
+/// 0.025 m core but 7.4e-5 without one, which is why the default stays at the provable 0.5
+/// (these figures predate the core rule of [`F32_CORE_RATIO_MAX`], which now sends every
+/// well-cored leaf to f32 whatever `θ_f32`, as long as it is positive).
 pub const DEFAULT_F32_THETA: f64 = 0.5;
+
+/// Largest `(l / rc)²` (segment length over its offset-core radius, squared) of every segment of
+/// a source leaf for the leaf to be summed in f32 at any distance, adjacent and overlapping leaves
+/// included (with the f32 near field on, `θ_f32 > 0`).
+///
+/// Why the core makes this safe: f32 loses accuracy close to a segment, where the denominator
+/// `|r1||r2| (|r1||r2| + r1·r2) + (rc l)²` of the kernel ([`crate::aero::simd`]) is a difference of
+/// terms of size `|r1|²|r2|²`: its absolute rounding error is about `ε |r1|²|r2|²` with
+/// `ε = 2⁻²⁴`. The core term keeps the denominator at least `(rc l)²`, and at the worst place
+/// (the middle of the segment, `|r1| = |r2| = l/2`) the relative error is about
+/// `ε (l/rc)² / 16`: 4e-6 at this limit (`l = 32 rc`), three orders below issue 6's 0.1% and
+/// far below the treecode's own truncation error. Without a core (`rc = 0`, the singular law)
+/// the error is unbounded next to the segment, so such leaves keep the `θ_f32` rule. On the
+/// free-wake HALE aircraft (wake core 0.05 m, wake segments 0.17–0.8 m) this moves the adjacent
+/// wake leaves, about 40% of the roll-up's direct pairs, from the f64 kernel to the f32 one.
+pub const F32_CORE_RATIO_MAX: f64 = 1024.0;
 
 /// Default precision of the far-field expansions: f32 arithmetic on coordinates relative to the
 /// target leaf, partial sums over 16 cells added into the f64 result (issue 6: "f32 arithmetic
@@ -469,15 +500,39 @@ fn source_node_bound(n: usize, leaf: usize) -> usize {
         .unwrap_or(2)
 }
 
-/// Builds a median-split k-d tree over `keys` (permuting `perm`), pushing nodes in pre-order.
-/// Returns the index of the node made. Recursion depth is `log2(n / leaf) + 1`.
+/// Lane alignment of the target tree's splits: the f32 lane count of AVX-512 (16), a multiple
+/// of every narrower f32 and f64 width.
+const TARGET_ALIGN: usize = 16;
+
+/// Where a node of `n > leaf` items splits: the median, or with `align > 1` the multiple of
+/// `align` nearest to it when both children keep at least `⌈leaf/2⌉` items (so
+/// [`node_bound`] holds). Aligned target leaves fill whole vector lane groups: with plain
+/// median splits the free-wake HALE aircraft's 4,466 wake points fell into leaves of 17–18
+/// points, two 16-lane f32 groups of which the second carried one or two targets.
+fn split_at(n: usize, leaf: usize, align: usize) -> usize {
+    let half = n / 2;
+    if align <= 1 {
+        return half;
+    }
+    let a = (half + align / 2) / align * align;
+    let min = leaf.div_ceil(2).max(1);
+    if a >= min && n - a >= min {
+        a
+    } else {
+        half
+    }
+}
+
+/// Builds a k-d tree over `keys` (permuting `perm`), split at the median or the lane-aligned
+/// point next to it ([`split_at`]), pushing nodes in pre-order. Returns the index of the node
+/// made. Recursion depth is at most about `log2(n / leaf) + 2`.
 fn build_kd(
     nodes: &mut Vec<Node>,
     perm: &mut [u32],
     keys: [&[f64]; 3],
-    start: usize,
-    end: usize,
+    (start, end): (usize, usize),
     leaf: usize,
+    align: usize,
 ) -> u32 {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
@@ -507,18 +562,60 @@ fn build_kd(
             2
         };
         let key = keys[dim];
-        let half = (end - start) / 2;
+        let half = split_at(end - start, leaf, align);
         perm[start..end].select_nth_unstable_by(half, |&a, &b| {
             key[a as usize].total_cmp(&key[b as usize]).then(a.cmp(&b))
         });
         let mid = start + half;
-        let left = build_kd(nodes, perm, keys, start, mid, leaf);
-        let right = build_kd(nodes, perm, keys, mid, end, leaf);
+        let left = build_kd(nodes, perm, keys, (start, mid), leaf, align);
+        let right = build_kd(nodes, perm, keys, (mid, end), leaf, align);
         let node = &mut nodes[index as usize];
         node.left = left;
         node.right = right;
     }
     index
+}
+
+/// The source segments in tree order rounded to f32 for the mixed-precision near field, end
+/// points relative to the centre of their leaf's cell (the subtraction done in f64).
+#[derive(Debug, Clone, Default)]
+struct Segments32 {
+    a: [Vec<f32>; 3],
+    b: [Vec<f32>; 3],
+    /// `b − a`, rounded from the f64 difference.
+    r0: [Vec<f32>; 3],
+    gamma: Vec<f32>,
+    /// The per-segment core term, or `|r0|²` (times `rc²` at evaluation) without one; kept in
+    /// f64 so that the product with `rc²` rounds exactly as the per-segment term `rc² |r0|²`.
+    core: Vec<f64>,
+}
+
+impl Segments32 {
+    fn reserve(&mut self, n: usize) {
+        for v in self
+            .a
+            .iter_mut()
+            .chain(self.b.iter_mut())
+            .chain(self.r0.iter_mut())
+            .chain([&mut self.gamma])
+        {
+            v.reserve(n.saturating_sub(v.len()));
+        }
+        self.core.reserve(n.saturating_sub(self.core.len()));
+    }
+
+    fn clear(&mut self) {
+        for v in self
+            .a
+            .iter_mut()
+            .chain(self.b.iter_mut())
+            .chain(self.r0.iter_mut())
+            .chain([&mut self.gamma])
+        {
+            v.clear();
+        }
+        self.core.clear();
+    }
 }
 
 /// The source side: segments in tree order, nodes and their expansions.
@@ -530,6 +627,12 @@ struct SourceTree {
     nodes: Vec<Node>,
     cells: Vec<Cell>,
     cells32: Vec<CellF32>,
+    /// Per node, the core measure of the f32 near field ([`F32_CORE_RATIO_MAX`]): with
+    /// per-segment cores the largest `l⁴ / (rc l)²` = `(l / rc)²` of its segments (infinite if one
+    /// has no core), else the largest `l²` (compared with `F32_CORE_RATIO_MAX · rc²`).
+    core_ratio: Vec<f64>,
+    /// The segments in f32 relative to their leaf's centre.
+    segs32: Segments32,
     /// Per-segment offset-core terms in tree order, when given at build.
     core_param: Vec<f64>,
     per_segment_core: bool,
@@ -539,6 +642,8 @@ struct SourceTree {
     topo_n: usize,
     topo_g: usize,
     topo_age: u32,
+    /// Builds taken off the next partition's life, once ([`Treecode::set_topology_phase`]).
+    topo_phase: u32,
 }
 
 /// The target side: targets in tree order and the leaves (groups) of their tree.
@@ -551,6 +656,8 @@ struct TargetTree {
     /// Topology kept for reuse: for `topo_n` targets, used by `topo_age` preparations so far.
     topo_n: usize,
     topo_age: u32,
+    /// Preparations taken off the next partition's life, once.
+    topo_phase: u32,
 }
 
 /// Barnes–Hut treecode over vortex segments (module docs). Build once per step with
@@ -584,11 +691,13 @@ impl Clone for Treecode {
         c.src.topo_n = self.src.topo_n;
         c.src.topo_g = self.src.topo_g;
         c.src.topo_age = self.src.topo_age;
+        c.src.topo_phase = self.src.topo_phase;
         c.tgt.perm.clone_from(&self.tgt.perm);
         c.tgt.nodes.clone_from(&self.tgt.nodes);
         c.tgt.leaves.clone_from(&self.tgt.leaves);
         c.tgt.topo_n = self.tgt.topo_n;
         c.tgt.topo_age = self.tgt.topo_age;
+        c.tgt.topo_phase = self.tgt.topo_phase;
         c
     }
 }
@@ -619,12 +728,15 @@ impl Treecode {
                 nodes: Vec::new(),
                 cells: Vec::new(),
                 cells32: Vec::new(),
+                core_ratio: Vec::new(),
+                segs32: Segments32::default(),
                 core_param: Vec::new(),
                 per_segment_core: false,
                 built: false,
                 topo_n: 0,
                 topo_g: 0,
                 topo_age: 0,
+                topo_phase: 0,
             },
             tgt: TargetTree {
                 pts: [Vec::new(), Vec::new(), Vec::new()],
@@ -633,6 +745,7 @@ impl Treecode {
                 leaves: Vec::new(),
                 topo_n: 0,
                 topo_age: 0,
+                topo_phase: 0,
             },
             out_sorted: [Vec::new(), Vec::new(), Vec::new()],
         };
@@ -663,6 +776,8 @@ impl Treecode {
             s.nodes.reserve(nb.saturating_sub(s.nodes.len()));
             s.cells.reserve(nb.saturating_sub(s.cells.len()));
             s.cells32.reserve(nb.saturating_sub(s.cells32.len()));
+            s.core_ratio.reserve(nb.saturating_sub(s.core_ratio.len()));
+            s.segs32.reserve(n);
             self.max_segments = n;
         }
         if max_targets > self.max_targets {
@@ -703,6 +818,18 @@ impl Treecode {
     /// same whatever the thread count.
     pub fn set_topology_steps(&mut self, steps: u32) {
         self.topology_steps = steps.max(1);
+    }
+
+    /// Staggers the partition schedule: the next source partition lives `source` builds fewer,
+    /// and the next target partition `target` preparations fewer, than
+    /// [`Treecode::set_topology_steps`] says (later ones the full count). A fresh k-d partition
+    /// costs more than a build on a kept one (the median selections); giving the source and
+    /// target trees, and several treecodes in one step, different phases spreads those costs
+    /// over different steps instead of stacking them on one. Deterministic: a schedule of
+    /// counts, carried by a copy.
+    pub fn set_topology_phase(&mut self, source: u32, target: u32) {
+        self.src.topo_phase = source;
+        self.tgt.topo_phase = target;
     }
 
     /// Builds (target preparations) that share one topology.
@@ -856,9 +983,9 @@ impl Treecode {
                     &mut s.nodes,
                     &mut s.perm,
                     [kx, ky, kz],
-                    0,
-                    n_groups,
+                    (0, n_groups),
                     leaf_groups,
+                    1,
                 );
             }
             // Node ranges from groups to segments.
@@ -868,7 +995,7 @@ impl Treecode {
             }
             s.topo_n = n;
             s.topo_g = g;
-            s.topo_age = 1;
+            s.topo_age = 1 + core::mem::take(&mut s.topo_phase);
         }
         // Segments in tree order, each group's segments in their given order.
         s.segs.clear();
@@ -900,6 +1027,62 @@ impl Treecode {
         s.cells32.clear();
         for c in &s.cells {
             s.cells32.push(CellF32::from_cell(c));
+        }
+        s.core_ratio.clear();
+        s.core_ratio.resize(s.nodes.len(), 0.0);
+        for ni in (0..s.nodes.len()).rev() {
+            let node = s.nodes[ni];
+            s.core_ratio[ni] = if node.left == NO_CHILD {
+                let mut worst = 0.0_f64;
+                for k in node.start as usize..node.end as usize {
+                    let sg = &s.segs;
+                    let l2 = (sg.x2[k] - sg.x1[k]).powi(2)
+                        + (sg.y2[k] - sg.y1[k]).powi(2)
+                        + (sg.z2[k] - sg.z1[k]).powi(2);
+                    let r = if s.per_segment_core {
+                        let c = s.core_param[k];
+                        if c > 0.0 {
+                            l2 * l2 / c
+                        } else if l2 > 0.0 {
+                            f64::INFINITY
+                        } else {
+                            0.0
+                        }
+                    } else {
+                        l2
+                    };
+                    worst = worst.max(r);
+                }
+                worst
+            } else {
+                s.core_ratio[node.left as usize].max(s.core_ratio[node.right as usize])
+            };
+        }
+        s.segs32.clear();
+        for ni in 0..s.nodes.len() {
+            let node = s.nodes[ni];
+            if node.left != NO_CHILD {
+                continue;
+            }
+            let c = s.cells[ni].centre;
+            let (sg, s32) = (&s.segs, &mut s.segs32);
+            for k in node.start as usize..node.end as usize {
+                let a = [sg.x1[k], sg.y1[k], sg.z1[k]];
+                let b = [sg.x2[k], sg.y2[k], sg.z2[k]];
+                for d in 0..3 {
+                    s32.a[d].push((a[d] - c[d]) as f32);
+                    s32.b[d].push((b[d] - c[d]) as f32);
+                    s32.r0[d].push((b[d] - a[d]) as f32);
+                }
+                s32.gamma.push(sg.gamma[k] as f32);
+                let r0 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+                let r0sq = r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2];
+                s32.core.push(if s.per_segment_core {
+                    s.core_param[k]
+                } else {
+                    r0sq
+                });
+            }
         }
         s.built = true;
         Ok(())
@@ -1079,9 +1262,9 @@ impl Treecode {
                     &mut t.nodes,
                     &mut t.perm,
                     [targets.x, targets.y, targets.z],
-                    0,
-                    n,
+                    (0, n),
                     self.leaf_size,
+                    TARGET_ALIGN,
                 );
             }
             for (ni, node) in t.nodes.iter().enumerate() {
@@ -1090,7 +1273,7 @@ impl Treecode {
                 }
             }
             t.topo_n = n;
-            t.topo_age = 1;
+            t.topo_age = 1 + core::mem::take(&mut t.topo_phase);
         }
         // Pre-order visits leaves left to right, so the leaves tile 0..n in order.
         for d in 0..3 {
@@ -1315,6 +1498,9 @@ fn leaf_cell(s: &SegmentBuffer, start: usize, end: usize) -> Cell {
             .max(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
         let g = s.gamma[k];
         let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        // `d / 12` once per segment: a division in the 18-term loop below was a third of the
+        // build.
+        let d12 = [d[0] / 12.0, d[1] / 12.0, d[2] / 12.0];
         let m = [
             0.5 * (a[0] + b[0]),
             0.5 * (a[1] + b[1]),
@@ -1329,7 +1515,7 @@ fn leaf_cell(s: &SegmentBuffer, start: usize, end: usize) -> Cell {
             let mut q = 0;
             for j in 0..3 {
                 for kk in j..3 {
-                    cell.m2[ax][q] += gd * (m[j] * m[kk] + d[j] * d[kk] / 12.0);
+                    cell.m2[ax][q] += gd * (m[j] * m[kk] + d[j] * d12[kk]);
                     q += 1;
                 }
             }
@@ -1407,13 +1593,13 @@ fn finish_cell(c: &mut Cell) {
 
 /// Distance from `c` to the box `[lo, hi]` (zero inside).
 #[inline(always)]
-fn box_distance(c: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
+fn box_distance_sq(c: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
     let mut d2 = 0.0;
     for d in 0..3 {
         let e = (lo[d] - c[d]).max(c[d] - hi[d]).max(0.0);
         d2 += e * e;
     }
-    d2.sqrt()
+    d2
 }
 
 /// Walks the source tree for every target leaf in `leaves`, writing the velocities of their
@@ -1479,6 +1665,8 @@ fn evaluate_range(
             v: ov,
             w: ow,
         };
+        let theta2 = theta * theta;
+        let f32_theta2 = f32_theta * f32_theta;
         let mut stack = [0u32; 128];
         let mut loc32 = [[0.0_f32; F32_FAR_MAX_LEAF]; 3];
         let mut acc32 = [[0.0_f32; F32_FAR_MAX_LEAF]; 3];
@@ -1513,8 +1701,11 @@ fn evaluate_range(
                 let ni = stack[sp] as usize;
                 let cell = &src.cells[ni];
                 let node = &src.nodes[ni];
-                let d = box_distance(&cell.centre, &leaf.lo, &leaf.hi);
-                if cell.radius < theta * d {
+                // `b < θ d` compared squared: no square root per visited cell (it was a tenth
+                // of the walk).
+                let d2 = box_distance_sq(&cell.centre, &leaf.lo, &leaf.hi);
+                let b2 = cell.radius * cell.radius;
+                if b2 < theta2 * d2 {
                     if use32 {
                         let rel = [
                             (cell.centre[0] - origin[0]) as f32,
@@ -1559,7 +1750,36 @@ fn evaluate_range(
                     } else {
                         CoreTerm::Radius { rc2 }
                     };
-                    if cell.radius < f32_theta * d {
+                    let cored = if src.per_segment_core {
+                        src.core_ratio[ni] <= F32_CORE_RATIO_MAX
+                    } else {
+                        src.core_ratio[ni] <= F32_CORE_RATIO_MAX * rc2
+                    };
+                    let near32 = b2 < f32_theta2 * d2 || (f32_theta > 0.0 && cored);
+                    if near32 && use32 {
+                        let rel = [
+                            (cell.centre[0] - origin[0]) as f32,
+                            (cell.centre[1] - origin[1]) as f32,
+                            (cell.centre[2] - origin[2]) as f32,
+                        ];
+                        let scale = if src.per_segment_core { 1.0 } else { rc2 };
+                        near_field_f32_simd(
+                            simd,
+                            &src.segs32,
+                            a..b,
+                            scale,
+                            rel,
+                            &loc32,
+                            len,
+                            &mut acc32,
+                        );
+                        stats.near_pairs_f32 += n_t * (b - a) as u64;
+                        pending += F32_FAR_FLUSH / 2;
+                        if pending >= F32_FAR_FLUSH {
+                            flush_f32(&mut acc32, &mut out, range.start, len);
+                            pending = 0;
+                        }
+                    } else if near32 {
                         add_velocities_f32_range_simd(
                             simd,
                             &segs,
@@ -1672,6 +1892,108 @@ fn flush_f32(
     }
 }
 
+/// Adds 4π × the velocity of the f32 source segments `segs` (one leaf, relative to its centre,
+/// which lies at `centre_rel` from the target origin) at the `len` targets `loc` (relative to the
+/// target origin) into the f32 accumulators: the segment law of [`crate::aero::simd`] with the
+/// offset core, `core[k] · core_scale` the core term (`core_scale` = 1 with per-segment terms,
+/// `rc²` with `core[k] = |r0|²`). Targets are shifted once per lane group, `p − centre_rel`, so
+/// that nothing per segment is converted on the fly.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn near_field_f32_simd<S: Simd>(
+    simd: S,
+    s32: &Segments32,
+    segs: core::ops::Range<usize>,
+    core_scale: f64,
+    centre_rel: [f32; 3],
+    loc: &[[f32; F32_FAR_MAX_LEAF]; 3],
+    len: usize,
+    acc: &mut [[f32; F32_FAR_MAX_LEAF]; 3],
+) {
+    let lanes = S::F32_LANES;
+    let fast = fast::token(simd);
+    let zero = simd.splat_f32s(0.0);
+    let degenerate = simd.splat_f32s(DEGENERATE_RATIO_F32);
+    let (cx, cy, cz) = splat3_32(simd, centre_rel);
+    let [ax, ay, az] = &s32.a;
+    let [bx, by, bz] = &s32.b;
+    let [r0x, r0y, r0z] = &s32.r0;
+    let (g, core) = (&s32.gamma[segs.clone()], &s32.core[segs.clone()]);
+    let (ax, ay, az) = (&ax[segs.clone()], &ay[segs.clone()], &az[segs.clone()]);
+    let (bx, by, bz) = (&bx[segs.clone()], &by[segs.clone()], &bz[segs.clone()]);
+    let (r0x, r0y, r0z) = (&r0x[segs.clone()], &r0y[segs.clone()], &r0z[segs.clone()]);
+    let n_s = g.len();
+    let mut i = 0;
+    while i < len {
+        let m = lanes.min(len - i);
+        let px = simd.sub_f32s(simd.partial_load_f32s(&loc[0][i..i + m]), cx);
+        let py = simd.sub_f32s(simd.partial_load_f32s(&loc[1][i..i + m]), cy);
+        let pz = simd.sub_f32s(simd.partial_load_f32s(&loc[2][i..i + m]), cz);
+        let mut au = zero;
+        let mut av = zero;
+        let mut aw = zero;
+        for k in 0..n_s {
+            let r1x = simd.sub_f32s(px, simd.splat_f32s(ax[k]));
+            let r1y = simd.sub_f32s(py, simd.splat_f32s(ay[k]));
+            let r1z = simd.sub_f32s(pz, simd.splat_f32s(az[k]));
+            let r2x = simd.sub_f32s(px, simd.splat_f32s(bx[k]));
+            let r2y = simd.sub_f32s(py, simd.splat_f32s(by[k]));
+            let r2z = simd.sub_f32s(pz, simd.splat_f32s(bz[k]));
+            let r1sq = simd.mul_add_f32s(
+                r1z,
+                r1z,
+                simd.mul_add_f32s(r1y, r1y, simd.mul_f32s(r1x, r1x)),
+            );
+            let r2sq = simd.mul_add_f32s(
+                r2z,
+                r2z,
+                simd.mul_add_f32s(r2y, r2y, simd.mul_f32s(r2x, r2x)),
+            );
+            let r1 = fast::sqrt_f32s(simd, fast, r1sq);
+            let r2 = fast::sqrt_f32s(simd, fast, r2sq);
+            let dot = simd.mul_add_f32s(
+                r1z,
+                r2z,
+                simd.mul_add_f32s(r1y, r2y, simd.mul_f32s(r1x, r2x)),
+            );
+            let r1r2 = simd.mul_f32s(r1, r2);
+            let denom = simd.mul_add_f32s(
+                r1r2,
+                simd.add_f32s(r1r2, dot),
+                simd.splat_f32s((core[k] * core_scale) as f32),
+            );
+            let num = simd.mul_f32s(simd.splat_f32s(g[k]), simd.add_f32s(r1, r2));
+            let f = fast::div_f32s(simd, fast, num, denom);
+            let cut = simd.mul_f32s(simd.mul_f32s(r1r2, r1r2), degenerate);
+            let f = simd.select_f32s(simd.greater_than_f32s(denom, cut), f, zero);
+            // r1 × r2 = r0 × r1.
+            let cxk = simd.mul_add_f32s(
+                simd.splat_f32s(r0y[k]),
+                r1z,
+                simd.mul_f32s(simd.splat_f32s(-r0z[k]), r1y),
+            );
+            let cyk = simd.mul_add_f32s(
+                simd.splat_f32s(r0z[k]),
+                r1x,
+                simd.mul_f32s(simd.splat_f32s(-r0x[k]), r1z),
+            );
+            let czk = simd.mul_add_f32s(
+                simd.splat_f32s(r0x[k]),
+                r1y,
+                simd.mul_f32s(simd.splat_f32s(-r0y[k]), r1x),
+            );
+            au = simd.mul_add_f32s(f, cxk, au);
+            av = simd.mul_add_f32s(f, cyk, av);
+            aw = simd.mul_add_f32s(f, czk, aw);
+        }
+        for (d, a) in [au, av, aw].into_iter().enumerate() {
+            let prev = simd.partial_load_f32s(&acc[d][i..i + m]);
+            simd.partial_store_f32s(&mut acc[d][i..i + m], simd.add_f32s(prev, a));
+        }
+        i += m;
+    }
+}
+
 /// Adds 4π × the quadrupole-order far field of `cell` (module docs) at targets `range`:
 /// `(M0 × R − A)/R³ + 3 (P × R)/R⁵ − (3/(2R⁵)) (2 a(V) + tr × R) + (15/(2R⁷)) (q × R)`.
 /// About 170 flops per target.
@@ -1688,7 +2010,7 @@ fn far_field_simd<S: Simd>(
 ) {
     let lanes = S::F64_LANES;
     let (cx, cy, cz) = splat3(simd, cell.centre);
-    let one = simd.splat_f64s(1.0);
+    let fast = fast::token(simd);
     let m0 = splat3(simd, cell.m0);
     let anti = splat3(simd, cell.anti);
     let trace = splat3(simd, cell.trace);
@@ -1708,7 +2030,7 @@ fn far_field_simd<S: Simd>(
         let rz = simd.sub_f64s(simd.partial_load_f64s(&tz[i..i + m]), cz);
         let r = (rx, ry, rz);
         let r2 = simd.mul_add_f64s(rz, rz, simd.mul_add_f64s(ry, ry, simd.mul_f64s(rx, rx)));
-        let inv_r = simd.div_f64s(one, simd.sqrt_f64s(r2));
+        let inv_r = fast::inv_sqrt_f64s(simd, fast, r2);
         let inv_r2 = simd.mul_f64s(inv_r, inv_r);
         let inv_r3 = simd.mul_f64s(inv_r2, inv_r);
         let inv_r5 = simd.mul_f64s(inv_r3, inv_r2);
@@ -1845,7 +2167,7 @@ fn far_field_f32_simd<S: Simd>(
 ) {
     let lanes = S::F32_LANES;
     let (cx, cy, cz) = splat3_32(simd, centre_rel);
-    let one = simd.splat_f32s(1.0);
+    let fast = fast::token(simd);
     let m0 = splat3_32(simd, cell.m0);
     let anti = splat3_32(simd, cell.anti);
     let trace = splat3_32(simd, cell.trace);
@@ -1865,7 +2187,7 @@ fn far_field_f32_simd<S: Simd>(
         let rz = simd.sub_f32s(simd.partial_load_f32s(&tz[i..i + m]), cz);
         let r = (rx, ry, rz);
         let r2 = simd.mul_add_f32s(rz, rz, simd.mul_add_f32s(ry, ry, simd.mul_f32s(rx, rx)));
-        let inv_r = simd.div_f32s(one, simd.sqrt_f32s(r2));
+        let inv_r = fast::inv_sqrt_f32s(simd, fast, r2);
         let inv_r2 = simd.mul_f32s(inv_r, inv_r);
         let inv_r3 = simd.mul_f32s(inv_r2, inv_r);
         let inv_r5 = simd.mul_f32s(inv_r3, inv_r2);

@@ -65,7 +65,6 @@ use super::treecode::{Treecode, TreecodeStats};
 use super::{air_velocity, AeroStage, AeroStepError, FlowState, Uvlm};
 use crate::config::aero::{CoreModel, WakeConvection};
 use crossbeam::sync::{Parker, Unparker};
-use crossbeam::utils::Backoff;
 use nalgebra::Vector3;
 use std::cell::UnsafeCell;
 use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
@@ -655,10 +654,19 @@ impl WakeAccel {
             pair: (threads >= 2).then(WorkerPair::new),
         }
     }
-    /// Builds that share one treecode topology ([`Treecode::set_topology_steps`]).
+    /// Builds that share one treecode topology ([`Treecode::set_topology_steps`]), with the
+    /// four partitions (roll-up sources and targets, collocation sources and targets) renewed
+    /// at different steps ([`Treecode::set_topology_phase`]): on the free-wake HALE aircraft a
+    /// step that renewed them all at once took 1.9 ms longer than the others.
     pub(crate) fn set_topology_steps(&mut self, steps: u32) {
-        for tw in self.tree.iter_mut().chain(self.tree_colloc.iter_mut()) {
+        let q = steps / 4;
+        if let Some(tw) = self.tree.as_mut() {
             tw.tc.set_topology_steps(steps);
+            tw.tc.set_topology_phase(0, 2 * q);
+        }
+        if let Some(tw) = self.tree_colloc.as_mut() {
+            tw.tc.set_topology_steps(steps);
+            tw.tc.set_topology_phase(q, 3 * q);
         }
     }
     /// The persistent second worker, if the step runs on two threads.
@@ -916,12 +924,12 @@ impl WorkerPair {
         struct Wait<'a>(&'a PairShared, &'a Parker);
         impl Drop for Wait<'_> {
             fn drop(&mut self) {
-                let backoff = Backoff::new();
+                let t0 = std::time::Instant::now();
                 while self.0.state.load(Ordering::Acquire) != DONE {
-                    if backoff.is_completed() {
+                    if t0.elapsed() > SPIN_BEFORE_PARK {
                         self.1.park_timeout(std::time::Duration::from_millis(1));
                     } else {
-                        backoff.snooze();
+                        std::hint::spin_loop();
                     }
                 }
                 self.0.state.store(IDLE, Ordering::Release);
@@ -964,8 +972,15 @@ pub(crate) fn fork_join(
     }
 }
 
+/// How long either thread of a [`WorkerPair`] spins for the other before it parks. A parked
+/// thread costs a futex wake-up, and on a virtual machine waking an idle vCPU takes tens of
+/// microseconds (an inter-processor interrupt to the host); a step hands work over a dozen
+/// times with short serial stretches in between, so spinning through those gaps keeps the
+/// hand-offs at the cost of a memory load. Between steps the worker parks after this long.
+const SPIN_BEFORE_PARK: std::time::Duration = std::time::Duration::from_micros(300);
+
 fn worker_loop(sh: &PairShared, parker: &Parker) {
-    let backoff = Backoff::new();
+    let mut idle_since = std::time::Instant::now();
     loop {
         match sh.state.load(Ordering::Acquire) {
             JOB => {
@@ -982,15 +997,15 @@ fn worker_loop(sh: &PairShared, parker: &Parker) {
                 }
                 sh.state.store(DONE, Ordering::Release);
                 sh.caller_unparker.unpark();
-                backoff.reset();
+                idle_since = std::time::Instant::now();
             }
             QUIT => return,
             _ => {
-                if backoff.is_completed() {
+                if idle_since.elapsed() > SPIN_BEFORE_PARK {
                     parker.park();
-                    backoff.reset();
+                    idle_since = std::time::Instant::now();
                 } else {
-                    backoff.snooze();
+                    std::hint::spin_loop();
                 }
             }
         }
