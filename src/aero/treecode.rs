@@ -71,7 +71,10 @@
 //! 0.1: 8.9e-6, 0.05: 6.0e-7 (about θ³, the octupole remainder). Random cloud (4,000 segments):
 //! 2.1e-3 at θ = 0.5, 1.0e-4 at 0.25. The issue's criterion (0.1% of the largest velocity) needs
 //! θ ≤ 0.3 on the wake sheet; the default 0.25 keeps a 3× margin. Leaf size 32 was the fastest
-//! at that accuracy among 16–96.
+//! at that accuracy among 16–96. Since the target leaves are split on lane multiples
+//! ([`split_at`]) the partition differs and the figures moved: the sheet's error at θ = 0.25 is
+//! 4.1e-4 (a 2.4× margin), at 0.3 5.7e-4, at 0.45 2.9e-3, and the random cloud's 8.4e-5
+//! (`cargo test --release --test treecode_accuracy -- --nocapture`).
 //!
 //! # Segments that do not belong in the tree
 //! A cell's radius is set by its longest segment, so one very long segment (the legs of a
@@ -109,8 +112,8 @@ use pulp::{Arch, Simd, WithSimd};
 /// equal accuracy on the 32 × 160 wake sheet (module docs).
 pub const DEFAULT_LEAF_SIZE: usize = 32;
 
-/// Default opening parameter θ: the wake-sheet velocity error is 3.0e-4 of the largest velocity,
-/// a 3× margin on issue 6's 0.1% (`tests/treecode_accuracy.rs`; module docs for the θ table).
+/// Default opening parameter θ: the wake-sheet velocity error is 4.1e-4 of the largest velocity,
+/// a 2.4× margin on issue 6's 0.1% (`tests/treecode_accuracy.rs`; module docs for the θ table).
 pub const DEFAULT_THETA: f64 = 0.25;
 
 /// Default opening parameter of the mixed-precision near field: a source leaf that fails the
