@@ -621,6 +621,137 @@ impl Segments32 {
     }
 }
 
+/// Runs two closures and returns when both have run: the first may go to another thread
+/// ([`Treecode::build_with_core_params_forked`]).
+pub type Fork<'f> = dyn FnMut(&mut (dyn FnMut() + Send), &mut dyn FnMut()) + 'f;
+
+/// The one-thread [`Fork`]: the second closure, then the first.
+fn sequential(other: &mut (dyn FnMut() + Send), mine: &mut dyn FnMut()) {
+    mine();
+    other();
+}
+
+/// Mutable views of a run of [`Segments32`].
+struct Segments32Mut<'a> {
+    a: [&'a mut [f32]; 3],
+    b: [&'a mut [f32]; 3],
+    r0: [&'a mut [f32]; 3],
+    gamma: &'a mut [f32],
+    core: &'a mut [f64],
+}
+
+impl Segments32 {
+    /// Sets the length to `n` (within the capacity: no allocation on the step path).
+    fn resize(&mut self, n: usize) {
+        for v in self
+            .a
+            .iter_mut()
+            .chain(self.b.iter_mut())
+            .chain(self.r0.iter_mut())
+            .chain([&mut self.gamma])
+        {
+            v.resize(n, 0.0);
+        }
+        self.core.resize(n, 0.0);
+    }
+
+    /// The segments before and after `mid`.
+    fn split_at_mut(&mut self, mid: usize) -> (Segments32Mut<'_>, Segments32Mut<'_>) {
+        fn three(v: &mut [Vec<f32>; 3], mid: usize) -> ([&mut [f32]; 3], [&mut [f32]; 3]) {
+            let [x, y, z] = v;
+            let (x0, x1) = x.split_at_mut(mid);
+            let (y0, y1) = y.split_at_mut(mid);
+            let (z0, z1) = z.split_at_mut(mid);
+            ([x0, y0, z0], [x1, y1, z1])
+        }
+        let (a0, a1) = three(&mut self.a, mid);
+        let (b0, b1) = three(&mut self.b, mid);
+        let (r0, r1) = three(&mut self.r0, mid);
+        let (g0, g1) = self.gamma.split_at_mut(mid);
+        let (c0, c1) = self.core.split_at_mut(mid);
+        (
+            Segments32Mut {
+                a: a0,
+                b: b0,
+                r0,
+                gamma: g0,
+                core: c0,
+            },
+            Segments32Mut {
+                a: a1,
+                b: b1,
+                r0: r1,
+                gamma: g1,
+                core: c1,
+            },
+        )
+    }
+}
+
+/// Fills, for every leaf among `nodes` (a run of the source tree's nodes, `cells` and `ratio`
+/// indexed like it; `s32` holds the segments from `seg_base` on): its expansion
+/// ([`leaf_cell`]), its core measure ([`F32_CORE_RATIO_MAX`]) and the f32 copy of its segments
+/// relative to its centre. `core`: the per-segment core terms, if any.
+fn fill_leaves(
+    segs: &SegmentBuffer,
+    core: Option<&[f64]>,
+    nodes: &[Node],
+    cells: &mut [Cell],
+    ratio: &mut [f64],
+    s32: Segments32Mut<'_>,
+    seg_base: usize,
+) {
+    let Segments32Mut {
+        a: sa,
+        b: sb,
+        r0: sr,
+        gamma: sg,
+        core: sc,
+    } = s32;
+    for (i, node) in nodes.iter().enumerate() {
+        if node.left != NO_CHILD {
+            continue;
+        }
+        let (start, end) = (node.start as usize, node.end as usize);
+        let cell = leaf_cell(segs, start, end);
+        let c = cell.centre;
+        cells[i] = cell;
+        let mut worst = 0.0_f64;
+        for k in start..end {
+            let a = [segs.x1[k], segs.y1[k], segs.z1[k]];
+            let b = [segs.x2[k], segs.y2[k], segs.z2[k]];
+            let r0 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+            let l2 = r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2];
+            let q = k - seg_base;
+            for d in 0..3 {
+                sa[d][q] = (a[d] - c[d]) as f32;
+                sb[d][q] = (b[d] - c[d]) as f32;
+                sr[d][q] = r0[d] as f32;
+            }
+            sg[q] = segs.gamma[k] as f32;
+            let r = match core {
+                Some(param) => {
+                    let cp = param[k];
+                    sc[q] = cp;
+                    if cp > 0.0 {
+                        l2 * l2 / cp
+                    } else if l2 > 0.0 {
+                        f64::INFINITY
+                    } else {
+                        0.0
+                    }
+                }
+                None => {
+                    sc[q] = l2;
+                    l2
+                }
+            };
+            worst = worst.max(r);
+        }
+        ratio[i] = worst;
+    }
+}
+
 /// The source side: segments in tree order, nodes and their expansions.
 #[derive(Debug)]
 struct SourceTree {
@@ -889,7 +1020,7 @@ impl Treecode {
         segments: &SegmentSlices<'_>,
         group_len: usize,
     ) -> Result<(), TreecodeError> {
-        self.build_impl(segments, group_len, None)
+        self.build_impl(segments, group_len, None, &mut sequential)
     }
 
     /// As [`Treecode::build`], with one offset-core term per segment, `core_param[k]` =
@@ -901,6 +1032,19 @@ impl Treecode {
         segments: &SegmentSlices<'_>,
         core_param: &[f64],
     ) -> Result<(), TreecodeError> {
+        self.build_with_core_params_forked(segments, core_param, &mut sequential)
+    }
+
+    /// As [`Treecode::build_with_core_params`], with the per-leaf part of the build (the
+    /// leaves' expansions and f32 copies, about half the build) split in two: `fork(a, b)` must
+    /// run both closures, on two threads or one after the other, and return when both are
+    /// done. The result is the same either way (each leaf is computed by one closure).
+    pub fn build_with_core_params_forked(
+        &mut self,
+        segments: &SegmentSlices<'_>,
+        core_param: &[f64],
+        fork: &mut Fork<'_>,
+    ) -> Result<(), TreecodeError> {
         if core_param.len() != segments.len() {
             return Err(TreecodeError::InconsistentLengths);
         }
@@ -910,7 +1054,7 @@ impl Treecode {
         {
             return Err(TreecodeError::InvalidCoreParameter { index });
         }
-        self.build_impl(segments, 1, Some(core_param))
+        self.build_impl(segments, 1, Some(core_param), fork)
     }
 
     fn build_impl(
@@ -918,6 +1062,7 @@ impl Treecode {
         segments: &SegmentSlices<'_>,
         group_len: usize,
         core_param: Option<&[f64]>,
+        fork: &mut Fork<'_>,
     ) -> Result<(), TreecodeError> {
         if !segments.is_consistent() || group_len == 0 || !segments.len().is_multiple_of(group_len)
         {
@@ -1016,76 +1161,69 @@ impl Treecode {
                 );
             }
         }
-        // Expansions, children before parents (pre-order reversed).
-        s.cells.resize(s.nodes.len(), Cell::default());
-        for ni in (0..s.nodes.len()).rev() {
-            let node = s.nodes[ni];
-            let cell = if node.left == NO_CHILD {
-                leaf_cell(&s.segs, node.start as usize, node.end as usize)
+        // Leaves (their expansions, core measures and f32 copies) in two halves, the root's
+        // two subtrees, which own disjoint runs of nodes and segments (pre-order); then the
+        // parents, children before parents (pre-order reversed).
+        let nn = s.nodes.len();
+        s.cells.clear();
+        s.cells.resize(nn, Cell::default());
+        s.core_ratio.clear();
+        s.core_ratio.resize(nn, 0.0);
+        s.segs32.clear();
+        s.segs32.resize(n);
+        let (split, seg_split) = if nn > 1 && s.nodes[0].left != NO_CHILD {
+            let r = s.nodes[0].right as usize;
+            (r, s.nodes[r].start as usize)
+        } else {
+            (nn, n)
+        };
+        {
+            let SourceTree {
+                segs,
+                nodes,
+                cells,
+                core_ratio,
+                segs32,
+                core_param,
+                per_segment_core,
+                ..
+            } = s;
+            let core = if *per_segment_core {
+                Some(&core_param[..])
             } else {
-                parent_cell(&s.cells[node.left as usize], &s.cells[node.right as usize])
+                None
             };
-            s.cells[ni] = cell;
+            let (cells_l, cells_r) = cells.split_at_mut(split);
+            let (ratio_l, ratio_r) = core_ratio.split_at_mut(split);
+            let (s32_l, s32_r) = segs32.split_at_mut(seg_split);
+            let (nodes_l, nodes_r) = nodes.split_at(split);
+            let segs = &*segs;
+            let mut right = Some((nodes_r, cells_r, ratio_r, s32_r));
+            let mut left = Some((nodes_l, cells_l, ratio_l, s32_l));
+            fork(
+                &mut || {
+                    if let Some((nd, c, r, s32)) = right.take() {
+                        fill_leaves(segs, core, nd, c, r, s32, seg_split);
+                    }
+                },
+                &mut || {
+                    if let Some((nd, c, r, s32)) = left.take() {
+                        fill_leaves(segs, core, nd, c, r, s32, 0);
+                    }
+                },
+            );
+        }
+        for ni in (0..nn).rev() {
+            let node = s.nodes[ni];
+            if node.left != NO_CHILD {
+                let (l, r) = (node.left as usize, node.right as usize);
+                s.cells[ni] = parent_cell(&s.cells[l], &s.cells[r]);
+                s.core_ratio[ni] = s.core_ratio[l].max(s.core_ratio[r]);
+            }
         }
         s.cells32.clear();
         for c in &s.cells {
             s.cells32.push(CellF32::from_cell(c));
-        }
-        s.core_ratio.clear();
-        s.core_ratio.resize(s.nodes.len(), 0.0);
-        for ni in (0..s.nodes.len()).rev() {
-            let node = s.nodes[ni];
-            s.core_ratio[ni] = if node.left == NO_CHILD {
-                let mut worst = 0.0_f64;
-                for k in node.start as usize..node.end as usize {
-                    let sg = &s.segs;
-                    let l2 = (sg.x2[k] - sg.x1[k]).powi(2)
-                        + (sg.y2[k] - sg.y1[k]).powi(2)
-                        + (sg.z2[k] - sg.z1[k]).powi(2);
-                    let r = if s.per_segment_core {
-                        let c = s.core_param[k];
-                        if c > 0.0 {
-                            l2 * l2 / c
-                        } else if l2 > 0.0 {
-                            f64::INFINITY
-                        } else {
-                            0.0
-                        }
-                    } else {
-                        l2
-                    };
-                    worst = worst.max(r);
-                }
-                worst
-            } else {
-                s.core_ratio[node.left as usize].max(s.core_ratio[node.right as usize])
-            };
-        }
-        s.segs32.clear();
-        for ni in 0..s.nodes.len() {
-            let node = s.nodes[ni];
-            if node.left != NO_CHILD {
-                continue;
-            }
-            let c = s.cells[ni].centre;
-            let (sg, s32) = (&s.segs, &mut s.segs32);
-            for k in node.start as usize..node.end as usize {
-                let a = [sg.x1[k], sg.y1[k], sg.z1[k]];
-                let b = [sg.x2[k], sg.y2[k], sg.z2[k]];
-                for d in 0..3 {
-                    s32.a[d].push((a[d] - c[d]) as f32);
-                    s32.b[d].push((b[d] - c[d]) as f32);
-                    s32.r0[d].push((b[d] - a[d]) as f32);
-                }
-                s32.gamma.push(sg.gamma[k] as f32);
-                let r0 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
-                let r0sq = r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2];
-                s32.core.push(if s.per_segment_core {
-                    s.core_param[k]
-                } else {
-                    r0sq
-                });
-            }
         }
         s.built = true;
         Ok(())

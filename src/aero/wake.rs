@@ -756,9 +756,16 @@ fn add_tree_velocities(
         z2: &f.zb[..ns],
         gamma: &f.gamma[..ns],
     };
-    tw.tc
-        .build_with_core_params(&segs, &f.core[..ns])
-        .map_err(AeroStepError::Treecode)?;
+    let mut pair = pair;
+    {
+        // The per-leaf half of the build on both threads (bit-identical either way).
+        let mut fork = |w: &mut (dyn FnMut() + Send), m: &mut dyn FnMut()| {
+            fork_join(pair.as_deref_mut().filter(|_| ns >= 512), w, m)
+        };
+        tw.tc
+            .build_with_core_params_forked(&segs, &f.core[..ns], &mut fork)
+            .map_err(AeroStepError::Treecode)?;
+    }
     for (k, p) in points.iter().enumerate() {
         tw.tx[k] = p[0];
         tw.ty[k] = p[1];
