@@ -245,3 +245,29 @@ fn calibrate_json_picks_a_wake_that_fits() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--fraction") && err.contains("1.5"), "{err}");
 }
+
+/// `timer-floor --busy`: the busy-loop probe's JSON, with every classified pause counted among
+/// the pauses and the longest of each class no longer than the longest pause.
+#[test]
+fn timer_floor_busy_probe_json() {
+    let v = aeroplant(&[
+        "timer-floor",
+        "--busy",
+        "--seconds",
+        "0.3",
+        "--threshold-us",
+        "50",
+        "--json",
+    ]);
+    let p = &v["busy_probe"];
+    let gaps = num(&p["gaps"]);
+    assert!(num(&p["descheduled"]) + num(&p["charged"]) <= gaps, "{p}");
+    assert!(
+        num(&p["descheduled_max_us"]) <= num(&p["max_gap_us"]),
+        "{p}"
+    );
+    assert!(num(&p["charged_max_us"]) <= num(&p["max_gap_us"]), "{p}");
+    assert!(num(&p["reads_per_s"]) > 1e4, "{p}");
+    assert_eq!(num(&p["threshold_us"]), 50.0);
+    assert!(v["environment"].is_object());
+}

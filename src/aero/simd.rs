@@ -202,6 +202,16 @@ pub(crate) mod fast {
         }
     }
 
+    /// f32 `√x` without the clamp of [`sqrt_f32s`]: on the fast path `x = 0` gives a NaN, for
+    /// callers whose comparison mask drops such lanes anyway (one operation less a pair).
+    #[inline(always)]
+    pub(crate) fn sqrt_f32s_masked<S: Simd>(simd: S, t: Option<Token>, x: S::f32s) -> S::f32s {
+        match t {
+            Some(t) => simd.mul_f32s(x, rsqrt_f32s(simd, t, x)),
+            None => simd.sqrt_f32s(x),
+        }
+    }
+
     /// f32 [`div_f64s`].
     #[inline(always)]
     pub(crate) fn div_f32s<S: Simd>(simd: S, t: Option<Token>, a: S::f32s, b: S::f32s) -> S::f32s {

@@ -104,7 +104,7 @@
 
 use crate::aero::simd::{
     add_velocities_f32_range_simd, add_velocities_simd, fast, CoreTerm, PointSlices, SegmentSlices,
-    VelocitySlicesMut, DEGENERATE_RATIO_F32, INV_FOUR_PI,
+    VelocitySlicesMut, INV_FOUR_PI,
 };
 use pulp::{Arch, Simd, WithSimd};
 
@@ -2054,7 +2054,6 @@ fn near_field_f32_simd<S: Simd>(
     let lanes = S::F32_LANES;
     let fast = fast::token(simd);
     let zero = simd.splat_f32s(0.0);
-    let degenerate = simd.splat_f32s(DEGENERATE_RATIO_F32);
     let (cx, cy, cz) = splat3_32(simd, centre_rel);
     let [ax, ay, az] = &s32.a;
     let [bx, by, bz] = &s32.b;
@@ -2090,8 +2089,8 @@ fn near_field_f32_simd<S: Simd>(
                 r2z,
                 simd.mul_add_f32s(r2y, r2y, simd.mul_f32s(r2x, r2x)),
             );
-            let r1 = fast::sqrt_f32s(simd, fast, r1sq);
-            let r2 = fast::sqrt_f32s(simd, fast, r2sq);
+            let r1 = fast::sqrt_f32s_masked(simd, fast, r1sq);
+            let r2 = fast::sqrt_f32s_masked(simd, fast, r2sq);
             let dot = simd.mul_add_f32s(
                 r1z,
                 r2z,
@@ -2105,8 +2104,12 @@ fn near_field_f32_simd<S: Simd>(
             );
             let num = simd.mul_f32s(simd.splat_f32s(g[k]), simd.add_f32s(r1, r2));
             let f = fast::div_f32s(simd, fast, num, denom);
-            let cut = simd.mul_f32s(simd.mul_f32s(r1r2, r1r2), degenerate);
-            let f = simd.select_f32s(simd.greater_than_f32s(denom, cut), f, zero);
+            // Only a positive denominator counts: this path sees a leaf either well cored (the
+            // denominator is at least the core term, and a NaN from a target on a zero-length
+            // segment or an end point fails the test) or far from every target (`b < θ_f32 d`,
+            // where no pair is near-degenerate), so the relative cut-off of the general kernel
+            // is not needed.
+            let f = simd.select_f32s(simd.greater_than_f32s(denom, zero), f, zero);
             // r1 × r2 = r0 × r1.
             let cxk = simd.mul_add_f32s(
                 simd.splat_f32s(r0y[k]),

@@ -113,6 +113,18 @@ pub struct TimerFloorArgs {
     /// Print JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Busy-loop probe instead of timer ticks: spin for --seconds and sort every pause longer
+    /// than --threshold-us into "descheduled" (the kernel ran something else) and "charged
+    /// stalls" (the thread's CPU time ran on while it made no progress: the host stopped the
+    /// vCPU).
+    #[arg(long)]
+    pub busy: bool,
+    /// Pause threshold of --busy, µs.
+    #[arg(long, default_value_t = 100.0)]
+    pub threshold_us: f64,
+    /// Pin the measuring thread to this CPU first.
+    #[arg(long)]
+    pub cpu: Option<usize>,
 }
 
 /// `aeroplant demo`.
@@ -550,6 +562,46 @@ pub fn run_timer_floor(args: &TimerFloorArgs) -> anyhow::Result<()> {
         "--spin-us must be non-negative (got {})",
         args.spin_us
     );
+    if let Some(cpu) = args.cpu {
+        crate::timing::env::set_thread_affinity(&[cpu])
+            .map_err(|e| anyhow::anyhow!("--cpu {cpu}: {e}"))?;
+    }
+    if args.busy {
+        anyhow::ensure!(
+            args.threshold_us.is_finite() && args.threshold_us >= 1.0,
+            "--threshold-us must be at least 1 (got {})",
+            args.threshold_us
+        );
+        let env = Environment::capture(Vec::new());
+        let p = crate::timing::floor::busy_probe(args.seconds, (args.threshold_us * 1e3) as u64);
+        if args.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&json!({"busy_probe": p, "environment": env}))?
+            );
+        } else {
+            println!("{}", env.summary());
+            println!(
+                "busy probe: {} s on CPUs {:?}, {:.2e} clock reads/s; {} pauses over {} µs ({:.1}/s), longest {:.0} µs",
+                p.seconds,
+                crate::timing::env::current_affinity(),
+                p.reads_per_s,
+                p.gaps,
+                p.threshold_us,
+                p.gaps as f64 / p.seconds,
+                p.max_gap_us
+            );
+            println!(
+                "  descheduled (thread CPU time stood still):  {:6}  longest {:9.0} µs",
+                p.descheduled, p.descheduled_max_us
+            );
+            println!(
+                "  charged stalls (CPU time ran on, no progress): {:4}  longest {:9.0} µs  total {:.0} µs",
+                p.charged, p.charged_max_us, p.charged_total_us
+            );
+        }
+        return Ok(());
+    }
     let env = Environment::capture(Vec::new());
     let f = timer_floor(
         &MonotonicClock,

@@ -275,3 +275,98 @@ mod tests {
         assert!(f.is_none());
     }
 }
+
+/// What a busy loop sees of the machine: every gap between two consecutive reads of the
+/// monotonic clock longer than a threshold, split by what the thread's own CPU-time clock
+/// (`CLOCK_THREAD_CPUTIME_ID`) did during it (issue 5: "a busy loop sees about a hundred pauses
+/// a second longer than 100 µs").
+///
+/// - **Descheduled**: the thread's CPU time advanced by less than half the gap: the kernel ran
+///   something else (another task, an interrupt handler charged elsewhere). Placement, memory
+///   locking and real-time priority act on these.
+/// - **Charged stalls**: the thread's CPU time advanced by at least 90% of the gap: for the
+///   guest kernel the thread was running all along, yet it made no progress. On a virtual
+///   machine this is the host stopping the vCPU without reporting it as steal time; nothing
+///   inside the guest can prevent it, and a step it hits shows as a long step with a long CPU
+///   time, exactly like a step that did too much work. On the 2-vCPU VM this was written on, two
+///   40-second probes (one per CPU, `taskset`) saw 32 and 46 gaps over 2 ms; five of them were
+///   charged stalls of 4–19 ms, three hitting both CPUs within the same 0.1 s.
+/// - The rest (between half and 90%) are counted in `gaps` only.
+#[derive(Debug, Clone, Serialize)]
+pub struct BusyProbe {
+    pub seconds: f64,
+    pub threshold_us: f64,
+    /// Loop iterations (clock read pairs) per second.
+    pub reads_per_s: f64,
+    pub gaps: u64,
+    pub max_gap_us: f64,
+    pub descheduled: u64,
+    pub descheduled_max_us: f64,
+    pub charged: u64,
+    pub charged_max_us: f64,
+    pub charged_total_us: f64,
+}
+
+fn clock_ns(id: libc::clockid_t) -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid timespec for the call to write.
+    unsafe { libc::clock_gettime(id, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// Spins for `seconds` on the calling thread, reading the monotonic clock and the thread's
+/// CPU-time clock, and classifies every gap longer than `threshold_ns` ([`BusyProbe`]). Takes a
+/// whole CPU for that long: pin the caller (or `taskset`) to the CPU to examine.
+pub fn busy_probe(seconds: f64, threshold_ns: u64) -> BusyProbe {
+    let duration_ns = (seconds.max(0.0) * 1e9) as u64;
+    let t0 = clock_ns(libc::CLOCK_MONOTONIC);
+    let (mut last, mut last_cpu) = (t0, clock_ns(libc::CLOCK_THREAD_CPUTIME_ID));
+    let mut p = BusyProbe {
+        seconds,
+        threshold_us: threshold_ns as f64 / 1e3,
+        reads_per_s: 0.0,
+        gaps: 0,
+        max_gap_us: 0.0,
+        descheduled: 0,
+        descheduled_max_us: 0.0,
+        charged: 0,
+        charged_max_us: 0.0,
+        charged_total_us: 0.0,
+    };
+    let mut reads = 0u64;
+    loop {
+        let t = clock_ns(libc::CLOCK_MONOTONIC);
+        let cpu = clock_ns(libc::CLOCK_THREAD_CPUTIME_ID);
+        reads += 1;
+        let gap = t.saturating_sub(last);
+        if gap > threshold_ns {
+            let ran = cpu.saturating_sub(last_cpu) as f64;
+            let (gap_f, gap_us) = (gap as f64, gap as f64 / 1e3);
+            p.gaps += 1;
+            p.max_gap_us = p.max_gap_us.max(gap_us);
+            if ran < 0.5 * gap_f {
+                p.descheduled += 1;
+                p.descheduled_max_us = p.descheduled_max_us.max(gap_us);
+            } else if ran >= 0.9 * gap_f {
+                p.charged += 1;
+                p.charged_max_us = p.charged_max_us.max(gap_us);
+                p.charged_total_us += gap_us;
+            }
+        }
+        last = t;
+        last_cpu = cpu;
+        if t.saturating_sub(t0) >= duration_ns {
+            break;
+        }
+    }
+    let elapsed_s = (last.saturating_sub(t0)) as f64 / 1e9;
+    p.reads_per_s = if elapsed_s > 0.0 {
+        reads as f64 / elapsed_s
+    } else {
+        0.0
+    };
+    p
+}
