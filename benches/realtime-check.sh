@@ -5,7 +5,7 @@
 # "server lateness within 10% of the floor at p99, no overrun caused by compute".
 #
 # usage: benches/realtime-check.sh [--seconds S] [--tuned] [--fifo PRIO] [--no-build]
-#                                   [--set KEY=VALUE]...
+#                                   [--config FILE] [--set KEY=VALUE]...
 #   --seconds S   simulated (= wall, at real-time factor 1) seconds to serve (default 60)
 #   --tuned       lock memory (server.lock_memory=true) and place the threads:
 #                 server.cpu_affinity=[1,0] puts the step thread alone on CPU 0 and the helpers
@@ -13,6 +13,8 @@
 #                 block-device interrupts land on CPU 1)
 #   --fifo PRIO   also ask for SCHED_FIFO at PRIO (server.realtime_priority)
 #   --no-build    use the binaries in target/release as they are
+#   --config FILE serve this configuration instead of the built-in default (e.g.
+#                 config/hale-aircraft-free-wake.toml, the real-time case of issue 6)
 #   --set K=V     passed on to `aeroplant serve`
 # Needs a quiet machine for figures worth quoting: the load is printed before and after.
 set -euo pipefail
@@ -23,6 +25,7 @@ build=1
 tuned=0
 fifo=0
 sets=()
+config=()
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --seconds) seconds="$2"; shift 2 ;;
@@ -30,7 +33,8 @@ while [[ $# -gt 0 ]]; do
         --fifo) fifo="$2"; shift 2 ;;
         --no-build) build=0; shift ;;
         --set) sets+=(--set "$2"); shift 2 ;;
-        -h|--help) sed -n '2,20p' "$0"; exit 0 ;;
+        --config) config=("$2"); shift 2 ;;
+        -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
         *) echo "unknown argument: $1" >&2; exit 2 ;;
     esac
 done
@@ -63,7 +67,7 @@ top -bn1 | sed -n '7,12p'
 echo_pid=$!
 trap 'kill "$echo_pid" 2>/dev/null || true' EXIT
 
-cmd=("$bin/aeroplant" serve --duration-s "$seconds" --instance "$instance" --quiet
+cmd=("$bin/aeroplant" serve "${config[@]}" --duration-s "$seconds" --instance "$instance" --quiet
      --report-json "$out/report.json" "${sets[@]}")
 echo "== ${cmd[*]}"
 echo "   with: $bin/aeroplant-echo --instance $instance ${echo_args[*]}"

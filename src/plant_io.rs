@@ -194,4 +194,11 @@ pub trait Plant {
     }
     /// Advances one step. Must not allocate, lock or do I/O.
     fn step(&mut self, inputs: &PlantInputs, outputs: &mut PlantOutputs) -> Result<(), StepError>;
+    /// Restricts the plant's own worker threads, if it has any, to `cpus` (the server passes
+    /// its helper CPUs, so that a two-thread step does not share the step thread's CPU with
+    /// its own second half). `Ok(false)`: no worker threads. The default has none.
+    fn place_workers(&mut self, cpus: &[usize]) -> Result<bool, String> {
+        let _ = cpus;
+        Ok(false)
+    }
 }

@@ -764,6 +764,14 @@ impl Uvlm {
     pub fn threads(&self) -> usize {
         self.accel.threads()
     }
+    /// Restricts the second worker thread (`threads = 2`) to `cpus`; `Ok(false)` when the step
+    /// runs on one thread.
+    pub fn place_worker(&mut self, cpus: &[usize]) -> Result<bool, String> {
+        match self.accel.pair_mut() {
+            Some(p) => p.set_affinity(cpus).map(|_| true),
+            None => Ok(false),
+        }
+    }
     /// Most wake rows a surface keeps: the configured `wake_rows` full-resolution rows plus
     /// `far_wake_rows` coarse ones.
     pub fn max_wake_rows(&self) -> usize {

@@ -911,6 +911,41 @@ impl WorkerPair {
         pair
     }
 
+    /// Restricts the worker thread to `cpus` (a real-time server keeps it off the step
+    /// thread's CPU: the thread is made with the plant, before the server places its own).
+    pub(crate) fn set_affinity(&self, cpus: &[usize]) -> Result<(), String> {
+        let Some(h) = self.handle.as_ref() else {
+            return Err("no worker thread".into());
+        };
+        use std::os::unix::thread::JoinHandleExt;
+        // SAFETY: an all-zero `cpu_set_t` is a valid empty set; CPU_SET writes within it.
+        let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+        for &c in cpus {
+            if c >= libc::CPU_SETSIZE as usize {
+                return Err(format!("CPU {c} is beyond CPU_SETSIZE"));
+            }
+            // SAFETY: `c` is below CPU_SETSIZE (checked above).
+            unsafe { libc::CPU_SET(c, &mut set) };
+        }
+        // SAFETY: the pthread handle belongs to the live worker thread (joined only on drop);
+        // `set` is a valid cpu_set_t of the size passed.
+        let rc = unsafe {
+            libc::pthread_setaffinity_np(
+                h.as_pthread_t(),
+                std::mem::size_of::<libc::cpu_set_t>(),
+                &set,
+            )
+        };
+        if rc == 0 {
+            Ok(())
+        } else {
+            Err(format!(
+                "pthread_setaffinity_np({cpus:?}): {}",
+                std::io::Error::from_raw_os_error(rc)
+            ))
+        }
+    }
+
     /// Runs `job` on the worker and `mine` on the calling thread at once; returns when both are
     /// done. Without a worker thread (it failed to start) both run here, one after the other.
     fn run(&mut self, job: &mut (dyn FnMut() + Send), mine: impl FnOnce()) {

@@ -306,6 +306,16 @@ pub fn serve_with_plant(
     if let Err(e) = env::set_thread_affinity(&placement.helper_cpus) {
         refused.push(format!("helper threads: {e}"));
     }
+    // The plant's second step thread was made with the plant, on every CPU: it joins the
+    // helpers, so that the two halves of a step never queue on the step thread's CPU.
+    let mut worker_cpus = Vec::new();
+    if !placement.helper_cpus.is_empty() {
+        match plant.place_workers(&placement.helper_cpus) {
+            Ok(true) => worker_cpus = placement.helper_cpus.clone(),
+            Ok(false) => {}
+            Err(e) => refused.push(format!("plant worker thread: {e}")),
+        }
+    }
     let stop = stop_flag();
     let free_stream = config.flight.map(|f| f.airspeed_m_s).unwrap_or(0.0);
     let mut settings = RunSettings::new(sc, plant.description(), free_stream)?;
@@ -352,6 +362,7 @@ pub fn serve_with_plant(
     grant.refused = refused;
     let mut environment = Environment::capture_with(grant);
     environment.helper_cpu_affinity = writer.affinity().to_vec();
+    environment.plant_worker_cpu_affinity = worker_cpus;
     environment.report_thread_polls = helpers_apart;
     if opts.print_status {
         eprintln!(

@@ -774,6 +774,10 @@ impl Plant for CoupledPlant {
         self.current_outputs(outputs);
     }
 
+    fn place_workers(&mut self, cpus: &[usize]) -> Result<bool, String> {
+        self.uvlm.place_worker(cpus)
+    }
+
     fn step(&mut self, inputs: &PlantInputs, out: &mut PlantOutputs) -> Result<(), StepError> {
         let next = self.step_index + 1;
         let t_s = next as f64 * self.dt_s;

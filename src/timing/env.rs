@@ -30,6 +30,9 @@ pub struct Environment {
     pub step_thread_cpu_affinity: Vec<usize>,
     /// CPUs the helper threads (report thread) may run on, as granted.
     pub helper_cpu_affinity: Vec<usize>,
+    /// CPUs the plant's own worker thread (`[aero] threads = 2`) was placed on: the helper
+    /// CPUs, off the step thread's; empty when the plant has no worker or nothing was asked.
+    pub plant_worker_cpu_affinity: Vec<usize>,
     /// The report thread polls its channel (it has CPUs apart from the step thread's) instead
     /// of being woken by the step thread ([`crate::timing::writer`]).
     pub report_thread_polls: bool,
@@ -341,6 +344,7 @@ impl Environment {
             stack_prefaulted_kib: grant.stack_prefaulted_kib,
             step_thread_cpu_affinity: current_affinity(),
             helper_cpu_affinity: current_affinity(),
+            plant_worker_cpu_affinity: Vec::new(),
             report_thread_polls: false,
             sched_rt_runtime_us: read_trim("/proc/sys/kernel/sched_rt_runtime_us")
                 .parse()
