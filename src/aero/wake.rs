@@ -1016,10 +1016,15 @@ pub(crate) fn fork_join(
 
 /// How long either thread of a [`WorkerPair`] spins for the other before it parks. A parked
 /// thread costs a futex wake-up, and on a virtual machine waking an idle vCPU takes tens of
-/// microseconds (an inter-processor interrupt to the host); a step hands work over a dozen
-/// times with short serial stretches in between, so spinning through those gaps keeps the
-/// hand-offs at the cost of a memory load. Between steps the worker parks after this long.
-const SPIN_BEFORE_PARK: std::time::Duration = std::time::Duration::from_micros(300);
+/// microseconds (an inter-processor interrupt to the host); worse, a vCPU left idle is given
+/// to other guests, and the step after it starts on cold caches. A step hands work over a
+/// dozen times with short serial stretches in between, and in real time the gap between two
+/// steps is what dt leaves. Serving the free-wake HALE aircraft (dt 6.67 ms, step ~5 ms) for 30 s,
+/// a 300 µs window gave step p50 5.37 ms and 771 overruns in 4,500 steps, a 2 ms window (the
+/// worker then spins through the gap) 4.81 ms and 76. The price is a CPU kept busy while
+/// serving, which is what a real-time plant's helper CPU is for; outside a step loop the
+/// worker parks 2 ms after its last job.
+const SPIN_BEFORE_PARK: std::time::Duration = std::time::Duration::from_micros(2000);
 
 fn worker_loop(sh: &PairShared, parker: &Parker) {
     let mut idle_since = std::time::Instant::now();
