@@ -664,6 +664,99 @@ fn add_velocities_f32_simd<S: Simd>(
     }
 }
 
+/// One segment of the f32 kernels, in the targets' local coordinates.
+#[derive(Clone, Copy)]
+pub(crate) struct Segment32 {
+    pub a: [f32; 3],
+    pub b: [f32; 3],
+    /// `b − a`, rounded from the f64 difference.
+    pub r0: [f32; 3],
+    pub gamma: f32,
+    /// The offset-core term `(rc |r0|)²`.
+    pub core: f32,
+}
+
+/// The segment law of the module docs in f32 for one segment and a lane group of targets `p`:
+/// returns `(f, r0 × r1)` with `f = Γ (|r1| + |r2|) / (|r1||r2| (|r1||r2| + r1·r2) + core)`,
+/// so that the caller accumulates `f · (r0 × r1)` (= `f · (r1 × r2)`, two operations a component
+/// with `r0` broadcast) with fused multiply-adds. `GUARDED`: the general kernel, with the square
+/// roots' arguments clamped and the relative degenerate cut-off ([`DEGENERATE_RATIO_F32`]);
+/// without it the lanes are kept where the denominator is positive, which is enough where the
+/// caller knows every segment is well cored or far from every target (the treecode's f32 near
+/// field) and saves four operations a pair.
+#[inline(always)]
+pub(crate) fn pair_f32<S: Simd, const GUARDED: bool>(
+    simd: S,
+    fast: Option<fast::Token>,
+    (px, py, pz): (S::f32s, S::f32s, S::f32s),
+    sg: Segment32,
+) -> (S::f32s, (S::f32s, S::f32s, S::f32s)) {
+    let zero = simd.splat_f32s(0.0);
+    let r1x = simd.sub_f32s(px, simd.splat_f32s(sg.a[0]));
+    let r1y = simd.sub_f32s(py, simd.splat_f32s(sg.a[1]));
+    let r1z = simd.sub_f32s(pz, simd.splat_f32s(sg.a[2]));
+    let r2x = simd.sub_f32s(px, simd.splat_f32s(sg.b[0]));
+    let r2y = simd.sub_f32s(py, simd.splat_f32s(sg.b[1]));
+    let r2z = simd.sub_f32s(pz, simd.splat_f32s(sg.b[2]));
+    let r1sq = simd.mul_add_f32s(
+        r1z,
+        r1z,
+        simd.mul_add_f32s(r1y, r1y, simd.mul_f32s(r1x, r1x)),
+    );
+    let r2sq = simd.mul_add_f32s(
+        r2z,
+        r2z,
+        simd.mul_add_f32s(r2y, r2y, simd.mul_f32s(r2x, r2x)),
+    );
+    let (r1, r2) = if GUARDED {
+        (
+            fast::sqrt_f32s(simd, fast, r1sq),
+            fast::sqrt_f32s(simd, fast, r2sq),
+        )
+    } else {
+        (
+            fast::sqrt_f32s_masked(simd, fast, r1sq),
+            fast::sqrt_f32s_masked(simd, fast, r2sq),
+        )
+    };
+    let dot = simd.mul_add_f32s(
+        r1z,
+        r2z,
+        simd.mul_add_f32s(r1y, r2y, simd.mul_f32s(r1x, r2x)),
+    );
+    let r1r2 = simd.mul_f32s(r1, r2);
+    let denom = simd.mul_add_f32s(r1r2, simd.add_f32s(r1r2, dot), simd.splat_f32s(sg.core));
+    let num = simd.mul_f32s(simd.splat_f32s(sg.gamma), simd.add_f32s(r1, r2));
+    let f = fast::div_f32s(simd, fast, num, denom);
+    let keep = if GUARDED {
+        let cut = simd.mul_f32s(
+            simd.mul_f32s(r1r2, r1r2),
+            simd.splat_f32s(DEGENERATE_RATIO_F32),
+        );
+        simd.greater_than_f32s(denom, cut)
+    } else {
+        simd.greater_than_f32s(denom, zero)
+    };
+    let f = simd.select_f32s(keep, f, zero);
+    let r0 = sg.r0;
+    let cx = simd.mul_add_f32s(
+        simd.splat_f32s(r0[1]),
+        r1z,
+        simd.mul_f32s(simd.splat_f32s(-r0[2]), r1y),
+    );
+    let cy = simd.mul_add_f32s(
+        simd.splat_f32s(r0[2]),
+        r1x,
+        simd.mul_f32s(simd.splat_f32s(-r0[0]), r1z),
+    );
+    let cz = simd.mul_add_f32s(
+        simd.splat_f32s(r0[0]),
+        r1y,
+        simd.mul_f32s(simd.splat_f32s(-r0[1]), r1x),
+    );
+    (f, (cx, cy, cz))
+}
+
 /// Mixed-precision kernel over the targets `range`: coordinates relative to the first target of
 /// the range (f64 subtraction, then rounded to f32), f32 arithmetic over blocks of at most
 /// [`F32_BLOCK`] segments, each block's partial sums added to the f64 output times `scale`. The
@@ -687,7 +780,6 @@ pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
     let lanes = S::F32_LANES.min(MAX_F32_LANES);
     let n_s = segments.len();
     let zero = simd.splat_f32s(0.0);
-    let degenerate = simd.splat_f32s(DEGENERATE_RATIO_F32);
     let fast = fast::token(simd);
     let (ox, oy, oz) = (tx[range.start], ty[range.start], tz[range.start]);
     let mut sa = [[0.0_f32; F32_BLOCK]; 3];
@@ -738,51 +830,17 @@ pub(crate) fn add_velocities_f32_range_simd<S: Simd>(
             let mut av = zero;
             let mut aw = zero;
             for q in 0..k1 - k0 {
-                let core = simd.splat_f32s(sc[q]);
-                let r1x = simd.sub_f32s(px, simd.splat_f32s(sa[0][q]));
-                let r1y = simd.sub_f32s(py, simd.splat_f32s(sa[1][q]));
-                let r1z = simd.sub_f32s(pz, simd.splat_f32s(sa[2][q]));
-                let r2x = simd.sub_f32s(px, simd.splat_f32s(sb[0][q]));
-                let r2y = simd.sub_f32s(py, simd.splat_f32s(sb[1][q]));
-                let r2z = simd.sub_f32s(pz, simd.splat_f32s(sb[2][q]));
-                let r1sq = simd.mul_add_f32s(
-                    r1z,
-                    r1z,
-                    simd.mul_add_f32s(r1y, r1y, simd.mul_f32s(r1x, r1x)),
-                );
-                let r2sq = simd.mul_add_f32s(
-                    r2z,
-                    r2z,
-                    simd.mul_add_f32s(r2y, r2y, simd.mul_f32s(r2x, r2x)),
-                );
-                let r1 = fast::sqrt_f32s(simd, fast, r1sq);
-                let r2 = fast::sqrt_f32s(simd, fast, r2sq);
-                let dot = simd.mul_add_f32s(
-                    r1z,
-                    r2z,
-                    simd.mul_add_f32s(r1y, r2y, simd.mul_f32s(r1x, r2x)),
-                );
-                let r1r2 = simd.mul_f32s(r1, r2);
-                let denom = simd.mul_add_f32s(r1r2, simd.add_f32s(r1r2, dot), core);
-                let num = simd.mul_f32s(simd.splat_f32s(sg[q]), simd.add_f32s(r1, r2));
-                let f = fast::div_f32s(simd, fast, num, denom);
-                let cut = simd.mul_f32s(simd.mul_f32s(r1r2, r1r2), degenerate);
-                let f = simd.select_f32s(simd.greater_than_f32s(denom, cut), f, zero);
-                // r1 × r2 = r0 × r1, as in the f64 kernel.
-                let cx = simd.mul_add_f32s(
-                    simd.splat_f32s(sr[1][q]),
-                    r1z,
-                    simd.mul_f32s(simd.splat_f32s(-sr[2][q]), r1y),
-                );
-                let cy = simd.mul_add_f32s(
-                    simd.splat_f32s(sr[2][q]),
-                    r1x,
-                    simd.mul_f32s(simd.splat_f32s(-sr[0][q]), r1z),
-                );
-                let cz = simd.mul_add_f32s(
-                    simd.splat_f32s(sr[0][q]),
-                    r1y,
-                    simd.mul_f32s(simd.splat_f32s(-sr[1][q]), r1x),
+                let (f, (cx, cy, cz)) = pair_f32::<S, true>(
+                    simd,
+                    fast,
+                    (px, py, pz),
+                    Segment32 {
+                        a: [sa[0][q], sa[1][q], sa[2][q]],
+                        b: [sb[0][q], sb[1][q], sb[2][q]],
+                        r0: [sr[0][q], sr[1][q], sr[2][q]],
+                        gamma: sg[q],
+                        core: sc[q],
+                    },
                 );
                 au = simd.mul_add_f32s(f, cx, au);
                 av = simd.mul_add_f32s(f, cy, av);

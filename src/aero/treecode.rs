@@ -103,8 +103,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::aero::simd::{
-    add_velocities_f32_range_simd, add_velocities_simd, fast, CoreTerm, PointSlices, SegmentSlices,
-    VelocitySlicesMut, INV_FOUR_PI,
+    add_velocities_f32_range_simd, add_velocities_simd, fast, pair_f32, CoreTerm, PointSlices,
+    Segment32, SegmentSlices, VelocitySlicesMut, INV_FOUR_PI,
 };
 use pulp::{Arch, Simd, WithSimd};
 
@@ -2073,58 +2073,17 @@ fn near_field_f32_simd<S: Simd>(
         let mut av = zero;
         let mut aw = zero;
         for k in 0..n_s {
-            let r1x = simd.sub_f32s(px, simd.splat_f32s(ax[k]));
-            let r1y = simd.sub_f32s(py, simd.splat_f32s(ay[k]));
-            let r1z = simd.sub_f32s(pz, simd.splat_f32s(az[k]));
-            let r2x = simd.sub_f32s(px, simd.splat_f32s(bx[k]));
-            let r2y = simd.sub_f32s(py, simd.splat_f32s(by[k]));
-            let r2z = simd.sub_f32s(pz, simd.splat_f32s(bz[k]));
-            let r1sq = simd.mul_add_f32s(
-                r1z,
-                r1z,
-                simd.mul_add_f32s(r1y, r1y, simd.mul_f32s(r1x, r1x)),
-            );
-            let r2sq = simd.mul_add_f32s(
-                r2z,
-                r2z,
-                simd.mul_add_f32s(r2y, r2y, simd.mul_f32s(r2x, r2x)),
-            );
-            let r1 = fast::sqrt_f32s_masked(simd, fast, r1sq);
-            let r2 = fast::sqrt_f32s_masked(simd, fast, r2sq);
-            let dot = simd.mul_add_f32s(
-                r1z,
-                r2z,
-                simd.mul_add_f32s(r1y, r2y, simd.mul_f32s(r1x, r2x)),
-            );
-            let r1r2 = simd.mul_f32s(r1, r2);
-            let denom = simd.mul_add_f32s(
-                r1r2,
-                simd.add_f32s(r1r2, dot),
-                simd.splat_f32s((core[k] * core_scale) as f32),
-            );
-            let num = simd.mul_f32s(simd.splat_f32s(g[k]), simd.add_f32s(r1, r2));
-            let f = fast::div_f32s(simd, fast, num, denom);
-            // Only a positive denominator counts: this path sees a leaf either well cored (the
-            // denominator is at least the core term, and a NaN from a target on a zero-length
-            // segment or an end point fails the test) or far from every target (`b < θ_f32 d`,
-            // where no pair is near-degenerate), so the relative cut-off of the general kernel
-            // is not needed.
-            let f = simd.select_f32s(simd.greater_than_f32s(denom, zero), f, zero);
-            // r1 × r2 = r0 × r1.
-            let cxk = simd.mul_add_f32s(
-                simd.splat_f32s(r0y[k]),
-                r1z,
-                simd.mul_f32s(simd.splat_f32s(-r0z[k]), r1y),
-            );
-            let cyk = simd.mul_add_f32s(
-                simd.splat_f32s(r0z[k]),
-                r1x,
-                simd.mul_f32s(simd.splat_f32s(-r0x[k]), r1z),
-            );
-            let czk = simd.mul_add_f32s(
-                simd.splat_f32s(r0x[k]),
-                r1y,
-                simd.mul_f32s(simd.splat_f32s(-r0y[k]), r1x),
+            let (f, (cxk, cyk, czk)) = pair_f32::<S, false>(
+                simd,
+                fast,
+                (px, py, pz),
+                Segment32 {
+                    a: [ax[k], ay[k], az[k]],
+                    b: [bx[k], by[k], bz[k]],
+                    r0: [r0x[k], r0y[k], r0z[k]],
+                    gamma: g[k],
+                    core: (core[k] * core_scale) as f32,
+                },
             );
             au = simd.mul_add_f32s(f, cxk, au);
             av = simd.mul_add_f32s(f, cyk, av);
