@@ -664,6 +664,9 @@ fn add_velocities_f32_simd<S: Simd>(
     }
 }
 
+/// Three f32 lane vectors (x, y, z).
+pub(crate) type Vec3s<S> = (<S as Simd>::f32s, <S as Simd>::f32s, <S as Simd>::f32s);
+
 /// One segment of the f32 kernels, in the targets' local coordinates.
 #[derive(Clone, Copy)]
 pub(crate) struct Segment32 {
@@ -690,7 +693,7 @@ pub(crate) fn pair_f32<S: Simd, const GUARDED: bool>(
     fast: Option<fast::Token>,
     (px, py, pz): (S::f32s, S::f32s, S::f32s),
     sg: Segment32,
-) -> (S::f32s, (S::f32s, S::f32s, S::f32s)) {
+) -> (S::f32s, Vec3s<S>) {
     let zero = simd.splat_f32s(0.0);
     let r1x = simd.sub_f32s(px, simd.splat_f32s(sg.a[0]));
     let r1y = simd.sub_f32s(py, simd.splat_f32s(sg.a[1]));
