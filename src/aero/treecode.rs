@@ -594,30 +594,33 @@ struct Segments32 {
 }
 
 impl Segments32 {
-    fn reserve(&mut self, n: usize) {
-        for v in self
-            .a
+    /// The ten f32 columns.
+    fn columns(&mut self) -> impl Iterator<Item = &mut Vec<f32>> {
+        self.a
             .iter_mut()
             .chain(self.b.iter_mut())
             .chain(self.r0.iter_mut())
             .chain([&mut self.gamma])
-        {
+    }
+
+    fn reserve(&mut self, n: usize) {
+        for v in self.columns() {
             v.reserve(n.saturating_sub(v.len()));
         }
         self.core.reserve(n.saturating_sub(self.core.len()));
     }
 
     fn clear(&mut self) {
-        for v in self
-            .a
-            .iter_mut()
-            .chain(self.b.iter_mut())
-            .chain(self.r0.iter_mut())
-            .chain([&mut self.gamma])
-        {
-            v.clear();
-        }
+        self.columns().for_each(Vec::clear);
         self.core.clear();
+    }
+
+    /// Sets the length to `n` (within the capacity: no allocation on the step path).
+    fn resize(&mut self, n: usize) {
+        for v in self.columns() {
+            v.resize(n, 0.0);
+        }
+        self.core.resize(n, 0.0);
     }
 }
 
@@ -641,20 +644,6 @@ struct Segments32Mut<'a> {
 }
 
 impl Segments32 {
-    /// Sets the length to `n` (within the capacity: no allocation on the step path).
-    fn resize(&mut self, n: usize) {
-        for v in self
-            .a
-            .iter_mut()
-            .chain(self.b.iter_mut())
-            .chain(self.r0.iter_mut())
-            .chain([&mut self.gamma])
-        {
-            v.resize(n, 0.0);
-        }
-        self.core.resize(n, 0.0);
-    }
-
     /// The segments before and after `mid`.
     fn split_at_mut(&mut self, mid: usize) -> (Segments32Mut<'_>, Segments32Mut<'_>) {
         fn three(v: &mut [Vec<f32>; 3], mid: usize) -> ([&mut [f32]; 3], [&mut [f32]; 3]) {
