@@ -562,18 +562,21 @@ mod tests {
         assert_eq!(err.items()[0].path, "aero.surface_core_radius_m");
     }
 
+    /// A one-panel wing, the smallest valid `[aero]` body for the key tests below.
+    const ONE_PANEL_WING: &str = r#"
+        [[surfaces]]
+        name = "wing"
+        chordwise_panels = 1
+        spanwise_panels = 1
+        stations = [{ leading_edge_m = [0, 0, 0], chord_m = 1.0, twist_deg = 0 },
+                    { leading_edge_m = [0, 1, 0], chord_m = 1.0, twist_deg = 0 }]
+        "#;
+
     /// The numerical keys of issue 6: defaults as documented in `config/README.md`, and every
     /// out-of-range value reported at once with its path.
     #[test]
     fn treecode_and_thread_keys() {
-        let wing = r#"
-            [[surfaces]]
-            name = "wing"
-            chordwise_panels = 1
-            spanwise_panels = 1
-            stations = [{ leading_edge_m = [0, 0, 0], chord_m = 1.0, twist_deg = 0 },
-                        { leading_edge_m = [0, 1, 0], chord_m = 1.0, twist_deg = 0 }]
-            "#;
+        let wing = ONE_PANEL_WING;
         let ok = parse(wing).unwrap();
         assert!(!ok.treecode, "frozen wake: direct sum by default");
         let free = parse(&format!("wake_convection = \"free\"\n{wing}")).unwrap();
@@ -601,14 +604,7 @@ mod tests {
     /// makes the total exceed `MAX_WAKE_ROWS` are each reported with their path.
     #[test]
     fn far_wake_keys() {
-        let wing = r#"
-            [[surfaces]]
-            name = "wing"
-            chordwise_panels = 1
-            spanwise_panels = 1
-            stations = [{ leading_edge_m = [0, 0, 0], chord_m = 1.0, twist_deg = 0 },
-                        { leading_edge_m = [0, 1, 0], chord_m = 1.0, twist_deg = 0 }]
-            "#;
+        let wing = ONE_PANEL_WING;
         let ok = parse(wing).unwrap();
         assert_eq!(ok.far_wake_rows, 0);
         assert_eq!(ok.far_wake_merge, DEFAULT_FAR_WAKE_MERGE);
