@@ -8,7 +8,9 @@
 //! so the persistent worker is watched too.
 
 use aeroplant::aero::{FlowState, Uvlm};
-use aeroplant::config;
+#[path = "common/rect_wing.rs"]
+mod rect_wing;
+use rect_wing::rect_wing;
 
 #[path = "common/counting_alloc.rs"]
 mod counting_alloc;
@@ -17,20 +19,15 @@ use counting_alloc::allocations_during;
 /// The UVLM benchmark wing (`config/rect-wing-ar8.toml`, 8 x 32 panels), free wake of up to
 /// 60 rows with the horseshoe ending, from its steady state.
 fn build(extra: &[&str]) -> (Uvlm, FlowState, f64) {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/rect-wing-ar8.toml");
-    let mut all: Vec<String> = vec![
-        "aero.wake_rows=60".into(),
-        "aero.wake_convection=\"free\"".into(),
-        "aero.wake_core_radius_m=0.02".into(),
+    let mut all = vec![
+        "aero.wake_rows=60",
+        "aero.wake_convection=\"free\"",
+        "aero.wake_core_radius_m=0.02",
     ];
-    all.extend(extra.iter().map(|s| s.to_string()));
-    let cfg = config::load_with_overrides(std::path::Path::new(path), &all).expect("config");
-    let flight = cfg.flight.expect("flight");
-    let mut uvlm = Uvlm::new(cfg.aero.as_ref().expect("aero"), &flight).expect("lattice");
-    let mut flow = FlowState::steady(&flight);
+    all.extend_from_slice(extra);
+    let (mut uvlm, mut flow, dt) = rect_wing(&all);
     // A roll rate, so that the solution is not symmetric and every point differs.
     flow.body_rate_a.x = 0.2;
-    let dt = 1.0 / 8.0 / flight.airspeed_m_s;
     uvlm.solve_steady(&flow, dt).expect("steady");
     (uvlm, flow, dt)
 }

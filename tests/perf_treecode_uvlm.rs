@@ -11,8 +11,10 @@
 //!   displacement (free-wake position minus where the frozen wake would have carried the point);
 //! - loads: lift and induced drag within 0.1%, every panel force within 0.1% of the largest.
 
-use aeroplant::aero::{FlowState, Uvlm};
-use aeroplant::config;
+use aeroplant::aero::Uvlm;
+#[path = "common/rect_wing.rs"]
+mod rect_wing;
+use rect_wing::rect_wing;
 
 #[path = "common/points.rs"]
 mod points;
@@ -21,18 +23,13 @@ use points::max_dist;
 const STEPS: usize = 60;
 
 fn run(overrides: &[&str]) -> Uvlm {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/rect-wing-ar8.toml");
-    let mut all: Vec<String> = vec![
-        "aero.wake_rows=80".into(),
-        "aero.wake_horseshoe=false".into(),
-        "aero.wake_core_radius_m=0.02".into(),
+    let mut all = vec![
+        "aero.wake_rows=80",
+        "aero.wake_horseshoe=false",
+        "aero.wake_core_radius_m=0.02",
     ];
-    all.extend(overrides.iter().map(|s| s.to_string()));
-    let cfg = config::load_with_overrides(std::path::Path::new(path), &all).expect("config");
-    let flight = cfg.flight.expect("flight");
-    let mut uvlm = Uvlm::new(cfg.aero.as_ref().expect("aero"), &flight).expect("lattice");
-    let flow = FlowState::steady(&flight);
-    let dt = 1.0 / 8.0 / flight.airspeed_m_s;
+    all.extend_from_slice(overrides);
+    let (mut uvlm, flow, dt) = rect_wing(&all);
     for _ in 0..STEPS {
         uvlm.step(&flow, dt).expect("step");
     }

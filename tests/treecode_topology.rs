@@ -11,7 +11,9 @@
 //! displacement (free minus frozen position), for the reused partition as for a fresh one.
 
 use aeroplant::aero::{FlowState, Uvlm};
-use aeroplant::config;
+#[path = "common/rect_wing.rs"]
+mod rect_wing;
+use rect_wing::rect_wing;
 
 #[path = "common/points.rs"]
 mod points;
@@ -20,21 +22,16 @@ use points::max_dist;
 const STEPS: usize = 30;
 
 fn build(overrides: &[&str]) -> (Uvlm, FlowState, f64) {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/rect-wing-ar8.toml");
-    let mut all: Vec<String> = vec![
-        "aero.wake_rows=40".into(),
-        "aero.wake_horseshoe=false".into(),
-        "aero.wake_core_radius_m=0.02".into(),
+    let mut all = vec![
+        "aero.wake_rows=40",
+        "aero.wake_horseshoe=false",
+        "aero.wake_core_radius_m=0.02",
         // Below the default minimum the direct sum would be used instead of the tree.
-        "aero.treecode_min_segments=256".into(),
+        "aero.treecode_min_segments=256",
     ];
-    all.extend(overrides.iter().map(|s| s.to_string()));
-    let cfg = config::load_with_overrides(std::path::Path::new(path), &all).expect("config");
-    let flight = cfg.flight.expect("flight");
-    let mut uvlm = Uvlm::new(cfg.aero.as_ref().expect("aero"), &flight).expect("lattice");
-    let mut flow = FlowState::steady(&flight);
+    all.extend_from_slice(overrides);
+    let (mut uvlm, mut flow, dt) = rect_wing(&all);
     flow.body_rate_a.x = 0.2;
-    let dt = 1.0 / 8.0 / flight.airspeed_m_s;
     uvlm.solve_steady(&flow, dt).expect("steady");
     (uvlm, flow, dt)
 }

@@ -610,11 +610,6 @@ impl Segments32 {
         self.core.reserve(n.saturating_sub(self.core.len()));
     }
 
-    fn clear(&mut self) {
-        self.columns().for_each(Vec::clear);
-        self.core.clear();
-    }
-
     /// Sets the length to `n` (within the capacity: no allocation on the step path).
     fn resize(&mut self, n: usize) {
         for v in self.columns() {
@@ -1154,11 +1149,10 @@ impl Treecode {
         // two subtrees, which own disjoint runs of nodes and segments (pre-order); then the
         // parents, children before parents (pre-order reversed).
         let nn = s.nodes.len();
-        s.cells.clear();
+        // Every entry is written below (leaves by `fill_leaves`, parents after it), so the
+        // buffers are only sized, not cleared.
         s.cells.resize(nn, Cell::default());
-        s.core_ratio.clear();
         s.core_ratio.resize(nn, 0.0);
-        s.segs32.clear();
         s.segs32.resize(n);
         let (split, seg_split) = if nn > 1 && s.nodes[0].left != NO_CHILD {
             let r = s.nodes[0].right as usize;

@@ -577,13 +577,16 @@ pub fn run_timer_floor(args: &TimerFloorArgs) -> anyhow::Result<()> {
         crate::timing::env::set_thread_affinity(&[cpu])
             .map_err(|e| anyhow::anyhow!("--cpu {cpu}: {e}"))?;
     }
+    let env = Environment::capture(Vec::new());
+    if !args.json {
+        println!("{}", env.summary());
+    }
     if args.busy {
         anyhow::ensure!(
             args.threshold_us.is_finite() && args.threshold_us >= 1.0,
             "--threshold-us must be at least 1 (got {})",
             args.threshold_us
         );
-        let env = Environment::capture(Vec::new());
         let p = crate::timing::floor::busy_probe(args.seconds, (args.threshold_us * 1e3) as u64);
         if args.json {
             println!(
@@ -591,7 +594,6 @@ pub fn run_timer_floor(args: &TimerFloorArgs) -> anyhow::Result<()> {
                 serde_json::to_string_pretty(&json!({"busy_probe": p, "environment": env}))?
             );
         } else {
-            println!("{}", env.summary());
             println!(
                 "busy probe: {} s on CPUs {:?}, {:.2e} clock reads/s; {} pauses over {} µs ({:.1}/s), longest {:.0} µs",
                 p.seconds,
@@ -613,7 +615,6 @@ pub fn run_timer_floor(args: &TimerFloorArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
-    let env = Environment::capture(Vec::new());
     let f = timer_floor(
         &MonotonicClock,
         (args.period_us * 1e3) as u64,
@@ -627,7 +628,6 @@ pub fn run_timer_floor(args: &TimerFloorArgs) -> anyhow::Result<()> {
             serde_json::to_string_pretty(&json!({"floor": f, "environment": env}))?
         );
     } else {
-        println!("{}", env.summary());
         println!(
             "timer floor: {} s of empty ticks at {} µs (spin {} µs), {} wake-ups later than 100 µs",
             f.seconds, f.period_us, f.spin_us, f.late_over_100us

@@ -545,24 +545,7 @@ mod tests {
         }
     }
 
-    #[test]
-    fn nan_core_radius_fails() {
-        let err = parse(
-            r#"
-            surface_core_radius_m = nan
-            [[surfaces]]
-            name = "wing"
-            chordwise_panels = 1
-            spanwise_panels = 1
-            stations = [{ leading_edge_m = [0, 0, 0], chord_m = 1.0, twist_deg = 0 },
-                        { leading_edge_m = [0, 1, 0], chord_m = 1.0, twist_deg = 0 }]
-            "#,
-        )
-        .unwrap_err();
-        assert_eq!(err.items()[0].path, "aero.surface_core_radius_m");
-    }
-
-    /// A one-panel wing, the smallest valid `[aero]` body for the key tests below.
+    /// A one-panel wing, the smallest valid `[aero]` body for the key tests.
     const ONE_PANEL_WING: &str = r#"
         [[surfaces]]
         name = "wing"
@@ -571,6 +554,12 @@ mod tests {
         stations = [{ leading_edge_m = [0, 0, 0], chord_m = 1.0, twist_deg = 0 },
                     { leading_edge_m = [0, 1, 0], chord_m = 1.0, twist_deg = 0 }]
         "#;
+
+    #[test]
+    fn nan_core_radius_fails() {
+        let err = parse(&format!("surface_core_radius_m = nan\n{ONE_PANEL_WING}")).unwrap_err();
+        assert_eq!(err.items()[0].path, "aero.surface_core_radius_m");
+    }
 
     /// The numerical keys of issue 6: defaults as documented in `config/README.md`, and every
     /// out-of-range value reported at once with its path.
