@@ -134,6 +134,20 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
         struct_ns as f64 / steps as f64 * 1e-6,
         u.solver_stats()
     );
+    let (roll, colloc) = u.treecode_stats();
+    let per = |x: u64| x as f64 / (steps + warm) as f64;
+    if u.treecode_active() {
+        println!(
+            "{name}: treecode work per step: roll-up {:.0} f64 + {:.0} f32 direct pairs, {:.0} expansions; \
+             collocation {:.0} + {:.0} pairs, {:.0} expansions",
+            per(roll.near_pairs),
+            per(roll.near_pairs_f32),
+            per(roll.far_evaluations),
+            per(colloc.near_pairs),
+            per(colloc.near_pairs_f32),
+            per(colloc.far_evaluations)
+        );
+    }
     report(name, t, dt_ms);
 }
 

@@ -10,7 +10,8 @@
 
 use aeroplant::aero::simd::{add_velocities, PointSlices, SegmentSlices};
 use aeroplant::aero::treecode::{
-    SegmentBuffer, SyntheticWake, Treecode, TreecodeError, DEFAULT_LEAF_SIZE, DEFAULT_THETA,
+    SegmentBuffer, SyntheticWake, Treecode, TreecodeError, TreecodeStats, DEFAULT_LEAF_SIZE,
+    DEFAULT_THETA, DEFAULT_THETA_MAX, DEFAULT_TOLERANCE,
 };
 
 #[path = "common/velocities.rs"]
@@ -37,8 +38,13 @@ fn tree_grouped(
     let mut tc = Treecode::with_capacities(segs.len(), targets.len(), DEFAULT_LEAF_SIZE);
     tc.build_grouped(segs, group_len).expect("build");
     let mut out = Vel::zeros(targets.len());
-    tc.velocities(targets, theta, rc, &mut out.view())
-        .expect("velocities");
+    // Twice, as a stepping plant does: the first evaluation's largest speed is the velocity
+    // scale of the second's error-controlled acceptance (module docs of `aero::treecode`).
+    for _ in 0..2 {
+        tc.set_velocity_scale(tc.last_max_speed());
+        tc.velocities(targets, theta, rc, &mut out.view())
+            .expect("velocities");
+    }
     out
 }
 
@@ -135,6 +141,49 @@ fn wake_sheet_error_falls_with_theta() {
         assert!(errs[k] < errs[k - 1], "not decreasing: {errs:?}");
     }
     assert!(errs[0] / errs[3] > 10.0, "{errs:?}");
+}
+
+/// The error-controlled acceptance (a cell failing `b < θ d` is still expanded when its error
+/// bound is within the tolerance of the velocity scale) takes a large part of the near field
+/// off the wake sheet, where most cells carry weak shed or trailing vorticity, and keeps the
+/// error within the issue's 0.1% of the largest velocity. The tolerance off is the plain
+/// Barnes-Hut walk at θ; the work counts and errors are printed.
+#[test]
+fn error_controlled_acceptance_cuts_work_within_tolerance() {
+    let (wake, segs) = wake_case();
+    let targets = wake.corners();
+    let reference = direct(&segs.as_slices(), &targets, WAKE_CORE_M);
+    let run = |tolerance: f64| {
+        let mut tc = Treecode::with_capacities(segs.len(), targets.len(), DEFAULT_LEAF_SIZE);
+        tc.set_error_tolerance(tolerance, DEFAULT_THETA_MAX);
+        tc.build(&segs.as_slices()).expect("build");
+        let mut out = Vel::zeros(targets.len());
+        let first = tc
+            .velocities(&targets, DEFAULT_THETA, WAKE_CORE_M, &mut out.view())
+            .expect("first");
+        tc.set_velocity_scale(tc.last_max_speed());
+        let second = tc
+            .velocities(&targets, DEFAULT_THETA, WAKE_CORE_M, &mut out.view())
+            .expect("second");
+        (first, second, out.error_vs(&reference))
+    };
+    let (plain_first, plain, e_plain) = run(0.0);
+    let (first, controlled, e_controlled) = run(DEFAULT_TOLERANCE);
+    let pairs = |s: &TreecodeStats| s.near_pairs + s.near_pairs_f32;
+    eprintln!(
+        "theta {DEFAULT_THETA}: plain {} pairs, error {e_plain:.3e}; tolerance {DEFAULT_TOLERANCE:e} \
+         (theta_max {DEFAULT_THETA_MAX}): {} pairs, error {e_controlled:.3e}",
+        pairs(&plain),
+        pairs(&controlled)
+    );
+    // Without a velocity scale the first evaluation is the plain walk.
+    assert_eq!(first, plain_first);
+    assert_eq!(plain, plain_first);
+    assert!(
+        (pairs(&controlled) as f64) < 0.75 * pairs(&plain) as f64,
+        "{controlled:?} vs {plain:?}"
+    );
+    assert!(e_controlled <= 1e-3, "error {e_controlled:.3e}");
 }
 
 /// The default mixed precision (f32 far-field expansions and f32 direct sums for source leaves

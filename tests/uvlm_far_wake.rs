@@ -609,3 +609,40 @@ fn hale_free_wake_loads_with_a_coarse_far_wake() {
     let (a, b, c) = (errors[0], errors[1], errors[3]);
     assert!(a[0] < c[0] && b[0] < c[0] && a[1] < c[1] && b[1] < c[1]);
 }
+
+/// Slow (three coupled free-wake runs of two plunge periods, one by the direct sum): the
+/// treecode's loads on the shipped free-wake HALE aircraft against the direct Biot–Savart sum
+/// (`aero.treecode=false`), issue 6's "loads by at most 0.1%". The tail crosses the wing's
+/// rolled-up wake twice a cycle, the hardest case for the expansion. Over the second plunge
+/// period, the largest CL difference of each surface as a fraction of its largest |CL|, for the
+/// default treecode (error-controlled acceptance on, `aero.treecode_tolerance` = 0.002) and
+/// the plain Barnes–Hut walk (`aero.treecode_tolerance=0`); asserted within 0.1 %.
+/// Run: `cargo test --release --test uvlm_far_wake -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn hale_free_wake_treecode_loads_match_direct_sum() {
+    let direct = hale_free_wake_cl(&["aero.treecode=false"]);
+    let cl = |x: &(f64, f64), k: usize| if k == 0 { x.0 } else { x.1 };
+    for (name, overrides) in [
+        ("default treecode", &[][..]),
+        ("plain Barnes-Hut", &["aero.treecode_tolerance=0"][..]),
+    ] {
+        let tree = hale_free_wake_cl(overrides);
+        for (k, surface) in [(0, "wing"), (1, "tail")] {
+            let scale = direct.iter().map(|x| cl(x, k).abs()).fold(0.0, f64::max);
+            let worst = direct
+                .iter()
+                .zip(&tree)
+                .map(|(a, b)| (cl(a, k) - cl(b, k)).abs())
+                .fold(0.0, f64::max);
+            println!(
+                "{name}: {surface} largest |dCL| = {:.2e} of the largest |CL| {scale:.4}",
+                worst / scale
+            );
+            assert!(
+                worst <= 1e-3 * scale,
+                "{name}: {surface} {worst} vs {scale}"
+            );
+        }
+    }
+}

@@ -473,6 +473,8 @@ impl Uvlm {
         };
         uvlm.solver.set_reuse(cfg.reuse_factors);
         uvlm.accel.set_topology_steps(cfg.treecode_topology_steps);
+        uvlm.accel
+            .set_error_tolerance(cfg.treecode_tolerance, cfg.treecode_theta_max);
         // Assemble once now so that degenerate geometry is reported at construction.
         uvlm.update_geometry().map_err(|e| uvlm.describe(e))?;
         for s in &mut uvlm.surfaces {
@@ -724,6 +726,7 @@ impl Uvlm {
         self.gamma.fill(0.0);
         self.gamma_prev.fill(0.0);
         self.has_solution = false;
+        self.accel.forget_speeds();
         for s in &mut self.surfaces {
             s.wake.rows = 0;
             s.wake.attach(&s.rings.corner, s.m, s.n);
@@ -753,6 +756,12 @@ impl Uvlm {
     /// `treecode_min_segments` segments.
     /// Counters of the unsteady non-penetration solve (factorisations, solves by refinement on
     /// earlier factors, refinement iterations) since construction.
+    /// Treecode work counts summed over every evaluation so far: (roll-up at the wake points,
+    /// wake at the collocation points); zero without the treecode.
+    pub fn treecode_stats(&self) -> (treecode::TreecodeStats, treecode::TreecodeStats) {
+        self.accel.treecode_stats()
+    }
+
     pub fn solver_stats(&self) -> non_penetration::SolverStats {
         self.solver.stats()
     }

@@ -38,6 +38,23 @@
 //!   Otherwise its children are visited; a leaf that is not accepted is summed directly with the
 //!   SIMD segment kernel and the core. The far field uses the singular kernel (no core): at
 //!   `d > b/θ` the core term `(rc r0)²` is negligible for cores much smaller than the cell.
+//! - **Error-controlled acceptance** ([`Treecode::set_error_tolerance`], on by default with a
+//!   velocity scale). `b < θ d` treats every cell alike, but a wake's cells differ in strength
+//!   by orders of magnitude: the tip vortices carry the large spanwise jumps of circulation,
+//!   the rest of the sheet the small row-to-row (shed) and strip-to-strip (trailing)
+//!   differences. With `S = Σ |Γ| |d|` over the cell, every moment is bounded by
+//!   `|M_n| ≤ S bⁿ`, and the Taylor remainder of `K` after the quadrupole term by
+//!   `S b³ / (π d³ (d − b)²)` up to a factor of order one (the series of `∂ⁿK ~ (n+1)! / dⁿ⁺²`
+//!   summed from `n = 3`). A cell that fails `b < θ d` is still expanded when that bound is
+//!   at most `τ U` (`U` the velocity scale: in the UVLM the largest roll-up velocity of the
+//!   previous step) and `b < θ_max d` keeps the series well inside its convergence radius.
+//!   This is the idea of the error-based opening criteria of gravitational treecodes (Salmon &
+//!   Warren, *J. Comput. Phys.* 111, 1994, the `B_n` moment bound; GADGET-2's relative
+//!   criterion, Springel, *MNRAS* 364, 2005, §3.1, which uses the previous step's
+//!   acceleration as the scale). The bound is conservative, so τ is a tuning constant: with
+//!   [`DEFAULT_TOLERANCE`] = 2e-3 and [`DEFAULT_THETA_MAX`] = 0.6 the wake sheet's near-field
+//!   pairs fall by 39 % and its error goes from 4.1e-4 to 5.2e-4
+//!   (`error_controlled_acceptance_cuts_work_within_tolerance`).
 //!
 //! # Precision
 //! Issue 6 allows f32 for far-field terms with f64 accumulation where results stay within
@@ -75,6 +92,10 @@
 //! ([`split_at`]) the partition differs and the figures moved: the sheet's error at θ = 0.25 is
 //! 4.1e-4 (a 2.4× margin), at 0.3 5.7e-4, at 0.45 2.9e-3, and the random cloud's 8.4e-5
 //! (`cargo test --release --test treecode_accuracy -- --nocapture`).
+//! These are the plain walk's. With the error-controlled acceptance at its default (every
+//! accuracy test evaluates twice, the first evaluation's largest speed being the second's
+//! velocity scale, as in a stepping plant) the sheet's error is 5.2e-4 and the cloud's
+//! 1.5e-4.
 //!
 //! # Segments that do not belong in the tree
 //! A cell's radius is set by its longest segment, so one very long segment (the legs of a
@@ -127,6 +148,12 @@ pub const DEFAULT_THETA: f64 = 0.25;
 /// (these figures predate the core rule of [`F32_CORE_RATIO_MAX`], which now sends every
 /// well-cored leaf to f32 whatever `θ_f32`, as long as it is positive).
 pub const DEFAULT_F32_THETA: f64 = 0.5;
+
+/// Default per-cell tolerance of the error-controlled acceptance ([`Treecode::set_error_tolerance`]).
+pub const DEFAULT_TOLERANCE: f64 = 2e-3;
+
+/// Default widest opening of the error-controlled acceptance ([`Treecode::set_error_tolerance`]).
+pub const DEFAULT_THETA_MAX: f64 = 0.6;
 
 /// Largest `(l / rc)²` (segment length over its offset-core radius, squared) of every segment of
 /// a source leaf for the leaf to be summed in f32 at any distance, adjacent and overlapping leaves
@@ -436,6 +463,9 @@ struct Cell {
     hi: [f64; 3],
     centre: [f64; 3],
     radius: f64,
+    /// `Σ |Γ| |d|` over the cell's segments (m³/s): bounds every moment, `|M_n| ≤ S bⁿ`, and so
+    /// the truncation error of the expansion (the error-controlled acceptance test).
+    strength: f64,
     /// `M0_a`.
     m0: [f64; 3],
     /// `M1_ja` as `m1[j][a]`.
@@ -788,6 +818,14 @@ pub struct Treecode {
     max_targets: usize,
     f32_theta: f64,
     f32_far: bool,
+    /// Per-cell error tolerance of the strength test, relative to `velocity_scale` (0: off).
+    tolerance: f64,
+    /// Widest opening the strength test may accept.
+    theta_max: f64,
+    /// Velocity scale `U` of the strength test (m/s; 0 turns it off).
+    velocity_scale: f64,
+    /// Largest speed of the last evaluation (0 before the first).
+    last_max_speed: f64,
     /// Builds (and target preparations) that share one tree topology (1: rebuild every time).
     topology_steps: u32,
     src: SourceTree,
@@ -803,6 +841,10 @@ impl Clone for Treecode {
         let mut c = Treecode::with_capacities(self.max_segments, self.max_targets, self.leaf_size);
         c.f32_theta = self.f32_theta;
         c.f32_far = self.f32_far;
+        c.tolerance = self.tolerance;
+        c.theta_max = self.theta_max;
+        c.velocity_scale = self.velocity_scale;
+        c.last_max_speed = self.last_max_speed;
         c.topology_steps = self.topology_steps;
         c.src.perm.clone_from(&self.src.perm);
         c.src.nodes.clone_from(&self.src.nodes);
@@ -837,6 +879,10 @@ impl Treecode {
             max_segments: 0,
             max_targets: 0,
             f32_theta: DEFAULT_F32_THETA,
+            tolerance: DEFAULT_TOLERANCE,
+            theta_max: DEFAULT_THETA_MAX,
+            velocity_scale: 0.0,
+            last_max_speed: 0.0,
             f32_far: DEFAULT_F32_FAR_FIELD,
             topology_steps: 1,
             src: SourceTree {
@@ -1244,6 +1290,7 @@ impl Treecode {
             let arch = self.arch;
             let f32_theta = self.f32_theta;
             let f32_far = self.f32_far;
+            let tol = self.error_control();
             let src = &self.src;
             let tgt = &self.tgt;
             let [ou, ov, ow] = &mut self.out_sorted;
@@ -1253,7 +1300,7 @@ impl Treecode {
                     src,
                     tgt,
                     0..tgt.leaves.len(),
-                    (theta, f32_theta, f32_far),
+                    Knobs::new(theta, f32_theta, f32_far, tol),
                     core_radius_m,
                     ou,
                     ov,
@@ -1287,7 +1334,7 @@ impl Treecode {
                                     src,
                                     tgt,
                                     leaves,
-                                    (theta, f32_theta, f32_far),
+                                    Knobs::new(theta, f32_theta, f32_far, tol),
                                     core_radius_m,
                                     u,
                                     v,
@@ -1301,7 +1348,7 @@ impl Treecode {
                                 src,
                                 tgt,
                                 leaves,
-                                (theta, f32_theta, f32_far),
+                                Knobs::new(theta, f32_theta, f32_far, tol),
                                 core_radius_m,
                                 u,
                                 v,
@@ -1316,7 +1363,7 @@ impl Treecode {
                             src,
                             tgt,
                             leaves,
-                            (theta, f32_theta, f32_far),
+                            Knobs::new(theta, f32_theta, f32_far, tol),
                             core_radius_m,
                             u,
                             v,
@@ -1451,18 +1498,78 @@ impl Treecode {
     }
 
     /// Writes the internal sorted output into `out` in the caller's target order.
-    pub fn finish(&self, out: &mut VelocitySlicesMut<'_>) {
+    pub fn finish(&mut self, out: &mut VelocitySlicesMut<'_>) {
         self.scatter(out);
     }
 
-    fn scatter(&self, out: &mut VelocitySlicesMut<'_>) {
+    /// Also records the largest speed ([`Treecode::last_max_speed`]).
+    fn scatter(&mut self, out: &mut VelocitySlicesMut<'_>) {
         let [ou, ov, ow] = &self.out_sorted;
+        let mut max2: f64 = 0.0;
         for (i, &p) in self.tgt.perm.iter().enumerate() {
             let p = p as usize;
             out.u[p] = ou[i];
             out.v[p] = ov[i];
             out.w[p] = ow[i];
+            max2 = max2.max(ou[i] * ou[i] + ov[i] * ov[i] + ow[i] * ow[i]);
         }
+        self.last_max_speed = if max2.is_finite() { max2.sqrt() } else { 0.0 };
+    }
+
+    /// The strength test's settings for the next evaluation.
+    fn error_control(&self) -> ErrorControl {
+        ErrorControl {
+            scale: core::f64::consts::PI * self.tolerance * self.velocity_scale,
+            theta_max2: self.theta_max * self.theta_max,
+        }
+    }
+
+    /// Settings of the error-controlled acceptance (module docs): a cell that fails `b < θ d`
+    /// is still used through its expansion when `b < theta_max d` and its error bound
+    /// `S b³ / (π d³ (d − b)²)` is at most `tolerance` times the velocity scale
+    /// ([`Treecode::set_velocity_scale`]). `tolerance` 0 turns it off; `theta_max` is clamped
+    /// to `[θ, 0.9]` at use. A new treecode has [`DEFAULT_TOLERANCE`] and
+    /// [`DEFAULT_THETA_MAX`] but no velocity scale, so it uses `b < θ d` alone until given one.
+    pub fn set_error_tolerance(&mut self, tolerance: f64, theta_max: f64) {
+        self.tolerance = if tolerance > 0.0 && tolerance.is_finite() {
+            tolerance
+        } else {
+            0.0
+        };
+        self.theta_max = if theta_max.is_finite() {
+            theta_max.clamp(0.0, 0.9)
+        } else {
+            0.0
+        };
+    }
+
+    /// The velocity scale `U` the strength test's tolerance is relative to (m/s): the largest
+    /// velocity of the result, as well as it is known beforehand; a stepping caller passes
+    /// the previous step's [`Treecode::last_max_speed`]. 0 (or a non-finite value) turns the
+    /// test off.
+    pub fn set_velocity_scale(&mut self, u_m_s: f64) {
+        self.velocity_scale = if u_m_s.is_finite() && u_m_s > 0.0 {
+            u_m_s
+        } else {
+            0.0
+        };
+    }
+
+    /// The velocity scale in use (m/s).
+    pub fn velocity_scale(&self) -> f64 {
+        self.velocity_scale
+    }
+
+    /// Largest speed among the targets of the last evaluation (m/s; 0 before the first).
+    pub fn last_max_speed(&self) -> f64 {
+        self.last_max_speed
+    }
+
+    /// Forgets the last evaluation's largest speed and the velocity scale, as for a new
+    /// treecode (for a caller that starts its run over).
+    pub fn forget_speeds(&mut self) {
+        self.last_max_speed = 0.0;
+        self.velocity_scale = 0.0;
     }
 }
 
@@ -1479,6 +1586,7 @@ impl Treecode {
     /// the trees' read-only view alongside: `(view, part0, part1)`.
     pub fn split_outputs_two(&mut self) -> (TreecodeView<'_>, PartOutput<'_>, PartOutput<'_>) {
         let n0 = self.part_len(0, 2);
+        let tol = self.error_control();
         let [ou, ov, ow] = &mut self.out_sorted;
         let (u0, u1) = ou.split_at_mut(n0);
         let (v0, v1) = ov.split_at_mut(n0);
@@ -1488,6 +1596,7 @@ impl Treecode {
                 arch: self.arch,
                 f32_theta: self.f32_theta,
                 f32_far: self.f32_far,
+                tol,
                 src: &self.src,
                 tgt: &self.tgt,
             },
@@ -1511,6 +1620,7 @@ pub struct TreecodeView<'a> {
     arch: Arch,
     f32_theta: f64,
     f32_far: bool,
+    tol: ErrorControl,
     src: &'a SourceTree,
     tgt: &'a TargetTree,
 }
@@ -1541,7 +1651,7 @@ impl TreecodeView<'_> {
             self.src,
             self.tgt,
             leaves,
-            (theta, self.f32_theta, self.f32_far),
+            Knobs::new(theta, self.f32_theta, self.f32_far, self.tol),
             core_radius_m,
             out.u,
             out.v,
@@ -1622,6 +1732,7 @@ fn leaf_cell(s: &SegmentBuffer, start: usize, end: usize) -> Cell {
             .max(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
         let g = s.gamma[k];
         let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+        cell.strength += g.abs() * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
         // `d / 12` once per segment: a division in the 18-term loop below was a third of the
         // build.
         let d12 = [d[0] / 12.0, d[1] / 12.0, d[2] / 12.0];
@@ -1678,6 +1789,7 @@ fn parent_cell(l: &Cell, r: &Cell) -> Cell {
             ch.centre[2] - c[2],
         ];
         radius = radius.max((t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt() + ch.radius);
+        cell.strength += ch.strength;
         for a in 0..3 {
             cell.m0[a] += ch.m0[a];
             for j in 0..3 {
@@ -1726,6 +1838,58 @@ fn box_distance_sq(c: &[f64; 3], lo: &[f64; 3], hi: &[f64; 3]) -> f64 {
     d2
 }
 
+/// Settings of the error-controlled acceptance for one evaluation.
+#[derive(Debug, Clone, Copy)]
+struct ErrorControl {
+    /// `π τ U` (m/s); 0 turns the test off.
+    scale: f64,
+    /// `theta_max²`.
+    theta_max2: f64,
+}
+
+/// Everything the walk needs besides the trees and outputs.
+#[derive(Debug, Clone, Copy)]
+struct Knobs {
+    theta2: f64,
+    f32_theta2: f64,
+    f32_theta: f64,
+    f32_far: bool,
+    tol: ErrorControl,
+}
+
+impl Knobs {
+    fn new(theta: f64, f32_theta: f64, f32_far: bool, tol: ErrorControl) -> Self {
+        let theta2 = theta * theta;
+        Self {
+            theta2,
+            f32_theta2: f32_theta * f32_theta,
+            f32_theta,
+            f32_far,
+            tol: ErrorControl {
+                scale: tol.scale,
+                theta_max2: tol.theta_max2.max(theta2),
+            },
+        }
+    }
+
+    /// Whether cell `c` may be used through its expansion for targets at least `sqrt(d2)`
+    /// from its centre: `b < θ d`, or the strength test (`S b³ ≤ π τ U d³ (d − b)²`, the
+    /// octupole-and-beyond remainder bounded with `|M_n| ≤ S bⁿ`, within `b < theta_max d`).
+    #[inline(always)]
+    fn accept(&self, c: &Cell, d2: f64) -> bool {
+        let b2 = c.radius * c.radius;
+        if b2 < self.theta2 * d2 {
+            return true;
+        }
+        if self.tol.scale > 0.0 && b2 < self.tol.theta_max2 * d2 {
+            let d = d2.sqrt();
+            let gap = d - c.radius;
+            return c.strength * b2 * c.radius <= self.tol.scale * d2 * d * gap * gap;
+        }
+        false
+    }
+}
+
 /// Walks the source tree for every target leaf in `leaves`, writing the velocities of their
 /// targets into `ou`, `ov`, `ow` (indexed from the first target of the first leaf).
 #[allow(clippy::too_many_arguments)]
@@ -1734,7 +1898,7 @@ fn evaluate_range(
     src: &SourceTree,
     tgt: &TargetTree,
     leaves: core::ops::Range<usize>,
-    (theta, f32_theta, f32_far): (f64, f64, bool),
+    knobs: Knobs,
     core_radius_m: f64,
     ou: &mut [f64],
     ov: &mut [f64],
@@ -1744,9 +1908,7 @@ fn evaluate_range(
         src: &'a SourceTree,
         tgt: &'a TargetTree,
         leaves: core::ops::Range<usize>,
-        theta: f64,
-        f32_theta: f64,
-        f32_far: bool,
+        knobs: Knobs,
         rc2: f64,
         ou: &'a mut [f64],
         ov: &'a mut [f64],
@@ -1766,14 +1928,18 @@ fn evaluate_range(
             src,
             tgt,
             leaves,
-            theta,
-            f32_theta,
-            f32_far,
+            knobs,
             rc2,
             ou,
             ov,
             ow,
         } = op;
+        let Knobs {
+            f32_theta,
+            f32_theta2,
+            f32_far,
+            ..
+        } = knobs;
         if leaves.is_empty() || src.nodes.is_empty() {
             ou.fill(0.0);
             ov.fill(0.0);
@@ -1789,8 +1955,6 @@ fn evaluate_range(
             v: ov,
             w: ow,
         };
-        let theta2 = theta * theta;
-        let f32_theta2 = f32_theta * f32_theta;
         let mut stack = [0u32; 128];
         let mut loc32 = [[0.0_f32; F32_FAR_MAX_LEAF]; 3];
         let mut acc32 = [[0.0_f32; F32_FAR_MAX_LEAF]; 3];
@@ -1829,7 +1993,7 @@ fn evaluate_range(
                 // of the walk).
                 let d2 = box_distance_sq(&cell.centre, &leaf.lo, &leaf.hi);
                 let b2 = cell.radius * cell.radius;
-                if b2 < theta2 * d2 {
+                if knobs.accept(cell, d2) {
                     if use32 {
                         let rel = [
                             (cell.centre[0] - origin[0]) as f32,
@@ -1951,9 +2115,7 @@ fn evaluate_range(
         src,
         tgt,
         leaves,
-        theta,
-        f32_theta,
-        f32_far,
+        knobs,
         rc2: core_radius_m * core_radius_m,
         ou,
         ov,

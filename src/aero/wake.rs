@@ -609,6 +609,8 @@ struct TreeWork {
     u: Vec<f64>,
     v: Vec<f64>,
     w: Vec<f64>,
+    /// Work counts summed over every evaluation since construction (diagnostics).
+    stats: TreecodeStats,
 }
 
 impl TreeWork {
@@ -631,6 +633,7 @@ impl TreeWork {
             u: z(),
             v: z(),
             w: z(),
+            stats: TreecodeStats::default(),
         }
     }
 }
@@ -668,6 +671,34 @@ impl WakeAccel {
             tw.tc.set_topology_steps(steps);
             tw.tc.set_topology_phase(q, 3 * q);
         }
+    }
+    /// The error-controlled acceptance ([`Treecode::set_error_tolerance`]) of the roll-up tree.
+    /// The collocation tree keeps `b < θ d` alone: the loads are far more sensitive to the
+    /// wake's velocity at the collocation points than the roll-up is to its own. On the UVLM
+    /// benchmark wing with the tolerance on both trees, lift and induced drag moved from
+    /// 6e-6 and 9e-5 of the direct sum's to 4e-4 and 1.1e-3 at a tolerance of 1e-3, for 10 %
+    /// fewer pairs.
+    pub(crate) fn set_error_tolerance(&mut self, tolerance: f64, theta_max: f64) {
+        if let Some(tw) = self.tree.as_mut() {
+            tw.tc.set_error_tolerance(tolerance, theta_max);
+        }
+        if let Some(tw) = self.tree_colloc.as_mut() {
+            tw.tc.set_error_tolerance(0.0, theta_max);
+        }
+    }
+    /// Forgets the velocity scales of the strength test (a run started over).
+    pub(crate) fn forget_speeds(&mut self) {
+        for tw in [self.tree.as_mut(), self.tree_colloc.as_mut()]
+            .into_iter()
+            .flatten()
+        {
+            tw.tc.forget_speeds();
+        }
+    }
+    /// Work counts summed over every evaluation: (roll-up, collocation).
+    pub(crate) fn treecode_stats(&self) -> (TreecodeStats, TreecodeStats) {
+        let get = |t: &Option<TreeWork>| t.as_ref().map(|t| t.stats).unwrap_or_default();
+        (get(&self.tree), get(&self.tree_colloc))
     }
     /// The persistent second worker, if the step runs on two threads.
     pub(crate) fn pair_mut(&mut self) -> Option<&mut WorkerPair> {
@@ -782,9 +813,14 @@ fn add_tree_velocities(
         v: &mut tw.v[..np],
         w: &mut tw.w[..np],
     };
+    // The strength test's scale: the largest velocity this tree gave last time (the same
+    // targets one step earlier; the first evaluation has none and uses `b < θ d` alone).
+    let scale = tw.tc.last_max_speed();
+    tw.tc.set_velocity_scale(scale);
     match pair {
         None => {
-            tw.tc
+            tw.stats += tw
+                .tc
                 .velocities(&targets, theta, rc, &mut out)
                 .map_err(AeroStepError::Treecode)?;
         }
@@ -807,8 +843,8 @@ fn add_tree_velocities(
                     r0 = view.evaluate_part(0, 2, theta, rc, part0);
                 });
             }
-            r0.map_err(AeroStepError::Treecode)?;
-            r1.map_err(AeroStepError::Treecode)?;
+            tw.stats += r0.map_err(AeroStepError::Treecode)?;
+            tw.stats += r1.map_err(AeroStepError::Treecode)?;
             tw.tc.finish(&mut out);
         }
     }

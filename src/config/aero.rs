@@ -139,6 +139,13 @@ pub struct RawAero {
     /// Opening parameter θ of the treecode, in (0, 1] (default
     /// [`crate::aero::treecode::DEFAULT_THETA`] = 0.25, the accuracy-tested value).
     pub treecode_theta: Option<f64>,
+    /// Per-cell error tolerance of the treecode's error-controlled acceptance, relative to the
+    /// largest velocity of the previous evaluation, >= 0 (0 = off: `b < θ d` alone; default
+    /// [`crate::aero::treecode::DEFAULT_TOLERANCE`]).
+    pub treecode_tolerance: Option<f64>,
+    /// Widest opening the error-controlled acceptance may use, in [θ, 0.9] (default
+    /// [`crate::aero::treecode::DEFAULT_THETA_MAX`]).
+    pub treecode_theta_max: Option<f64>,
     /// Segments (and targets) per treecode leaf, >= 1 (default
     /// [`crate::aero::treecode::DEFAULT_LEAF_SIZE`] = 32).
     pub treecode_leaf_size: Option<usize>,
@@ -211,6 +218,10 @@ pub struct AeroConfig {
     pub treecode: bool,
     /// Treecode opening parameter θ.
     pub treecode_theta: f64,
+    /// Error tolerance of the treecode's strength test (0: off).
+    pub treecode_tolerance: f64,
+    /// Widest opening of the strength test.
+    pub treecode_theta_max: f64,
     /// Treecode leaf size.
     pub treecode_leaf_size: usize,
     /// Fewest field segments for the treecode.
@@ -254,6 +265,9 @@ pub const DEFAULT_TREECODE_MIN_SEGMENTS: usize = 256;
 pub const DEFAULT_TREECODE_TOPOLOGY_STEPS: u32 = 10;
 /// Largest `treecode_topology_steps` accepted.
 pub const MAX_TREECODE_TOPOLOGY_STEPS: u32 = 10_000;
+/// Largest `treecode_tolerance` accepted (beyond it the strength test accepts every cell
+/// within `treecode_theta_max`, whatever its error).
+pub const MAX_TREECODE_TOLERANCE: f64 = 0.1;
 /// Largest treecode leaf accepted.
 pub const MAX_TREECODE_LEAF_SIZE: usize = 4096;
 
@@ -464,6 +478,30 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
             format!("must be an opening parameter in (0, 1] (got {treecode_theta})"),
         );
     }
+    let treecode_tolerance = raw
+        .treecode_tolerance
+        .unwrap_or(crate::aero::treecode::DEFAULT_TOLERANCE);
+    if !(treecode_tolerance.is_finite()
+        && (0.0..=MAX_TREECODE_TOLERANCE).contains(&treecode_tolerance))
+    {
+        v.push(
+            format!("{path}.treecode_tolerance"),
+            format!(
+                "must be a relative error tolerance in [0, {MAX_TREECODE_TOLERANCE}] (got {treecode_tolerance})"
+            ),
+        );
+    }
+    let treecode_theta_max = raw
+        .treecode_theta_max
+        .unwrap_or(crate::aero::treecode::DEFAULT_THETA_MAX.max(treecode_theta));
+    if !(treecode_theta_max >= treecode_theta && treecode_theta_max <= 0.9) {
+        v.push(
+            format!("{path}.treecode_theta_max"),
+            format!(
+                "must be an opening in [treecode_theta = {treecode_theta}, 0.9] (got {treecode_theta_max})"
+            ),
+        );
+    }
     let treecode_leaf_size = raw
         .treecode_leaf_size
         .unwrap_or(crate::aero::treecode::DEFAULT_LEAF_SIZE);
@@ -499,6 +537,8 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
             .treecode
             .unwrap_or(raw.wake_convection == Some(WakeConvection::Free)),
         treecode_theta,
+        treecode_tolerance,
+        treecode_theta_max,
         treecode_leaf_size,
         treecode_min_segments: raw
             .treecode_min_segments
@@ -573,9 +613,18 @@ mod tests {
         assert_eq!(ok.treecode_theta, 0.25);
         assert_eq!(ok.treecode_leaf_size, 32);
         assert_eq!(ok.treecode_min_segments, DEFAULT_TREECODE_MIN_SEGMENTS);
+        assert_eq!(
+            ok.treecode_tolerance,
+            crate::aero::treecode::DEFAULT_TOLERANCE
+        );
+        assert_eq!(
+            ok.treecode_theta_max,
+            crate::aero::treecode::DEFAULT_THETA_MAX
+        );
         assert_eq!(ok.threads, 1);
         let err = parse(&format!(
-            "threads = 3\ntreecode_theta = 0.0\ntreecode_leaf_size = 0\n{wing}"
+            "threads = 3\ntreecode_theta = 0.0\ntreecode_leaf_size = 0\n\
+             treecode_tolerance = -1.0\ntreecode_theta_max = 0.95\n{wing}"
         ))
         .unwrap_err();
         let paths: Vec<&str> = err.items().iter().map(|x| x.path.as_str()).collect();
@@ -583,6 +632,8 @@ mod tests {
             "aero.threads",
             "aero.treecode_theta",
             "aero.treecode_leaf_size",
+            "aero.treecode_tolerance",
+            "aero.treecode_theta_max",
         ] {
             assert!(paths.contains(&p), "missing {p} in {err}");
         }
