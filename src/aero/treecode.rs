@@ -313,6 +313,21 @@ impl SegmentBuffer {
         self.gamma.push(gamma_m2_s);
     }
 
+    /// Sets the length to `n` (new entries zero), keeping the memory.
+    pub fn resize(&mut self, n: usize) {
+        for v in [
+            &mut self.x1,
+            &mut self.y1,
+            &mut self.z1,
+            &mut self.x2,
+            &mut self.y2,
+            &mut self.z2,
+            &mut self.gamma,
+        ] {
+            v.resize(n, 0.0);
+        }
+    }
+
     /// Borrowed view.
     pub fn as_slices(&self) -> SegmentSlices<'_> {
         SegmentSlices {
@@ -659,6 +674,74 @@ fn sequential(other: &mut (dyn FnMut() + Send), mine: &mut dyn FnMut()) {
     other();
 }
 
+/// Mutable view of a run of a [`SegmentBuffer`]'s segments.
+struct SegmentsMut<'a> {
+    x1: &'a mut [f64],
+    y1: &'a mut [f64],
+    z1: &'a mut [f64],
+    x2: &'a mut [f64],
+    y2: &'a mut [f64],
+    z2: &'a mut [f64],
+    gamma: &'a mut [f64],
+}
+
+impl<'a> SegmentsMut<'a> {
+    fn of(b: &'a mut SegmentBuffer) -> Self {
+        Self {
+            x1: &mut b.x1,
+            y1: &mut b.y1,
+            z1: &mut b.z1,
+            x2: &mut b.x2,
+            y2: &mut b.y2,
+            z2: &mut b.z2,
+            gamma: &mut b.gamma,
+        }
+    }
+
+    /// The segments before and after `mid`.
+    fn split_at_mut(self, mid: usize) -> (Self, Self) {
+        let (x1a, x1b) = self.x1.split_at_mut(mid);
+        let (y1a, y1b) = self.y1.split_at_mut(mid);
+        let (z1a, z1b) = self.z1.split_at_mut(mid);
+        let (x2a, x2b) = self.x2.split_at_mut(mid);
+        let (y2a, y2b) = self.y2.split_at_mut(mid);
+        let (z2a, z2b) = self.z2.split_at_mut(mid);
+        let (ga, gb) = self.gamma.split_at_mut(mid);
+        (
+            Self {
+                x1: x1a,
+                y1: y1a,
+                z1: z1a,
+                x2: x2a,
+                y2: y2a,
+                z2: z2a,
+                gamma: ga,
+            },
+            Self {
+                x1: x1b,
+                y1: y1b,
+                z1: z1b,
+                x2: x2b,
+                y2: y2b,
+                z2: z2b,
+                gamma: gb,
+            },
+        )
+    }
+
+    fn as_slices(&self) -> SegmentSlices<'_> {
+        SegmentSlices {
+            x1: self.x1,
+            y1: self.y1,
+            z1: self.z1,
+            x2: self.x2,
+            y2: self.y2,
+            z2: self.z2,
+            gamma: self.gamma,
+        }
+    }
+}
+
 /// Mutable views of a run of [`Segments32`].
 struct Segments32Mut<'a> {
     a: [&'a mut [f32]; 3],
@@ -702,19 +785,65 @@ impl Segments32 {
     }
 }
 
-/// Fills, for every leaf among `nodes` (a run of the source tree's nodes, `cells` and `ratio`
-/// indexed like it; `s32` holds the segments from `seg_base` on): its expansion
-/// ([`leaf_cell`]), its core measure ([`F32_CORE_RATIO_MAX`]) and the f32 copy of its segments
-/// relative to its centre. `core`: the per-segment core terms, if any.
-fn fill_leaves(
-    segs: &SegmentBuffer,
-    core: Option<&[f64]>,
-    nodes: &[Node],
-    cells: &mut [Cell],
-    ratio: &mut [f64],
-    s32: Segments32Mut<'_>,
+/// The caller's segments (in its order) and their per-segment core terms, in groups of
+/// `group_len` that the tree keeps together.
+struct Source<'a> {
+    segs: &'a SegmentSlices<'a>,
+    core: Option<&'a [f64]>,
+    group_len: usize,
+}
+
+/// One of the root's two subtrees during a build: its groups (`perm`), its run of nodes (from
+/// global index `node_base`) and of tree-ordered segments (from `seg_base`), and the per-node and
+/// per-segment outputs for them.
+struct Half<'a> {
+    perm: &'a [u32],
+    segs: SegmentsMut<'a>,
+    core: &'a mut [f64],
+    nodes: &'a [Node],
+    node_base: usize,
+    cells: &'a mut [Cell],
+    cells32: &'a mut [CellF32],
+    ratio: &'a mut [f64],
+    s32: Segments32Mut<'a>,
     seg_base: usize,
-) {
+}
+
+/// Fills one [`Half`]: its segments in tree order, then per leaf the expansion, the core measure
+/// of the f32 near field and the f32 segment copies relative to the leaf's centre, then its
+/// parents (the root, shared by both halves, is left to the caller).
+fn fill_half(input: &Source<'_>, h: Half<'_>) {
+    let Half {
+        perm,
+        segs,
+        core: core_out,
+        nodes,
+        node_base,
+        cells,
+        cells32,
+        ratio,
+        s32,
+        seg_base,
+    } = h;
+    let g = input.group_len;
+    let src = input.segs;
+    for (qi, &q) in perm.iter().enumerate() {
+        for j in 0..g {
+            let (k, o) = (q as usize * g + j, qi * g + j);
+            segs.x1[o] = src.x1[k];
+            segs.y1[o] = src.y1[k];
+            segs.z1[o] = src.z1[k];
+            segs.x2[o] = src.x2[k];
+            segs.y2[o] = src.y2[k];
+            segs.z2[o] = src.z2[k];
+            segs.gamma[o] = src.gamma[k];
+            if let Some(c) = input.core {
+                core_out[o] = c[k];
+            }
+        }
+    }
+    let segs = segs.as_slices();
+    let core = input.core.map(|_| &*core_out);
     let Segments32Mut {
         a: sa,
         b: sb,
@@ -726,26 +855,25 @@ fn fill_leaves(
         if node.left != NO_CHILD {
             continue;
         }
-        let (start, end) = (node.start as usize, node.end as usize);
-        let cell = leaf_cell(segs, start, end);
+        let (start, end) = (node.start as usize - seg_base, node.end as usize - seg_base);
+        let cell = leaf_cell(&segs, start, end);
         let c = cell.centre;
         cells[i] = cell;
         let mut worst = 0.0_f64;
-        for k in start..end {
-            let a = [segs.x1[k], segs.y1[k], segs.z1[k]];
-            let b = [segs.x2[k], segs.y2[k], segs.z2[k]];
+        for q in start..end {
+            let a = [segs.x1[q], segs.y1[q], segs.z1[q]];
+            let b = [segs.x2[q], segs.y2[q], segs.z2[q]];
             let r0 = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
             let l2 = r0[0] * r0[0] + r0[1] * r0[1] + r0[2] * r0[2];
-            let q = k - seg_base;
             for d in 0..3 {
                 sa[d][q] = (a[d] - c[d]) as f32;
                 sb[d][q] = (b[d] - c[d]) as f32;
                 sr[d][q] = r0[d] as f32;
             }
-            sg[q] = segs.gamma[k] as f32;
+            sg[q] = segs.gamma[q] as f32;
             let r = match core {
                 Some(param) => {
-                    let cp = param[k];
+                    let cp = param[q];
                     sc[q] = cp;
                     if cp > 0.0 {
                         l2 * l2 / cp
@@ -763,6 +891,21 @@ fn fill_leaves(
             worst = worst.max(r);
         }
         ratio[i] = worst;
+    }
+    for i in (0..nodes.len()).rev() {
+        let node = nodes[i];
+        if node.left != NO_CHILD {
+            if node_base + i == 0 {
+                continue;
+            }
+            let (l, r) = (
+                node.left as usize - node_base,
+                node.right as usize - node_base,
+            );
+            cells[i] = parent_cell(&cells[l], &cells[r]);
+            ratio[i] = ratio[l].max(ratio[r]);
+        }
+        cells32[i] = CellF32::from_cell(&cells[i]);
     }
 }
 
@@ -1175,32 +1318,22 @@ impl Treecode {
             s.topo_g = g;
             s.topo_age = 1 + core::mem::take(&mut s.topo_phase);
         }
-        // Segments in tree order, each group's segments in their given order.
-        s.segs.clear();
-        s.core_param.clear();
-        s.per_segment_core = core_param.is_some();
-        for &q in &s.perm {
-            for k in q as usize * g..(q as usize + 1) * g {
-                if let Some(c) = core_param {
-                    s.core_param.push(c[k]);
-                }
-                s.segs.push(
-                    [segments.x1[k], segments.y1[k], segments.z1[k]],
-                    [segments.x2[k], segments.y2[k], segments.z2[k]],
-                    segments.gamma[k],
-                );
-            }
-        }
-        // Leaves (their expansions, core measures and f32 copies) in two halves, the root's
-        // two subtrees, which own disjoint runs of nodes and segments (pre-order); then the
-        // parents, children before parents (pre-order reversed).
+        // Everything per node below runs in two halves, the root's two subtrees, which own
+        // disjoint runs of nodes and segments (pre-order): the segments copied into tree order
+        // (each group's segments in their given order), the leaves' expansions, core measures
+        // and f32 copies, then the parents, children before parents (pre-order reversed). The
+        // root is joined last. Every entry is written, so the buffers are only sized.
         let nn = s.nodes.len();
-        // Every entry is written below (leaves by `fill_leaves`, parents after it), so the
-        // buffers are only sized, not cleared.
+        s.per_segment_core = core_param.is_some();
+        s.segs.resize(n);
+        s.core_param
+            .resize(if s.per_segment_core { n } else { 0 }, 0.0);
         s.cells.resize(nn, Cell::default());
+        s.cells32.resize(nn, CellF32::default());
         s.core_ratio.resize(nn, 0.0);
         s.segs32.resize(n);
-        let (split, seg_split) = if nn > 1 && s.nodes[0].left != NO_CHILD {
+        let root_internal = nn > 1 && s.nodes[0].left != NO_CHILD;
+        let (split, seg_split) = if root_internal {
             let r = s.nodes[0].right as usize;
             (r, s.nodes[r].start as usize)
         } else {
@@ -1209,50 +1342,74 @@ impl Treecode {
         {
             let SourceTree {
                 segs,
+                perm,
                 nodes,
                 cells,
+                cells32,
                 core_ratio,
                 segs32,
-                core_param,
-                per_segment_core,
+                core_param: core_out,
                 ..
             } = s;
-            let core = if *per_segment_core {
-                Some(&core_param[..])
+            let (segs_l, segs_r) = SegmentsMut::of(segs).split_at_mut(seg_split);
+            let (core_l, core_r) = if core_param.is_some() {
+                core_out.split_at_mut(seg_split)
             } else {
-                None
+                (&mut [][..], &mut [][..])
             };
+            let (perm_l, perm_r) = perm.split_at(seg_split / g);
             let (cells_l, cells_r) = cells.split_at_mut(split);
+            let (c32_l, c32_r) = cells32.split_at_mut(split);
             let (ratio_l, ratio_r) = core_ratio.split_at_mut(split);
             let (s32_l, s32_r) = segs32.split_at_mut(seg_split);
             let (nodes_l, nodes_r) = nodes.split_at(split);
-            let segs = &*segs;
-            let mut right = Some((nodes_r, cells_r, ratio_r, s32_r));
-            let mut left = Some((nodes_l, cells_l, ratio_l, s32_l));
+            let input = Source {
+                segs: segments,
+                core: core_param,
+                group_len: g,
+            };
+            let mut right = Some(Half {
+                perm: perm_r,
+                segs: segs_r,
+                core: core_r,
+                nodes: nodes_r,
+                node_base: split,
+                cells: cells_r,
+                cells32: c32_r,
+                ratio: ratio_r,
+                s32: s32_r,
+                seg_base: seg_split,
+            });
+            let mut left = Some(Half {
+                perm: perm_l,
+                segs: segs_l,
+                core: core_l,
+                nodes: nodes_l,
+                node_base: 0,
+                cells: cells_l,
+                cells32: c32_l,
+                ratio: ratio_l,
+                s32: s32_l,
+                seg_base: 0,
+            });
             fork(
                 &mut || {
-                    if let Some((nd, c, r, s32)) = right.take() {
-                        fill_leaves(segs, core, nd, c, r, s32, seg_split);
+                    if let Some(h) = right.take() {
+                        fill_half(&input, h);
                     }
                 },
                 &mut || {
-                    if let Some((nd, c, r, s32)) = left.take() {
-                        fill_leaves(segs, core, nd, c, r, s32, 0);
+                    if let Some(h) = left.take() {
+                        fill_half(&input, h);
                     }
                 },
             );
         }
-        for ni in (0..nn).rev() {
-            let node = s.nodes[ni];
-            if node.left != NO_CHILD {
-                let (l, r) = (node.left as usize, node.right as usize);
-                s.cells[ni] = parent_cell(&s.cells[l], &s.cells[r]);
-                s.core_ratio[ni] = s.core_ratio[l].max(s.core_ratio[r]);
-            }
-        }
-        s.cells32.clear();
-        for c in &s.cells {
-            s.cells32.push(CellF32::from_cell(c));
+        if root_internal {
+            let (l, r) = (s.nodes[0].left as usize, s.nodes[0].right as usize);
+            s.cells[0] = parent_cell(&s.cells[l], &s.cells[r]);
+            s.core_ratio[0] = s.core_ratio[l].max(s.core_ratio[r]);
+            s.cells32[0] = CellF32::from_cell(&s.cells[0]);
         }
         s.built = true;
         Ok(())
@@ -1701,7 +1858,7 @@ fn targets_in(t: &TargetTree, leaves: &core::ops::Range<usize>) -> usize {
 }
 
 /// Moments of the segments `start..end` about their end-point box centre.
-fn leaf_cell(s: &SegmentBuffer, start: usize, end: usize) -> Cell {
+fn leaf_cell(s: &SegmentSlices<'_>, start: usize, end: usize) -> Cell {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
     for k in start..end {
@@ -2622,7 +2779,7 @@ mod tests {
         buf.push([-0.3, 0.1, 0.0], [0.4, -0.2, 0.15], 1.3);
         buf.push([0.4, -0.2, 0.15], [0.1, 0.3, -0.2], -0.7);
         buf.push([0.1, 0.3, -0.2], [-0.2, -0.1, 0.3], 0.4);
-        let cell = leaf_cell(&buf, 0, 3);
+        let cell = leaf_cell(&buf.as_slices(), 0, 3);
         let dir = [0.48, 0.6, -0.64];
         let mut errs = [0.0; 3];
         for (e, dist) in errs.iter_mut().zip([4.0, 8.0, 16.0]) {
