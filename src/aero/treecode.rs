@@ -458,7 +458,7 @@ pub fn pack_rings(
 }
 
 /// One k-d tree node: items `start..end` of the permuted order; `left == NO_CHILD` for a leaf.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, Default)]
 struct Node {
     start: u32,
     end: u32,
@@ -571,57 +571,127 @@ fn split_at(n: usize, leaf: usize, align: usize) -> usize {
     }
 }
 
-/// Builds a k-d tree over `keys` (permuting `perm`), split at the median or the lane-aligned
-/// point next to it ([`split_at`]), pushing nodes in pre-order. Returns the index of the node
-/// made. Recursion depth is at most about `log2(n / leaf) + 2`.
-fn build_kd(
-    nodes: &mut Vec<Node>,
-    perm: &mut [u32],
-    keys: [&[f64]; 3],
-    (start, end): (usize, usize),
+/// A key point and the item (segment group or target) it stands for: the k-d build partitions
+/// these in place, so that the selection compares contiguous keys instead of chasing indices.
+#[derive(Debug, Clone, Copy, Default)]
+struct KeyItem {
+    k: [f64; 3],
+    i: u32,
+}
+
+/// Nodes of the k-d tree over `n` items: fixed by `n` alone (the splits depend only on counts),
+/// which is what lets the root's two subtrees be built at once into disjoint runs of nodes.
+fn kd_node_count(n: usize, leaf: usize, align: usize) -> usize {
+    if n <= leaf {
+        1
+    } else {
+        let h = split_at(n, leaf, align);
+        1 + kd_node_count(h, leaf, align) + kd_node_count(n - h, leaf, align)
+    }
+}
+
+/// Makes the node for `items` (global item offset `start`) at `nodes[0]`, global index
+/// `base`, and partitions `items` at its split; returns the split (`None` for a leaf).
+fn kd_node(
+    nodes: &mut [Node],
+    items: &mut [KeyItem],
+    start: usize,
     leaf: usize,
     align: usize,
-) -> u32 {
+) -> Option<usize> {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
-    for &p in &perm[start..end] {
+    for it in items.iter() {
         for d in 0..3 {
-            let v = keys[d][p as usize];
-            lo[d] = lo[d].min(v);
-            hi[d] = hi[d].max(v);
+            lo[d] = fmin(lo[d], it.k[d]);
+            hi[d] = fmax(hi[d], it.k[d]);
         }
     }
-    let index = nodes.len() as u32;
-    nodes.push(Node {
+    let n = items.len();
+    nodes[0] = Node {
         start: start as u32,
-        end: end as u32,
+        end: (start + n) as u32,
         left: NO_CHILD,
         right: NO_CHILD,
         lo,
         hi,
-    });
-    if end - start > leaf {
-        let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
-        let dim = if ext[0] >= ext[1] && ext[0] >= ext[2] {
-            0
-        } else if ext[1] >= ext[2] {
-            1
-        } else {
-            2
-        };
-        let key = keys[dim];
-        let half = split_at(end - start, leaf, align);
-        perm[start..end].select_nth_unstable_by(half, |&a, &b| {
-            key[a as usize].total_cmp(&key[b as usize]).then(a.cmp(&b))
-        });
-        let mid = start + half;
-        let left = build_kd(nodes, perm, keys, (start, mid), leaf, align);
-        let right = build_kd(nodes, perm, keys, (mid, end), leaf, align);
-        let node = &mut nodes[index as usize];
-        node.left = left;
-        node.right = right;
+    };
+    if n <= leaf {
+        return None;
     }
-    index
+    let ext = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]];
+    let dim = if ext[0] >= ext[1] && ext[0] >= ext[2] {
+        0
+    } else if ext[1] >= ext[2] {
+        1
+    } else {
+        2
+    };
+    let half = split_at(n, leaf, align);
+    items.select_nth_unstable_by(half, |a, b| {
+        a.k[dim].total_cmp(&b.k[dim]).then(a.i.cmp(&b.i))
+    });
+    Some(half)
+}
+
+/// Builds the k-d tree over `items` into `nodes` (exactly [`kd_node_count`] of them, global
+/// index of `nodes[0]` = `base`) in pre-order, split at the median or the lane-aligned point
+/// next to it ([`split_at`]), along the longest side of each node's key box. Recursion depth is
+/// at most about `log2(n / leaf) + 2`.
+fn build_kd(
+    nodes: &mut [Node],
+    base: usize,
+    items: &mut [KeyItem],
+    start: usize,
+    leaf: usize,
+    align: usize,
+) {
+    if let Some(half) = kd_node(nodes, items, start, leaf, align) {
+        let nl = kd_node_count(half, leaf, align);
+        let (me, rest) = nodes.split_at_mut(1);
+        let (nodes_l, nodes_r) = rest.split_at_mut(nl);
+        let (items_l, items_r) = items.split_at_mut(half);
+        build_kd(nodes_l, base + 1, items_l, start, leaf, align);
+        build_kd(nodes_r, base + 1 + nl, items_r, start + half, leaf, align);
+        me[0].left = (base + 1) as u32;
+        me[0].right = (base + 1 + nl) as u32;
+    }
+}
+
+/// [`build_kd`] of a whole tree (`nodes` sized to [`kd_node_count`]), the root's two subtrees
+/// through `fork` (on two threads when it has them; the tree is the same either way).
+fn build_kd_forked(
+    nodes: &mut [Node],
+    items: &mut [KeyItem],
+    leaf: usize,
+    align: usize,
+    fork: &mut Fork<'_>,
+) {
+    if items.is_empty() {
+        return;
+    }
+    if let Some(half) = kd_node(nodes, items, 0, leaf, align) {
+        let nl = kd_node_count(half, leaf, align);
+        let (me, rest) = nodes.split_at_mut(1);
+        let (nodes_l, nodes_r) = rest.split_at_mut(nl);
+        let (items_l, items_r) = items.split_at_mut(half);
+        me[0].left = 1;
+        me[0].right = (1 + nl) as u32;
+        let mut right = Some((nodes_r, items_r));
+        let mut left = Some((nodes_l, items_l));
+        fork(
+            &mut || {
+                if let Some((nd, it)) = right.take() {
+                    build_kd(nd, 1 + nl, it, half, leaf, align);
+                }
+            },
+            &mut || {
+                if let Some((nd, it)) = left.take() {
+                    build_kd(nd, 1, it, 0, leaf, align);
+                }
+            },
+        );
+    }
 }
 
 /// The source segments in tree order rounded to f32 for the mixed-precision near field, end
@@ -812,7 +882,25 @@ struct Half<'a> {
 /// Fills one [`Half`]: its segments in tree order, then per leaf the expansion, the core measure
 /// of the f32 near field and the f32 segment copies relative to the leaf's centre, then its
 /// parents (the root, shared by both halves, is left to the caller).
-fn fill_half(input: &Source<'_>, h: Half<'_>) {
+fn fill_half(arch: Arch, input: &Source<'_>, h: Half<'_>) {
+    struct Job<'a, 'b> {
+        input: &'a Source<'b>,
+        h: Half<'a>,
+    }
+    impl WithSimd for Job<'_, '_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, _: S) {
+            fill_half_impl(self.input, self.h)
+        }
+    }
+    // Compiled for the dispatched instruction set (FMA and wider registers for the moment
+    // sums); the arithmetic is the same at every level.
+    arch.dispatch(Job { input, h })
+}
+
+#[inline(always)]
+fn fill_half_impl(input: &Source<'_>, h: Half<'_>) {
     let Half {
         perm,
         segs,
@@ -888,7 +976,7 @@ fn fill_half(input: &Source<'_>, h: Half<'_>) {
                     l2
                 }
             };
-            worst = worst.max(r);
+            worst = fmax(worst, r);
         }
         ratio[i] = worst;
     }
@@ -913,7 +1001,8 @@ fn fill_half(input: &Source<'_>, h: Half<'_>) {
 #[derive(Debug)]
 struct SourceTree {
     segs: SegmentBuffer,
-    key: [Vec<f64>; 3],
+    /// The k-d build's scratch (one key per segment group).
+    items: Vec<KeyItem>,
     perm: Vec<u32>,
     nodes: Vec<Node>,
     cells: Vec<Cell>,
@@ -941,6 +1030,8 @@ struct SourceTree {
 #[derive(Debug)]
 struct TargetTree {
     pts: [Vec<f64>; 3],
+    /// The k-d build's scratch.
+    items: Vec<KeyItem>,
     perm: Vec<u32>,
     nodes: Vec<Node>,
     leaves: Vec<u32>,
@@ -1030,7 +1121,7 @@ impl Treecode {
             topology_steps: 1,
             src: SourceTree {
                 segs: SegmentBuffer::default(),
-                key: [Vec::new(), Vec::new(), Vec::new()],
+                items: Vec::new(),
                 perm: Vec::new(),
                 nodes: Vec::new(),
                 cells: Vec::new(),
@@ -1047,6 +1138,7 @@ impl Treecode {
             },
             tgt: TargetTree {
                 pts: [Vec::new(), Vec::new(), Vec::new()],
+                items: Vec::new(),
                 perm: Vec::new(),
                 nodes: Vec::new(),
                 leaves: Vec::new(),
@@ -1076,9 +1168,7 @@ impl Treecode {
             grow(&mut s.segs.z2);
             grow(&mut s.segs.gamma);
             grow(&mut s.core_param);
-            for k in &mut s.key {
-                grow(k);
-            }
+            s.items.reserve(n.saturating_sub(s.items.len()));
             s.perm.reserve(n.saturating_sub(s.perm.len()));
             s.nodes.reserve(nb.saturating_sub(s.nodes.len()));
             s.cells.reserve(nb.saturating_sub(s.cells.len()));
@@ -1095,6 +1185,7 @@ impl Treecode {
                 k.reserve(n.saturating_sub(k.len()));
             }
             t.perm.reserve(n.saturating_sub(t.perm.len()));
+            t.items.reserve(n.saturating_sub(t.items.len()));
             t.nodes.reserve(nb.saturating_sub(t.nodes.len()));
             t.leaves.reserve(nb.saturating_sub(t.leaves.len()));
             self.max_targets = n;
@@ -1264,6 +1355,7 @@ impl Treecode {
         let g = group_len;
         let n_groups = n / g;
         let leaf_groups = (self.leaf_size / g).max(1);
+        let arch = self.arch;
         let s = &mut self.src;
         if node_bound(n_groups, leaf_groups) > s.nodes.capacity() {
             return Err(TreecodeError::CapacityExceeded {
@@ -1278,11 +1370,7 @@ impl Treecode {
         if reuse {
             s.topo_age += 1;
         } else {
-            s.perm.clear();
-            s.perm.extend(0..n_groups as u32);
-            for d in 0..3 {
-                s.key[d].clear();
-            }
+            s.items.clear();
             let inv = 0.5 / g as f64;
             for q in 0..n_groups {
                 let (mut kx, mut ky, mut kz) = (0.0, 0.0, 0.0);
@@ -1291,24 +1379,19 @@ impl Treecode {
                     ky += segments.y1[k] + segments.y2[k];
                     kz += segments.z1[k] + segments.z2[k];
                 }
-                s.key[0].push(kx * inv);
-                s.key[1].push(ky * inv);
-                s.key[2].push(kz * inv);
+                s.items.push(KeyItem {
+                    k: [kx * inv, ky * inv, kz * inv],
+                    i: q as u32,
+                });
             }
             s.nodes.clear();
-            s.cells.clear();
-            s.cells32.clear();
             if n_groups > 0 {
-                let [kx, ky, kz] = &s.key;
-                build_kd(
-                    &mut s.nodes,
-                    &mut s.perm,
-                    [kx, ky, kz],
-                    (0, n_groups),
-                    leaf_groups,
-                    1,
-                );
+                s.nodes
+                    .resize(kd_node_count(n_groups, leaf_groups, 1), Node::default());
             }
+            build_kd_forked(&mut s.nodes, &mut s.items, leaf_groups, 1, fork);
+            s.perm.clear();
+            s.perm.extend(s.items.iter().map(|it| it.i));
             // Node ranges from groups to segments.
             for node in &mut s.nodes {
                 node.start *= g as u32;
@@ -1395,12 +1478,12 @@ impl Treecode {
             fork(
                 &mut || {
                     if let Some(h) = right.take() {
-                        fill_half(&input, h);
+                        fill_half(arch, &input, h);
                     }
                 },
                 &mut || {
                     if let Some(h) = left.take() {
-                        fill_half(&input, h);
+                        fill_half(arch, &input, h);
                     }
                 },
             );
@@ -1551,6 +1634,17 @@ impl Treecode {
         targets: &PointSlices<'_>,
         out_len: usize,
     ) -> Result<(), TreecodeError> {
+        self.prepare_targets_forked(targets, out_len, &mut sequential)
+    }
+
+    /// [`Treecode::prepare_targets`] with a new partition's two halves through `fork` (see
+    /// [`Treecode::build_with_core_params_forked`]); the same tree either way.
+    pub fn prepare_targets_forked(
+        &mut self,
+        targets: &PointSlices<'_>,
+        out_len: usize,
+        fork: &mut Fork<'_>,
+    ) -> Result<(), TreecodeError> {
         if !self.src.built {
             return Err(TreecodeError::NotBuilt);
         }
@@ -1581,20 +1675,28 @@ impl Treecode {
         if reuse {
             t.topo_age += 1;
         } else {
-            t.perm.clear();
-            t.perm.extend(0..n as u32);
+            t.items.clear();
+            t.items.extend((0..n).map(|i| KeyItem {
+                k: [targets.x[i], targets.y[i], targets.z[i]],
+                i: i as u32,
+            }));
             t.nodes.clear();
             t.leaves.clear();
             if n > 0 {
-                build_kd(
-                    &mut t.nodes,
-                    &mut t.perm,
-                    [targets.x, targets.y, targets.z],
-                    (0, n),
-                    self.leaf_size,
-                    TARGET_ALIGN,
+                t.nodes.resize(
+                    kd_node_count(n, self.leaf_size, TARGET_ALIGN),
+                    Node::default(),
                 );
             }
+            build_kd_forked(
+                &mut t.nodes,
+                &mut t.items,
+                self.leaf_size,
+                TARGET_ALIGN,
+                fork,
+            );
+            t.perm.clear();
+            t.perm.extend(t.items.iter().map(|it| it.i));
             for (ni, node) in t.nodes.iter().enumerate() {
                 if node.left == NO_CHILD {
                     t.leaves.push(ni as u32);
@@ -1858,6 +1960,28 @@ fn targets_in(t: &TargetTree, leaves: &core::ops::Range<usize>) -> usize {
 }
 
 /// Moments of the segments `start..end` about their end-point box centre.
+/// `a.min(b)` for numbers known to be finite: a compare and a select, without `f64::min`'s NaN
+/// handling (the build checks every coordinate first).
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if b < a {
+        b
+    } else {
+        a
+    }
+}
+
+/// `a.max(b)` for finite numbers (see [`fmin`]).
+#[inline(always)]
+fn fmax(a: f64, b: f64) -> f64 {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
+#[inline(always)]
 fn leaf_cell(s: &SegmentSlices<'_>, start: usize, end: usize) -> Cell {
     let mut lo = [f64::INFINITY; 3];
     let mut hi = [f64::NEG_INFINITY; 3];
@@ -1865,8 +1989,8 @@ fn leaf_cell(s: &SegmentSlices<'_>, start: usize, end: usize) -> Cell {
         let a = [s.x1[k], s.y1[k], s.z1[k]];
         let b = [s.x2[k], s.y2[k], s.z2[k]];
         for d in 0..3 {
-            lo[d] = lo[d].min(a[d]).min(b[d]);
-            hi[d] = hi[d].max(a[d]).max(b[d]);
+            lo[d] = fmin(fmin(lo[d], a[d]), b[d]);
+            hi[d] = fmax(fmax(hi[d], a[d]), b[d]);
         }
     }
     let c = [
@@ -1884,9 +2008,10 @@ fn leaf_cell(s: &SegmentSlices<'_>, start: usize, end: usize) -> Cell {
     for k in start..end {
         let a = [s.x1[k] - c[0], s.y1[k] - c[1], s.z1[k] - c[2]];
         let b = [s.x2[k] - c[0], s.y2[k] - c[1], s.z2[k] - c[2]];
-        r2max = r2max
-            .max(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-            .max(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
+        r2max = fmax(
+            fmax(r2max, a[0] * a[0] + a[1] * a[1] + a[2] * a[2]),
+            b[0] * b[0] + b[1] * b[1] + b[2] * b[2],
+        );
         let g = s.gamma[k];
         let d = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
         cell.strength += g.abs() * (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
@@ -1919,6 +2044,7 @@ fn leaf_cell(s: &SegmentSlices<'_>, start: usize, end: usize) -> Cell {
 }
 
 /// Parent expansion from its two children by shifting their moments to the parent centre.
+#[inline(always)]
 fn parent_cell(l: &Cell, r: &Cell) -> Cell {
     // Parent centre: centre of the union of the children's end-point boxes.
     let mut lo = [0.0; 3];
@@ -1972,6 +2098,7 @@ fn parent_cell(l: &Cell, r: &Cell) -> Cell {
     cell
 }
 
+#[inline(always)]
 fn finish_cell(c: &mut Cell) {
     let m1 = &c.m1;
     c.anti = [

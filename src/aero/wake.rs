@@ -825,9 +825,15 @@ fn add_tree_velocities(
                 .map_err(AeroStepError::Treecode)?;
         }
         Some(pair) => {
-            tw.tc
-                .prepare_targets(&targets, np)
-                .map_err(AeroStepError::Treecode)?;
+            {
+                // A new target partition's two halves on both threads (the same tree).
+                let mut fork = |w: &mut (dyn FnMut() + Send), m: &mut dyn FnMut()| {
+                    fork_join(Some(&mut *pair).filter(|_| np >= 512), w, m)
+                };
+                tw.tc
+                    .prepare_targets_forked(&targets, np, &mut fork)
+                    .map_err(AeroStepError::Treecode)?;
+            }
             let mut r0: Result<TreecodeStats, _> = Ok(TreecodeStats::default());
             let mut r1: Result<TreecodeStats, _> = Ok(TreecodeStats::default());
             {
