@@ -610,6 +610,10 @@ fn dispatch_unit<const MODEL: u8>(
     vy: &mut [f64],
     vz: &mut [f64],
 ) {
+    if MODEL == OFFSET {
+        unit_offset_dispatch(s, p, vx, vy, vz);
+        return;
+    }
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") {
@@ -619,6 +623,109 @@ fn dispatch_unit<const MODEL: u8>(
         }
     }
     unit_lanes::<MODEL>(s, p, vx, vy, vz)
+}
+
+/// The offset-core unit velocities through pulp's dispatch: on AVX-512 eight lanes and the
+/// square roots and division from `vrsqrt14`/`vrcp14` refined by Newton steps
+/// ([`crate::aero::simd::fast`], a few ulp), elsewhere the exact instructions. The formula is
+/// [`kernel`]'s with `r1 × r2` formed as `r0 × r1` (as the treecode's near field). The influence
+/// matrix is assembled from these each time the geometry changes: on the free-wake HALE
+/// aircraft about 200,000 evaluations a step, where the AVX2 lane loop's divider was the limit.
+fn unit_offset_dispatch(s: &Segments, p: [f64; 3], vx: &mut [f64], vy: &mut [f64], vz: &mut [f64]) {
+    struct Op<'a> {
+        s: &'a Segments,
+        p: [f64; 3],
+        vx: &'a mut [f64],
+        vy: &'a mut [f64],
+        vz: &'a mut [f64],
+    }
+    impl pulp::WithSimd for Op<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: pulp::Simd>(self, simd: S) {
+            unit_offset_simd(simd, self.s, self.p, self.vx, self.vy, self.vz)
+        }
+    }
+    pulp::Arch::new().dispatch(Op { s, p, vx, vy, vz })
+}
+
+#[inline(always)]
+fn unit_offset_simd<S: pulp::Simd>(
+    simd: S,
+    s: &Segments,
+    p: [f64; 3],
+    vx: &mut [f64],
+    vy: &mut [f64],
+    vz: &mut [f64],
+) {
+    use crate::aero::simd::fast;
+    let n = s.padded.min(vx.len()).min(vy.len()).min(vz.len());
+    let lanes = S::F64_LANES;
+    let fast = fast::token(simd);
+    let (px, py, pz) = (
+        simd.splat_f64s(p[0]),
+        simd.splat_f64s(p[1]),
+        simd.splat_f64s(p[2]),
+    );
+    let zero = simd.splat_f64s(0.0);
+    let tiny = simd.splat_f64s(TINY);
+    let scale = simd.splat_f64s(INV_FOUR_PI);
+    let mut i = 0;
+    while i < n {
+        let m = lanes.min(n - i);
+        let r = i..i + m;
+        let (ax, ay, az) = (
+            simd.partial_load_f64s(&s.xa[r.clone()]),
+            simd.partial_load_f64s(&s.ya[r.clone()]),
+            simd.partial_load_f64s(&s.za[r.clone()]),
+        );
+        let (bx, by, bz) = (
+            simd.partial_load_f64s(&s.xb[r.clone()]),
+            simd.partial_load_f64s(&s.yb[r.clone()]),
+            simd.partial_load_f64s(&s.zb[r.clone()]),
+        );
+        let core = simd.partial_load_f64s(&s.core[r.clone()]);
+        let (r1x, r1y, r1z) = (
+            simd.sub_f64s(px, ax),
+            simd.sub_f64s(py, ay),
+            simd.sub_f64s(pz, az),
+        );
+        let (r2x, r2y, r2z) = (
+            simd.sub_f64s(px, bx),
+            simd.sub_f64s(py, by),
+            simd.sub_f64s(pz, bz),
+        );
+        let (r0x, r0y, r0z) = (
+            simd.sub_f64s(bx, ax),
+            simd.sub_f64s(by, ay),
+            simd.sub_f64s(bz, az),
+        );
+        let sq = |x: S::f64s, y: S::f64s, z: S::f64s| {
+            simd.mul_add_f64s(z, z, simd.mul_add_f64s(y, y, simd.mul_f64s(x, x)))
+        };
+        let n1 = fast::sqrt_f64s(simd, fast, sq(r1x, r1y, r1z));
+        let n2 = fast::sqrt_f64s(simd, fast, sq(r2x, r2y, r2z));
+        let dot = simd.mul_add_f64s(
+            r1z,
+            r2z,
+            simd.mul_add_f64s(r1y, r2y, simd.mul_f64s(r1x, r2x)),
+        );
+        let n12 = simd.mul_f64s(n1, n2);
+        let d = simd.mul_add_f64s(n12, simd.add_f64s(n12, dot), core);
+        let ok = simd.greater_than_f64s(d, tiny);
+        // A zero denominator is kept away from the division's estimate; its lane is zeroed.
+        let d = simd.select_f64s(ok, d, simd.splat_f64s(1.0));
+        let f = fast::div_f64s(simd, fast, simd.add_f64s(n1, n2), d);
+        let f = simd.mul_f64s(simd.select_f64s(ok, f, zero), scale);
+        // r1 × r2 = r0 × r1.
+        let cx = simd.mul_add_f64s(r0y, r1z, simd.mul_f64s(simd.neg_f64s(r0z), r1y));
+        let cy = simd.mul_add_f64s(r0z, r1x, simd.mul_f64s(simd.neg_f64s(r0x), r1z));
+        let cz = simd.mul_add_f64s(r0x, r1y, simd.mul_f64s(simd.neg_f64s(r0y), r1x));
+        simd.partial_store_f64s(&mut vx[r.clone()], simd.mul_f64s(f, cx));
+        simd.partial_store_f64s(&mut vy[r.clone()], simd.mul_f64s(f, cy));
+        simd.partial_store_f64s(&mut vz[r], simd.mul_f64s(f, cz));
+        i += m;
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -662,6 +769,74 @@ mod tests {
         CoreModel::LambOseen,
         CoreModel::Rankine,
     ];
+
+    /// The per-segment unit velocities of the influence matrix (every core model; the offset
+    /// core through the dispatched SIMD path) agree with the scalar law to 1e-13 of the
+    /// largest, including a target on a segment's axis, a zero-length segment and the lane
+    /// padding.
+    #[test]
+    fn unit_velocities_match_the_scalar_law() {
+        let mut rng = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for m in MODELS {
+            let core = Core { model: m };
+            let mut segs = Segments::with_capacity(37);
+            let p = [0.05, -0.02, 0.01];
+            let mut ends = Vec::new();
+            for k in 0..37 {
+                let a = [next(), next(), next()];
+                let b = match k {
+                    // p on the segment's axis beyond `b`; a zero-length segment.
+                    0 => [
+                        0.5 * (a[0] + p[0]),
+                        0.5 * (a[1] + p[1]),
+                        0.5 * (a[2] + p[2]),
+                    ],
+                    1 => a,
+                    _ => [next(), next(), next()],
+                };
+                let rc = if k % 3 == 0 { 0.0 } else { 0.02 };
+                let len =
+                    ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
+                segs.push(a, b, 1.0, core.parameter(rc, len));
+                ends.push((a, b, core.parameter(rc, len)));
+            }
+            segs.seal();
+            let n = segs.padded;
+            let (mut vx, mut vy, mut vz) = (vec![9.0; n], vec![9.0; n], vec![9.0; n]);
+            unit_velocities(m, &segs, p, &mut vx, &mut vy, &mut vz);
+            let reference: Vec<[f64; 3]> = ends
+                .iter()
+                .map(|&(a, b, c)| segment_velocity(m, p, a, b, c))
+                .collect();
+            let big = reference
+                .iter()
+                .map(|v| v.iter().map(|x| x.abs()).fold(0.0, f64::max))
+                .fold(0.0, f64::max);
+            for (k, v) in reference.iter().enumerate() {
+                for (c, got) in [vx[k], vy[k], vz[k]].into_iter().enumerate() {
+                    assert!(
+                        (got - v[c]).abs() <= 1e-13 * big,
+                        "{m:?} segment {k}: {got} vs {}",
+                        v[c]
+                    );
+                }
+            }
+            for k in ends.len()..n {
+                let a = [segs.xa[k], segs.ya[k], segs.za[k]];
+                let b = [segs.xb[k], segs.yb[k], segs.zb[k]];
+                let v = segment_velocity(m, p, a, b, segs.core[k]);
+                for (c, got) in [vx[k], vy[k], vz[k]].into_iter().enumerate() {
+                    assert!((got - v[c]).abs() <= 1e-13 * big, "{m:?} padding {k}");
+                }
+            }
+        }
+    }
 
     /// Infinite straight vortex at distance h: v = Γ/(2π h) (Katz & Plotkin Eq. 2.71); a long
     /// segment approaches it, and every core model with r_c = 0 gives the plain law.
