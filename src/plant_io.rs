@@ -201,4 +201,18 @@ pub trait Plant {
         let _ = cpus;
         Ok(false)
     }
+
+    /// CPU time used so far by the plant's own worker threads, ns (`None`: it has none). The
+    /// executive reads it around each step to tell a step slowed by a descheduled worker
+    /// (the machine's) from one that had too much work (the plant's).
+    fn worker_cpu_ns(&self) -> Option<u64> {
+        None
+    }
+
+    /// How long the plant's worker threads keep spinning between jobs before they sleep (the
+    /// server passes its period, so that they do not go idle between steps). The default has
+    /// no workers and ignores it.
+    fn set_worker_spin(&mut self, spin: std::time::Duration) {
+        let _ = spin;
+    }
 }

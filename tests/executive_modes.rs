@@ -252,6 +252,45 @@ fn long_steps_are_compute_overruns_and_skip_one_tick() {
     assert_eq!(c.skipped_ticks, 20);
 }
 
+/// A plant with a second step thread: compute 1.5 periods a step. When the worker's CPU clock
+/// advances by only 0.2 periods a step (it was off its CPU for 1.3 periods, more than the
+/// 0.5-period overrun: the step thread waited for it), every overrun is the machine's
+/// (`preempted`, `worker_preempted`); when it advances by the whole step, each is compute.
+#[test]
+fn a_descheduled_worker_makes_preempted_overruns() {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    for (worker_ns, worker_preempted) in [(2_000_000, true), (15_000_000, false)] {
+        let clock = shared_clock(0);
+        let mut plant = slow_plant(&clock, 15_000_000);
+        let worker = Arc::new(AtomicU64::new(0));
+        plant.worker_cpu_ns = Some(worker.clone());
+        let c = clock.clone();
+        plant.on_step = Some(Box::new(move || {
+            c.advance(15_000_000);
+            worker.fetch_add(worker_ns, Ordering::SeqCst);
+        }));
+        let cfg = server_config("duration_s = 0.2\n[overrun]\nstartup_grace_steps = 0");
+        let s =
+            RunSettings::new(&cfg, aeroplant::plant_io::Plant::description(&plant), 25.0).unwrap();
+        let stop = AtomicBool::new(false);
+        let mut link = MemoryLink::default();
+        let r = executive::run(&mut plant, &ArcClock(clock), &mut link, &s, &stop, None).unwrap();
+        let k = r.counters;
+        assert_eq!(k.steps, 20);
+        assert_eq!(k.overruns, 20);
+        if worker_preempted {
+            assert_eq!(
+                (k.preempted_overruns, k.worker_preempted_overruns),
+                (20, 20)
+            );
+            assert_eq!(k.compute_overruns, 0);
+        } else {
+            assert_eq!(k.compute_overruns, 20);
+            assert_eq!(k.worker_preempted_overruns, 0);
+        }
+    }
+}
+
 /// Wake-ups 1.2 periods late with a 0.1-period step: every step overruns, and each is a late
 /// start (the step itself is shorter than a period).
 #[test]

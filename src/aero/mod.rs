@@ -781,6 +781,17 @@ impl Uvlm {
             None => Ok(false),
         }
     }
+    /// CPU time used so far by the step's second thread, ns (`None` on one thread).
+    pub fn worker_cpu_ns(&self) -> Option<u64> {
+        self.accel.pair().and_then(|p| p.cpu_ns())
+    }
+    /// How long the step's second thread spins after a job before it parks (default 2 ms;
+    /// the real-time server sets its period). No effect on one thread.
+    pub fn set_worker_spin(&mut self, spin: std::time::Duration) {
+        if let Some(p) = self.accel.pair_mut() {
+            p.set_spin(spin);
+        }
+    }
     /// Most wake rows a surface keeps: the configured `wake_rows` full-resolution rows plus
     /// `far_wake_rows` coarse ones.
     pub fn max_wake_rows(&self) -> usize {

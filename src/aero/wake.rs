@@ -67,7 +67,7 @@ use crate::config::aero::{CoreModel, WakeConvection};
 use crossbeam::sync::{Parker, Unparker};
 use nalgebra::Vector3;
 use std::cell::UnsafeCell;
-use std::sync::atomic::{AtomicBool, AtomicU8, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
 use std::sync::Arc;
 
 /// The wake of one surface: a near wake of full-resolution rows and, behind it, an optional
@@ -701,6 +701,10 @@ impl WakeAccel {
         (get(&self.tree), get(&self.tree_colloc))
     }
     /// The persistent second worker, if the step runs on two threads.
+    pub(crate) fn pair(&self) -> Option<&WorkerPair> {
+        self.pair.as_ref()
+    }
+    /// The persistent second worker, if the step runs on two threads.
     pub(crate) fn pair_mut(&mut self) -> Option<&mut WorkerPair> {
         self.pair.as_mut()
     }
@@ -902,6 +906,9 @@ struct JobPtr(*mut (dyn FnMut() + Send + 'static));
 struct PairShared {
     state: AtomicU8,
     panicked: AtomicBool,
+    /// How long the worker spins after a job before it parks, ns ([`SPIN_BEFORE_PARK`] until
+    /// [`WorkerPair::set_spin`]).
+    spin_ns: AtomicU64,
     job: UnsafeCell<Option<JobPtr>>,
     worker_unparker: Unparker,
     caller_unparker: Unparker,
@@ -922,6 +929,8 @@ pub(crate) struct WorkerPair {
     shared: Arc<PairShared>,
     caller_parker: Parker,
     handle: Option<std::thread::JoinHandle<()>>,
+    /// The worker's CPU-time clock (`pthread_getcpuclockid`), if the system gave one.
+    cpu_clock: Option<libc::clockid_t>,
 }
 
 impl WorkerPair {
@@ -931,6 +940,7 @@ impl WorkerPair {
         let shared = Arc::new(PairShared {
             state: AtomicU8::new(IDLE),
             panicked: AtomicBool::new(false),
+            spin_ns: AtomicU64::new(SPIN_BEFORE_PARK.as_nanos() as u64),
             job: UnsafeCell::new(None),
             worker_unparker: worker_parker.unparker().clone(),
             caller_unparker: caller_parker.unparker().clone(),
@@ -940,10 +950,19 @@ impl WorkerPair {
             .name("aero-worker".into())
             .spawn(move || worker_loop(&sh, &worker_parker))
             .ok();
+        let cpu_clock = handle.as_ref().and_then(|h| {
+            use std::os::unix::thread::JoinHandleExt;
+            let mut id: libc::clockid_t = 0;
+            // SAFETY: the pthread handle belongs to the live worker thread; `id` is a valid
+            // out-pointer.
+            let rc = unsafe { libc::pthread_getcpuclockid(h.as_pthread_t(), &mut id) };
+            (rc == 0).then_some(id)
+        });
         let mut pair = Self {
             shared,
             caller_parker,
             handle,
+            cpu_clock,
         };
         // Hand the worker one empty job before returning: a new thread allocates while it
         // starts (its handle and thread-local bookkeeping), and without this that start-up can
@@ -986,6 +1005,28 @@ impl WorkerPair {
                 std::io::Error::from_raw_os_error(rc)
             ))
         }
+    }
+
+    /// CPU time the worker thread has used, ns (`None` without a worker or its clock). A
+    /// `clock_gettime` on another thread's clock: no allocation, no lock.
+    pub(crate) fn cpu_ns(&self) -> Option<u64> {
+        let id = self.cpu_clock?;
+        let mut ts = libc::timespec {
+            tv_sec: 0,
+            tv_nsec: 0,
+        };
+        // SAFETY: `ts` is a valid out-pointer; the clock id names the live worker thread.
+        let rc = unsafe { libc::clock_gettime(id, &mut ts) };
+        (rc == 0).then(|| ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64)
+    }
+
+    /// How long the worker spins after a job before it parks (the real-time server sets a
+    /// period, so that the worker spins through the gap between two steps).
+    pub(crate) fn set_spin(&self, spin: std::time::Duration) {
+        self.shared.spin_ns.store(
+            spin.as_nanos().min(u64::MAX as u128) as u64,
+            Ordering::Relaxed,
+        );
     }
 
     /// Runs `job` on the worker and `mine` on the calling thread at once; returns when both are
@@ -1070,6 +1111,7 @@ const SPIN_BEFORE_PARK: std::time::Duration = std::time::Duration::from_micros(2
 
 fn worker_loop(sh: &PairShared, parker: &Parker) {
     let mut idle_since = std::time::Instant::now();
+    let mut spin = std::time::Duration::from_nanos(sh.spin_ns.load(Ordering::Relaxed));
     loop {
         match sh.state.load(Ordering::Acquire) {
             JOB => {
@@ -1087,10 +1129,11 @@ fn worker_loop(sh: &PairShared, parker: &Parker) {
                 sh.state.store(DONE, Ordering::Release);
                 sh.caller_unparker.unpark();
                 idle_since = std::time::Instant::now();
+                spin = std::time::Duration::from_nanos(sh.spin_ns.load(Ordering::Relaxed));
             }
             QUIT => return,
             _ => {
-                if idle_since.elapsed() > SPIN_BEFORE_PARK {
+                if idle_since.elapsed() > spin {
                     parker.park();
                     idle_since = std::time::Instant::now();
                 } else {

@@ -265,6 +265,7 @@ pub fn report_json(
         "compute_overruns": report.counters.compute_overruns,
         "late_start_overruns": report.counters.late_start_overruns,
         "preempted_overruns": report.counters.preempted_overruns,
+        "worker_preempted_overruns": report.counters.worker_preempted_overruns,
         "grace_overruns": report.counters.grace_overruns,
         "histograms": hist,
         "mode": report.mode,
@@ -319,6 +320,12 @@ pub fn serve_with_plant(
     let stop = stop_flag();
     let free_stream = config.flight.map(|f| f.airspeed_m_s).unwrap_or(0.0);
     let mut settings = RunSettings::new(sc, plant.description(), free_stream)?;
+    // The plant's worker spins through a whole period between jobs instead of sleeping after
+    // 2 ms: an idle vCPU is given to other guests and the next step starts cold (a step that
+    // takes half of dt leaves a gap longer than 2 ms).
+    if settings.mode == ServeMode::Realtime {
+        plant.set_worker_spin(std::time::Duration::from_nanos(settings.period_ns));
+    }
     let ipc = IpcOptions {
         instance: sc.instance.clone(),
         prefix: opts.ipc_prefix.clone(),
@@ -451,11 +458,12 @@ pub fn serve_with_plant(
     if opts.print_table {
         println!("{}", percentile_table(&report, floors));
         println!(
-            "steps {}  overruns {} (compute {}, preempted {}, late start {}, in grace {})  skipped ticks {}  inputs accepted {} rejected {}  stop: {}",
+            "steps {}  overruns {} (compute {}, preempted {} of which worker {}, late start {}, in grace {})  skipped ticks {}  inputs accepted {} rejected {}  stop: {}",
             report.counters.steps,
             report.counters.overruns,
             report.counters.compute_overruns,
             report.counters.preempted_overruns,
+            report.counters.worker_preempted_overruns,
             report.counters.late_start_overruns,
             report.counters.grace_overruns,
             report.counters.skipped_ticks,

@@ -778,6 +778,14 @@ impl Plant for CoupledPlant {
         self.uvlm.place_worker(cpus)
     }
 
+    fn worker_cpu_ns(&self) -> Option<u64> {
+        self.uvlm.worker_cpu_ns()
+    }
+
+    fn set_worker_spin(&mut self, spin: std::time::Duration) {
+        self.uvlm.set_worker_spin(spin);
+    }
+
     fn step(&mut self, inputs: &PlantInputs, out: &mut PlantOutputs) -> Result<(), StepError> {
         let next = self.step_index + 1;
         let t_s = next as f64 * self.dt_s;

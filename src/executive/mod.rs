@@ -27,8 +27,12 @@
 //! A step overruns when it ends after the next tick was due. It is a *compute* overrun when the
 //! step itself took longer than a period on the CPU; a *preempted* one when it took longer than
 //! a period of wall time but not of its thread's CPU time (the machine took the CPU away
-//! mid-step); otherwise a *late start* (the machine woke it late). Preempted and late-start
-//! overruns are the machine's; compute overruns are the plant's.
+//! mid-step), or when the plant's second step thread ([`Plant::worker_cpu_ns`]) was off its
+//! CPU during the step for at least as long as the step overran (the step thread waited for
+//! it: `worker_preempted_overruns`); otherwise a *late start* (the machine woke it late).
+//! Preempted and late-start overruns are the machine's; compute overruns are the plant's. A
+//! host that stops a vCPU without reporting it (no steal time, as on the VMs this was built
+//! on) keeps both clocks running, so such stalls still count as compute.
 //! Missed ticks are skipped, or run back to back up to `max_burst` (`catch_up`). Overruns within
 //! the first `startup_grace_steps` are counted apart and never stop the run; after that the run
 //! stops after `stop_after_consecutive` in a row or `stop_after_total` in all (0 = never).
@@ -190,8 +194,11 @@ pub struct Counters {
     pub overruns: u64,
     pub compute_overruns: u64,
     pub late_start_overruns: u64,
-    /// Steps longer than a period of wall time but not of CPU time (see the module docs).
+    /// Steps longer than a period of wall time but not of CPU time, or whose plant worker
+    /// thread was off its CPU for longer than the overrun (see the module docs).
     pub preempted_overruns: u64,
+    /// Of `preempted_overruns`, those charged to the plant worker thread's lost CPU time.
+    pub worker_preempted_overruns: u64,
     /// Overruns within the start-up grace period (not in `overruns`).
     pub grace_overruns: u64,
     pub max_consecutive_overruns: u64,
@@ -504,6 +511,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
 
         let start = clock.now_ns();
         let cpu_start = clock.thread_cpu_ns();
+        let worker_cpu_start = lp.plant.worker_cpu_ns();
         if s.mode != ServeMode::Realtime {
             scheduled = start;
         }
@@ -585,8 +593,16 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
                     lp.c.max_consecutive_overruns = lp.c.max_consecutive_overruns.max(consecutive);
                     if end - start > s.period_ns {
                         let cpu = cpu_start.zip(clock.thread_cpu_ns()).map(|(a, b)| b - a);
+                        // The plant's second thread runs (or spins) through the whole step;
+                        // the time it was off its CPU is time the step thread waited for it.
+                        let worker_off = worker_cpu_start
+                            .zip(lp.plant.worker_cpu_ns())
+                            .map(|(a, b)| (end - start).saturating_sub(b.saturating_sub(a)));
                         if cpu.is_some_and(|c| c <= s.period_ns) {
                             lp.c.preempted_overruns += 1;
+                        } else if worker_off.is_some_and(|off| off >= end - next) {
+                            lp.c.preempted_overruns += 1;
+                            lp.c.worker_preempted_overruns += 1;
                         } else {
                             lp.c.compute_overruns += 1;
                         }

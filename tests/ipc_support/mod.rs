@@ -29,6 +29,8 @@ pub struct BendingPlant {
     step: u64,
     /// Called inside every step (e.g. to advance a mock clock by a compute time).
     pub on_step: Option<Box<dyn FnMut() + Send>>,
+    /// A stand-in for the CPU clock of a plant worker thread (`Plant::worker_cpu_ns`).
+    pub worker_cpu_ns: Option<std::sync::Arc<std::sync::atomic::AtomicU64>>,
 }
 
 impl BendingPlant {
@@ -62,6 +64,7 @@ impl BendingPlant {
             qdd: 0.0,
             step: 0,
             on_step: None,
+            worker_cpu_ns: None,
         }
     }
 
@@ -90,6 +93,12 @@ impl BendingPlant {
 impl Plant for BendingPlant {
     fn description(&self) -> &PlantDescription {
         &self.desc
+    }
+
+    fn worker_cpu_ns(&self) -> Option<u64> {
+        self.worker_cpu_ns
+            .as_ref()
+            .map(|c| c.load(std::sync::atomic::Ordering::SeqCst))
     }
 
     fn step(&mut self, inputs: &PlantInputs, out: &mut PlantOutputs) -> Result<(), StepError> {
