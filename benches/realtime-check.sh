@@ -68,7 +68,7 @@ echo_pid=$!
 trap 'kill "$echo_pid" 2>/dev/null || true' EXIT
 
 cmd=("$bin/aeroplant" serve "${config[@]}" --duration-s "$seconds" --instance "$instance" --quiet
-     --report-json "$out/report.json" "${sets[@]}")
+     --report-dir "$out" --report-json "$out/report.json" "${sets[@]}")
 echo "== ${cmd[*]}"
 echo "   with: $bin/aeroplant-echo --instance $instance ${echo_args[*]}"
 "${cmd[@]}" > "$out/serve.txt" 2> "$out/serve.err" || {
@@ -106,4 +106,6 @@ u = r["step_loop_usage"]
 print(f"step loop: {u['minor_faults']} minor / {u['major_faults']} major faults, "
       f"{u['involuntary_switches']} involuntary switches")
 EOF
+echo "== compute overruns (overruns.csv: wall, step-thread CPU, worker CPU and stage times, us)"
+awk -F, 'NR == 1 || $2 == "compute"' "$out/overruns.csv" | head -25
 echo "reports in $out"

@@ -4,7 +4,9 @@
 
 mod ipc_support;
 
-use aeroplant::executive::{self, ExecutiveError, MemoryLink, RunReport, RunSettings};
+use aeroplant::executive::{
+    self, ExecutiveError, MemoryLink, OverrunClass, RunReport, RunSettings,
+};
 use aeroplant::ipc::messages::{channels, flags};
 use aeroplant::ipc::{InputMsg, StateMsg, LAYOUT_VERSION};
 use aeroplant::timing::MockClock;
@@ -287,6 +289,19 @@ fn a_descheduled_worker_makes_preempted_overruns() {
         } else {
             assert_eq!(k.compute_overruns, 20);
             assert_eq!(k.worker_preempted_overruns, 0);
+        }
+        // The overrun log: one record a step, with what the class was decided from.
+        let class = if worker_preempted {
+            OverrunClass::WorkerPreempted
+        } else {
+            OverrunClass::Compute
+        };
+        assert_eq!(r.overrun_log.len(), 20);
+        for rec in &r.overrun_log {
+            assert_eq!(rec.class, class);
+            assert_eq!(rec.wall_ns, 15_000_000);
+            assert_eq!(rec.over_ns, 5_000_000);
+            assert_eq!(rec.worker_cpu_ns, worker_ns);
         }
     }
 }

@@ -224,6 +224,31 @@ pub fn percentile_table(report: &RunReport, floors: Floors) -> String {
     out
 }
 
+/// The overrun log as CSV, one row per overrun (µs): what its class was decided from and
+/// where the step's time went.
+fn overrun_csv(log: &[crate::executive::OverrunRecord]) -> String {
+    let us = |ns: u64| ns as f64 * 1e-3;
+    let mut t = String::from(
+        "step,class,late_us,over_us,wall_us,cpu_us,worker_cpu_us,aero_solve_us,wake_us,structure_us\n",
+    );
+    for r in log {
+        t += &format!(
+            "{},{},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1}\n",
+            r.step,
+            r.class.as_str(),
+            us(r.late_ns),
+            us(r.over_ns),
+            us(r.wall_ns),
+            us(r.cpu_ns),
+            us(r.worker_cpu_ns),
+            us(r.aero_solve_ns),
+            us(r.wake_ns),
+            us(r.structure_ns)
+        );
+    }
+    t
+}
+
 /// The summary as JSON: the documented keys (`dt_s`, `steps`, `overruns`, `compute_overruns`,
 /// `histograms.{step_us,lateness_us,round_trip_us,floor_lateness_us}`) plus more:
 /// `histograms.floor_concurrent_lateness_us` (the floor measured during serving),
@@ -443,6 +468,7 @@ pub fn serve_with_plant(
         if let Some(f) = &floor {
             writer.file(d.join("floor_lateness_us.hgrm"), hgrm_text(&f.histogram));
         }
+        writer.file(d.join("overruns.csv"), overrun_csv(&report.overrun_log));
         if let Some(f) = &concurrent_floor {
             writer.file(
                 d.join("floor_concurrent_lateness_us.hgrm"),

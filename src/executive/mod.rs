@@ -228,6 +228,9 @@ pub struct RunReport {
     /// Page faults and context switches of the step thread from the first tick's wait to the
     /// end of the loop (set-up excluded): a fault here is one the step path took.
     pub loop_usage: ThreadUsage,
+    /// The first [`OVERRUN_LOG_CAPACITY`] overruns (grace period included), in order.
+    #[serde(skip)]
+    pub overrun_log: Vec<OverrunRecord>,
     #[serde(skip)]
     pub error: Option<ExecutiveError>,
     #[serde(skip)]
@@ -235,6 +238,53 @@ pub struct RunReport {
 }
 
 const RING: usize = 1024;
+
+/// Overruns kept in [`RunReport::overrun_log`] (preallocated; later ones are only counted).
+pub const OVERRUN_LOG_CAPACITY: usize = 4096;
+
+/// The class an overrun was given (module docs, "Overruns").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OverrunClass {
+    Compute,
+    Preempted,
+    WorkerPreempted,
+    LateStart,
+    Grace,
+}
+
+impl OverrunClass {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            OverrunClass::Compute => "compute",
+            OverrunClass::Preempted => "preempted",
+            OverrunClass::WorkerPreempted => "worker_preempted",
+            OverrunClass::LateStart => "late_start",
+            OverrunClass::Grace => "grace",
+        }
+    }
+}
+
+/// One overrun as the executive saw it: what its class was decided from, and where the step's
+/// time went, so that a run's overruns can be audited afterwards (`overruns.csv`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct OverrunRecord {
+    pub step: u64,
+    pub class: OverrunClass,
+    /// Start of the step after its scheduled tick, ns.
+    pub late_ns: u64,
+    /// End of the step (state published) after the next tick was due, ns.
+    pub over_ns: u64,
+    /// Wall time of the step, ns.
+    pub wall_ns: u64,
+    /// CPU time of the step thread over the step, ns (0: not measured).
+    pub cpu_ns: u64,
+    /// CPU time of the plant's worker thread over the step, ns (0: none or not measured).
+    pub worker_cpu_ns: u64,
+    pub aero_solve_ns: u64,
+    pub wake_ns: u64,
+    pub structure_ns: u64,
+}
 
 struct Loop<'a, P: Plant + ?Sized, C: Clock, L: Link> {
     plant: &'a mut P,
@@ -250,6 +300,8 @@ struct Loop<'a, P: Plant + ?Sized, C: Clock, L: Link> {
     /// (step, publish time) of recent states, for the round trip.
     ring: [(u64, u64); RING],
     c: Counters,
+    /// Preallocated to [`OVERRUN_LOG_CAPACITY`].
+    overrun_log: Vec<OverrunRecord>,
 }
 
 impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
@@ -410,6 +462,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
         state,
         ring: [(u64::MAX, 0); RING],
         c: Counters::default(),
+        overrun_log: Vec::with_capacity(OVERRUN_LOG_CAPACITY),
     };
 
     let wall0 = clock.now_ns();
@@ -585,30 +638,51 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
         if s.mode == ServeMode::Realtime {
             if end > next {
                 let in_grace = n <= s.overrun.startup_grace_steps;
+                let cpu = cpu_start.zip(clock.thread_cpu_ns()).map(|(a, b)| b - a);
+                let worker_cpu = worker_cpu_start
+                    .zip(lp.plant.worker_cpu_ns())
+                    .map(|(a, b)| b.saturating_sub(a));
+                let class;
                 if in_grace {
                     lp.c.grace_overruns += 1;
+                    class = OverrunClass::Grace;
                 } else {
                     lp.c.overruns += 1;
                     consecutive += 1;
                     lp.c.max_consecutive_overruns = lp.c.max_consecutive_overruns.max(consecutive);
                     if end - start > s.period_ns {
-                        let cpu = cpu_start.zip(clock.thread_cpu_ns()).map(|(a, b)| b - a);
                         // The plant's second thread runs (or spins) through the whole step;
                         // the time it was off its CPU is time the step thread waited for it.
-                        let worker_off = worker_cpu_start
-                            .zip(lp.plant.worker_cpu_ns())
-                            .map(|(a, b)| (end - start).saturating_sub(b.saturating_sub(a)));
+                        let worker_off = worker_cpu.map(|w| (end - start).saturating_sub(w));
                         if cpu.is_some_and(|c| c <= s.period_ns) {
                             lp.c.preempted_overruns += 1;
+                            class = OverrunClass::Preempted;
                         } else if worker_off.is_some_and(|off| off >= end - next) {
                             lp.c.preempted_overruns += 1;
                             lp.c.worker_preempted_overruns += 1;
+                            class = OverrunClass::WorkerPreempted;
                         } else {
                             lp.c.compute_overruns += 1;
+                            class = OverrunClass::Compute;
                         }
                     } else {
                         lp.c.late_start_overruns += 1;
+                        class = OverrunClass::LateStart;
                     }
+                }
+                if lp.overrun_log.len() < lp.overrun_log.capacity() {
+                    lp.overrun_log.push(OverrunRecord {
+                        step: n,
+                        class,
+                        late_ns: late,
+                        over_ns: end - next,
+                        wall_ns: end - start,
+                        cpu_ns: cpu.unwrap_or(0),
+                        worker_cpu_ns: worker_cpu.unwrap_or(0),
+                        aero_solve_ns: st.aero_solve_ns,
+                        wake_ns: st.wake_ns,
+                        structure_ns: st.structure_ns,
+                    });
                 }
                 let behind = (end - next).div_ceil(s.period_ns);
                 let catch_up =
@@ -747,6 +821,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
             0.0
         },
         counters: lp.c,
+        overrun_log: core::mem::take(&mut lp.overrun_log),
         histograms,
         controllers: lp.table.report(),
         stop_reason: match &error {
