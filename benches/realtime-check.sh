@@ -89,8 +89,10 @@ r = json.load(open(sys.argv[1]))
 h = r["histograms"]
 lat = h["lateness_us"]["p99"]
 comp = r["compute_overruns"]
-print(f"overruns {r['overruns']} (compute {comp}, preempted {r['counters']['preempted_overruns']}, "
-      f"late start {r['counters']['late_start_overruns']})")
+c = r["counters"]
+print(f"overruns {r['overruns']} (compute {comp}, preempted {c['preempted_overruns']} of which worker "
+      f"{c['worker_preempted_overruns']}, slowed {c['slowed_overruns']}, "
+      f"late start {c['late_start_overruns']})")
 for key, what in [("floor_lateness_us", "floor before serving"),
                   ("floor_concurrent_lateness_us", "floor during serving")]:
     f = h[key]["p99"]

@@ -306,6 +306,50 @@ fn a_descheduled_worker_makes_preempted_overruns() {
     }
 }
 
+/// A fixed speed reading for the executive's speedometer.
+#[derive(Debug)]
+struct FixedSpeed(f64);
+impl aeroplant::timing::SpeedGauge for FixedSpeed {
+    fn speed(&self) -> Option<f64> {
+        Some(self.0)
+    }
+}
+
+/// Compute 1.5 periods a step while the speedometer reads the CPU at 0.5 of its best: at full
+/// speed the step would have taken 0.75 of a period, so every overrun is `slowed` (the
+/// machine's). At 0.9 (1.35 periods at full speed) and at 0.6 with 1.8-period steps (1.08)
+/// they stay compute.
+#[test]
+fn a_slowed_cpu_makes_slowed_overruns() {
+    for (compute_ns, speed, slowed) in [
+        (15_000_000, 0.5, true),
+        (15_000_000, 0.9, false),
+        (18_000_000, 0.6, false),
+    ] {
+        let clock = shared_clock(0);
+        let mut plant = slow_plant(&clock, compute_ns);
+        let cfg = server_config("duration_s = 0.2\n[overrun]\nstartup_grace_steps = 0");
+        let mut s =
+            RunSettings::new(&cfg, aeroplant::plant_io::Plant::description(&plant), 25.0).unwrap();
+        s.speed_gauge = Some(Arc::new(FixedSpeed(speed)));
+        let stop = AtomicBool::new(false);
+        let mut link = MemoryLink::default();
+        let r = executive::run(&mut plant, &ArcClock(clock), &mut link, &s, &stop, None).unwrap();
+        let k = r.counters;
+        assert_eq!(k.overruns, k.steps, "{speed}");
+        if slowed {
+            assert_eq!((k.slowed_overruns, k.compute_overruns), (k.steps, 0));
+            assert!(r
+                .overrun_log
+                .iter()
+                .all(|o| o.class == OverrunClass::Slowed));
+        } else {
+            assert_eq!((k.slowed_overruns, k.compute_overruns), (0, k.steps));
+        }
+        assert!(r.overrun_log.iter().all(|o| o.cpu_speed == speed));
+    }
+}
+
 /// Wake-ups 1.2 periods late with a 0.1-period step: every step overruns, and each is a late
 /// start (the step itself is shorter than a period).
 #[test]

@@ -1106,7 +1106,9 @@ pub(crate) fn fork_join(
 /// a 300 µs window gave step p50 5.37 ms and 771 overruns in 4,500 steps, a 2 ms window (the
 /// worker then spins through the gap) 4.81 ms and 76. The price is a CPU kept busy while
 /// serving, which is what a real-time plant's helper CPU is for; outside a step loop the
-/// worker parks 2 ms after its last job.
+/// worker parks 2 ms after its last job. This is the worker's default: once the step took
+/// half of dt the gap outgrew it, and the real-time server now sets the worker's spin to its
+/// period ([`WorkerPair::set_spin`]); the caller's side keeps this window.
 const SPIN_BEFORE_PARK: std::time::Duration = std::time::Duration::from_micros(2000);
 
 fn worker_loop(sh: &PairShared, parker: &Parker) {

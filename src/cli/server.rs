@@ -15,8 +15,8 @@ use crate::plant_io::Plant;
 use crate::timing::histograms::{fixed_histogram, hgrm_text, Metric};
 use crate::timing::writer::ReportWriter;
 use crate::timing::{
-    env, timer_floor, Clock, ConcurrentFloor, ConcurrentFloorReport, Environment, FloorReport,
-    MonotonicClock, Percentiles,
+    env, timer_floor, Clock, ConcurrentFloor, ConcurrentFloorReport, CpuSpeedProbe, Environment,
+    FloorReport, MonotonicClock, Percentiles,
 };
 use anyhow::Context;
 use clap::{Args, ValueEnum};
@@ -229,11 +229,11 @@ pub fn percentile_table(report: &RunReport, floors: Floors) -> String {
 fn overrun_csv(log: &[crate::executive::OverrunRecord]) -> String {
     let us = |ns: u64| ns as f64 * 1e-3;
     let mut t = String::from(
-        "step,class,late_us,over_us,wall_us,cpu_us,worker_cpu_us,aero_solve_us,wake_us,structure_us\n",
+        "step,class,late_us,over_us,wall_us,cpu_us,worker_cpu_us,aero_solve_us,wake_us,structure_us,cpu_speed\n",
     );
     for r in log {
         t += &format!(
-            "{},{},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1}\n",
+            "{},{},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1},{:.1},{:.3}\n",
             r.step,
             r.class.as_str(),
             us(r.late_ns),
@@ -243,7 +243,8 @@ fn overrun_csv(log: &[crate::executive::OverrunRecord]) -> String {
             us(r.worker_cpu_ns),
             us(r.aero_solve_ns),
             us(r.wake_ns),
-            us(r.structure_ns)
+            us(r.structure_ns),
+            r.cpu_speed
         );
     }
     t
@@ -291,6 +292,7 @@ pub fn report_json(
         "late_start_overruns": report.counters.late_start_overruns,
         "preempted_overruns": report.counters.preempted_overruns,
         "worker_preempted_overruns": report.counters.worker_preempted_overruns,
+        "slowed_overruns": report.counters.slowed_overruns,
         "grace_overruns": report.counters.grace_overruns,
         "histograms": hist,
         "mode": report.mode,
@@ -421,6 +423,13 @@ pub fn serve_with_plant(
     if let Some(f) = &floor {
         settings.floor_lateness_us = f.lateness_us;
     }
+    // The CPU speedometer, calibrated on the step thread (now on its CPU): read after each
+    // overrun to tell a machine that ran the step slowly from a step with too much work.
+    let speed_probe = (sc.mode == ServeMode::Realtime).then(|| CpuSpeedProbe::calibrate(400));
+    if let Some(p) = speed_probe {
+        settings.speed_gauge = Some(std::sync::Arc::new(p));
+        environment.speed_probe_best_us = Some(p.best_ns() as f64 * 1e-3);
+    }
     // The floor during serving: its own thread on the step thread's CPUs, half a period out
     // of phase with the ticks, on a grid the executive is told to keep.
     let concurrent = if measure_floor {
@@ -484,12 +493,13 @@ pub fn serve_with_plant(
     if opts.print_table {
         println!("{}", percentile_table(&report, floors));
         println!(
-            "steps {}  overruns {} (compute {}, preempted {} of which worker {}, late start {}, in grace {})  skipped ticks {}  inputs accepted {} rejected {}  stop: {}",
+            "steps {}  overruns {} (compute {}, preempted {} of which worker {}, slowed {}, late start {}, in grace {})  skipped ticks {}  inputs accepted {} rejected {}  stop: {}",
             report.counters.steps,
             report.counters.overruns,
             report.counters.compute_overruns,
             report.counters.preempted_overruns,
             report.counters.worker_preempted_overruns,
+            report.counters.slowed_overruns,
             report.counters.late_start_overruns,
             report.counters.grace_overruns,
             report.counters.skipped_ticks,

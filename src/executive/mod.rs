@@ -30,9 +30,14 @@
 //! mid-step), or when the plant's second step thread ([`Plant::worker_cpu_ns`]) was off its
 //! CPU during the step for at least as long as the step overran (the step thread waited for
 //! it: `worker_preempted_overruns`); otherwise a *late start* (the machine woke it late).
-//! Preempted and late-start overruns are the machine's; compute overruns are the plant's. A
-//! host that stops a vCPU without reporting it (no steal time, as on the VMs this was built
-//! on) keeps both clocks running, so such stalls still count as compute.
+//! A step that took longer than a period on the CPU while the CPU ran slowly is *slowed*
+//! when a fixed probe run right after it ([`crate::timing::speed`]) reads below
+//! [`SLOWED_SPEED`] of the speed calibrated at start-up and the step's wall time at full speed
+//! (wall × speed) would have fitted in a period: a host that time-slices or clocks down the
+//! vCPU, without reporting steal time, leaves every clock in the guest running.
+//! Preempted, slowed and late-start overruns are the machine's; compute overruns are the
+//! plant's. A host stall shorter than a step (a few ms) that ends before the probe runs is
+//! not seen by it and still counts as compute.
 //! Missed ticks are skipped, or run back to back up to `max_burst` (`catch_up`). Overruns within
 //! the first `startup_grace_steps` are counted apart and never stop the run; after that the run
 //! stops after `stop_after_consecutive` in a row or `stop_after_total` in all (0 = never).
@@ -144,6 +149,10 @@ pub struct RunSettings {
     /// Set while the step thread works (from the end of its wait to the start of the next),
     /// cleared while it waits, with relaxed atomic stores only.
     pub busy: Option<Arc<AtomicBool>>,
+    /// Read after each realtime overrun (the CPU's current speed, [`crate::timing::speed`]):
+    /// an overrun that would have fitted at full speed is `slowed`, the machine's. `None`:
+    /// not measured.
+    pub speed_gauge: Option<Arc<dyn crate::timing::SpeedGauge>>,
 }
 
 impl RunSettings {
@@ -182,6 +191,7 @@ impl RunSettings {
             floor_lateness_us: Percentiles::default(),
             tick_origin_ns: None,
             busy: None,
+            speed_gauge: None,
         })
     }
 }
@@ -199,6 +209,10 @@ pub struct Counters {
     pub preempted_overruns: u64,
     /// Of `preempted_overruns`, those charged to the plant worker thread's lost CPU time.
     pub worker_preempted_overruns: u64,
+    /// Steps that took longer than a period on the CPU while the CPU ran so slowly
+    /// ([`RunSettings::speed_gauge`] below [`SLOWED_SPEED`]) that at full speed they would
+    /// have fitted: the machine's (see the module docs).
+    pub slowed_overruns: u64,
     /// Overruns within the start-up grace period (not in `overruns`).
     pub grace_overruns: u64,
     pub max_consecutive_overruns: u64,
@@ -242,6 +256,10 @@ const RING: usize = 1024;
 /// Overruns kept in [`RunReport::overrun_log`] (preallocated; later ones are only counted).
 pub const OVERRUN_LOG_CAPACITY: usize = 4096;
 
+/// Speed ([`crate::timing::SpeedGauge`]) below which an overrun that would have fitted at full
+/// speed counts as `slowed`: two thirds (a step at 60 % of dt overruns from 40 % slower on).
+pub const SLOWED_SPEED: f64 = 2.0 / 3.0;
+
 /// The class an overrun was given (module docs, "Overruns").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -249,6 +267,7 @@ pub enum OverrunClass {
     Compute,
     Preempted,
     WorkerPreempted,
+    Slowed,
     LateStart,
     Grace,
 }
@@ -259,6 +278,7 @@ impl OverrunClass {
             OverrunClass::Compute => "compute",
             OverrunClass::Preempted => "preempted",
             OverrunClass::WorkerPreempted => "worker_preempted",
+            OverrunClass::Slowed => "slowed",
             OverrunClass::LateStart => "late_start",
             OverrunClass::Grace => "grace",
         }
@@ -284,6 +304,8 @@ pub struct OverrunRecord {
     pub aero_solve_ns: u64,
     pub wake_ns: u64,
     pub structure_ns: u64,
+    /// The CPU's speed read right after the step (1 = full; 0: not measured).
+    pub cpu_speed: f64,
 }
 
 struct Loop<'a, P: Plant + ?Sized, C: Clock, L: Link> {
@@ -642,6 +664,8 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
                 let worker_cpu = worker_cpu_start
                     .zip(lp.plant.worker_cpu_ns())
                     .map(|(a, b)| b.saturating_sub(a));
+                // Only after an overrun: a step that kept its deadline pays nothing.
+                let speed = s.speed_gauge.as_ref().and_then(|g| g.speed());
                 let class;
                 if in_grace {
                     lp.c.grace_overruns += 1;
@@ -661,6 +685,11 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
                             lp.c.preempted_overruns += 1;
                             lp.c.worker_preempted_overruns += 1;
                             class = OverrunClass::WorkerPreempted;
+                        } else if speed.is_some_and(|v| {
+                            v < SLOWED_SPEED && (end - start) as f64 * v <= s.period_ns as f64
+                        }) {
+                            lp.c.slowed_overruns += 1;
+                            class = OverrunClass::Slowed;
                         } else {
                             lp.c.compute_overruns += 1;
                             class = OverrunClass::Compute;
@@ -682,6 +711,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
                         aero_solve_ns: st.aero_solve_ns,
                         wake_ns: st.wake_ns,
                         structure_ns: st.structure_ns,
+                        cpu_speed: speed.unwrap_or(0.0),
                     });
                 }
                 let behind = (end - next).div_ceil(s.period_ns);

@@ -33,6 +33,9 @@ pub struct Environment {
     /// CPUs the plant's own worker thread (`[aero] threads = 2`) was placed on: the helper
     /// CPUs, off the step thread's; empty when the plant has no worker or nothing was asked.
     pub plant_worker_cpu_affinity: Vec<usize>,
+    /// Calibrated best time of the CPU speedometer's probe on the step thread, µs
+    /// ([`crate::timing::speed`]; `None` when not calibrated: not realtime).
+    pub speed_probe_best_us: Option<f64>,
     /// The report thread polls its channel (it has CPUs apart from the step thread's) instead
     /// of being woken by the step thread ([`crate::timing::writer`]).
     pub report_thread_polls: bool,
@@ -345,6 +348,7 @@ impl Environment {
             step_thread_cpu_affinity: current_affinity(),
             helper_cpu_affinity: current_affinity(),
             plant_worker_cpu_affinity: Vec::new(),
+            speed_probe_best_us: None,
             report_thread_polls: false,
             sched_rt_runtime_us: read_trim("/proc/sys/kernel/sched_rt_runtime_us")
                 .parse()

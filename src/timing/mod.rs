@@ -16,12 +16,14 @@ pub mod clock;
 pub mod env;
 pub mod floor;
 pub mod histograms;
+pub mod speed;
 pub mod writer;
 
 pub use clock::{Clock, MockClock, MonotonicClock};
 pub use env::Environment;
 pub use floor::{timer_floor, ConcurrentFloor, ConcurrentFloorReport, FloorReport};
 pub use histograms::{Percentiles, Recorders};
+pub use speed::{CpuSpeedProbe, SpeedGauge};
 
 /// Errors of the timing area.
 #[derive(Debug, thiserror::Error)]
