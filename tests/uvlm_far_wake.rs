@@ -615,7 +615,7 @@ fn hale_free_wake_loads_with_a_coarse_far_wake() {
 /// (`aero.treecode=false`), issue 6's "loads by at most 0.1%". The tail crosses the wing's
 /// rolled-up wake twice a cycle, the hardest case for the expansion. Over the second plunge
 /// period, the largest CL difference of each surface as a fraction of its largest |CL|, for the
-/// default treecode (error-controlled acceptance on, `aero.treecode_tolerance` = 0.002) and
+/// default treecode (error-controlled acceptance on, `aero.treecode_tolerance` = 0.0005) and
 /// the plain Barnes–Hut walk (`aero.treecode_tolerance=0`); asserted within 0.1 %.
 /// Run: `cargo test --release --test uvlm_far_wake -- --ignored --nocapture`.
 #[test]

@@ -51,10 +51,15 @@
 //!   This is the idea of the error-based opening criteria of gravitational treecodes (Salmon &
 //!   Warren, *J. Comput. Phys.* 111, 1994, the `B_n` moment bound; GADGET-2's relative
 //!   criterion, Springel, *MNRAS* 364, 2005, §3.1, which uses the previous step's
-//!   acceleration as the scale). The bound is conservative, so τ is a tuning constant: with
-//!   [`DEFAULT_TOLERANCE`] = 2e-3 and [`DEFAULT_THETA_MAX`] = 0.6 the wake sheet's near-field
-//!   pairs fall by 39 % and its error goes from 4.1e-4 to 5.2e-4
-//!   (`error_controlled_acceptance_cuts_work_within_tolerance`).
+//!   acceleration as the scale). The bound is conservative, so τ is a tuning constant. With
+//!   [`DEFAULT_TOLERANCE`] = 5e-4 and [`DEFAULT_THETA_MAX`] = 0.6 the wake sheet's near-field
+//!   pairs fall by 18 % at an error of 3.8e-4 (4.1e-4 plain;
+//!   `error_controlled_acceptance_cuts_work_within_tolerance`), the free-wake HALE aircraft's
+//!   roll-up pairs by 36 %. At 2e-3 the sheet loses 39 % of its pairs at 5.2e-4, but the UVLM
+//!   benchmark's wake points after 20 free steps from the steady state then differ from the
+//!   direct sum's by 2.3e-3 of their roll-up displacement (8.7e-4 at 5e-4, 8.2e-4 plain;
+//!   `cargo bench --bench plant_step`, case c): errors that stay within 0.1 % per evaluation
+//!   add up over steps where every cell is weak, as in a sheet just released flat.
 //!
 //! # Precision
 //! Issue 6 allows f32 for far-field terms with f64 accumulation where results stay within
@@ -94,8 +99,8 @@
 //! (`cargo test --release --test treecode_accuracy -- --nocapture`).
 //! These are the plain walk's. With the error-controlled acceptance at its default (every
 //! accuracy test evaluates twice, the first evaluation's largest speed being the second's
-//! velocity scale, as in a stepping plant) the sheet's error is 5.2e-4 and the cloud's
-//! 1.5e-4.
+//! velocity scale, as in a stepping plant) the sheet's error is 3.8e-4 and the cloud's
+//! 8.4e-5.
 //!
 //! # Segments that do not belong in the tree
 //! A cell's radius is set by its longest segment, so one very long segment (the legs of a
@@ -150,7 +155,7 @@ pub const DEFAULT_THETA: f64 = 0.25;
 pub const DEFAULT_F32_THETA: f64 = 0.5;
 
 /// Default per-cell tolerance of the error-controlled acceptance ([`Treecode::set_error_tolerance`]).
-pub const DEFAULT_TOLERANCE: f64 = 2e-3;
+pub const DEFAULT_TOLERANCE: f64 = 5e-4;
 
 /// Default widest opening of the error-controlled acceptance ([`Treecode::set_error_tolerance`]).
 pub const DEFAULT_THETA_MAX: f64 = 0.6;
