@@ -26,7 +26,8 @@ pub trait SpeedGauge: Send + Sync + std::fmt::Debug {
     fn speed(&self) -> Option<f64>;
 }
 
-/// Rounds of the probe's multiply-add block: about 25 µs at full speed on AVX-512.
+/// Rounds of the probe's multiply-add block: 5.3 µs at full speed on the AVX-512 VM this was
+/// written on (`environment.speed_probe_best_us` in the server's report).
 pub const PROBE_ITERATIONS: u32 = 4_000;
 
 /// The fixed probe ([`SpeedGauge`]) with its calibrated best time.
