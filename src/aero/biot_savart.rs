@@ -700,18 +700,8 @@ fn unit_offset_simd<S: pulp::Simd>(
             simd.sub_f64s(by, ay),
             simd.sub_f64s(bz, az),
         );
-        let sq = |x: S::f64s, y: S::f64s, z: S::f64s| {
-            simd.mul_add_f64s(z, z, simd.mul_add_f64s(y, y, simd.mul_f64s(x, x)))
-        };
-        let n1 = fast::sqrt_f64s(simd, fast, sq(r1x, r1y, r1z));
-        let n2 = fast::sqrt_f64s(simd, fast, sq(r2x, r2y, r2z));
-        let dot = simd.mul_add_f64s(
-            r1z,
-            r2z,
-            simd.mul_add_f64s(r1y, r2y, simd.mul_f64s(r1x, r2x)),
-        );
-        let n12 = simd.mul_f64s(n1, n2);
-        let d = simd.mul_add_f64s(n12, simd.add_f64s(n12, dot), core);
+        let (n1, n2, _, d) =
+            crate::aero::simd::offset_terms(simd, fast, [r1x, r1y, r1z], [r2x, r2y, r2z], core);
         let ok = simd.greater_than_f64s(d, tiny);
         // A zero denominator is kept away from the division's estimate; its lane is zeroed.
         let d = simd.select_f64s(ok, d, simd.splat_f64s(1.0));

@@ -472,6 +472,34 @@ pub fn add_velocities(
     });
 }
 
+/// The offset-core law's shared pieces for lanes of `r1 = p − a`, `r2 = p − b`:
+/// `(|r1|, |r2|, |r1||r2|, |r1||r2| (|r1||r2| + r1·r2) + core)`, the last the denominator of the
+/// Katz & Plotkin form with van Garrel's offset core (`biot_savart::kernel`). One sequence of
+/// operations for the target-lane kernel here and the influence matrix's segment-lane kernel
+/// (`biot_savart::unit_velocities`), so that both round alike.
+#[inline(always)]
+pub(crate) fn offset_terms<S: Simd>(
+    simd: S,
+    fast: Option<fast::Token>,
+    [r1x, r1y, r1z]: [S::f64s; 3],
+    [r2x, r2y, r2z]: [S::f64s; 3],
+    core: S::f64s,
+) -> (S::f64s, S::f64s, S::f64s, S::f64s) {
+    let sq = |x: S::f64s, y: S::f64s, z: S::f64s| {
+        simd.mul_add_f64s(z, z, simd.mul_add_f64s(y, y, simd.mul_f64s(x, x)))
+    };
+    let r1 = fast::sqrt_f64s(simd, fast, sq(r1x, r1y, r1z));
+    let r2 = fast::sqrt_f64s(simd, fast, sq(r2x, r2y, r2z));
+    let dot = simd.mul_add_f64s(
+        r1z,
+        r2z,
+        simd.mul_add_f64s(r1y, r2y, simd.mul_f64s(r1x, r2x)),
+    );
+    let r1r2 = simd.mul_f64s(r1, r2);
+    let denom = simd.mul_add_f64s(r1r2, simd.add_f64s(r1r2, dot), core);
+    (r1, r2, r1r2, denom)
+}
+
 /// The lane-parallel f64 kernel, generic over the instruction set: adds `scale ×` (4π × velocity)
 /// of all `segments` at the targets with indices in `range` (into the target and output slices),
 /// with the offset-core term `core`. Inlined into the caller's dispatched function (the treecode calls it with
@@ -526,25 +554,8 @@ pub(crate) fn add_velocities_simd<S: Simd>(
             let r2x = simd.sub_f64s(px, simd.splat_f64s(bx));
             let r2y = simd.sub_f64s(py, simd.splat_f64s(by));
             let r2z = simd.sub_f64s(pz, simd.splat_f64s(bz));
-            let r1sq = simd.mul_add_f64s(
-                r1z,
-                r1z,
-                simd.mul_add_f64s(r1y, r1y, simd.mul_f64s(r1x, r1x)),
-            );
-            let r2sq = simd.mul_add_f64s(
-                r2z,
-                r2z,
-                simd.mul_add_f64s(r2y, r2y, simd.mul_f64s(r2x, r2x)),
-            );
-            let r1 = fast::sqrt_f64s(simd, fast, r1sq);
-            let r2 = fast::sqrt_f64s(simd, fast, r2sq);
-            let dot = simd.mul_add_f64s(
-                r1z,
-                r2z,
-                simd.mul_add_f64s(r1y, r2y, simd.mul_f64s(r1x, r2x)),
-            );
-            let r1r2 = simd.mul_f64s(r1, r2);
-            let denom = simd.mul_add_f64s(r1r2, simd.add_f64s(r1r2, dot), core);
+            let (r1, r2, r1r2, denom) =
+                offset_terms(simd, fast, [r1x, r1y, r1z], [r2x, r2y, r2z], core);
             let num = simd.mul_f64s(simd.splat_f64s(gamma[k]), simd.add_f64s(r1, r2));
             let f = fast::div_f64s(simd, fast, num, denom);
             let cut = simd.mul_f64s(simd.mul_f64s(r1r2, r1r2), degenerate);
