@@ -19,7 +19,8 @@
 //! timed steps per case (default 2000 for (a) and (b), at most 300 for (c));
 //! `PLANT_STEP_CASES=a` (any of `abc`; `B` is (b') alone) runs only those cases; `PLANT_STEP_A_SET=key=value,...`
 //! adds `--set`-style overrides to case (a) (e.g. `aero.threads=1`); `PLANT_STEP_DUMP=FILE` writes
-//! every timed step of the coupled cases (total and per stage, ms) to FILE (the last case run).
+//! every timed step of the coupled cases (total and per stage, ms) to FILE (the last case run);
+//! `PLANT_STEP_HOG=CPU` runs a competing busy thread on that CPU throughout.
 
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
@@ -99,6 +100,7 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
     let (mut aero_ns, mut struct_ns, mut wake_ns) = (0u64, 0u64, 0u64);
     let mut per_step = Vec::with_capacity(steps);
     let cpu0 = process_cpu_s();
+    let takeovers0 = plant.uvlm().worker_takeovers().unwrap_or(0);
     for k in 0..steps {
         let t0 = Instant::now();
         if let Err(e) = plant.step(&inputs, &mut out) {
@@ -124,14 +126,16 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
     }
     let cpu_ms = (process_cpu_s() - cpu0) / steps as f64 * 1e3;
     let u = plant.uvlm();
+    let takeovers = u.worker_takeovers().unwrap_or(0) - takeovers0;
     println!(
-        "{name}: built in {build_s:.2} s; wake rows {:?}; treecode {}, threads {}; mean aero solve {:.3} ms, wake {:.3} ms, structure {:.3} ms; CPU {cpu_ms:.3} ms/step (all threads); solver {:?}",
+        "{name}: built in {build_s:.2} s; wake rows {:?}; treecode {}, threads {}; mean aero solve {:.3} ms, wake {:.3} ms, structure {:.3} ms; CPU {cpu_ms:.3} ms/step (all threads); worker jobs taken back {:.2}/step; solver {:?}",
         (0..u.surface_count()).map(|s| u.wake_rows(s)).collect::<Vec<_>>(),
         u.treecode_active(),
         u.threads(),
         aero_ns as f64 / steps as f64 * 1e-6,
         wake_ns as f64 / steps as f64 * 1e-6,
         struct_ns as f64 / steps as f64 * 1e-6,
+        takeovers as f64 / steps as f64,
         u.solver_stats()
     );
     let (roll, colloc) = u.treecode_stats();
@@ -265,6 +269,44 @@ fn uvlm_bench(steps: usize) {
     );
 }
 
+/// A busy thread pinned to one CPU until dropped.
+struct Hog(
+    std::sync::Arc<std::sync::atomic::AtomicBool>,
+    Option<std::thread::JoinHandle<()>>,
+);
+
+impl Hog {
+    fn start(cpu: usize) -> Self {
+        let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let s = stop.clone();
+        let h = std::thread::spawn(move || {
+            // SAFETY: an all-zero cpu_set_t is a valid empty set; CPU_SET stays within it
+            // (checked bound); the call affects only this thread.
+            unsafe {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                if cpu < libc::CPU_SETSIZE as usize {
+                    libc::CPU_SET(cpu, &mut set);
+                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+                }
+            }
+            while !s.load(std::sync::atomic::Ordering::Relaxed) {
+                std::hint::spin_loop();
+            }
+        });
+        println!("plant_step: a busy thread competes on CPU {cpu}");
+        Self(stop, Some(h))
+    }
+}
+
+impl Drop for Hog {
+    fn drop(&mut self) {
+        self.0.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(h) = self.1.take() {
+            let _ = h.join();
+        }
+    }
+}
+
 fn main() {
     // `cargo bench` passes `--bench`; nothing else is read from the command line.
     let steps = steps_env(2000);
@@ -276,6 +318,13 @@ fn main() {
     // `PLANT_STEP_CASES=ab` runs only the cases named (default: all three).
     let cases = std::env::var("PLANT_STEP_CASES").unwrap_or_else(|_| "abc".into());
     let want = |c: char| cases.contains(c);
+    // `PLANT_STEP_HOG=CPU`: a competing busy thread pinned to that CPU for the whole run (the
+    // load a second process puts on one core), to see how the two-thread step copes with one
+    // thread getting only part of a CPU.
+    let _hog = std::env::var("PLANT_STEP_HOG")
+        .ok()
+        .and_then(|c| c.parse::<usize>().ok())
+        .map(Hog::start);
     if want('a') {
         coupled(
             "(a) HALE aircraft, free wake (config)",

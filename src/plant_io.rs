@@ -209,6 +209,13 @@ pub trait Plant {
         None
     }
 
+    /// Pieces of work the step thread took back from the plant's worker because the worker
+    /// had not started them when the step thread was done with its own (`None`: no workers):
+    /// how often the second thread was late, for the reports.
+    fn worker_takeovers(&self) -> Option<u64> {
+        None
+    }
+
     /// How long the plant's worker threads keep spinning between jobs before they sleep (the
     /// server passes its period, so that they do not go idle between steps). The default has
     /// no workers and ignores it.

@@ -24,8 +24,9 @@ fn bits(a: &[Vec<f64>; 3]) -> Vec<u64> {
         .collect()
 }
 
-/// 1 thread is the reference; 2, 3 and 5 threads and the `split_outputs_two` path (the
-/// allocation-free one for persistent workers) must reproduce its bits exactly.
+/// 1 thread is the reference; 2, 3 and 5 threads, the `split_outputs_two` path and the
+/// `evaluate_shared` path (the allocation-free ones for persistent workers) must reproduce its
+/// bits exactly.
 #[test]
 fn velocities_bit_identical_for_any_thread_count() {
     let wake = SyntheticWake::rolled_up(60, 32, 8.0, 0.125);
@@ -61,6 +62,50 @@ fn velocities_bit_identical_for_any_thread_count() {
         w: &mut w,
     });
     assert_eq!(bits(&[u, v, w]), reference, "split_outputs_two path");
+
+    // Chunks claimed as they go (`evaluate_shared`): on this thread alone, on two threads,
+    // and with the second thread made slow (it then claims fewer chunks): the same bits and
+    // the same work counts every time.
+    let mut counts = None;
+    for mode in ["one thread", "two threads", "slow second thread"] {
+        tc.prepare_targets(&wake.corners(), n).expect("prepare");
+        let mut share = |job: &(dyn Fn() + Sync)| match mode {
+            "one thread" => job(),
+            _ => std::thread::scope(|s| {
+                s.spawn(|| {
+                    if mode == "slow second thread" {
+                        std::thread::sleep(std::time::Duration::from_millis(5));
+                    }
+                    job()
+                });
+                job();
+            }),
+        };
+        let stats = tc
+            .evaluate_shared(DEFAULT_THETA, 0.025, &mut share)
+            .expect("evaluate_shared");
+        let (mut u, mut v, mut w) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+        tc.finish(&mut VelocitySlicesMut {
+            u: &mut u,
+            v: &mut v,
+            w: &mut w,
+        });
+        assert_eq!(bits(&[u, v, w]), reference, "evaluate_shared, {mode}");
+        assert!(stats.near_pairs + stats.near_pairs_f32 > 0, "{mode}: no work");
+        let c = (stats.near_pairs, stats.near_pairs_f32, stats.far_evaluations);
+        assert_eq!(*counts.get_or_insert(c), c, "work counts, {mode}");
+    }
+    // A `share` that never runs the job: `evaluate_shared` does all of it itself.
+    tc.prepare_targets(&wake.corners(), n).expect("prepare");
+    tc.evaluate_shared(DEFAULT_THETA, 0.025, &mut |_: &(dyn Fn() + Sync)| {})
+        .expect("evaluate_shared");
+    let (mut u, mut v, mut w) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    tc.finish(&mut VelocitySlicesMut {
+        u: &mut u,
+        v: &mut v,
+        w: &mut w,
+    });
+    assert_eq!(bits(&[u, v, w]), reference, "evaluate_shared, share skipped");
 
     // Rebuilding from the same input reproduces the same bits (determinism across steps).
     tc.build(&segs.as_slices()).expect("rebuild");

@@ -26,6 +26,7 @@
 //! configured), coefficients over `q S` and `q S c` with `q = ½ ρ |freestream|²`.
 
 use super::lattice::{add, cross, scale, sub, P3};
+use super::wake::{piece, share, Claims, SHARE_PIECES};
 use super::{AeroStage, AeroStepError, FlowState, SurfaceLoads, Uvlm};
 use nalgebra::Vector3;
 
@@ -67,13 +68,19 @@ impl Uvlm {
                 let o = faer::MatMut::from_column_major_slice_mut(out, n, 1);
                 faer::linalg::matmul::matmul(o, faer::Accum::Replace, a, g, 1.0, faer::Par::Seq);
             };
-            let r0 = 3 * k.div_ceil(2);
-            let (o0, o1) = out.split_at_mut(r0);
-            super::wake::fork_join(
-                self.accel.pair_mut().filter(|_| k >= 32),
-                || rows(r0, o1),
-                || rows(0, o0),
-            );
+            // Row blocks claimed by both threads as they go (`wake::share`).
+            let mut rest = &mut out[..3 * k];
+            let blocks = Claims::new(std::array::from_fn::<_, SHARE_PIECES, _>(|c| {
+                let (first, len) = piece(3 * k, c, 1);
+                let (o, r) = std::mem::take(&mut rest).split_at_mut(len);
+                rest = r;
+                (len > 0).then_some((first, o))
+            }));
+            share(self.accel.pair_mut().filter(|_| k >= 32), &|| {
+                while let Some((first, o)) = blocks.claim() {
+                    rows(first, o);
+                }
+            });
         }
         let gamma = &self.gamma;
         for (si, s) in self.surfaces.iter_mut().enumerate() {

@@ -785,6 +785,11 @@ impl Uvlm {
     pub fn worker_cpu_ns(&self) -> Option<u64> {
         self.accel.pair().and_then(|p| p.cpu_ns())
     }
+    /// Jobs the step thread took back from its second thread because that one had not started
+    /// them when the step thread was done with its own part (`None` on one thread).
+    pub fn worker_takeovers(&self) -> Option<u64> {
+        self.accel.pair().map(|p| p.takeovers())
+    }
     /// How long the step's second thread spins after a job before it parks (default 2 ms;
     /// the real-time server sets its period). No effect on one thread.
     pub fn set_worker_spin(&mut self, spin: std::time::Duration) {

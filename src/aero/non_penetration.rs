@@ -22,6 +22,7 @@
 
 use super::biot_savart;
 use super::lattice::{dot, norm, sub, P3};
+use super::wake::{piece, share, Claims, SHARE_PIECES};
 use super::{AeroError, AeroStage, AeroStepError, BoundSegment, FlowState, Uvlm};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::lu::partial_pivoting::{factor, solve};
@@ -644,18 +645,32 @@ impl Uvlm {
             full_clearance: !sv.clearance_checked,
             k,
         };
+        // Row blocks claimed by both threads as they go (`wake::share`), each thread with its
+        // own row scratch.
         let [scratch_main, scratch_worker] = &mut sv.scratch;
-        let k0 = k.div_ceil(2);
-        let (aic0, aic1) = sv.aic.split_at_mut(k0 * k);
-        let (bv0, bv1) = sv.bound_velocity.split_at_mut(k0 * 3 * k);
-        let (mut main_result, mut worker_result) = (Ok(()), Ok(()));
-        super::wake::fork_join(
-            self.accel.pair_mut().filter(|_| k >= 32),
-            || worker_result = assemble_rows(&input, k0..k, aic1, bv1, scratch_worker),
-            || main_result = assemble_rows(&input, 0..k0, aic0, bv0, scratch_main),
-        );
-        let result = main_result.and(worker_result);
-        if let Err(kg) = result {
+        let scratch = Claims::new([Some(scratch_main), Some(scratch_worker)]);
+        let (mut aic, mut bv) = (&mut sv.aic[..k * k], &mut sv.bound_velocity[..3 * k * k]);
+        let blocks = Claims::new(std::array::from_fn::<_, SHARE_PIECES, _>(|c| {
+            let (first, len) = piece(k, c, 1);
+            let (a, ra) = std::mem::take(&mut aic).split_at_mut(len * k);
+            let (b, rb) = std::mem::take(&mut bv).split_at_mut(len * 3 * k);
+            (aic, bv) = (ra, rb);
+            (len > 0).then(|| (first..first + len, a, b))
+        }));
+        // The lowest ring index on a bound segment, if any (the same whichever thread met it).
+        let bad_ring = std::sync::atomic::AtomicUsize::new(usize::MAX);
+        share(self.accel.pair_mut().filter(|_| k >= 32), &|| {
+            // At most two threads run this, and there are two scratches.
+            let Some(sc) = scratch.claim() else { return };
+            while let Some((rows, a, b)) = blocks.claim() {
+                if let Err(kg) = assemble_rows(&input, rows, a, b, sc) {
+                    bad_ring.fetch_min(kg, std::sync::atomic::Ordering::Relaxed);
+                }
+            }
+        });
+        let bad_ring = bad_ring.into_inner();
+        if bad_ring != usize::MAX {
+            let kg = bad_ring;
             let (surface, panel) = self.locate_ring(kg);
             return Err(AeroStepError::CollocationOnSegment { surface, panel });
         }

@@ -1837,6 +1837,117 @@ impl Treecode {
     }
 }
 
+/// Runs one closure on every thread the caller has (its own included) and returns when each
+/// has finished with it; a thread that has not started it by then may skip it
+/// ([`Treecode::evaluate_shared`]). The one-thread form just calls it.
+pub type Share<'f> = dyn FnMut(&(dyn Fn() + Sync)) + 'f;
+
+/// Target chunks of [`Treecode::evaluate_shared`]: each about 1/16 of the targets, so that a
+/// thread that falls behind (a vCPU the host has paused, or one running slowly) holds up the
+/// others by at most one chunk's work (0.1–0.2 ms on the free-wake HALE aircraft's roll-up)
+/// instead of a half.
+pub const SHARED_CHUNKS: usize = 16;
+
+/// The tree-order outputs of [`Treecode::evaluate_shared`], written through raw pointers by
+/// whichever thread claims a chunk.
+struct SharedOutputs {
+    u: *mut f64,
+    v: *mut f64,
+    w: *mut f64,
+    len: usize,
+}
+
+// SAFETY: the pointers come from the treecode's output buffers, borrowed mutably for the whole
+// of `evaluate_shared`; threads write only the target ranges of the chunks they claim, and the
+// claims (one `fetch_add` each) hand every chunk, hence every range, to exactly one thread.
+unsafe impl Sync for SharedOutputs {}
+
+impl SharedOutputs {
+    /// The three outputs' slices `start..start + n`.
+    ///
+    /// # Safety
+    /// The range must lie within the outputs and no other live slice may overlap it.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn range(&self, start: usize, n: usize) -> (&mut [f64], &mut [f64], &mut [f64]) {
+        debug_assert!(start + n <= self.len);
+        // SAFETY: by the caller's contract.
+        unsafe {
+            (
+                core::slice::from_raw_parts_mut(self.u.add(start), n),
+                core::slice::from_raw_parts_mut(self.v.add(start), n),
+                core::slice::from_raw_parts_mut(self.w.add(start), n),
+            )
+        }
+    }
+}
+
+impl Treecode {
+    /// Evaluates the prepared targets ([`Treecode::prepare_targets_forked`]) in
+    /// [`SHARED_CHUNKS`] contiguous runs of target leaves that the threads behind `share` claim
+    /// one at a time, then leaves the result for [`Treecode::finish`]. A thread takes the next
+    /// chunk when it is done with its last, so the work follows the speed each thread actually
+    /// gets: on a virtual machine one vCPU is often slowed or paused for milliseconds while the
+    /// other runs on, and a fixed split into halves waits for the slow one. Each target's sum is
+    /// its leaf's walk whichever thread runs it, so the result is bit-identical to
+    /// [`Treecode::velocities`] for any thread count and any claim order; the work counts are
+    /// summed per chunk and so are the same too.
+    pub fn evaluate_shared(
+        &mut self,
+        theta: f64,
+        core_radius_m: f64,
+        share: &mut Share<'_>,
+    ) -> Result<TreecodeStats, TreecodeError> {
+        use core::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+        check_knobs(theta, core_radius_m)?;
+        if !self.src.built {
+            return Err(TreecodeError::NotBuilt);
+        }
+        let knobs = Knobs::new(theta, self.f32_theta, self.f32_far, self.error_control());
+        let arch = self.arch;
+        let (src, tgt) = (&self.src, &self.tgt);
+        let n = tgt.pts[0].len();
+        let [ou, ov, ow] = &mut self.out_sorted;
+        let out = SharedOutputs {
+            u: ou.as_mut_ptr(),
+            v: ov.as_mut_ptr(),
+            w: ow.as_mut_ptr(),
+            len: n.min(ou.len()).min(ov.len()).min(ow.len()),
+        };
+        let next = AtomicUsize::new(0);
+        let counts = [const { AtomicU64::new(0) }; 3];
+        let job = || loop {
+            let c = next.fetch_add(1, Ordering::Relaxed);
+            if c >= SHARED_CHUNKS {
+                return;
+            }
+            let leaves = part_leaves(tgt, c, SHARED_CHUNKS);
+            if leaves.is_empty() {
+                continue;
+            }
+            let start = tgt.nodes[tgt.leaves[leaves.start] as usize].start as usize;
+            let n_t = targets_in(tgt, &leaves);
+            assert!(start + n_t <= out.len, "treecode chunk beyond its output");
+            // SAFETY: `start..start + n_t` lies within the outputs (asserted) and is this
+            // chunk's alone: `part_leaves` gives disjoint leaf runs, hence disjoint target
+            // ranges, and chunk `c` was claimed by this thread only (see `SharedOutputs`).
+            let (u, v, w) = unsafe { out.range(start, n_t) };
+            let st = evaluate_range(arch, src, tgt, leaves, knobs, core_radius_m, u, v, w);
+            counts[0].fetch_add(st.near_pairs, Ordering::Relaxed);
+            counts[1].fetch_add(st.near_pairs_f32, Ordering::Relaxed);
+            counts[2].fetch_add(st.far_evaluations, Ordering::Relaxed);
+        };
+        share(&job);
+        // Every chunk is claimed by now if `share` ran `job` here; if it did not, this run
+        // does the rest (one `fetch_add` when nothing is left).
+        job();
+        Ok(TreecodeStats {
+            near_pairs: counts[0].load(Ordering::Relaxed),
+            near_pairs_f32: counts[1].load(Ordering::Relaxed),
+            far_evaluations: counts[2].load(Ordering::Relaxed),
+        })
+    }
+}
+
 /// Output slices of one part (contiguous, in tree order) for [`TreecodeView::evaluate_part`].
 #[derive(Debug)]
 pub struct PartOutput<'a> {

@@ -749,6 +749,61 @@ fn split_point(n: usize) -> usize {
     (n.div_ceil(2).div_ceil(8) * 8).min(n)
 }
 
+/// Pieces of work prepared up front (disjoint output slices with their inputs) that the
+/// threads of [`share`] claim one at a time: each piece goes to exactly one thread, whichever
+/// asks first. Lives on the stack for one parallel section; nothing is allocated.
+pub(crate) struct Claims<T, const K: usize> {
+    next: std::sync::atomic::AtomicUsize,
+    items: [UnsafeCell<Option<T>>; K],
+}
+
+// SAFETY: `claim` hands item `i` out only to the thread whose `fetch_add` returned `i`, and
+// each index is returned once, so no item is reached by two threads; the items move to the
+// claiming thread, hence `T: Send`.
+unsafe impl<T: Send, const K: usize> Sync for Claims<T, K> {}
+
+impl<T, const K: usize> Claims<T, K> {
+    pub(crate) fn new(items: [Option<T>; K]) -> Self {
+        Self {
+            next: std::sync::atomic::AtomicUsize::new(0),
+            items: items.map(UnsafeCell::new),
+        }
+    }
+    /// The next unclaimed piece (empty slots are skipped), `None` when all are taken.
+    pub(crate) fn claim(&self) -> Option<T> {
+        loop {
+            let i = self.next.fetch_add(1, Ordering::Relaxed);
+            let cell = self.items.get(i)?;
+            // SAFETY: index `i` came from this `fetch_add` alone (see the `Sync` impl).
+            if let Some(t) = unsafe { (*cell.get()).take() } {
+                return Some(t);
+            }
+        }
+    }
+}
+
+/// Runs `job` on both threads of `pair` at once ([`WorkerPair::run_shared`]), or here alone
+/// without one. `job` claims its work from [`Claims`] until none is left, so the split follows
+/// the speed each thread gets and the result does not depend on it.
+pub(crate) fn share(pair: Option<&mut WorkerPair>, job: &(dyn Fn() + Sync)) {
+    match pair {
+        Some(pair) => pair.run_shared(job),
+        None => job(),
+    }
+}
+
+/// Pieces of [`share`]d sections: enough that a thread that falls behind (a paused or slowed
+/// vCPU) holds the other up by at most about an eighth of the section.
+pub(crate) const SHARE_PIECES: usize = 8;
+
+/// `(first, len)` of piece `c` of [`SHARE_PIECES`] over `n` items, lengths a multiple of
+/// `align` (but the last), empty pieces at the end when `n` is small.
+pub(crate) fn piece(n: usize, c: usize, align: usize) -> (usize, usize) {
+    let per = n.div_ceil(SHARE_PIECES).div_ceil(align) * align;
+    let first = (c * per).min(n);
+    (first, per.min(n - first))
+}
+
 /// `out[k] += v(points[k])` from `segs` (direct sum), on one or two threads. Each point's sum
 /// is the same arithmetic whichever thread runs it, so the result is bit-identical.
 fn add_velocities_split(
@@ -759,14 +814,19 @@ fn add_velocities_split(
     cutoff_m: Option<f64>,
     out: &mut [P3],
 ) {
-    let k = split_point(points.len());
-    let (p0, p1) = points.split_at(k);
-    let (o0, o1) = out.split_at_mut(k);
-    fork_join(
-        pair.filter(|_| points.len() >= 16),
-        || biot_savart::add_velocities(model, segs, p1, cutoff_m, o1),
-        || biot_savart::add_velocities(model, segs, p0, cutoff_m, o0),
-    );
+    let n = points.len();
+    let mut rest = out;
+    let pieces = Claims::new(std::array::from_fn::<_, SHARE_PIECES, _>(|c| {
+        let (first, len) = piece(n, c, 8);
+        let (o, r) = std::mem::take(&mut rest).split_at_mut(len);
+        rest = r;
+        (len > 0).then(|| (&points[first..first + len], o))
+    }));
+    share(pair.filter(|_| n >= 16), &|| {
+        while let Some((p, o)) = pieces.claim() {
+            biot_savart::add_velocities(model, segs, p, cutoff_m, o);
+        }
+    });
 }
 
 /// `out[k] += v(points[k])` from `segs` through the treecode (Barnes–Hut, quadrupole
@@ -838,23 +898,13 @@ fn add_tree_velocities(
                     .prepare_targets_forked(&targets, np, &mut fork)
                     .map_err(AeroStepError::Treecode)?;
             }
-            let mut r0: Result<TreecodeStats, _> = Ok(TreecodeStats::default());
-            let mut r1: Result<TreecodeStats, _> = Ok(TreecodeStats::default());
-            {
-                let (view, part0, part1) = tw.tc.split_outputs_two();
-                let mut part1 = Some(part1);
-                let r1 = &mut r1;
-                let mut job = || {
-                    if let Some(p) = part1.take() {
-                        *r1 = view.evaluate_part(1, 2, theta, rc, p);
-                    }
-                };
-                pair.run(&mut job, || {
-                    r0 = view.evaluate_part(0, 2, theta, rc, part0);
-                });
-            }
-            tw.stats += r0.map_err(AeroStepError::Treecode)?;
-            tw.stats += r1.map_err(AeroStepError::Treecode)?;
+            // Chunks of targets claimed by both threads as they go (see
+            // `Treecode::evaluate_shared`): the slower thread, whichever it is, does less.
+            let mut share = |job: &(dyn Fn() + Sync)| pair.run_shared(job);
+            tw.stats += tw
+                .tc
+                .evaluate_shared(theta, rc, &mut share)
+                .map_err(AeroStepError::Treecode)?;
             tw.tc.finish(&mut out);
         }
     }
@@ -894,9 +944,12 @@ fn add_leg_velocities_to(
 }
 
 const IDLE: u8 = 0;
+/// A job is published and no thread has claimed it yet.
 const JOB: u8 = 1;
 const DONE: u8 = 2;
 const QUIT: u8 = 3;
+/// The worker has claimed the published job (`JOB → RUNNING`) and runs it.
+const RUNNING: u8 = 4;
 
 /// A job handed to the worker: a type-erased pointer to the caller's closure, valid while
 /// [`WorkerPair::run`] waits for it.
@@ -906,6 +959,8 @@ struct JobPtr(*mut (dyn FnMut() + Send + 'static));
 struct PairShared {
     state: AtomicU8,
     panicked: AtomicBool,
+    /// Jobs the caller withdrew before the worker claimed them ([`WorkerPair::takeovers`]).
+    takeovers: AtomicU64,
     /// How long the worker spins after a job before it parks, ns ([`SPIN_BEFORE_PARK`] until
     /// [`WorkerPair::set_spin`]).
     spin_ns: AtomicU64,
@@ -915,9 +970,10 @@ struct PairShared {
 }
 
 // SAFETY: `job` is written only by the caller while the state is IDLE (the worker does not read
-// it then) and read only by the worker while the state is JOB (the caller does not touch it
-// until the state is DONE); the Release/Acquire state transitions order the accesses. The
-// closure behind the pointer is `Send`.
+// it then) and read only by the worker after its compare-exchange JOB → RUNNING succeeded (the
+// caller does not touch it again until the state is DONE; a caller that withdraws the job
+// moves JOB → IDLE first, after which the worker's claim fails); the Release/Acquire state
+// transitions order the accesses. The closure behind the pointer is `Send`.
 unsafe impl Sync for PairShared {}
 unsafe impl Send for PairShared {}
 
@@ -940,6 +996,7 @@ impl WorkerPair {
         let shared = Arc::new(PairShared {
             state: AtomicU8::new(IDLE),
             panicked: AtomicBool::new(false),
+            takeovers: AtomicU64::new(0),
             spin_ns: AtomicU64::new(SPIN_BEFORE_PARK.as_nanos() as u64),
             job: UnsafeCell::new(None),
             worker_unparker: worker_parker.unparker().clone(),
@@ -968,7 +1025,8 @@ impl WorkerPair {
         // starts (its handle and thread-local bookkeeping), and without this that start-up can
         // fall into the first steps (the counting-allocator test caught one allocation there
         // with `threads = 2`).
-        pair.run(&mut || {}, || {});
+        // (Not withdrawable: the worker itself must run it.)
+        pair.publish_and(&mut || {}, || {}, false);
         pair
     }
 
@@ -1031,11 +1089,43 @@ impl WorkerPair {
 
     /// Runs `job` on the worker and `mine` on the calling thread at once; returns when both are
     /// done. Without a worker thread (it failed to start) both run here, one after the other.
+    /// When `mine` is done before the worker has even started `job` (its vCPU paused or not yet
+    /// woken), this thread takes the job back and runs it itself: the worker would finish it
+    /// later still.
     fn run(&mut self, job: &mut (dyn FnMut() + Send), mine: impl FnOnce()) {
+        if self.publish_and(job, mine, true) {
+            job();
+        }
+    }
+
+    /// Runs `job` on both threads at once (the work inside is claimed piece by piece, as in
+    /// [`Treecode::evaluate_shared`]); returns when this thread's run is done and the worker has
+    /// either finished its run or not started it (then it never will: the job is taken back).
+    /// So a worker that the host has paused holds the caller up by at most the piece it was in.
+    fn run_shared(&mut self, job: &(dyn Fn() + Sync)) {
+        let mut on_worker = || job();
+        self.publish_and(&mut on_worker, || job(), true);
+    }
+
+    /// Jobs taken back from the worker because it had not started them when the caller was
+    /// done with its own part (diagnostics: how often the second thread was late).
+    pub(crate) fn takeovers(&self) -> u64 {
+        self.shared.takeovers.load(Ordering::Relaxed)
+    }
+
+    /// Publishes `job` to the worker, runs `mine`, then either waits until the worker has run
+    /// `job` or, if the worker has not claimed it yet and `withdrawable`, withdraws it. Returns
+    /// whether `job` was withdrawn (it has not run then). Without a worker thread only `mine`
+    /// runs, and `job` is reported withdrawn.
+    fn publish_and(
+        &mut self,
+        job: &mut (dyn FnMut() + Send),
+        mine: impl FnOnce(),
+        withdrawable: bool,
+    ) -> bool {
         if self.handle.is_none() {
             mine();
-            job();
-            return;
+            return true;
         }
         let ptr: *mut (dyn FnMut() + Send + '_) = job;
         // SAFETY: only the lifetime is erased; the guard below waits for the worker to finish
@@ -1046,28 +1136,66 @@ impl WorkerPair {
         unsafe { *self.shared.job.get() = Some(JobPtr(ptr)) };
         self.shared.state.store(JOB, Ordering::Release);
         self.shared.worker_unparker.unpark();
-        struct Wait<'a>(&'a PairShared, &'a Parker);
-        impl Drop for Wait<'_> {
-            fn drop(&mut self) {
+        // Finishes on return and on unwinding alike: the closure behind the slot must be out of
+        // the worker's hands before this frame's borrow of it ends.
+        struct Wait<'a> {
+            sh: &'a PairShared,
+            parker: &'a Parker,
+            withdrawable: bool,
+            finished: bool,
+        }
+        impl Wait<'_> {
+            /// Withdraws the job if the worker has not claimed it (returns true), else waits
+            /// until the worker is done with it.
+            fn finish(&mut self) -> bool {
+                self.finished = true;
+                let sh = self.sh;
+                if self.withdrawable
+                    && sh
+                        .state
+                        .compare_exchange(JOB, IDLE, Ordering::AcqRel, Ordering::Acquire)
+                        .is_ok()
+                {
+                    // The worker claims only from JOB, so it never reads the slot now.
+                    // SAFETY: state is IDLE (see `PairShared`).
+                    unsafe { *sh.job.get() = None };
+                    sh.takeovers.fetch_add(1, Ordering::Relaxed);
+                    return true;
+                }
                 let t0 = std::time::Instant::now();
-                while self.0.state.load(Ordering::Acquire) != DONE {
+                while sh.state.load(Ordering::Acquire) != DONE {
                     if t0.elapsed() > SPIN_BEFORE_PARK {
-                        self.1.park_timeout(std::time::Duration::from_millis(1));
+                        self.parker
+                            .park_timeout(std::time::Duration::from_millis(1));
                     } else {
                         std::hint::spin_loop();
                     }
                 }
-                self.0.state.store(IDLE, Ordering::Release);
+                sh.state.store(IDLE, Ordering::Release);
+                false
             }
         }
-        {
-            let _wait = Wait(&self.shared, &self.caller_parker);
-            mine();
+        impl Drop for Wait<'_> {
+            fn drop(&mut self) {
+                if !self.finished {
+                    self.finish();
+                }
+            }
         }
+        let mut wait = Wait {
+            sh: &self.shared,
+            parker: &self.caller_parker,
+            withdrawable,
+            finished: false,
+        };
+        mine();
+        let withdrawn = wait.finish();
+        drop(wait);
         if self.shared.panicked.swap(false, Ordering::AcqRel) {
             // A panic in the worker's part is a bug of this module; pass it on.
             panic!("aero worker thread panicked");
         }
+        withdrawn
     }
 }
 
@@ -1117,7 +1245,16 @@ fn worker_loop(sh: &PairShared, parker: &Parker) {
     loop {
         match sh.state.load(Ordering::Acquire) {
             JOB => {
-                // SAFETY: state is JOB: the caller published the slot and waits (see `PairShared`).
+                // Claim the job; the caller may have withdrawn it meanwhile (then it is IDLE).
+                if sh
+                    .state
+                    .compare_exchange(JOB, RUNNING, Ordering::AcqRel, Ordering::Acquire)
+                    .is_err()
+                {
+                    continue;
+                }
+                // SAFETY: state is RUNNING: the caller published the slot and waits for DONE
+                // (see `PairShared`).
                 let job = unsafe { (*sh.job.get()).take() };
                 if let Some(JobPtr(f)) = job {
                     // SAFETY: the closure outlives this call (the caller waits for DONE).
@@ -1152,6 +1289,77 @@ impl Drop for WorkerPair {
             self.shared.state.store(QUIT, Ordering::Release);
             self.shared.worker_unparker.unpark();
             let _ = h.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::AtomicUsize;
+
+    /// Every piece goes to exactly one thread, whichever threads run the job.
+    #[test]
+    fn shared_pieces_are_each_claimed_once() {
+        let mut pair = WorkerPair::new();
+        for round in 0..300 {
+            let hits = [const { AtomicUsize::new(0) }; SHARE_PIECES];
+            let mut out = [0usize; 100];
+            let mut rest = &mut out[..];
+            let pieces = Claims::new(std::array::from_fn::<_, SHARE_PIECES, _>(|c| {
+                let (first, len) = piece(100, c, 8);
+                let (o, r) = std::mem::take(&mut rest).split_at_mut(len);
+                rest = r;
+                (len > 0).then_some((c, first, o))
+            }));
+            pair.run_shared(&|| {
+                while let Some((c, first, o)) = pieces.claim() {
+                    hits[c].fetch_add(1, Ordering::Relaxed);
+                    for (i, x) in o.iter_mut().enumerate() {
+                        *x += first + i + round;
+                    }
+                }
+            });
+            for (c, h) in hits.iter().enumerate() {
+                let (_, len) = piece(100, c, 8);
+                assert_eq!(h.load(Ordering::Relaxed), usize::from(len > 0), "piece {c}");
+            }
+            assert!(out.iter().enumerate().all(|(i, &x)| x == i + round));
+        }
+    }
+
+    /// A worker that has not started its half when the caller is done with its own (here: it
+    /// parks after every job, and waking it takes longer than the caller's empty half) has the
+    /// half taken back; every half still runs exactly once.
+    #[test]
+    fn a_late_worker_has_its_job_taken_back() {
+        let mut pair = WorkerPair::new();
+        pair.set_spin(std::time::Duration::ZERO);
+        let before = pair.takeovers();
+        for _ in 0..500 {
+            let runs = AtomicUsize::new(0);
+            fork_join(
+                Some(&mut pair),
+                || {
+                    runs.fetch_add(1, Ordering::Relaxed);
+                },
+                || {},
+            );
+            assert_eq!(runs.load(Ordering::Relaxed), 1);
+        }
+        assert!(
+            pair.takeovers() > before,
+            "no job was taken back from a parked worker in 500 tries"
+        );
+        // A shared job is not run again by this thread after a take-over, and the worker
+        // never runs a job it lost.
+        for _ in 0..500 {
+            let entries = AtomicUsize::new(0);
+            pair.run_shared(&|| {
+                entries.fetch_add(1, Ordering::Relaxed);
+            });
+            let e = entries.load(Ordering::Relaxed);
+            assert!((1..=2).contains(&e), "{e} entries");
         }
     }
 }

@@ -782,6 +782,10 @@ impl Plant for CoupledPlant {
         self.uvlm.worker_cpu_ns()
     }
 
+    fn worker_takeovers(&self) -> Option<u64> {
+        self.uvlm.worker_takeovers()
+    }
+
     fn set_worker_spin(&mut self, spin: std::time::Duration) {
         self.uvlm.set_worker_spin(spin);
     }
