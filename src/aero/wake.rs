@@ -1104,7 +1104,7 @@ impl WorkerPair {
     /// So a worker that the host has paused holds the caller up by at most the piece it was in.
     fn run_shared(&mut self, job: &(dyn Fn() + Sync)) {
         let mut on_worker = || job();
-        self.publish_and(&mut on_worker, || job(), true);
+        self.publish_and(&mut on_worker, job, true);
     }
 
     /// Jobs taken back from the worker because it had not started them when the caller was
