@@ -2,6 +2,7 @@
 //! target's sum is done by one thread in an order fixed by the trees, so the velocities must be
 //! bit-for-bit the same for 1, 2, 3 and 5 threads and through the caller-threaded API.
 
+use aeroplant::aero::share::End;
 use aeroplant::aero::simd::VelocitySlicesMut;
 use aeroplant::aero::treecode::{SyntheticWake, Treecode, DEFAULT_LEAF_SIZE, DEFAULT_THETA};
 
@@ -69,16 +70,16 @@ fn velocities_bit_identical_for_any_thread_count() {
     let mut counts = None;
     for mode in ["one thread", "two threads", "slow second thread"] {
         tc.prepare_targets(&wake.corners(), n).expect("prepare");
-        let mut share = |job: &(dyn Fn() + Sync)| match mode {
-            "one thread" => job(),
+        let mut share = |job: &(dyn Fn(End) + Sync)| match mode {
+            "one thread" => job(End::Front),
             _ => std::thread::scope(|s| {
                 s.spawn(|| {
                     if mode == "slow second thread" {
                         std::thread::sleep(std::time::Duration::from_millis(5));
                     }
-                    job()
+                    job(End::Back)
                 });
-                job();
+                job(End::Front);
             }),
         };
         let stats = tc
@@ -91,13 +92,20 @@ fn velocities_bit_identical_for_any_thread_count() {
             w: &mut w,
         });
         assert_eq!(bits(&[u, v, w]), reference, "evaluate_shared, {mode}");
-        assert!(stats.near_pairs + stats.near_pairs_f32 > 0, "{mode}: no work");
-        let c = (stats.near_pairs, stats.near_pairs_f32, stats.far_evaluations);
+        assert!(
+            stats.near_pairs + stats.near_pairs_f32 > 0,
+            "{mode}: no work"
+        );
+        let c = (
+            stats.near_pairs,
+            stats.near_pairs_f32,
+            stats.far_evaluations,
+        );
         assert_eq!(*counts.get_or_insert(c), c, "work counts, {mode}");
     }
     // A `share` that never runs the job: `evaluate_shared` does all of it itself.
     tc.prepare_targets(&wake.corners(), n).expect("prepare");
-    tc.evaluate_shared(DEFAULT_THETA, 0.025, &mut |_: &(dyn Fn() + Sync)| {})
+    tc.evaluate_shared(DEFAULT_THETA, 0.025, &mut |_: &(dyn Fn(End) + Sync)| {})
         .expect("evaluate_shared");
     let (mut u, mut v, mut w) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     tc.finish(&mut VelocitySlicesMut {
@@ -105,7 +113,11 @@ fn velocities_bit_identical_for_any_thread_count() {
         v: &mut v,
         w: &mut w,
     });
-    assert_eq!(bits(&[u, v, w]), reference, "evaluate_shared, share skipped");
+    assert_eq!(
+        bits(&[u, v, w]),
+        reference,
+        "evaluate_shared, share skipped"
+    );
 
     // Rebuilding from the same input reproduces the same bits (determinism across steps).
     tc.build(&segs.as_slices()).expect("rebuild");

@@ -26,7 +26,8 @@
 //! configured), coefficients over `q S` and `q S c` with `q = ½ ρ |freestream|²`.
 
 use super::lattice::{add, cross, scale, sub, P3};
-use super::wake::{piece, share, Claims, SHARE_PIECES};
+use super::share::{piece, Claims, PIECES};
+use super::wake::share;
 use super::{AeroStage, AeroStepError, FlowState, SurfaceLoads, Uvlm};
 use nalgebra::Vector3;
 
@@ -70,14 +71,14 @@ impl Uvlm {
             };
             // Row blocks claimed by both threads as they go (`wake::share`).
             let mut rest = &mut out[..3 * k];
-            let blocks = Claims::new(std::array::from_fn::<_, SHARE_PIECES, _>(|c| {
+            let blocks = Claims::new(std::array::from_fn::<_, PIECES, _>(|c| {
                 let (first, len) = piece(3 * k, c, 1);
                 let (o, r) = std::mem::take(&mut rest).split_at_mut(len);
                 rest = r;
                 (len > 0).then_some((first, o))
             }));
-            share(self.accel.pair_mut().filter(|_| k >= 32), &|| {
-                while let Some((first, o)) = blocks.claim() {
+            share(self.accel.pair_mut().filter(|_| k >= 32), &|end| {
+                while let Some((first, o)) = blocks.claim(end) {
                     rows(first, o);
                 }
             });

@@ -25,6 +25,7 @@ pub mod lattice;
 pub mod loads;
 pub mod non_penetration;
 mod resolve;
+pub mod share;
 pub mod simd;
 pub mod treecode;
 pub mod wake;

@@ -22,7 +22,8 @@
 
 use super::biot_savart;
 use super::lattice::{dot, norm, sub, P3};
-use super::wake::{piece, share, Claims, SHARE_PIECES};
+use super::share::{piece, Claims, PIECES};
+use super::wake::share;
 use super::{AeroError, AeroStage, AeroStepError, BoundSegment, FlowState, Uvlm};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::lu::partial_pivoting::{factor, solve};
@@ -650,7 +651,7 @@ impl Uvlm {
         let [scratch_main, scratch_worker] = &mut sv.scratch;
         let scratch = Claims::new([Some(scratch_main), Some(scratch_worker)]);
         let (mut aic, mut bv) = (&mut sv.aic[..k * k], &mut sv.bound_velocity[..3 * k * k]);
-        let blocks = Claims::new(std::array::from_fn::<_, SHARE_PIECES, _>(|c| {
+        let blocks = Claims::new(std::array::from_fn::<_, PIECES, _>(|c| {
             let (first, len) = piece(k, c, 1);
             let (a, ra) = std::mem::take(&mut aic).split_at_mut(len * k);
             let (b, rb) = std::mem::take(&mut bv).split_at_mut(len * 3 * k);
@@ -659,10 +660,10 @@ impl Uvlm {
         }));
         // The lowest ring index on a bound segment, if any (the same whichever thread met it).
         let bad_ring = std::sync::atomic::AtomicUsize::new(usize::MAX);
-        share(self.accel.pair_mut().filter(|_| k >= 32), &|| {
+        share(self.accel.pair_mut().filter(|_| k >= 32), &|end| {
             // At most two threads run this, and there are two scratches.
-            let Some(sc) = scratch.claim() else { return };
-            while let Some((rows, a, b)) = blocks.claim() {
+            let Some(sc) = scratch.claim(end) else { return };
+            while let Some((rows, a, b)) = blocks.claim(end) {
                 if let Err(kg) = assemble_rows(&input, rows, a, b, sc) {
                     bad_ring.fetch_min(kg, std::sync::atomic::Ordering::Relaxed);
                 }

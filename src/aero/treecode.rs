@@ -112,7 +112,9 @@
 //! # Determinism and threads
 //! A target's velocity depends only on its target leaf's walk of the source tree, which is fixed
 //! by the two trees; threads receive contiguous runs of target leaves and never share a sum, so the
-//! result is bit-identical whatever the thread count ([`Treecode::velocities_threaded`]).
+//! result is bit-identical whatever the thread count ([`Treecode::velocities_threaded`]) and
+//! whichever thread ran which run ([`Treecode::evaluate_shared`], where the threads claim
+//! [`SHARED_CHUNKS`] runs one at a time, so that a thread the machine slows does fewer).
 //!
 //! # Memory
 //! [`Treecode::with_capacities`] sizes every buffer for `max_segments` and `max_targets`; after
@@ -121,13 +123,15 @@
 //! ([`TreecodeError::CapacityExceeded`]), never a silent reallocation on the step path; grow with
 //! [`Treecode::reserve`] outside the step. [`Treecode::velocities_threaded`] spawns scoped threads,
 //! and spawning a thread allocates its stack: the allocation-free two-core path is
-//! [`Treecode::prepare_targets`], [`Treecode::split_outputs_two`], [`TreecodeView::evaluate_part`]
-//! for parts 0 and 1 on the caller's own persistent worker threads, then [`Treecode::finish`]
-//! (`tests/treecode_threads.rs` and `tests/treecode_alloc.rs` run this sequence).
+//! [`Treecode::prepare_targets`], then either [`Treecode::split_outputs_two`] and
+//! [`TreecodeView::evaluate_part`] for parts 0 and 1 or [`Treecode::evaluate_shared`] (the plant's
+//! choice) on the caller's own persistent worker threads, then [`Treecode::finish`]
+//! (`tests/treecode_threads.rs` and `tests/treecode_alloc.rs` run these sequences).
 
 // Kernels index several coupled arrays with one counter; iterator chains would obscure them.
 #![allow(clippy::needless_range_loop)]
 
+use crate::aero::share::{Claims, End};
 use crate::aero::simd::{
     add_velocities_f32_range_simd, add_velocities_simd, fast, pair_f32, CoreTerm, PointSlices,
     Segment32, SegmentSlices, VelocitySlicesMut, INV_FOUR_PI,
@@ -1837,10 +1841,11 @@ impl Treecode {
     }
 }
 
-/// Runs one closure on every thread the caller has (its own included) and returns when each
-/// has finished with it; a thread that has not started it by then may skip it
-/// ([`Treecode::evaluate_shared`]). The one-thread form just calls it.
-pub type Share<'f> = dyn FnMut(&(dyn Fn() + Sync)) + 'f;
+/// Runs one closure on every thread the caller has, telling each the [`End`] of the work it
+/// claims from (the calling thread [`End::Front`]), and returns when each has finished with it;
+/// a thread that has not started it by then may skip it ([`Treecode::evaluate_shared`]). The
+/// one-thread form is `|job| job(End::Front)`.
+pub type Share<'f> = dyn FnMut(&(dyn Fn(End) + Sync)) + 'f;
 
 /// Target chunks of [`Treecode::evaluate_shared`]: each about 1/16 of the targets, so that a
 /// thread that falls behind (a vCPU the host has paused, or one running slowly) holds up the
@@ -1848,56 +1853,23 @@ pub type Share<'f> = dyn FnMut(&(dyn Fn() + Sync)) + 'f;
 /// instead of a half.
 pub const SHARED_CHUNKS: usize = 16;
 
-/// The tree-order outputs of [`Treecode::evaluate_shared`], written through raw pointers by
-/// whichever thread claims a chunk.
-struct SharedOutputs {
-    u: *mut f64,
-    v: *mut f64,
-    w: *mut f64,
-    len: usize,
-}
-
-// SAFETY: the pointers come from the treecode's output buffers, borrowed mutably for the whole
-// of `evaluate_shared`; threads write only the target ranges of the chunks they claim, and the
-// claims (one `fetch_add` each) hand every chunk, hence every range, to exactly one thread.
-unsafe impl Sync for SharedOutputs {}
-
-impl SharedOutputs {
-    /// The three outputs' slices `start..start + n`.
-    ///
-    /// # Safety
-    /// The range must lie within the outputs and no other live slice may overlap it.
-    #[allow(clippy::mut_from_ref)]
-    unsafe fn range(&self, start: usize, n: usize) -> (&mut [f64], &mut [f64], &mut [f64]) {
-        debug_assert!(start + n <= self.len);
-        // SAFETY: by the caller's contract.
-        unsafe {
-            (
-                core::slice::from_raw_parts_mut(self.u.add(start), n),
-                core::slice::from_raw_parts_mut(self.v.add(start), n),
-                core::slice::from_raw_parts_mut(self.w.add(start), n),
-            )
-        }
-    }
-}
-
 impl Treecode {
     /// Evaluates the prepared targets ([`Treecode::prepare_targets_forked`]) in
     /// [`SHARED_CHUNKS`] contiguous runs of target leaves that the threads behind `share` claim
-    /// one at a time, then leaves the result for [`Treecode::finish`]. A thread takes the next
-    /// chunk when it is done with its last, so the work follows the speed each thread actually
-    /// gets: on a virtual machine one vCPU is often slowed or paused for milliseconds while the
-    /// other runs on, and a fixed split into halves waits for the slow one. Each target's sum is
-    /// its leaf's walk whichever thread runs it, so the result is bit-identical to
-    /// [`Treecode::velocities`] for any thread count and any claim order; the work counts are
-    /// summed per chunk and so are the same too.
+    /// one at a time ([`crate::aero::share`]), then leaves the result for [`Treecode::finish`].
+    /// A thread takes the next chunk when it is done with its last, so the work follows the
+    /// speed each thread actually gets: on a virtual machine one vCPU is often slowed or paused
+    /// for milliseconds while the other runs on, and a fixed split into halves waits for the
+    /// slow one. Each target's sum is its leaf's walk whichever thread runs it, so the result
+    /// is bit-identical to [`Treecode::velocities`] for any thread count and any claim order;
+    /// the work counts are summed per chunk and so are the same too.
     pub fn evaluate_shared(
         &mut self,
         theta: f64,
         core_radius_m: f64,
         share: &mut Share<'_>,
     ) -> Result<TreecodeStats, TreecodeError> {
-        use core::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+        use core::sync::atomic::{AtomicU64, Ordering};
         check_knobs(theta, core_radius_m)?;
         if !self.src.built {
             return Err(TreecodeError::NotBuilt);
@@ -1907,39 +1879,33 @@ impl Treecode {
         let (src, tgt) = (&self.src, &self.tgt);
         let n = tgt.pts[0].len();
         let [ou, ov, ow] = &mut self.out_sorted;
-        let out = SharedOutputs {
-            u: ou.as_mut_ptr(),
-            v: ov.as_mut_ptr(),
-            w: ow.as_mut_ptr(),
-            len: n.min(ou.len()).min(ov.len()).min(ow.len()),
-        };
-        let next = AtomicUsize::new(0);
-        let counts = [const { AtomicU64::new(0) }; 3];
-        let job = || loop {
-            let c = next.fetch_add(1, Ordering::Relaxed);
-            if c >= SHARED_CHUNKS {
-                return;
-            }
+        let (mut ru, mut rv, mut rw) = (&mut ou[..n], &mut ov[..n], &mut ow[..n]);
+        let chunks = Claims::new(core::array::from_fn::<_, SHARED_CHUNKS, _>(|c| {
+            // `part_leaves` gives consecutive leaf runs, so the chunks take the outputs in turn.
             let leaves = part_leaves(tgt, c, SHARED_CHUNKS);
-            if leaves.is_empty() {
-                continue;
-            }
-            let start = tgt.nodes[tgt.leaves[leaves.start] as usize].start as usize;
             let n_t = targets_in(tgt, &leaves);
-            assert!(start + n_t <= out.len, "treecode chunk beyond its output");
-            // SAFETY: `start..start + n_t` lies within the outputs (asserted) and is this
-            // chunk's alone: `part_leaves` gives disjoint leaf runs, hence disjoint target
-            // ranges, and chunk `c` was claimed by this thread only (see `SharedOutputs`).
-            let (u, v, w) = unsafe { out.range(start, n_t) };
-            let st = evaluate_range(arch, src, tgt, leaves, knobs, core_radius_m, u, v, w);
-            counts[0].fetch_add(st.near_pairs, Ordering::Relaxed);
-            counts[1].fetch_add(st.near_pairs_f32, Ordering::Relaxed);
-            counts[2].fetch_add(st.far_evaluations, Ordering::Relaxed);
+            let (u, r) = core::mem::take(&mut ru).split_at_mut(n_t);
+            ru = r;
+            let (v, r) = core::mem::take(&mut rv).split_at_mut(n_t);
+            rv = r;
+            let (w, r) = core::mem::take(&mut rw).split_at_mut(n_t);
+            rw = r;
+            (n_t > 0).then_some((leaves, u, v, w))
+        }));
+        debug_assert!(ru.is_empty() && rv.is_empty() && rw.is_empty());
+        let counts = [const { AtomicU64::new(0) }; 3];
+        let job = |end: End| {
+            while let Some((leaves, u, v, w)) = chunks.claim(end) {
+                let st = evaluate_range(arch, src, tgt, leaves, knobs, core_radius_m, u, v, w);
+                counts[0].fetch_add(st.near_pairs, Ordering::Relaxed);
+                counts[1].fetch_add(st.near_pairs_f32, Ordering::Relaxed);
+                counts[2].fetch_add(st.far_evaluations, Ordering::Relaxed);
+            }
         };
         share(&job);
         // Every chunk is claimed by now if `share` ran `job` here; if it did not, this run
-        // does the rest (one `fetch_add` when nothing is left).
-        job();
+        // does the rest (nothing when nothing is left).
+        job(End::Front);
         Ok(TreecodeStats {
             near_pairs: counts[0].load(Ordering::Relaxed),
             near_pairs_f32: counts[1].load(Ordering::Relaxed),

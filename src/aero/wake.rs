@@ -60,6 +60,7 @@
 
 use super::biot_savart;
 use super::lattice::{norm, scale, P3};
+use super::share::{piece, Claims, End, PIECES};
 use super::simd::{PointSlices, SegmentSlices, VelocitySlicesMut};
 use super::treecode::{Treecode, TreecodeStats};
 use super::{air_velocity, AeroStage, AeroStepError, FlowState, Uvlm};
@@ -749,59 +750,15 @@ fn split_point(n: usize) -> usize {
     (n.div_ceil(2).div_ceil(8) * 8).min(n)
 }
 
-/// Pieces of work prepared up front (disjoint output slices with their inputs) that the
-/// threads of [`share`] claim one at a time: each piece goes to exactly one thread, whichever
-/// asks first. Lives on the stack for one parallel section; nothing is allocated.
-pub(crate) struct Claims<T, const K: usize> {
-    next: std::sync::atomic::AtomicUsize,
-    items: [UnsafeCell<Option<T>>; K],
-}
-
-// SAFETY: `claim` hands item `i` out only to the thread whose `fetch_add` returned `i`, and
-// each index is returned once, so no item is reached by two threads; the items move to the
-// claiming thread, hence `T: Send`.
-unsafe impl<T: Send, const K: usize> Sync for Claims<T, K> {}
-
-impl<T, const K: usize> Claims<T, K> {
-    pub(crate) fn new(items: [Option<T>; K]) -> Self {
-        Self {
-            next: std::sync::atomic::AtomicUsize::new(0),
-            items: items.map(UnsafeCell::new),
-        }
-    }
-    /// The next unclaimed piece (empty slots are skipped), `None` when all are taken.
-    pub(crate) fn claim(&self) -> Option<T> {
-        loop {
-            let i = self.next.fetch_add(1, Ordering::Relaxed);
-            let cell = self.items.get(i)?;
-            // SAFETY: index `i` came from this `fetch_add` alone (see the `Sync` impl).
-            if let Some(t) = unsafe { (*cell.get()).take() } {
-                return Some(t);
-            }
-        }
-    }
-}
-
 /// Runs `job` on both threads of `pair` at once ([`WorkerPair::run_shared`]), or here alone
-/// without one. `job` claims its work from [`Claims`] until none is left, so the split follows
-/// the speed each thread gets and the result does not depend on it.
-pub(crate) fn share(pair: Option<&mut WorkerPair>, job: &(dyn Fn() + Sync)) {
+/// without one. `job` claims its work from a [`Claims`] until none is left, from the [`End`] it
+/// is given, so the split follows the speed each thread gets and the result does not depend on
+/// it ([`super::share`]).
+pub(crate) fn share(pair: Option<&mut WorkerPair>, job: &(dyn Fn(End) + Sync)) {
     match pair {
         Some(pair) => pair.run_shared(job),
-        None => job(),
+        None => job(End::Front),
     }
-}
-
-/// Pieces of [`share`]d sections: enough that a thread that falls behind (a paused or slowed
-/// vCPU) holds the other up by at most about an eighth of the section.
-pub(crate) const SHARE_PIECES: usize = 8;
-
-/// `(first, len)` of piece `c` of [`SHARE_PIECES`] over `n` items, lengths a multiple of
-/// `align` (but the last), empty pieces at the end when `n` is small.
-pub(crate) fn piece(n: usize, c: usize, align: usize) -> (usize, usize) {
-    let per = n.div_ceil(SHARE_PIECES).div_ceil(align) * align;
-    let first = (c * per).min(n);
-    (first, per.min(n - first))
 }
 
 /// `out[k] += v(points[k])` from `segs` (direct sum), on one or two threads. Each point's sum
@@ -816,14 +773,14 @@ fn add_velocities_split(
 ) {
     let n = points.len();
     let mut rest = out;
-    let pieces = Claims::new(std::array::from_fn::<_, SHARE_PIECES, _>(|c| {
+    let pieces = Claims::new(std::array::from_fn::<_, PIECES, _>(|c| {
         let (first, len) = piece(n, c, 8);
         let (o, r) = std::mem::take(&mut rest).split_at_mut(len);
         rest = r;
         (len > 0).then(|| (&points[first..first + len], o))
     }));
-    share(pair.filter(|_| n >= 16), &|| {
-        while let Some((p, o)) = pieces.claim() {
+    share(pair.filter(|_| n >= 16), &|end| {
+        while let Some((p, o)) = pieces.claim(end) {
             biot_savart::add_velocities(model, segs, p, cutoff_m, o);
         }
     });
@@ -900,7 +857,7 @@ fn add_tree_velocities(
             }
             // Chunks of targets claimed by both threads as they go (see
             // `Treecode::evaluate_shared`): the slower thread, whichever it is, does less.
-            let mut share = |job: &(dyn Fn() + Sync)| pair.run_shared(job);
+            let mut share = |job: &(dyn Fn(End) + Sync)| pair.run_shared(job);
             tw.stats += tw
                 .tc
                 .evaluate_shared(theta, rc, &mut share)
@@ -1102,9 +1059,9 @@ impl WorkerPair {
     /// [`Treecode::evaluate_shared`]); returns when this thread's run is done and the worker has
     /// either finished its run or not started it (then it never will: the job is taken back).
     /// So a worker that the host has paused holds the caller up by at most the piece it was in.
-    fn run_shared(&mut self, job: &(dyn Fn() + Sync)) {
-        let mut on_worker = || job();
-        self.publish_and(&mut on_worker, job, true);
+    fn run_shared(&mut self, job: &(dyn Fn(End) + Sync)) {
+        let mut on_worker = || job(End::Back);
+        self.publish_and(&mut on_worker, || job(End::Front), true);
     }
 
     /// Jobs taken back from the worker because it had not started them when the caller was
@@ -1303,17 +1260,17 @@ mod tests {
     fn shared_pieces_are_each_claimed_once() {
         let mut pair = WorkerPair::new();
         for round in 0..300 {
-            let hits = [const { AtomicUsize::new(0) }; SHARE_PIECES];
+            let hits = [const { AtomicUsize::new(0) }; PIECES];
             let mut out = [0usize; 100];
             let mut rest = &mut out[..];
-            let pieces = Claims::new(std::array::from_fn::<_, SHARE_PIECES, _>(|c| {
+            let pieces = Claims::new(std::array::from_fn::<_, PIECES, _>(|c| {
                 let (first, len) = piece(100, c, 8);
                 let (o, r) = std::mem::take(&mut rest).split_at_mut(len);
                 rest = r;
                 (len > 0).then_some((c, first, o))
             }));
-            pair.run_shared(&|| {
-                while let Some((c, first, o)) = pieces.claim() {
+            pair.run_shared(&|end| {
+                while let Some((c, first, o)) = pieces.claim(end) {
                     hits[c].fetch_add(1, Ordering::Relaxed);
                     for (i, x) in o.iter_mut().enumerate() {
                         *x += first + i + round;
@@ -1355,7 +1312,7 @@ mod tests {
         // never runs a job it lost.
         for _ in 0..500 {
             let entries = AtomicUsize::new(0);
-            pair.run_shared(&|| {
+            pair.run_shared(&|_| {
                 entries.fetch_add(1, Ordering::Relaxed);
             });
             let e = entries.load(Ordering::Relaxed);

@@ -223,6 +223,10 @@ pub struct Counters {
     pub controller_timeouts: u64,
     pub silent_events: u64,
     pub status_dropped: u64,
+    /// Pieces of step work the step thread took back from the plant's worker thread because
+    /// the worker had not started them when the step thread was done with its own
+    /// ([`Plant::worker_takeovers`]): how often the second thread was late.
+    pub worker_takeovers: u64,
 }
 
 /// The outcome of a run.
@@ -451,6 +455,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
     mut writer: Option<&mut ReportWriter>,
 ) -> Result<RunReport, ExecutiveError> {
     let desc = plant.description().clone();
+    let takeovers_start = plant.worker_takeovers().unwrap_or(0);
     let rec = Recorders::new(s.histogram_highest_ns)?;
     let mut interval_hists = if s.interval_log {
         Some((
@@ -819,6 +824,11 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
     let wall_end = clock.now_ns();
     let wall_s = (wall_end - t_start) as f64 * 1e-9;
     let sim_time_s = step as f64 * s.dt_s;
+    lp.c.worker_takeovers = lp
+        .plant
+        .worker_takeovers()
+        .unwrap_or(0)
+        .saturating_sub(takeovers_start);
     lp.c.inputs_accepted = lp.table.accepted_total;
     lp.c.inputs_rejected = lp.table.rejected_total;
     if let Some(w) = writer.as_deref() {
