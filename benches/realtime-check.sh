@@ -100,6 +100,9 @@ for key, what in [("floor_lateness_us", "floor before serving"),
     ratio = lat / f if f > 0 else float("nan")
     print(f"{what:<22} p99 {f:10.1f} us   server p99 {lat:10.1f} us   ratio {ratio:6.2f}   "
           f"{'within 10%' if ok else 'NOT within 10%'}")
+g = h["spin_gap_us"]
+print(f"what made ticks late: {c['overslept_ticks']} sleeps returned after the tick; longest pause "
+      f"while spinning for a tick p99 {g['p99']:.1f} us, p99.9 {g['p99_9']:.1f} us (spin_gap_us)")
 e = r["environment"]
 print(f"environment: policy {e['scheduling_policy']} prio {e['scheduling_priority']}, step thread "
       f"on {e['step_thread_cpu_affinity']}, helpers on {e['helper_cpu_affinity']}, mlockall "

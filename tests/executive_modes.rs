@@ -64,11 +64,19 @@ impl aeroplant::timing::Clock for MockClockShared {
     fn now_ns(&self) -> u64 {
         self.0.load(std::sync::atomic::Ordering::SeqCst)
     }
-    fn wait_until_ns(&self, deadline_ns: u64, _spin: u64) {
+    fn wait_until_ns(&self, deadline_ns: u64, spin: u64) {
+        self.wait_traced(deadline_ns, spin);
+    }
+    /// A wake-up delay longer than the spin margin oversleeps the tick.
+    fn wait_traced(&self, deadline_ns: u64, spin: u64) -> aeroplant::timing::WaitTrace {
         let now = self.now_ns();
         if now < deadline_ns {
             self.0
                 .store(deadline_ns + self.1, std::sync::atomic::Ordering::SeqCst);
+        }
+        aeroplant::timing::WaitTrace {
+            overslept: now < deadline_ns && self.1 > spin,
+            max_gap_ns: 0,
         }
     }
 }
@@ -224,6 +232,9 @@ impl aeroplant::timing::Clock for ArcClock {
     fn wait_until_ns(&self, d: u64, s: u64) {
         aeroplant::timing::Clock::wait_until_ns(&*self.0, d, s)
     }
+    fn wait_traced(&self, d: u64, s: u64) -> aeroplant::timing::WaitTrace {
+        aeroplant::timing::Clock::wait_traced(&*self.0, d, s)
+    }
 }
 
 fn run_slow(compute_ns: u64, delay_ns: u64, toml_text: &str) -> RunReport {
@@ -351,7 +362,7 @@ fn a_slowed_cpu_makes_slowed_overruns() {
 }
 
 /// Wake-ups 1.2 periods late with a 0.1-period step: every step overruns, and each is a late
-/// start (the step itself is shorter than a period).
+/// start (the step itself is shorter than a period), whose sleep overslept the tick.
 #[test]
 fn late_wakeups_are_late_start_overruns() {
     let r = run_slow(
@@ -364,6 +375,8 @@ fn late_wakeups_are_late_start_overruns() {
     assert_eq!(c.overruns, 20);
     assert_eq!(c.late_start_overruns, 20);
     assert_eq!(c.compute_overruns, 0);
+    assert_eq!(c.overslept_ticks, 20);
+    assert_eq!(r.histograms["spin_gap_us"].count, 20);
 }
 
 /// Catch-up with a burst limit of 2 at compute 1.5 P: a cycle of three steps runs two missed

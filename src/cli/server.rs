@@ -493,7 +493,7 @@ pub fn serve_with_plant(
     if opts.print_table {
         println!("{}", percentile_table(&report, floors));
         println!(
-            "steps {}  overruns {} (compute {}, preempted {} of which worker {}, slowed {}, late start {}, in grace {})  skipped ticks {}  worker jobs taken back {}  inputs accepted {} rejected {}  stop: {}",
+            "steps {}  overruns {} (compute {}, preempted {} of which worker {}, slowed {}, late start {}, in grace {})  skipped ticks {}  overslept ticks {}  worker jobs taken back {}  inputs accepted {} rejected {}  stop: {}",
             report.counters.steps,
             report.counters.overruns,
             report.counters.compute_overruns,
@@ -503,6 +503,7 @@ pub fn serve_with_plant(
             report.counters.late_start_overruns,
             report.counters.grace_overruns,
             report.counters.skipped_ticks,
+            report.counters.overslept_ticks,
             report.counters.worker_takeovers,
             report.counters.inputs_accepted,
             report.counters.inputs_rejected,

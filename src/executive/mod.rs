@@ -227,6 +227,9 @@ pub struct Counters {
     /// the worker had not started them when the step thread was done with its own
     /// ([`Plant::worker_takeovers`]): how often the second thread was late.
     pub worker_takeovers: u64,
+    /// Realtime ticks whose sleep returned only at or after the tick itself (the timer woke
+    /// the loop later than `spin_us` before it; [`crate::timing::WaitTrace`]).
+    pub overslept_ticks: u64,
 }
 
 /// The outcome of a run.
@@ -552,6 +555,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
         let n = step + 1;
 
         // Wait for the tick (realtime) or for every answer (lockstep).
+        let mut wait = crate::timing::WaitTrace::default();
         match s.mode {
             ServeMode::Realtime => {
                 // The same wait as the timer floor (absolute sleep, then spin), so that the
@@ -559,7 +563,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
                 // Everything the step sends was sent before this wait: nothing but the wait
                 // sits between the previous step and the tick.
                 set_busy(false);
-                clock.wait_until_ns(scheduled, s.spin_ns);
+                wait = clock.wait_traced(scheduled, s.spin_ns);
                 set_busy(true);
             }
             ServeMode::Lockstep => {
@@ -598,6 +602,12 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
         let late = start.saturating_sub(scheduled);
         if s.mode == ServeMode::Realtime {
             lp.rec.record(Metric::Lateness, late);
+            // Recorded after the start is read: a histogram write after a long sleep can miss
+            // the caches, and it would count as lateness before it.
+            lp.rec.record(Metric::SpinGap, wait.max_gap_ns);
+            if wait.overslept {
+                lp.c.overslept_ticks += 1;
+            }
             lp.rec
                 .record_corrected(Metric::LatenessCorrected, late, s.period_ns);
             if let Some((_, h)) = interval_hists.as_mut() {

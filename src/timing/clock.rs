@@ -17,6 +17,23 @@ pub trait Clock {
     fn thread_cpu_ns(&self) -> Option<u64> {
         None
     }
+    /// [`Clock::wait_until_ns`], telling how the wait went ([`WaitTrace`]). The default knows
+    /// nothing of it.
+    fn wait_traced(&self, deadline_ns: u64, spin_ns: u64) -> WaitTrace {
+        self.wait_until_ns(deadline_ns, spin_ns);
+        WaitTrace::default()
+    }
+}
+
+/// How one wait for a tick went: what made a tick start late, when it did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct WaitTrace {
+    /// The sleep returned at or after the deadline itself: the timer woke the thread later
+    /// than the spin margin.
+    pub overslept: bool,
+    /// Longest time between two clock reads of the spin, ns: the CPU was taken away or
+    /// interrupted for that long while the thread spun for the tick.
+    pub max_gap_ns: u64,
 }
 
 /// `CLOCK_MONOTONIC`, the clock every process on the machine shares: a publish time taken in
@@ -72,12 +89,25 @@ impl Clock for MonotonicClock {
         (rc == 0).then(|| ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64)
     }
     fn wait_until_ns(&self, deadline_ns: u64, spin_ns: u64) {
+        self.wait_traced(deadline_ns, spin_ns);
+    }
+    fn wait_traced(&self, deadline_ns: u64, spin_ns: u64) -> WaitTrace {
         let wake = deadline_ns.saturating_sub(spin_ns);
         if monotonic_now_ns() < wake {
             sleep_until_ns(wake);
         }
-        while monotonic_now_ns() < deadline_ns {
+        let mut prev = monotonic_now_ns();
+        let overslept = prev >= deadline_ns && spin_ns > 0;
+        let mut max_gap_ns = 0;
+        while prev < deadline_ns {
             std::hint::spin_loop();
+            let t = monotonic_now_ns();
+            max_gap_ns = max_gap_ns.max(t.saturating_sub(prev));
+            prev = t;
+        }
+        WaitTrace {
+            overslept,
+            max_gap_ns,
         }
     }
 }
@@ -111,9 +141,18 @@ impl Clock for MockClock {
     fn now_ns(&self) -> u64 {
         self.now.get()
     }
-    fn wait_until_ns(&self, deadline_ns: u64, _spin_ns: u64) {
-        if self.now.get() < deadline_ns {
+    fn wait_until_ns(&self, deadline_ns: u64, spin_ns: u64) {
+        self.wait_traced(deadline_ns, spin_ns);
+    }
+    /// An injected wake-up delay longer than the spin margin is an overslept wait.
+    fn wait_traced(&self, deadline_ns: u64, spin_ns: u64) -> WaitTrace {
+        let waited = self.now.get() < deadline_ns;
+        if waited {
             self.now.set(deadline_ns + self.wake_delay.get());
+        }
+        WaitTrace {
+            overslept: waited && self.wake_delay.get() > 0 && spin_ns > 0,
+            max_gap_ns: 0,
         }
     }
 }
@@ -124,6 +163,9 @@ impl<C: Clock + ?Sized> Clock for &C {
     }
     fn wait_until_ns(&self, deadline_ns: u64, spin_ns: u64) {
         (**self).wait_until_ns(deadline_ns, spin_ns)
+    }
+    fn wait_traced(&self, deadline_ns: u64, spin_ns: u64) -> WaitTrace {
+        (**self).wait_traced(deadline_ns, spin_ns)
     }
 }
 

@@ -80,13 +80,16 @@ pub enum Metric {
     Lateness,
     /// Lateness corrected for coordinated omission.
     LatenessCorrected,
+    /// Longest pause in the spin before each tick (realtime): how long the machine took the
+    /// CPU away, or interrupted it, while the loop waited ([`crate::timing::WaitTrace`]).
+    SpinGap,
     /// State published to the matching input, ended by the controller's send stamp on the
     /// shared CLOCK_MONOTONIC (the receive time when the stamp is implausible).
     RoundTrip,
 }
 
 impl Metric {
-    pub const ALL: [Metric; 8] = [
+    pub const ALL: [Metric; 9] = [
         Metric::Step,
         Metric::AeroSolve,
         Metric::Wake,
@@ -94,6 +97,7 @@ impl Metric {
         Metric::Publish,
         Metric::Lateness,
         Metric::LatenessCorrected,
+        Metric::SpinGap,
         Metric::RoundTrip,
     ];
     /// The report key (`step_us`, …).
@@ -106,6 +110,7 @@ impl Metric {
             Metric::Publish => "publish_us",
             Metric::Lateness => "lateness_us",
             Metric::LatenessCorrected => "lateness_corrected_us",
+            Metric::SpinGap => "spin_gap_us",
             Metric::RoundTrip => "round_trip_us",
         }
     }
@@ -114,7 +119,7 @@ impl Metric {
 /// Every recorder of the server, built once with fixed bounds.
 #[derive(Debug, Clone)]
 pub struct Recorders {
-    hist: [Histogram<u64>; 8],
+    hist: [Histogram<u64>; Metric::ALL.len()],
 }
 
 impl Recorders {

@@ -19,7 +19,7 @@ pub mod histograms;
 pub mod speed;
 pub mod writer;
 
-pub use clock::{Clock, MockClock, MonotonicClock};
+pub use clock::{Clock, MockClock, MonotonicClock, WaitTrace};
 pub use env::Environment;
 pub use floor::{timer_floor, ConcurrentFloor, ConcurrentFloorReport, FloorReport};
 pub use histograms::{Percentiles, Recorders};
