@@ -19,6 +19,17 @@ fn run(tc: &mut Treecode, wake: &SyntheticWake, threads: usize) -> [Vec<f64>; 3]
     [u, v, w]
 }
 
+/// The evaluated velocities of `n` targets ([`Treecode::finish`]) as bits.
+fn finished(tc: &mut Treecode, n: usize) -> Vec<u64> {
+    let (mut u, mut v, mut w) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    tc.finish(&mut VelocitySlicesMut {
+        u: &mut u,
+        v: &mut v,
+        w: &mut w,
+    });
+    bits(&[u, v, w])
+}
+
 fn bits(a: &[Vec<f64>; 3]) -> Vec<u64> {
     a.iter()
         .flat_map(|c| c.iter().map(|x| x.to_bits()))
@@ -56,13 +67,7 @@ fn velocities_bit_identical_for_any_thread_count() {
             h.join().expect("join").expect("part 1");
         });
     }
-    let (mut u, mut v, mut w) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    tc.finish(&mut VelocitySlicesMut {
-        u: &mut u,
-        v: &mut v,
-        w: &mut w,
-    });
-    assert_eq!(bits(&[u, v, w]), reference, "split_outputs_two path");
+    assert_eq!(finished(&mut tc, n), reference, "split_outputs_two path");
 
     // Chunks claimed as they go (`evaluate_shared`): on this thread alone, on two threads,
     // and with the second thread made slow (it then claims fewer chunks): the same bits and
@@ -85,13 +90,7 @@ fn velocities_bit_identical_for_any_thread_count() {
         let stats = tc
             .evaluate_shared(DEFAULT_THETA, 0.025, &mut share)
             .expect("evaluate_shared");
-        let (mut u, mut v, mut w) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-        tc.finish(&mut VelocitySlicesMut {
-            u: &mut u,
-            v: &mut v,
-            w: &mut w,
-        });
-        assert_eq!(bits(&[u, v, w]), reference, "evaluate_shared, {mode}");
+        assert_eq!(finished(&mut tc, n), reference, "evaluate_shared, {mode}");
         assert!(
             stats.near_pairs + stats.near_pairs_f32 > 0,
             "{mode}: no work"
