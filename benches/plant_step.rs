@@ -280,14 +280,8 @@ impl Hog {
         let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
         let s = stop.clone();
         let h = std::thread::spawn(move || {
-            // SAFETY: an all-zero cpu_set_t is a valid empty set; CPU_SET stays within it
-            // (checked bound); the call affects only this thread.
-            unsafe {
-                let mut set: libc::cpu_set_t = std::mem::zeroed();
-                if cpu < libc::CPU_SETSIZE as usize {
-                    libc::CPU_SET(cpu, &mut set);
-                    libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-                }
+            if let Err(e) = aeroplant::timing::env::set_thread_affinity(&[cpu]) {
+                eprintln!("plant_step: the busy thread stays unpinned: {e}");
             }
             while !s.load(std::sync::atomic::Ordering::Relaxed) {
                 std::hint::spin_loop();

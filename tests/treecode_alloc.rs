@@ -13,8 +13,8 @@ mod counting_alloc;
 use counting_alloc::allocations_during;
 
 /// Construct once for the largest wake, then run `build` + `velocities` (single thread) and the
-/// caller-threaded paths (`prepare_targets`, `split_outputs_two`, `evaluate_part`, `finish`, and
-/// `prepare_targets`, `evaluate_shared`, `finish`, here on the same thread) on wakes of growing size up to the capacity, with every input pre-made:
+/// caller-threaded path (`prepare_targets`, `evaluate_shared`, `finish`, here on the same
+/// thread) on wakes of growing size up to the capacity, with every input pre-made:
 /// zero allocations counted.
 fn build_and_velocities_allocate_nothing() {
     let sizes = [20, 57, 100];
@@ -47,13 +47,6 @@ fn build_and_velocities_allocate_nothing() {
                     .expect("velocities");
                 if step == 2 {
                     let n = wakes[k].x.len();
-                    tc.prepare_targets(&wakes[k].corners(), n).expect("prepare");
-                    let (view, p0, p1) = tc.split_outputs_two();
-                    view.evaluate_part(0, 2, DEFAULT_THETA, 0.025, p0)
-                        .expect("part 0");
-                    view.evaluate_part(1, 2, DEFAULT_THETA, 0.025, p1)
-                        .expect("part 1");
-                    tc.finish(&mut out);
                     tc.prepare_targets(&wakes[k].corners(), n).expect("prepare");
                     tc.evaluate_shared(DEFAULT_THETA, 0.025, &mut |job: &(dyn Fn(End) + Sync)| {
                         job(End::Front)

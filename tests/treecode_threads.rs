@@ -36,9 +36,8 @@ fn bits(a: &[Vec<f64>; 3]) -> Vec<u64> {
         .collect()
 }
 
-/// 1 thread is the reference; 2, 3 and 5 threads, the `split_outputs_two` path and the
-/// `evaluate_shared` path (the allocation-free ones for persistent workers) must reproduce its
-/// bits exactly.
+/// 1 thread is the reference; 2, 3 and 5 threads and the `evaluate_shared` path (the
+/// allocation-free one for persistent workers) must reproduce its bits exactly.
 #[test]
 fn velocities_bit_identical_for_any_thread_count() {
     let wake = SyntheticWake::rolled_up(60, 32, 8.0, 0.125);
@@ -55,20 +54,7 @@ fn velocities_bit_identical_for_any_thread_count() {
         );
     }
 
-    // Caller-managed threads: prepare, split the outputs, evaluate both halves, finish.
     let n = wake.x.len();
-    tc.prepare_targets(&wake.corners(), n).expect("prepare");
-    {
-        let (view, p0, p1) = tc.split_outputs_two();
-        std::thread::scope(|s| {
-            let h = s.spawn(move || view.evaluate_part(1, 2, DEFAULT_THETA, 0.025, p1));
-            view.evaluate_part(0, 2, DEFAULT_THETA, 0.025, p0)
-                .expect("part 0");
-            h.join().expect("join").expect("part 1");
-        });
-    }
-    assert_eq!(finished(&mut tc, n), reference, "split_outputs_two path");
-
     // Chunks claimed as they go (`evaluate_shared`): on this thread alone, on two threads,
     // and with the second thread made slow (it then claims fewer chunks): the same bits and
     // the same work counts every time.

@@ -123,10 +123,9 @@
 //! ([`TreecodeError::CapacityExceeded`]), never a silent reallocation on the step path; grow with
 //! [`Treecode::reserve`] outside the step. [`Treecode::velocities_threaded`] spawns scoped threads,
 //! and spawning a thread allocates its stack: the allocation-free two-core path is
-//! [`Treecode::prepare_targets`], then either [`Treecode::split_outputs_two`] and
-//! [`TreecodeView::evaluate_part`] for parts 0 and 1 or [`Treecode::evaluate_shared`] (the plant's
-//! choice) on the caller's own persistent worker threads, then [`Treecode::finish`]
-//! (`tests/treecode_threads.rs` and `tests/treecode_alloc.rs` run these sequences).
+//! [`Treecode::prepare_targets`], [`Treecode::evaluate_shared`] on the caller's own persistent
+//! worker threads, then [`Treecode::finish`] (`tests/treecode_threads.rs` and
+//! `tests/treecode_alloc.rs` run this sequence).
 
 // Kernels index several coupled arrays with one counter; iterator chains would obscure them.
 #![allow(clippy::needless_range_loop)]
@@ -1520,9 +1519,10 @@ impl Treecode {
         self.velocities_threaded(targets, theta, core_radius_m, out, 1)
     }
 
-    /// As [`Treecode::velocities`], with the target groups split into `n_threads` contiguous
-    /// parts run on scoped threads (the calling thread runs the first part). Bit-identical to the
-    /// single-thread result for any `n_threads`. Spawning allocates; see the module docs.
+    /// As [`Treecode::velocities`], on `n_threads` threads: the calling thread and
+    /// `n_threads − 1` scoped threads claim the chunks of [`Treecode::evaluate_shared`].
+    /// Bit-identical to the single-thread result for any `n_threads`. Spawning allocates; see
+    /// the module docs.
     pub fn velocities_threaded(
         &mut self,
         targets: &PointSlices<'_>,
@@ -1532,105 +1532,19 @@ impl Treecode {
         n_threads: usize,
     ) -> Result<TreecodeStats, TreecodeError> {
         self.prepare_targets(targets, out.len())?;
-        check_knobs(theta, core_radius_m)?;
-        let n_parts = n_threads.max(1);
-        let mut stats = TreecodeStats::default();
-        {
-            let arch = self.arch;
-            let f32_theta = self.f32_theta;
-            let f32_far = self.f32_far;
-            let tol = self.error_control();
-            let src = &self.src;
-            let tgt = &self.tgt;
-            let [ou, ov, ow] = &mut self.out_sorted;
-            if n_parts == 1 {
-                stats = evaluate_range(
-                    arch,
-                    src,
-                    tgt,
-                    0..tgt.leaves.len(),
-                    Knobs::new(theta, f32_theta, f32_far, tol),
-                    core_radius_m,
-                    ou,
-                    ov,
-                    ow,
-                );
-            } else {
-                std::thread::scope(|scope| {
-                    let mut handles_stats = TreecodeStats::default();
-                    let mut rest_u: &mut [f64] = ou;
-                    let mut rest_v: &mut [f64] = ov;
-                    let mut rest_w: &mut [f64] = ow;
-                    let mut first: Option<(core::ops::Range<usize>, _, _, _)> = None;
-                    let mut handles = [const { None }; 8];
-                    let mut consumed = 0usize;
-                    for part in 0..n_parts {
-                        let leaves = part_leaves(tgt, part, n_parts);
-                        let n_t = targets_in(tgt, &leaves);
-                        let (u, ru) = core::mem::take(&mut rest_u).split_at_mut(n_t);
-                        let (v, rv) = core::mem::take(&mut rest_v).split_at_mut(n_t);
-                        let (w, rw) = core::mem::take(&mut rest_w).split_at_mut(n_t);
-                        rest_u = ru;
-                        rest_v = rv;
-                        rest_w = rw;
-                        consumed += n_t;
-                        if part == 0 {
-                            first = Some((leaves, u, v, w));
-                        } else if part - 1 < handles.len() {
-                            handles[part - 1] = Some(scope.spawn(move || {
-                                evaluate_range(
-                                    arch,
-                                    src,
-                                    tgt,
-                                    leaves,
-                                    Knobs::new(theta, f32_theta, f32_far, tol),
-                                    core_radius_m,
-                                    u,
-                                    v,
-                                    w,
-                                )
-                            }));
-                        } else {
-                            // More parts than spawn slots: run inline (same arithmetic).
-                            handles_stats += evaluate_range(
-                                arch,
-                                src,
-                                tgt,
-                                leaves,
-                                Knobs::new(theta, f32_theta, f32_far, tol),
-                                core_radius_m,
-                                u,
-                                v,
-                                w,
-                            );
-                        }
-                    }
-                    debug_assert_eq!(consumed, tgt.pts[0].len());
-                    if let Some((leaves, u, v, w)) = first {
-                        handles_stats += evaluate_range(
-                            arch,
-                            src,
-                            tgt,
-                            leaves,
-                            Knobs::new(theta, f32_theta, f32_far, tol),
-                            core_radius_m,
-                            u,
-                            v,
-                            w,
-                        );
-                    }
-                    for h in handles.iter_mut().filter_map(Option::take) {
-                        // A worker panics only through a bug in this module; pass it on rather
-                        // than return a part of the output unwritten.
-                        match h.join() {
-                            Ok(part_stats) => handles_stats += part_stats,
-                            Err(payload) => std::panic::resume_unwind(payload),
-                        }
-                    }
-                    stats = handles_stats;
-                });
+        let helpers = n_threads.max(1) - 1;
+        let mut share = |job: &(dyn Fn(End) + Sync)| {
+            if helpers == 0 {
+                return job(End::Front);
             }
-        }
+            std::thread::scope(|scope| {
+                for _ in 0..helpers {
+                    scope.spawn(|| job(End::Back));
+                }
+                job(End::Front);
+            });
+        };
+        let stats = self.evaluate_shared(theta, core_radius_m, &mut share)?;
         self.scatter(out);
         Ok(stats)
     }
@@ -1758,11 +1672,6 @@ impl Treecode {
     /// Number of target groups (leaves) of the prepared targets.
     pub fn target_group_count(&self) -> usize {
         self.tgt.leaves.len()
-    }
-
-    /// Number of targets in part `part` of `n_parts` of the prepared targets.
-    pub fn part_len(&self, part: usize, n_parts: usize) -> usize {
-        targets_in(&self.tgt, &part_leaves(&self.tgt, part, n_parts.max(1)))
     }
 
     /// Writes the internal sorted output into `out` in the caller's target order.
@@ -1911,93 +1820,6 @@ impl Treecode {
             near_pairs_f32: counts[1].load(Ordering::Relaxed),
             far_evaluations: counts[2].load(Ordering::Relaxed),
         })
-    }
-}
-
-/// Output slices of one part (contiguous, in tree order) for [`TreecodeView::evaluate_part`].
-#[derive(Debug)]
-pub struct PartOutput<'a> {
-    pub u: &'a mut [f64],
-    pub v: &'a mut [f64],
-    pub w: &'a mut [f64],
-}
-
-impl Treecode {
-    /// Splits the internal sorted output into two disjoint parts (for two threads), returning
-    /// the trees' read-only view alongside: `(view, part0, part1)`.
-    pub fn split_outputs_two(&mut self) -> (TreecodeView<'_>, PartOutput<'_>, PartOutput<'_>) {
-        let n0 = self.part_len(0, 2);
-        let tol = self.error_control();
-        let [ou, ov, ow] = &mut self.out_sorted;
-        let (u0, u1) = ou.split_at_mut(n0);
-        let (v0, v1) = ov.split_at_mut(n0);
-        let (w0, w1) = ow.split_at_mut(n0);
-        (
-            TreecodeView {
-                arch: self.arch,
-                f32_theta: self.f32_theta,
-                f32_far: self.f32_far,
-                tol,
-                src: &self.src,
-                tgt: &self.tgt,
-            },
-            PartOutput {
-                u: u0,
-                v: v0,
-                w: w0,
-            },
-            PartOutput {
-                u: u1,
-                v: v1,
-                w: w1,
-            },
-        )
-    }
-}
-
-/// Read-only view of the built trees, shareable between threads while the outputs are borrowed.
-#[derive(Debug, Clone, Copy)]
-pub struct TreecodeView<'a> {
-    arch: Arch,
-    f32_theta: f64,
-    f32_far: bool,
-    tol: ErrorControl,
-    src: &'a SourceTree,
-    tgt: &'a TargetTree,
-}
-
-impl TreecodeView<'_> {
-    /// Evaluates part `part` of `n_parts` of the prepared targets into `out` (the part's slices
-    /// from [`Treecode::split_outputs_two`]); takes `&self`, so the two parts can run on two
-    /// threads at once. Returns the part's work counts.
-    pub fn evaluate_part(
-        &self,
-        part: usize,
-        n_parts: usize,
-        theta: f64,
-        core_radius_m: f64,
-        out: PartOutput<'_>,
-    ) -> Result<TreecodeStats, TreecodeError> {
-        check_knobs(theta, core_radius_m)?;
-        let leaves = part_leaves(self.tgt, part, n_parts.max(1));
-        let n_t = targets_in(self.tgt, &leaves);
-        if out.u.len() != n_t || out.v.len() != n_t || out.w.len() != n_t {
-            return Err(TreecodeError::OutputLength {
-                got: out.u.len(),
-                expected: n_t,
-            });
-        }
-        Ok(evaluate_range(
-            self.arch,
-            self.src,
-            self.tgt,
-            leaves,
-            Knobs::new(theta, self.f32_theta, self.f32_far, self.tol),
-            core_radius_m,
-            out.u,
-            out.v,
-            out.w,
-        ))
     }
 }
 

@@ -429,15 +429,11 @@ impl Uvlm {
         if legs.is_empty() {
             return;
         }
-        let points = &self.points[..np];
-        let out = &mut self.point_velocity[..np];
-        let k = split_point(np);
-        let (p0, p1) = points.split_at(k);
-        let (o0, o1) = out.split_at_mut(k);
-        fork_join(
-            self.accel.pair.as_mut().filter(|_| np >= 16),
-            || add_leg_velocities_to(model, legs, rc, cutoff, p1, o1),
-            || add_leg_velocities_to(model, legs, rc, cutoff, p0, o0),
+        share_points(
+            self.accel.pair.as_mut(),
+            &self.points[..np],
+            &mut self.point_velocity[..np],
+            &|p, o| add_leg_velocities_to(model, legs, rc, cutoff, p, o),
         );
     }
 
@@ -743,13 +739,6 @@ impl std::fmt::Debug for WakeAccel {
     }
 }
 
-/// Point count of the first of two parts of `n` points: half, rounded up to a multiple of 8 so
-/// that both parts start on a lane boundary (each point's sum is independent of the others, so
-/// any split gives bit-identical results; the alignment only keeps the parts' work even).
-fn split_point(n: usize) -> usize {
-    (n.div_ceil(2).div_ceil(8) * 8).min(n)
-}
-
 /// Runs `job` on both threads of `pair` at once ([`WorkerPair::run_shared`]), or here alone
 /// without one. `job` claims its work from a [`Claims`] until none is left, from the [`End`] it
 /// is given, so the split follows the speed each thread gets and the result does not depend on
@@ -771,8 +760,23 @@ fn add_velocities_split(
     cutoff_m: Option<f64>,
     out: &mut [P3],
 ) {
-    let n = points.len();
-    let mut rest = out;
+    share_points(pair, points, out, &|p, o| {
+        biot_savart::add_velocities(model, segs, p, cutoff_m, o)
+    });
+}
+
+/// `f(points, out)` over [`PIECES`] runs of the points, [`share`]d by both threads when there
+/// are at least 16 points. Each run starts on an 8-point lane boundary, so that a point meets
+/// the same vector arithmetic whichever run holds it (and the runs do not depend on the thread
+/// count).
+fn share_points(
+    pair: Option<&mut WorkerPair>,
+    points: &[P3],
+    out: &mut [P3],
+    f: &(dyn Fn(&[P3], &mut [P3]) + Sync),
+) {
+    let n = points.len().min(out.len());
+    let mut rest = &mut out[..n];
     let pieces = Claims::new(std::array::from_fn::<_, PIECES, _>(|c| {
         let (first, len) = piece(n, c, 8);
         let (o, r) = std::mem::take(&mut rest).split_at_mut(len);
@@ -781,7 +785,7 @@ fn add_velocities_split(
     }));
     share(pair.filter(|_| n >= 16), &|end| {
         while let Some((p, o)) = pieces.claim(end) {
-            biot_savart::add_velocities(model, segs, p, cutoff_m, o);
+            f(p, o);
         }
     });
 }
