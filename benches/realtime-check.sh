@@ -98,8 +98,10 @@ for key, what in [("floor_lateness_us", "floor before serving"),
     f = h[key]["p99"]
     ok = f > 0 and lat <= 1.1 * f
     ratio = lat / f if f > 0 else float("nan")
-    print(f"{what:<22} p99 {f:10.1f} us   server p99 {lat:10.1f} us   ratio {ratio:6.2f}   "
-          f"{'within 10%' if ok else 'NOT within 10%'}")
+    # Three decimals: with the spin's own clock read as the tick's start both are often tens
+    # of ns, the interval between two reads of the spin.
+    print(f"{what:<22} p99 {f:10.3f} us   server p99 {lat:10.3f} us   ratio {ratio:6.2f}   "
+          f"{'within 10%' if ok else 'NOT within 10%'}   (server - floor {1000 * (lat - f):+.0f} ns)")
 g = h["spin_gap_us"]
 print(f"what made ticks late: {c['overslept_ticks']} sleeps returned after the tick; longest pause "
       f"while spinning for a tick p99 {g['p99']:.1f} us, p99.9 {g['p99_9']:.1f} us (spin_gap_us)")

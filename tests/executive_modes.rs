@@ -77,6 +77,7 @@ impl aeroplant::timing::Clock for MockClockShared {
         aeroplant::timing::WaitTrace {
             overslept: now < deadline_ns && self.1 > spin,
             max_gap_ns: 0,
+            woke_ns: Some(self.now_ns()),
         }
     }
 }

@@ -593,7 +593,9 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
             break;
         }
 
-        let start = clock.now_ns();
+        // The tick began when the wait saw its deadline pass (the floor's start too,
+        // `WaitTrace::woke_ns`); in the other modes, now.
+        let start = wait.start_ns(&clock);
         let cpu_start = clock.thread_cpu_ns();
         let worker_cpu_start = lp.plant.worker_cpu_ns();
         if s.mode != ServeMode::Realtime {

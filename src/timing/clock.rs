@@ -34,6 +34,19 @@ pub struct WaitTrace {
     /// Longest time between two clock reads of the spin, ns: the CPU was taken away or
     /// interrupted for that long while the thread spun for the tick.
     pub max_gap_ns: u64,
+    /// The clock read that found the deadline passed (ns), when the clock tells: the moment
+    /// the tick began. The executive and the timer floor both take their tick's start from it,
+    /// so that nothing the caller touches after the wait (after a sleep of most of a period,
+    /// on a VM, its first loads can miss the caches and the TLB) counts as lateness in one and
+    /// not in the other; it counts in the step's time instead.
+    pub woke_ns: Option<u64>,
+}
+
+impl WaitTrace {
+    /// When the tick began: [`WaitTrace::woke_ns`], or `clock`'s now when the wait did not tell.
+    pub fn start_ns<C: Clock + ?Sized>(&self, clock: &C) -> u64 {
+        self.woke_ns.unwrap_or_else(|| clock.now_ns())
+    }
 }
 
 /// `CLOCK_MONOTONIC`, the clock every process on the machine shares: a publish time taken in
@@ -108,6 +121,7 @@ impl Clock for MonotonicClock {
         WaitTrace {
             overslept,
             max_gap_ns,
+            woke_ns: Some(prev),
         }
     }
 }
@@ -153,6 +167,7 @@ impl Clock for MockClock {
         WaitTrace {
             overslept: waited && self.wake_delay.get() > 0 && spin_ns > 0,
             max_gap_ns: 0,
+            woke_ns: Some(self.now.get()),
         }
     }
 }

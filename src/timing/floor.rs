@@ -57,12 +57,8 @@ pub fn timer_floor<C: Clock>(
     let mut late_over_100us = 0;
     let mut next = clock.now_ns() + period_ns;
     for _ in 0..ticks {
-        clock.wait_until_ns(next, spin_ns);
-        record_lateness(
-            &mut h,
-            clock.now_ns().saturating_sub(next),
-            &mut late_over_100us,
-        );
+        let start = clock.wait_traced(next, spin_ns).start_ns(clock);
+        record_lateness(&mut h, start.saturating_sub(next), &mut late_over_100us);
         next = following_tick(next, period_ns, clock.now_ns());
     }
     Ok(FloorReport {
@@ -142,8 +138,8 @@ impl ConcurrentFloor {
                         skipped_busy += 1;
                     } else {
                         // Past `next - spin_ns` already: no sleep, only the spin.
-                        clock.wait_until_ns(next, spin_ns);
-                        let late = clock.now_ns().saturating_sub(next);
+                        let start = clock.wait_traced(next, spin_ns).start_ns(&clock);
+                        let late = start.saturating_sub(next);
                         record_lateness(&mut h, late, &mut late_over_100us);
                     }
                     next = following_tick(next, period_ns, clock.now_ns());

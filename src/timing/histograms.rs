@@ -76,7 +76,8 @@ pub enum Metric {
     Wake,
     Structure,
     Publish,
-    /// Tick start versus scheduled tick.
+    /// Tick start (the wait's clock read that saw the deadline pass,
+    /// [`crate::timing::WaitTrace::woke_ns`]) versus scheduled tick.
     Lateness,
     /// Lateness corrected for coordinated omission.
     LatenessCorrected,
