@@ -202,6 +202,34 @@ mod tests {
         assert!(c.now_ns() >= prev + 100_000);
     }
 
+    /// The wait tells when it saw the deadline pass: at or after the deadline, before the
+    /// caller's next read, after a sleep and a spin as well as for a deadline already past.
+    #[test]
+    fn wait_tells_when_the_tick_began() {
+        let c = MonotonicClock;
+        for (ahead_ns, spin_ns) in [(2_000_000, 500_000), (300_000, 0), (0, 100_000)] {
+            let deadline = c.now_ns() + ahead_ns;
+            let w = c.wait_traced(deadline, spin_ns);
+            let after = c.now_ns();
+            let woke = w.woke_ns.expect("the monotonic clock tells");
+            assert!(
+                woke >= deadline,
+                "woke {woke} before the deadline {deadline}"
+            );
+            assert!(woke <= after, "woke {woke} after the next read {after}");
+            assert_eq!(w.start_ns(&c), woke);
+        }
+        // A clock whose wait does not tell: the start is now.
+        struct Mute;
+        impl Clock for Mute {
+            fn now_ns(&self) -> u64 {
+                42
+            }
+            fn wait_until_ns(&self, _: u64, _: u64) {}
+        }
+        assert_eq!(Mute.wait_traced(10, 0).start_ns(&Mute), 42);
+    }
+
     /// The mock jumps to the deadline plus the injected delay and never back.
     #[test]
     fn mock_clock_jumps_to_deadline() {
