@@ -347,11 +347,15 @@ pub fn serve_with_plant(
     let stop = stop_flag();
     let free_stream = config.flight.map(|f| f.airspeed_m_s).unwrap_or(0.0);
     let mut settings = RunSettings::new(sc, plant.description(), free_stream)?;
-    // The plant's worker spins through a whole period between jobs instead of sleeping after
-    // 2 ms: an idle vCPU is given to other guests and the next step starts cold (a step that
-    // takes half of dt leaves a gap longer than 2 ms).
+    // By default the plant's worker spins through a whole period between jobs instead of
+    // sleeping after 2 ms: an idle vCPU is given to other guests and the next step starts cold
+    // (a step that takes half of dt leaves a gap longer than 2 ms). `server.worker_spin_us`
+    // sets another window.
     if settings.mode == ServeMode::Realtime {
-        plant.set_worker_spin(std::time::Duration::from_nanos(settings.period_ns));
+        let spin_ns = sc
+            .worker_spin_us
+            .map_or(settings.period_ns, |us| (us * 1e3) as u64);
+        plant.set_worker_spin(std::time::Duration::from_nanos(spin_ns));
     }
     let ipc = IpcOptions {
         instance: sc.instance.clone(),

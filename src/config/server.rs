@@ -84,6 +84,7 @@ pub struct RawServer {
     pub duration_s: Option<f64>,
     pub instance: Option<String>,
     pub spin_us: Option<f64>,
+    pub worker_spin_us: Option<f64>,
     pub timer_floor_s: Option<f64>,
     pub histogram_highest_us: Option<f64>,
     pub status_interval_s: Option<f64>,
@@ -132,6 +133,9 @@ pub struct ServerConfig {
     pub instance: String,
     /// The last part of each wait is spent spinning, µs.
     pub spin_us: f64,
+    /// How long the plant's second thread spins for its next job before it parks, µs, in
+    /// `realtime` mode (`None`: the whole period, so that it never parks between steps).
+    pub worker_spin_us: Option<f64>,
     /// Length of the empty-tick timer-floor measurement before serving, s (0 = skip).
     pub timer_floor_s: f64,
     /// Upper bound of every latency histogram, µs (larger values saturate).
@@ -199,6 +203,15 @@ pub fn validate(raw: Option<&RawServer>, path: &str, v: &mut Violations) -> Opti
         100_000.0,
         "microseconds",
     );
+    if let Some(w) = raw.worker_spin_us {
+        v.in_range(
+            &format!("{path}.worker_spin_us"),
+            w,
+            0.0,
+            1_000_000.0,
+            "microseconds",
+        );
+    }
     let timer_floor_s = raw.timer_floor_s.unwrap_or(3.0);
     v.in_range(
         &format!("{path}.timer_floor_s"),
@@ -287,6 +300,7 @@ pub fn validate(raw: Option<&RawServer>, path: &str, v: &mut Violations) -> Opti
         duration_s: raw.duration_s,
         instance,
         spin_us,
+        worker_spin_us: raw.worker_spin_us,
         timer_floor_s,
         histogram_highest_us: hist_us,
         status_interval_s: status_s,
