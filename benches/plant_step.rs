@@ -18,7 +18,8 @@
 //! Run: `cargo bench --bench plant_step` (a few minutes). `PLANT_STEP_STEPS=N` changes the
 //! timed steps per case (default 2000 for (a) and (b), at most 300 for (c));
 //! `PLANT_STEP_CASES=a` (any of `abc`; `B` is (b') alone) runs only those cases; `PLANT_STEP_A_SET=key=value,...`
-//! adds `--set`-style overrides to case (a) (e.g. `aero.threads=1`); `PLANT_STEP_DUMP=FILE` writes
+//! adds `--set`-style overrides to case (a) (e.g. `aero.threads=1`), `PLANT_STEP_B_SET` to (b')
+//! (after its own, so `aero.threads=1` wins); `PLANT_STEP_DUMP=FILE` writes
 //! every timed step of the coupled cases (total and per stage, ms) to FILE (the last case run);
 //! `PLANT_STEP_HOG=CPU` runs a competing busy thread on that CPU throughout.
 
@@ -305,10 +306,16 @@ fn main() {
     // `cargo bench` passes `--bench`; nothing else is read from the command line.
     let steps = steps_env(2000);
     println!("plant_step: fast mode, compute time per step (Instant around step), {steps} timed steps per coupled case");
-    let extra_a: Vec<String> = std::env::var("PLANT_STEP_A_SET")
-        .map(|s| s.split(',').map(String::from).collect())
-        .unwrap_or_default();
+    let overrides = |var: &str| -> Vec<String> {
+        std::env::var(var)
+            .map(|s| s.split(',').map(String::from).collect())
+            .unwrap_or_default()
+    };
+    let extra_a = overrides("PLANT_STEP_A_SET");
     let extra_a: Vec<&str> = extra_a.iter().map(|s| s.as_str()).collect();
+    let extra_b = overrides("PLANT_STEP_B_SET");
+    let mut set_b = vec!["aero.treecode=true", "aero.threads=2"];
+    set_b.extend(extra_b.iter().map(|s| s.as_str()));
     // `PLANT_STEP_CASES=ab` runs only the cases named (default: all three).
     let cases = std::env::var("PLANT_STEP_CASES").unwrap_or_else(|_| "abc".into());
     let want = |c: char| cases.contains(c);
@@ -343,7 +350,7 @@ fn main() {
         coupled(
             "(b') same, treecode on, 2 threads",
             "config/hale-wing.toml",
-            &["aero.treecode=true", "aero.threads=2"],
+            &set_b,
             true,
             100,
             steps,

@@ -325,6 +325,7 @@ mod tests {
         assert_eq!(c.real_time_factor, 1.0);
         assert_eq!(c.instance, "default");
         assert_eq!(c.spin_us, 200.0);
+        assert_eq!(c.worker_spin_us, None);
         assert_eq!(c.timer_floor_s, 3.0);
         assert_eq!(c.overrun.policy, MissedTickPolicy::Skip);
         assert_eq!(c.overrun.max_burst, 4);
@@ -335,13 +336,14 @@ mod tests {
     #[test]
     fn every_violation_reported() {
         let raw: RawServer = toml::from_str(
-            "real_time_factor = -1.0\ninstance = \"a/b\"\nrealtime_priority = 120\n[controllers]\nsilent_after_s = nan\n",
+            "real_time_factor = -1.0\ninstance = \"a/b\"\nrealtime_priority = 120\nworker_spin_us = -5.0\n[controllers]\nsilent_after_s = nan\n",
         )
         .unwrap();
         let mut v = Violations::new();
         assert!(validate(Some(&raw), "server", &mut v).is_none());
         let text = v.to_string();
-        assert_eq!(v.len(), 4, "{text}");
+        assert_eq!(v.len(), 5, "{text}");
+        assert!(text.contains("server.worker_spin_us"), "{text}");
         assert!(text.contains("server.real_time_factor"), "{text}");
         assert!(text.contains("server.instance"), "{text}");
         assert!(text.contains("server.realtime_priority"), "{text}");
