@@ -669,9 +669,8 @@ impl Uvlm {
                 }
             }
         });
-        let bad_ring = bad_ring.into_inner();
-        if bad_ring != usize::MAX {
-            let kg = bad_ring;
+        let kg = bad_ring.into_inner();
+        if kg != usize::MAX {
             let (surface, panel) = self.locate_ring(kg);
             return Err(AeroStepError::CollocationOnSegment { surface, panel });
         }
