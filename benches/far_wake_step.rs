@@ -9,7 +9,10 @@
 
 use aeroplant::config;
 use aeroplant::coupling::plant::CoupledPlant;
+use aeroplant::parallel::{team_for, Par};
+use aeroplant::plant_io::StepContext;
 use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs};
+use aeroplant::timing::MonotonicClock;
 use std::path::Path;
 use std::time::Instant;
 
@@ -61,10 +64,13 @@ fn main() {
     let mut times: Vec<Vec<f64>> = vec![Vec::with_capacity(steps); plants.len()];
     let mut aero_ns = vec![0u64; plants.len()];
     let mut wake_ns = vec![0u64; plants.len()];
+    // Each plant's second step thread, lent by the bench as the server lends it.
+    let mut teams: Vec<_> = plants.iter().map(|p| team_for(p.threads())).collect();
     for k in 0..50 + steps {
         for (i, p) in plants.iter_mut().enumerate() {
             let t0 = Instant::now();
-            p.step(&inputs, &mut out)
+            let ctx = StepContext::new(Par::optional(teams[i].as_mut()), &MonotonicClock);
+            p.step(&inputs, &mut out, ctx)
                 .unwrap_or_else(|e| panic!("{}: step {k}: {e:?}", variants[i].0));
             let t = t0.elapsed().as_secs_f64() * 1e3;
             if k >= 50 {

@@ -25,7 +25,10 @@
 
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
+use aeroplant::parallel::{team_for, Par};
+use aeroplant::plant_io::StepContext;
 use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
+use aeroplant::timing::MonotonicClock;
 use std::path::Path;
 use std::time::Instant;
 
@@ -73,7 +76,7 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
         Err(e) => panic!("{cfg_path}: {e}"),
     };
     let t_build = Instant::now();
-    let mut plant = match aeroplant::coupling::plant::build(&cfg) {
+    let mut plant = match aeroplant::coupling::build(&cfg) {
         Ok(p) => p,
         Err(e) => panic!("{cfg_path}: {e}"),
     };
@@ -92,8 +95,11 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
         };
     }
     let mut out = PlantOutputs::default();
+    // The plant's second step thread, lent by the bench as the server lends it.
+    let mut team = team_for(plant.threads());
     for k in 0..warm {
-        if let Err(e) = plant.step(&inputs, &mut out) {
+        let ctx = StepContext::new(Par::optional(team.as_mut()), &MonotonicClock);
+        if let Err(e) = plant.step(&inputs, &mut out, ctx) {
             panic!("{name}: warm-up step {k}: {e:?}");
         }
     }
@@ -101,10 +107,11 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
     let (mut aero_ns, mut struct_ns, mut wake_ns) = (0u64, 0u64, 0u64);
     let mut per_step = Vec::with_capacity(steps);
     let cpu0 = process_cpu_s();
-    let takeovers0 = plant.uvlm().worker_takeovers().unwrap_or(0);
+    let takeovers0 = team.as_ref().map_or(0, |t| t.takeovers());
     for k in 0..steps {
         let t0 = Instant::now();
-        if let Err(e) = plant.step(&inputs, &mut out) {
+        let ctx = StepContext::new(Par::optional(team.as_mut()), &MonotonicClock);
+        if let Err(e) = plant.step(&inputs, &mut out, ctx) {
             panic!("{name}: timed step {k} (after {warm} warm-up steps): {e:?}");
         }
         t.push(t0.elapsed().as_secs_f64() * 1e3);
@@ -127,7 +134,7 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
     }
     let cpu_ms = (process_cpu_s() - cpu0) / steps as f64 * 1e3;
     let u = plant.uvlm();
-    let takeovers = u.worker_takeovers().unwrap_or(0) - takeovers0;
+    let takeovers = team.as_ref().map_or(0, |t| t.takeovers()) - takeovers0;
     println!(
         "{name}: built in {build_s:.2} s; wake rows {:?}; treecode {}, threads {}; mean aero solve {:.3} ms, wake {:.3} ms, structure {:.3} ms; CPU {cpu_ms:.3} ms/step (all threads); worker jobs taken back {:.2}/step; solver {:?}",
         (0..u.surface_count()).map(|s| u.wake_rows(s)).collect::<Vec<_>>(),
@@ -198,13 +205,16 @@ fn uvlm_bench(steps: usize) {
         ),
     ] {
         let (mut uvlm, flow, dt) = uvlm_case(rows, &extra);
+        let mut team = team_for(uvlm.threads());
         for _ in 0..10 {
-            uvlm.step(&flow, dt).expect("warm-up");
+            uvlm.step(&flow, dt, Par::optional(team.as_mut()))
+                .expect("warm-up");
         }
         let mut t = Vec::with_capacity(steps);
         for _ in 0..steps {
             let t0 = Instant::now();
-            uvlm.step(&flow, dt).expect("step");
+            uvlm.step(&flow, dt, Par::optional(team.as_mut()))
+                .expect("step");
             t.push(t0.elapsed().as_secs_f64() * 1e3);
         }
         report(
@@ -220,9 +230,9 @@ fn uvlm_bench(steps: usize) {
     let mut t_direct = Vec::with_capacity(n_err);
     for _ in 0..n_err {
         let t0 = Instant::now();
-        direct.step(&flow, dt).expect("direct");
+        direct.step(&flow, dt, Par::seq()).expect("direct");
         t_direct.push(t0.elapsed().as_secs_f64() * 1e3);
-        tree.step(&flow, dt).expect("tree");
+        tree.step(&flow, dt, Par::seq()).expect("tree");
     }
     report(
         &format!("(c) UVLM 8x32, {rows} free rows, direct sum"),
@@ -232,7 +242,10 @@ fn uvlm_bench(steps: usize) {
     let (wd, wt) = (direct.wake_grid_a(0), tree.wake_grid_a(0));
     let mut frozen = uvlm_case(rows, &["aero.wake_convection=\"frozen\""]);
     for _ in 0..n_err {
-        frozen.0.step(&frozen.1, frozen.2).expect("frozen");
+        frozen
+            .0
+            .step(&frozen.1, frozen.2, Par::seq())
+            .expect("frozen");
     }
     let wf = frozen.0.wake_grid_a(0);
     let dmax = |a: &[nalgebra::Vector3<f64>], b: &[nalgebra::Vector3<f64>]| {
@@ -254,7 +267,7 @@ fn uvlm_bench(steps: usize) {
         ],
     );
     for _ in 0..n_err {
-        coarse.step(&flow, dt).expect("coarse");
+        coarse.step(&flow, dt, Par::seq()).expect("coarse");
     }
     let lc = coarse.surface_loads(0);
     println!(

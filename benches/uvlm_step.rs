@@ -11,6 +11,7 @@
 
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
+use aeroplant::parallel::Par;
 use std::time::Instant;
 
 /// User + system CPU time of this process, s (Linux; 0 elsewhere).
@@ -56,7 +57,7 @@ fn main() {
                 let c_run = cpu_time_s();
                 for _ in 0..100 {
                     let t = Instant::now();
-                    uvlm.step(&flow, dt).expect("step");
+                    uvlm.step(&flow, dt, Par::seq()).expect("step");
                     all.push(t.elapsed().as_secs_f64() * 1e3);
                 }
                 best = best.min(t_run.elapsed().as_secs_f64() * 1e3 / 100.0);

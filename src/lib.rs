@@ -27,6 +27,7 @@ pub mod config;
 pub mod coupling;
 pub mod executive;
 pub mod ipc;
+pub mod parallel;
 pub mod plant_io;
 pub mod structure;
 pub mod timing;

@@ -4,6 +4,9 @@
 //!
 //! Frames: see the crate documentation (`a` body frame, `G` inertial, z up).
 
+use crate::parallel::Par;
+use crate::timing::{Clock, MonotonicClock};
+
 /// Most lifting surfaces a plant can report.
 pub const MAX_SURFACES: usize = 4;
 /// Most control surfaces (ailerons, flaps, elevators) a plant can take inputs for.
@@ -184,6 +187,32 @@ pub enum StepError {
     AeroSingular,
 }
 
+/// What the runtime lends a plant for one step: the threads it may run on and the clock that
+/// times its stages ([`StageTimes`]). The plant starts, places and reads no thread or clock of
+/// its own.
+pub struct StepContext<'a> {
+    /// The calling thread alone, or with the runtime's second step thread ([`crate::parallel`]).
+    pub par: Par<'a>,
+    /// The clock the stage times are read from.
+    pub clock: &'a dyn Clock,
+}
+
+impl<'a> StepContext<'a> {
+    pub fn new(par: Par<'a>, clock: &'a dyn Clock) -> Self {
+        Self { par, clock }
+    }
+}
+
+impl Default for StepContext<'static> {
+    /// The calling thread alone, stages timed on the monotonic clock.
+    fn default() -> Self {
+        Self {
+            par: Par::seq(),
+            clock: &MonotonicClock,
+        }
+    }
+}
+
 /// A plant the executive can step at a fixed `dt`.
 pub trait Plant {
     fn description(&self) -> &PlantDescription;
@@ -192,34 +221,17 @@ pub trait Plant {
     fn initial_outputs(&self, outputs: &mut PlantOutputs) {
         let _ = outputs;
     }
-    /// Advances one step. Must not allocate, lock or do I/O.
-    fn step(&mut self, inputs: &PlantInputs, outputs: &mut PlantOutputs) -> Result<(), StepError>;
-    /// Restricts the plant's own worker threads, if it has any, to `cpus` (the server passes
-    /// its helper CPUs, so that a two-thread step does not share the step thread's CPU with
-    /// its own second half). `Ok(false)`: no worker threads. The default has none.
-    fn place_workers(&mut self, cpus: &[usize]) -> Result<bool, String> {
-        let _ = cpus;
-        Ok(false)
+    /// Threads the plant's configuration asks its step to run on: the runtime lends a team of
+    /// that many through [`StepContext::par`] (its results do not depend on it). The default is
+    /// one.
+    fn threads(&self) -> usize {
+        1
     }
-
-    /// CPU time used so far by the plant's own worker threads, ns (`None`: it has none). The
-    /// executive reads it around each step to tell a step slowed by a descheduled worker
-    /// (the machine's) from one that had too much work (the plant's).
-    fn worker_cpu_ns(&self) -> Option<u64> {
-        None
-    }
-
-    /// Pieces of work the step thread took back from the plant's worker because the worker
-    /// had not started them when the step thread was done with its own (`None`: no workers):
-    /// how often the second thread was late, for the reports.
-    fn worker_takeovers(&self) -> Option<u64> {
-        None
-    }
-
-    /// How long the plant's worker threads keep spinning between jobs before they sleep (the
-    /// server passes its period, so that they do not go idle between steps). The default has
-    /// no workers and ignores it.
-    fn set_worker_spin(&mut self, spin: std::time::Duration) {
-        let _ = spin;
-    }
+    /// Advances one step on what `ctx` lends. Must not allocate, lock or do I/O.
+    fn step(
+        &mut self,
+        inputs: &PlantInputs,
+        outputs: &mut PlantOutputs,
+        ctx: StepContext<'_>,
+    ) -> Result<(), StepError>;
 }

@@ -9,6 +9,7 @@
 use aeroplant::config;
 use aeroplant::coupling::analysis::{flutter_response, flutter_sweep};
 use aeroplant::coupling::flutter::growth_rate;
+use aeroplant::parallel::{Par, Scoped};
 use std::path::Path;
 
 fn growth_at(path: &str, overrides: &[String], speed: f64) -> (f64, f64) {
@@ -38,7 +39,15 @@ fn goland_is_damped_below_and_flutters_above() {
 
 fn sweep(path: &str, overrides: &[String], speeds: &[f64]) -> (f64, f64) {
     let text = std::fs::read_to_string(path).unwrap();
-    let s = flutter_sweep(&text, path, overrides, speeds, 2, &|| {}).unwrap();
+    let s = flutter_sweep(
+        &text,
+        path,
+        overrides,
+        speeds,
+        Par::team(&mut Scoped::new(2)),
+        &|| {},
+    )
+    .unwrap();
     for p in &s.points {
         eprintln!(
             "  {:6.1} m/s: {:?}",

@@ -6,6 +6,7 @@
 use aeroplant::config::{self, Config};
 use aeroplant::coupling::analysis;
 use aeroplant::coupling::plant::CoupledPlant;
+use aeroplant::plant_io::StepContext;
 use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs};
 use std::path::Path;
 
@@ -149,7 +150,9 @@ fn plunge_history(speed: f64, alpha_deg: f64, amplitude_m: f64) -> Vec<(f64, f64
     let mut out = PlantOutputs::default();
     let mut h = Vec::with_capacity(steps);
     for _ in 0..steps {
-        plant.step(&PlantInputs::default(), &mut out).unwrap();
+        plant
+            .step(&PlantInputs::default(), &mut out, StepContext::default())
+            .unwrap();
         h.push((out.time_s, out.surfaces[1].cl, wake_tail_distance_m(&plant)));
     }
     h.split_off(steps / 2)

@@ -4,6 +4,7 @@
 //! meanwhile.
 
 use aeroplant::config;
+use aeroplant::plant_io::StepContext;
 use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
 use std::path::Path;
 
@@ -27,7 +28,7 @@ fn a_coupled_step_allocates_nothing() {
         .to_vec();
         o.extend(extra.map(String::from));
         let cfg = config::load_with_overrides(Path::new("config/hale-wing.toml"), &o).unwrap();
-        let mut plant = aeroplant::coupling::plant::build(&cfg).unwrap();
+        let mut plant = aeroplant::coupling::build(&cfg).unwrap();
         let mut inputs = PlantInputs {
             gust: GustCommand {
                 kind: GustKind::OneMinusCosine,
@@ -40,12 +41,16 @@ fn a_coupled_step_allocates_nothing() {
         let mut out = PlantOutputs::default();
         // Past the wake's growth to its full length (20 rows).
         for _ in 0..25 {
-            plant.step(&inputs, &mut out).unwrap();
+            plant
+                .step(&inputs, &mut out, StepContext::default())
+                .unwrap();
         }
         let ((), allocations) = allocations_during(|| {
             for k in 0..20 {
                 inputs.control_deflection_rad[0] = 0.01 * k as f64;
-                plant.step(&inputs, &mut out).unwrap();
+                plant
+                    .step(&inputs, &mut out, StepContext::default())
+                    .unwrap();
             }
         });
         assert_eq!(allocations, 0, "allocations in 20 steps ({extra:?})");

@@ -5,6 +5,7 @@
 
 use aeroplant::config::{self, Config};
 use aeroplant::coupling::plant::CoupledPlant;
+use aeroplant::plant_io::StepContext;
 use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
 use std::path::Path;
 
@@ -43,7 +44,9 @@ fn run(plant: &mut CoupledPlant, steps: u64) -> Vec<PlantOutputs> {
     (0..steps)
         .map(|_| {
             let n = plant.step_index() + 1;
-            plant.step(&inputs(n), &mut out).unwrap();
+            plant
+                .step(&inputs(n), &mut out, StepContext::default())
+                .unwrap();
             out
         })
         .collect()
@@ -65,8 +68,8 @@ fn bits(o: &PlantOutputs) -> Vec<u64> {
 #[test]
 fn same_config_and_inputs_give_bit_identical_runs() {
     let cfg = small_wing(&[]);
-    let mut a = aeroplant::coupling::plant::build(&cfg).unwrap();
-    let mut b = aeroplant::coupling::plant::build(&cfg).unwrap();
+    let mut a = aeroplant::coupling::build(&cfg).unwrap();
+    let mut b = aeroplant::coupling::build(&cfg).unwrap();
     let ra = run(&mut a, 25);
     let rb = run(&mut b, 25);
     assert!(ra.iter().zip(&rb).all(|(x, y)| bits(x) == bits(y)));
@@ -81,7 +84,7 @@ fn same_config_and_inputs_give_bit_identical_runs() {
 #[test]
 fn a_restored_snapshot_continues_identically() {
     let cfg = small_wing(&[]);
-    let mut plant = aeroplant::coupling::plant::build(&cfg).unwrap();
+    let mut plant = aeroplant::coupling::build(&cfg).unwrap();
     run(&mut plant, 10);
     let snap = plant.snapshot();
     let first = run(&mut plant, 15);
@@ -97,7 +100,7 @@ fn a_restored_snapshot_continues_identically() {
 #[test]
 fn strong_coupling_sub_iterations_converge() {
     let tip = |extra: &[&str]| -> Vec<f64> {
-        let mut p = aeroplant::coupling::plant::build(&small_wing(extra)).unwrap();
+        let mut p = aeroplant::coupling::build(&small_wing(extra)).unwrap();
         run(&mut p, 40)
             .iter()
             .map(|o| o.surfaces[0].tip_displacement_m[2])

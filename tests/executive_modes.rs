@@ -10,7 +10,7 @@ use aeroplant::executive::{
 use aeroplant::ipc::messages::{channels, flags};
 use aeroplant::ipc::{InputMsg, StateMsg, LAYOUT_VERSION};
 use aeroplant::timing::MockClock;
-use ipc_support::{server_config, BendingPlant};
+use ipc_support::{server_config, BendingPlant, MockWorker};
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 
@@ -42,7 +42,7 @@ fn run_with(
     let cfg = server_config(toml_text);
     let s = RunSettings::new(&cfg, aeroplant::plant_io::Plant::description(plant), 25.0).unwrap();
     let stop = AtomicBool::new(false);
-    executive::run(plant, clock, link, &s, &stop, None).unwrap()
+    executive::run(plant, clock, link, &s, &stop, None, None).unwrap()
 }
 
 /// A slow plant on the mock clock: each step advances the clock by `compute_ns`.
@@ -245,7 +245,16 @@ fn run_slow(compute_ns: u64, delay_ns: u64, toml_text: &str) -> RunReport {
     let s = RunSettings::new(&cfg, aeroplant::plant_io::Plant::description(&plant), 25.0).unwrap();
     let stop = AtomicBool::new(false);
     let mut link = MemoryLink::default();
-    executive::run(&mut plant, &ArcClock(clock), &mut link, &s, &stop, None).unwrap()
+    executive::run(
+        &mut plant,
+        &ArcClock(clock),
+        &mut link,
+        &s,
+        &stop,
+        None,
+        None,
+    )
+    .unwrap()
 }
 
 /// Compute 1.5 periods, skip policy: each step starts on its tick, ends half way through the
@@ -266,7 +275,7 @@ fn long_steps_are_compute_overruns_and_skip_one_tick() {
     assert_eq!(c.skipped_ticks, 20);
 }
 
-/// A plant with a second step thread: compute 1.5 periods a step. When the worker's CPU clock
+/// A plant stepped with a second step thread: compute 1.5 periods a step. When the worker's CPU clock
 /// advances by only 0.2 periods a step (it was off its CPU for 1.3 periods, more than the
 /// 0.5-period overrun: the step thread waited for it), every overrun is the machine's
 /// (`preempted`, `worker_preempted`); when it advances by the whole step, each is compute.
@@ -277,7 +286,9 @@ fn a_descheduled_worker_makes_preempted_overruns() {
         let clock = shared_clock(0);
         let mut plant = slow_plant(&clock, 15_000_000);
         let worker = Arc::new(AtomicU64::new(0));
-        plant.worker_cpu_ns = Some(worker.clone());
+        let mut team = MockWorker {
+            cpu_ns: worker.clone(),
+        };
         let c = clock.clone();
         plant.on_step = Some(Box::new(move || {
             c.advance(15_000_000);
@@ -288,7 +299,16 @@ fn a_descheduled_worker_makes_preempted_overruns() {
             RunSettings::new(&cfg, aeroplant::plant_io::Plant::description(&plant), 25.0).unwrap();
         let stop = AtomicBool::new(false);
         let mut link = MemoryLink::default();
-        let r = executive::run(&mut plant, &ArcClock(clock), &mut link, &s, &stop, None).unwrap();
+        let r = executive::run(
+            &mut plant,
+            &ArcClock(clock),
+            &mut link,
+            &s,
+            &stop,
+            None,
+            Some(&mut team),
+        )
+        .unwrap();
         let k = r.counters;
         assert_eq!(k.steps, 20);
         assert_eq!(k.overruns, 20);
@@ -346,7 +366,16 @@ fn a_slowed_cpu_makes_slowed_overruns() {
         s.speed_gauge = Some(Arc::new(FixedSpeed(speed)));
         let stop = AtomicBool::new(false);
         let mut link = MemoryLink::default();
-        let r = executive::run(&mut plant, &ArcClock(clock), &mut link, &s, &stop, None).unwrap();
+        let r = executive::run(
+            &mut plant,
+            &ArcClock(clock),
+            &mut link,
+            &s,
+            &stop,
+            None,
+            None,
+        )
+        .unwrap();
         let k = r.counters;
         assert_eq!(k.overruns, k.steps, "{speed}");
         if slowed {
@@ -511,7 +540,7 @@ fn tick_grid_on_origin_and_busy_flag() {
     s.busy = Some(busy.clone());
     let stop = AtomicBool::new(false);
     let mut link = MemoryLink::default();
-    let r = executive::run(&mut plant, &clock, &mut link, &s, &stop, None).unwrap();
+    let r = executive::run(&mut plant, &clock, &mut link, &s, &stop, None, None).unwrap();
     assert_eq!(r.counters.steps, 50);
     let ticks: Vec<u64> = link
         .published

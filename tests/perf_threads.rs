@@ -8,6 +8,7 @@
 //! so the persistent worker is watched too.
 
 use aeroplant::aero::{FlowState, Uvlm};
+use aeroplant::parallel::{team_for, Par};
 #[path = "common/rect_wing.rs"]
 mod rect_wing;
 use rect_wing::rect_wing;
@@ -34,8 +35,10 @@ fn build(extra: &[&str]) -> (Uvlm, FlowState, f64) {
 
 fn run(extra: &[&str], steps: usize) -> Uvlm {
     let (mut uvlm, flow, dt) = build(extra);
+    let mut team = team_for(uvlm.threads());
     for _ in 0..steps {
-        uvlm.step(&flow, dt).expect("step");
+        uvlm.step(&flow, dt, Par::optional(team.as_mut()))
+            .expect("step");
     }
     uvlm
 }
@@ -66,10 +69,13 @@ fn two_threads_are_bit_identical_and_allocation_free() {
 
 fn two_thread_treecode_step_does_not_allocate() {
     let (mut uvlm, flow, dt) = build(&["aero.treecode=true", "aero.threads=2"]);
-    uvlm.step(&flow, dt).expect("warm-up");
+    let mut team = team_for(uvlm.threads());
+    uvlm.step(&flow, dt, Par::optional(team.as_mut()))
+        .expect("warm-up");
     let ((), allocations) = allocations_during(|| {
         for _ in 0..5 {
-            uvlm.step(&flow, dt).expect("step");
+            uvlm.step(&flow, dt, Par::optional(team.as_mut()))
+                .expect("step");
         }
     });
     assert!(uvlm.treecode_active() && uvlm.threads() == 2);

@@ -12,6 +12,7 @@
 //! - loads: lift and induced drag within 0.1%, every panel force within 0.1% of the largest.
 
 use aeroplant::aero::Uvlm;
+use aeroplant::parallel::Par;
 #[path = "common/rect_wing.rs"]
 mod rect_wing;
 use rect_wing::rect_wing;
@@ -31,7 +32,7 @@ fn run(overrides: &[&str]) -> Uvlm {
     all.extend_from_slice(overrides);
     let (mut uvlm, flow, dt) = rect_wing(&all);
     for _ in 0..STEPS {
-        uvlm.step(&flow, dt).expect("step");
+        uvlm.step(&flow, dt, Par::seq()).expect("step");
     }
     uvlm
 }

@@ -4,9 +4,9 @@
 //! The counting allocator counts only on threads that opted in (a thread-local flag), so the test
 //! harness's own threads do not disturb the count.
 
-use aeroplant::aero::share::End;
 use aeroplant::aero::simd::VelocitySlicesMut;
 use aeroplant::aero::treecode::{SyntheticWake, Treecode, DEFAULT_LEAF_SIZE, DEFAULT_THETA};
+use aeroplant::parallel::End;
 
 #[path = "common/counting_alloc.rs"]
 mod counting_alloc;

@@ -2,9 +2,9 @@
 //! target's sum is done by one thread in an order fixed by the trees, so the velocities must be
 //! bit-for-bit the same for 1, 2, 3 and 5 threads and through the caller-threaded API.
 
-use aeroplant::aero::share::End;
 use aeroplant::aero::simd::VelocitySlicesMut;
 use aeroplant::aero::treecode::{SyntheticWake, Treecode, DEFAULT_LEAF_SIZE, DEFAULT_THETA};
+use aeroplant::parallel::End;
 
 fn run(tc: &mut Treecode, wake: &SyntheticWake, threads: usize) -> [Vec<f64>; 3] {
     let n = wake.x.len();

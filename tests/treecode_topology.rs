@@ -11,6 +11,7 @@
 //! displacement (free minus frozen position), for the reused partition as for a fresh one.
 
 use aeroplant::aero::{FlowState, Uvlm};
+use aeroplant::parallel::{team_for, Par};
 #[path = "common/rect_wing.rs"]
 mod rect_wing;
 use rect_wing::rect_wing;
@@ -39,7 +40,7 @@ fn build(overrides: &[&str]) -> (Uvlm, FlowState, f64) {
 fn run(overrides: &[&str]) -> Uvlm {
     let (mut u, flow, dt) = build(overrides);
     for _ in 0..STEPS {
-        u.step(&flow, dt).expect("step");
+        u.step(&flow, dt, Par::seq()).expect("step");
     }
     u
 }
@@ -80,13 +81,17 @@ fn a_copy_taken_mid_partition_continues_bit_identically() {
         "aero.threads=2",
     ];
     let (mut a, flow, dt) = build(&o);
+    let mut team = team_for(a.threads());
     for _ in 0..13 {
-        a.step(&flow, dt).expect("step");
+        a.step(&flow, dt, Par::optional(team.as_mut()))
+            .expect("step");
     }
     let mut b = a.clone();
     for _ in 0..12 {
-        a.step(&flow, dt).expect("original");
-        b.step(&flow, dt).expect("copy");
+        a.step(&flow, dt, Par::optional(team.as_mut()))
+            .expect("original");
+        b.step(&flow, dt, Par::optional(team.as_mut()))
+            .expect("copy");
     }
     assert!(a.wake_grid_a(0) == b.wake_grid_a(0), "wake points");
     assert!(a.circulation(0) == b.circulation(0), "circulation");

@@ -5,6 +5,7 @@
 //! re-factorisation — after construction and one warm-up step.
 
 use aeroplant::aero::{FlowState, Uvlm};
+use aeroplant::parallel::Par;
 use aeroplant::plant_io::{GustCommand, GustKind};
 
 #[path = "common/counting_alloc.rs"]
@@ -63,7 +64,7 @@ mirror = true
             length_m: 5.0,
             front_x_m: 0.0,
         };
-        u.step(&flow, 0.02).unwrap();
+        u.step(&flow, 0.02, Par::seq()).unwrap();
         let ((), count) = allocations_during(|| {
             for n in 0..20 {
                 for (k, (p, v)) in grid.iter_mut().zip(vel.iter_mut()).enumerate() {
@@ -73,7 +74,7 @@ mirror = true
                 u.set_grid(0, &grid, &vel).unwrap();
                 u.set_control_deflections(&[0.01 * n as f64]);
                 flow.time_s = n as f64 * 0.02;
-                let info = u.step(&flow, 0.02).unwrap();
+                let info = u.step(&flow, 0.02, Par::seq()).unwrap();
                 assert!(info.refactored);
             }
         });

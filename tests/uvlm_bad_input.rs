@@ -4,6 +4,7 @@
 mod common_uvlm;
 use aeroplant::aero::{AeroError, AeroStepError, FlowState, Uvlm};
 use aeroplant::config::aero::{AeroConfig, CoreModel};
+use aeroplant::parallel::Par;
 use common_uvlm::*;
 use nalgebra::Vector3;
 
@@ -129,14 +130,14 @@ fn nan_inputs_are_caught_at_the_boundary() {
     let mut flow = FlowState::steady(&f);
     flow.freestream_a.x = f64::NAN;
     assert!(matches!(
-        u.step(&flow, 0.01),
+        u.step(&flow, 0.01, Par::seq()),
         Err(AeroStepError::NonFinite { .. })
     ));
     assert!(matches!(
-        u.step(&FlowState::steady(&f), 0.0),
+        u.step(&FlowState::steady(&f), 0.0, Par::seq()),
         Err(AeroStepError::BadTimeStep { .. })
     ));
-    u.step(&FlowState::steady(&f), 0.01).unwrap();
+    u.step(&FlowState::steady(&f), 0.01, Par::seq()).unwrap();
     assert!(u.surface_loads(0).cl.is_finite());
 }
 
@@ -183,7 +184,7 @@ mirror = true
             let mut flow = FlowState::steady(&f);
             flow.body_rate_a = Vector3::new(0.0, -0.5 * (n as f64 * 0.3).sin(), 0.0);
             flow.body_velocity_a = Vector3::new(0.0, 0.0, 0.6 * (n as f64 * 0.3).cos());
-            u.step(&flow, 0.03).unwrap();
+            u.step(&flow, 0.03, Par::seq()).unwrap();
             for s in 0..2 {
                 assert!(u.surface_loads(s).cl.is_finite());
             }

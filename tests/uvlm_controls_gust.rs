@@ -2,6 +2,7 @@
 
 mod common_uvlm;
 use aeroplant::aero::FlowState;
+use aeroplant::parallel::Par;
 use aeroplant::plant_io::{GustCommand, GustKind};
 use common_uvlm::*;
 
@@ -70,11 +71,11 @@ fn flap_effectiveness_and_refactor_on_change() {
     assert!((ratio / tau - 1.0).abs() < 0.10, "{ratio} vs {tau}");
     // Re-factorisation only on geometry change.
     let flow = FlowState::at_alpha(&flight, 0.0);
-    assert!(!u.step(&flow, 0.00625).unwrap().refactored);
+    assert!(!u.step(&flow, 0.00625, Par::seq()).unwrap().refactored);
     u.set_control_deflections(&[delta]);
-    assert!(!u.step(&flow, 0.00625).unwrap().refactored);
+    assert!(!u.step(&flow, 0.00625, Par::seq()).unwrap().refactored);
     u.set_control_deflections(&[-delta]);
-    assert!(u.step(&flow, 0.00625).unwrap().refactored);
+    assert!(u.step(&flow, 0.00625, Par::seq()).unwrap().refactored);
 }
 
 /// An antisymmetric aileron, trailing edge down on the starboard side: the starboard half lifts
@@ -160,7 +161,7 @@ fn one_minus_cosine_gust_passes() {
             length_m: 10.0,
             front_x_m: -1.0,
         };
-        u.step(&flow, dt).unwrap();
+        u.step(&flow, dt, Par::seq()).unwrap();
         last = u.surface_loads(0).lift_n;
         peak = peak.max(last);
     }

@@ -10,6 +10,7 @@
 
 use aeroplant::config;
 use aeroplant::coupling::plant::CoupledPlant;
+use aeroplant::plant_io::StepContext;
 use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
 use std::path::Path;
 
@@ -35,7 +36,7 @@ fn plant(reuse: bool) -> CoupledPlant {
         &o,
     )
     .expect("config");
-    aeroplant::coupling::plant::build(&cfg).expect("plant")
+    aeroplant::coupling::build(&cfg).expect("plant")
 }
 
 fn run(p: &mut CoupledPlant, steps: u64) -> Vec<PlantOutputs> {
@@ -50,7 +51,7 @@ fn run(p: &mut CoupledPlant, steps: u64) -> Vec<PlantOutputs> {
                 length_m: 10.0,
                 front_x_m: -2.0,
             };
-            p.step(&i, &mut out).expect("step");
+            p.step(&i, &mut out, StepContext::default()).expect("step");
             out
         })
         .collect()

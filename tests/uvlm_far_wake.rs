@@ -12,6 +12,8 @@
 mod common_uvlm;
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config::Config;
+use aeroplant::parallel::Par;
+use aeroplant::plant_io::StepContext;
 use common_uvlm::*;
 use nalgebra::Vector3;
 use std::f64::consts::PI;
@@ -85,7 +87,7 @@ fn impulsive_start_settles_on_the_steady_lift() {
         let dt = 1.0 / m as f64 / flight.airspeed_m_s;
         let mut u = uvlm(&cfg);
         for _ in 0..60 * m {
-            u.step(&flow, dt).unwrap();
+            u.step(&flow, dt, Par::seq()).unwrap();
         }
         lifts.push(u.surface_loads(0).lift_n);
     }
@@ -118,7 +120,7 @@ fn stepping_from_the_steady_state_has_no_transient() {
         let l0 = u.surface_loads(0).lift_n;
         let mut worst = 0.0f64;
         for _ in 0..10 {
-            u.step(&flow, dt).unwrap();
+            u.step(&flow, dt, Par::seq()).unwrap();
             worst = worst.max((u.surface_loads(0).lift_n / l0 - 1.0).abs());
         }
         println!("horseshoe {horseshoe}: largest lift change over 10 steps {worst:.2e}");
@@ -149,7 +151,7 @@ fn lift_history(m: usize, extra: &str, k: Option<f64>, steps: usize) -> Vec<f64>
             }
             None => FlowState::steady(&flight),
         };
-        u.step(&flow, dt).unwrap();
+        u.step(&flow, dt, Par::seq()).unwrap();
         out.push(u.surface_loads(0).lift_n);
     }
     out
@@ -352,7 +354,7 @@ fn merging_keeps_every_strips_dipole_moment() {
     let dt = 0.025;
     let (_, n) = u.grid_shape(0);
     let w = n + 1;
-    u.step(&flow, dt).unwrap();
+    u.step(&flow, dt, Par::seq()).unwrap();
     let (mut merges, mut drops) = (0, 0);
     for step in 1..40 {
         let before = strip_dipoles(&u);
@@ -374,7 +376,7 @@ fn merging_keeps_every_strips_dipole_moment() {
                 .collect()
         };
         let merged_before = u.newest_far_row_merged(0);
-        u.step(&flow, dt).unwrap();
+        u.step(&flow, dt, Par::seq()).unwrap();
         let after = strip_dipoles(&u);
         let far_after = u.far_wake_rows(0);
         let dropped = far_before == 5 && far_after == 5 && u.newest_far_row_merged(0) == 1;
@@ -418,7 +420,7 @@ fn kelvin_holds_through_merges_and_drops() {
         ));
         let flow = FlowState::steady(&cfg.flight.unwrap());
         for step in 1..=40usize {
-            u.step(&flow, 0.025).unwrap();
+            u.step(&flow, 0.025, Par::seq()).unwrap();
             let t = u.circulation_totals(0);
             assert!(
                 (t.bound_m2_s + t.wake_m2_s).abs() < 1e-12 * t.bound_m2_s.abs(),
@@ -465,7 +467,7 @@ fn coarse_far_wake_rolls_up_with_the_full_wake() {
         let flow = FlowState::steady(&cfg.flight.unwrap());
         u.solve_steady(&flow, 0.025).unwrap();
         for _ in 0..30 {
-            u.step(&flow, 0.025).unwrap();
+            u.step(&flow, 0.025, Par::seq()).unwrap();
         }
         u
     };
@@ -520,7 +522,9 @@ fn hale_free_wake_cl(overrides: &[&str]) -> Vec<(f64, f64)> {
     let mut out = PlantOutputs::default();
     let mut h = Vec::with_capacity(2 * period_steps);
     for _ in 0..2 * period_steps {
-        plant.step(&PlantInputs::default(), &mut out).unwrap();
+        plant
+            .step(&PlantInputs::default(), &mut out, StepContext::default())
+            .unwrap();
         h.push((out.surfaces[0].cl, out.surfaces[1].cl));
     }
     h.split_off(period_steps)

@@ -12,6 +12,7 @@
 //! one run in four here). Run: `cargo test --test uvlm_far_wake_alloc`.
 
 use aeroplant::aero::{FlowState, Uvlm};
+use aeroplant::parallel::{team_for, Par};
 
 #[path = "common/counting_alloc.rs"]
 mod counting_alloc;
@@ -23,9 +24,9 @@ fn main() {
 }
 
 fn far_wake_step_path_does_not_allocate() {
-    // The first case has no far wake: the first model built in this binary with two threads,
-    // it caught the worker thread's start-up allocating inside the first steps (fixed in
-    // `WorkerPair::new`), so it runs first.
+    // The first case has no far wake: the first model stepped in this binary on two threads,
+    // it would catch the worker thread's start-up allocating inside the first steps, so it
+    // runs first.
     for (convection, horseshoe, far) in [
         ("free", true, 0),
         ("frozen", true, 3),
@@ -67,11 +68,12 @@ mirror = true
         let mut u = Uvlm::new(cfg.aero.as_ref().unwrap(), &flight).unwrap();
         let mut flow = FlowState::steady(&flight);
         assert!(u.treecode_active() && u.threads() == 2);
-        u.step(&flow, 0.02).unwrap();
+        let mut team = team_for(u.threads());
+        u.step(&flow, 0.02, Par::optional(team.as_mut())).unwrap();
         let ((), count) = allocations_during(|| {
             for n in 0..30 {
                 flow.time_s = n as f64 * 0.02;
-                u.step(&flow, 0.02).unwrap();
+                u.step(&flow, 0.02, Par::optional(team.as_mut())).unwrap();
             }
         });
         // 31 steps, 30 sheds: 26 rows passed on from the 4 near rows, 13 coarse rows of 2

@@ -3,6 +3,7 @@
 
 mod common_uvlm;
 use aeroplant::aero::{FlowState, Uvlm};
+use aeroplant::parallel::Par;
 use common_uvlm::*;
 use nalgebra::Vector3;
 
@@ -188,7 +189,7 @@ spanwise_spacing = "cosine"
         u.solve_steady(&flow, dt).unwrap();
         let mut snaps = vec![u.panel_forces_a(0).to_vec()];
         for _ in 0..5 {
-            u.step(&flow, dt).unwrap();
+            u.step(&flow, dt, Par::seq()).unwrap();
         }
         snaps.push(u.panel_forces_a(0).to_vec());
         (u, snaps)
@@ -212,7 +213,8 @@ fn symmetric_wing_has_symmetric_loads() {
     let flight = cfg.flight.unwrap();
     u.solve_steady(&FlowState::steady(&flight), 0.03).unwrap();
     for _ in 0..3 {
-        u.step(&FlowState::steady(&flight), 0.03).unwrap();
+        u.step(&FlowState::steady(&flight), 0.03, Par::seq())
+            .unwrap();
     }
     let (m, n) = u.grid_shape(0);
     let f = u.panel_forces_a(0);

@@ -8,6 +8,7 @@
 
 mod common_uvlm;
 use aeroplant::aero::FlowState;
+use aeroplant::parallel::Par;
 use common_uvlm::*;
 use nalgebra::Vector3;
 use std::f64::consts::PI;
@@ -44,7 +45,7 @@ fn sudden_start_follows_wagner() {
     let mut lift = vec![0.0; last + 1];
     #[allow(clippy::needless_range_loop)]
     for n in 1..=last {
-        u.step(&flow, dt).unwrap();
+        u.step(&flow, dt, Par::seq()).unwrap();
         lift[n] = u.surface_loads(0).lift_n / lift_steady;
     }
     for (s, phi) in checks {
@@ -114,7 +115,7 @@ fn plunge_vs_theodorsen(k: f64, c_k: Complex, m: usize, rows: usize) -> (f64, f6
         let mut flow = FlowState::at_alpha(&flight, 0.0);
         flow.body_velocity_a = Vector3::new(0.0, 0.0, h0 * omega * (omega * t).cos());
         flow.time_s = t;
-        u.step(&flow, dt).unwrap();
+        u.step(&flow, dt, Par::seq()).unwrap();
         if n >= total - period_steps {
             let l = u.surface_loads(0).lift_n;
             let (s, c) = (omega * t).sin_cos();
@@ -182,10 +183,10 @@ fn kelvin_total_circulation_stays_zero() {
         let flight = cfg.flight.unwrap();
         let mut u = uvlm(&cfg);
         let flow = FlowState::steady(&flight);
-        u.step(&flow, 0.025).unwrap();
+        u.step(&flow, 0.025, Par::seq()).unwrap();
         let first = u.circulation_totals(0);
         for _ in 1..steps {
-            u.step(&flow, 0.025).unwrap();
+            u.step(&flow, 0.025, Par::seq()).unwrap();
         }
         let t = u.circulation_totals(0);
         let scale = t.bound_m2_s.abs();
@@ -221,7 +222,7 @@ fn stepping_from_steady_state_has_no_transient() {
     u.solve_steady(&flow, dt).unwrap();
     let l0 = u.surface_loads(0).lift_n;
     for _ in 0..10 {
-        u.step(&flow, dt).unwrap();
+        u.step(&flow, dt, Par::seq()).unwrap();
         let l = u.surface_loads(0).lift_n;
         assert!((l / l0 - 1.0).abs() < 1e-9, "{l} vs {l0}");
     }

@@ -26,9 +26,8 @@
 //! configured), coefficients over `q S` and `q S c` with `q = ½ ρ |freestream|²`.
 
 use super::lattice::{add, cross, scale, sub, P3};
-use super::share::{piece, Claims, PIECES};
-use super::wake::share;
 use super::{AeroStage, AeroStepError, FlowState, SurfaceLoads, Uvlm};
+use crate::parallel::{piece, Claims, Par, PIECES};
 use nalgebra::Vector3;
 
 impl Uvlm {
@@ -36,6 +35,7 @@ impl Uvlm {
         &mut self,
         flow: &FlowState,
         dt_s: Option<f64>,
+        par: Par<'_>,
     ) -> Result<(), AeroStepError> {
         let rho = self.air_density_kg_m3;
         let k = self.k_total;
@@ -69,7 +69,7 @@ impl Uvlm {
                 let o = faer::MatMut::from_column_major_slice_mut(out, n, 1);
                 faer::linalg::matmul::matmul(o, faer::Accum::Replace, a, g, 1.0, faer::Par::Seq);
             };
-            // Row blocks claimed by both threads as they go (`wake::share`).
+            // Row blocks claimed by the threads of `par` as they go.
             let mut rest = &mut out[..3 * k];
             let blocks = Claims::new(std::array::from_fn::<_, PIECES, _>(|c| {
                 let (first, len) = piece(3 * k, c, 1);
@@ -77,7 +77,7 @@ impl Uvlm {
                 rest = r;
                 (len > 0).then_some((first, o))
             }));
-            share(self.accel.pair_mut().filter(|_| k >= 32), &|end| {
+            par.when(k >= 32).share(&|end| {
                 while let Some((first, o)) = blocks.claim(end) {
                     rows(first, o);
                 }

@@ -25,13 +25,13 @@ pub mod lattice;
 pub mod loads;
 pub mod non_penetration;
 mod resolve;
-pub mod share;
 pub mod simd;
 pub mod treecode;
 pub mod wake;
 
-use crate::config::aero::{AeroConfig, CoreModel, WakeConvection};
+use crate::config::aero::{AeroConfig, CoreModel, SurfaceConfig, WakeConvection};
 use crate::config::flight::Flight;
+use crate::parallel::Par;
 use crate::plant_io::GustCommand;
 use biot_savart::{Core, Segments};
 use control::ControlGeom;
@@ -177,8 +177,6 @@ pub struct StepInfo {
     pub refactored: bool,
     /// Wake rows kept after the step, per surface (first `MAX_SURFACES`).
     pub wake_rows: [u32; crate::plant_io::MAX_SURFACES],
-    /// Wall-clock time of the wake stage (convection and shedding), ns.
-    pub wake_ns: u64,
 }
 
 /// Loads of one surface.
@@ -299,8 +297,114 @@ pub struct Uvlm {
     point_velocity: Vec<P3>,
     last_flow: Option<FlowState>,
     last_dt_s: f64,
-    /// Treecode and second-thread workspaces of the wake evaluations ([`wake::WakeAccel`]).
+    /// Treecode workspaces of the wake evaluations ([`wake::WakeAccel`]).
     accel: wake::WakeAccel,
+    /// Threads the configuration asks for ([`Uvlm::threads`]).
+    threads: usize,
+}
+
+/// The checks [`Uvlm::new`] makes before it allocates anything: surfaces and wake rows to
+/// build, cores and cut-off of a length, and a flight condition it can solve.
+fn check_inputs(cfg: &AeroConfig, flight: &Flight) -> Result<(), AeroError> {
+    if cfg.surfaces.is_empty() {
+        return Err(AeroError::NoSurfaces);
+    }
+    if cfg.wake_rows == 0 {
+        return Err(AeroError::ZeroWakeRows);
+    }
+    if !(cfg.surface_core_radius_m.is_finite() && cfg.surface_core_radius_m >= 0.0) {
+        return Err(bad_length(
+            "aero.surface_core_radius_m",
+            cfg.surface_core_radius_m,
+        ));
+    }
+    if !(cfg.wake_core_radius_m.is_finite() && cfg.wake_core_radius_m >= 0.0) {
+        return Err(bad_length(
+            "aero.wake_core_radius_m",
+            cfg.wake_core_radius_m,
+        ));
+    }
+    if let Some(c) = cfg.cutoff_distance_m {
+        if !(c.is_finite() && c > 0.0) {
+            return Err(bad_length("aero.cutoff_distance_m", c));
+        }
+    }
+    if !(flight.airspeed_m_s.is_finite()
+        && flight.airspeed_m_s > 0.0
+        && flight.air_density_kg_m3.is_finite()
+        && flight.air_density_kg_m3 > 0.0
+        && flight.alpha_rad.is_finite()
+        && flight.sideslip_rad.is_finite())
+    {
+        return Err(AeroError::BadFlight);
+    }
+    Ok(())
+}
+
+impl Surface {
+    /// Surface `si` of the configuration, its rings numbered from `ring_offset`, with its
+    /// control surfaces.
+    fn build(
+        si: usize,
+        sc: &SurfaceConfig,
+        cfg: &AeroConfig,
+        ring_offset: usize,
+    ) -> Result<(Self, Vec<ControlGeom>), AeroError> {
+        if sc.chordwise_panels == 0 || sc.spanwise_panels == 0 || sc.stations.len() < 2 {
+            return Err(AeroError::NoPanels {
+                surface: sc.name.clone(),
+                chordwise: sc.chordwise_panels,
+                spanwise: sc.spanwise_panels,
+            });
+        }
+        let pf = lattice::build_planform(sc);
+        let (m, n) = (pf.m, pf.n);
+        let mut rings = Rings::new(m, n);
+        let zero_v = vec![[0.0; 3]; pf.grid.len()];
+        lattice::update_rings(m, n, &pf.grid, &zero_v, &mut rings).map_err(|z| {
+            AeroError::ZeroAreaPanel {
+                surface: sc.name.clone(),
+                i: z.i,
+                j: z.j,
+            }
+        })?;
+        let area: f64 = rings.area.iter().sum();
+        let ref_area = sc.reference_area_m2.unwrap_or(area);
+        let ref_chord = sc.reference_chord_m.unwrap_or(ref_area / pf.span_m);
+        let controls = control::build_controls(si, sc, &pf)?;
+        let surface = Surface {
+            name: sc.name.clone(),
+            m,
+            n,
+            reference_grid_v: pf
+                .grid
+                .iter()
+                .map(|p| Vector3::new(p[0], p[1], p[2]))
+                .collect(),
+            grid: pf.grid.clone(),
+            grid_velocity: zero_v,
+            deflected: pf.grid.clone(),
+            rings,
+            ring_offset,
+            wake: wake::Wake::with_far_wake(
+                cfg.wake_rows,
+                cfg.far_wake_rows,
+                cfg.far_wake_merge,
+                n,
+            ),
+            reference_area_m2: ref_area,
+            reference_chord_m: ref_chord,
+            span_m: pf.span_m,
+            moment_reference_a: sc.moment_reference_m.unwrap_or(pf.root_quarter_chord),
+            forces: vec![Vector3::zeros(); m * n],
+            force_points: vec![Vector3::zeros(); m * n],
+            loads: SurfaceLoads::default(),
+            panel_angle: vec![0.0; n],
+            panel_hinge: vec![usize::MAX; n],
+            planform: pf,
+        };
+        Ok((surface, controls))
+    }
 }
 
 fn bad_length(what: &'static str, value: f64) -> AeroError {
@@ -313,38 +417,7 @@ impl Uvlm {
     /// allocates. The influence matrix is assembled and factorised on the first step or
     /// steady solution.
     pub fn new(cfg: &AeroConfig, flight: &Flight) -> Result<Self, AeroError> {
-        if cfg.surfaces.is_empty() {
-            return Err(AeroError::NoSurfaces);
-        }
-        if cfg.wake_rows == 0 {
-            return Err(AeroError::ZeroWakeRows);
-        }
-        if !(cfg.surface_core_radius_m.is_finite() && cfg.surface_core_radius_m >= 0.0) {
-            return Err(bad_length(
-                "aero.surface_core_radius_m",
-                cfg.surface_core_radius_m,
-            ));
-        }
-        if !(cfg.wake_core_radius_m.is_finite() && cfg.wake_core_radius_m >= 0.0) {
-            return Err(bad_length(
-                "aero.wake_core_radius_m",
-                cfg.wake_core_radius_m,
-            ));
-        }
-        if let Some(c) = cfg.cutoff_distance_m {
-            if !(c.is_finite() && c > 0.0) {
-                return Err(bad_length("aero.cutoff_distance_m", c));
-            }
-        }
-        if !(flight.airspeed_m_s.is_finite()
-            && flight.airspeed_m_s > 0.0
-            && flight.air_density_kg_m3.is_finite()
-            && flight.air_density_kg_m3 > 0.0
-            && flight.alpha_rad.is_finite()
-            && flight.sideslip_rad.is_finite())
-        {
-            return Err(AeroError::BadFlight);
-        }
+        check_inputs(cfg, flight)?;
         let core = Core {
             model: cfg.core_model,
         };
@@ -352,60 +425,10 @@ impl Uvlm {
         let mut controls = Vec::new();
         let mut offset = 0;
         for (si, sc) in cfg.surfaces.iter().enumerate() {
-            if sc.chordwise_panels == 0 || sc.spanwise_panels == 0 || sc.stations.len() < 2 {
-                return Err(AeroError::NoPanels {
-                    surface: sc.name.clone(),
-                    chordwise: sc.chordwise_panels,
-                    spanwise: sc.spanwise_panels,
-                });
-            }
-            let pf = lattice::build_planform(sc);
-            let (m, n) = (pf.m, pf.n);
-            let mut rings = Rings::new(m, n);
-            let zero_v = vec![[0.0; 3]; pf.grid.len()];
-            lattice::update_rings(m, n, &pf.grid, &zero_v, &mut rings).map_err(|z| {
-                AeroError::ZeroAreaPanel {
-                    surface: sc.name.clone(),
-                    i: z.i,
-                    j: z.j,
-                }
-            })?;
-            let area: f64 = rings.area.iter().sum();
-            let ref_area = sc.reference_area_m2.unwrap_or(area);
-            let ref_chord = sc.reference_chord_m.unwrap_or(ref_area / pf.span_m);
-            controls.extend(control::build_controls(si, sc, &pf)?);
-            surfaces.push(Surface {
-                name: sc.name.clone(),
-                m,
-                n,
-                reference_grid_v: pf
-                    .grid
-                    .iter()
-                    .map(|p| Vector3::new(p[0], p[1], p[2]))
-                    .collect(),
-                grid: pf.grid.clone(),
-                grid_velocity: zero_v,
-                deflected: pf.grid.clone(),
-                rings,
-                ring_offset: offset,
-                wake: wake::Wake::with_far_wake(
-                    cfg.wake_rows,
-                    cfg.far_wake_rows,
-                    cfg.far_wake_merge,
-                    n,
-                ),
-                reference_area_m2: ref_area,
-                reference_chord_m: ref_chord,
-                span_m: pf.span_m,
-                moment_reference_a: sc.moment_reference_m.unwrap_or(pf.root_quarter_chord),
-                forces: vec![Vector3::zeros(); m * n],
-                force_points: vec![Vector3::zeros(); m * n],
-                loads: SurfaceLoads::default(),
-                panel_angle: vec![0.0; n],
-                panel_hinge: vec![usize::MAX; n],
-                planform: pf,
-            });
-            offset += m * n;
+            let (surface, surface_controls) = Surface::build(si, sc, cfg, offset)?;
+            offset += surface.m * surface.n;
+            controls.extend(surface_controls);
+            surfaces.push(surface);
         }
         let k_total = offset;
         let mut bound_info = Vec::new();
@@ -469,15 +492,16 @@ impl Uvlm {
                     cfg.treecode_theta,
                     cfg.treecode_min_segments,
                 ),
-                cfg.threads,
             ),
+            threads: cfg.threads,
         };
         uvlm.solver.set_reuse(cfg.reuse_factors);
         uvlm.accel.set_topology_steps(cfg.treecode_topology_steps);
         uvlm.accel
             .set_error_tolerance(cfg.treecode_tolerance, cfg.treecode_theta_max);
         // Assemble once now so that degenerate geometry is reported at construction.
-        uvlm.update_geometry().map_err(|e| uvlm.describe(e))?;
+        uvlm.update_geometry(Par::seq())
+            .map_err(|e| uvlm.describe(e))?;
         for s in &mut uvlm.surfaces {
             s.wake.attach(&s.rings.corner, s.m, s.n);
         }
@@ -644,8 +668,30 @@ impl Uvlm {
     }
 
     /// One time step of length `dt_s`: geometry update, wake shedding and convection,
-    /// non-penetration solve and loads (see the module documentation). Allocation-free.
-    pub fn step(&mut self, flow: &FlowState, dt_s: f64) -> Result<StepInfo, AeroStepError> {
+    /// non-penetration solve and loads (see the module documentation), on the threads of
+    /// `par`. Allocation-free. The same as its three stages in turn, [`Uvlm::begin_step`],
+    /// [`Uvlm::advance_wake`] and [`Uvlm::finish_step`], which a caller that times the wake
+    /// stage on its own calls one by one.
+    pub fn step(
+        &mut self,
+        flow: &FlowState,
+        dt_s: f64,
+        mut par: Par<'_>,
+    ) -> Result<StepInfo, AeroStepError> {
+        let refactored = self.begin_step(flow, dt_s, par.reborrow())?;
+        self.advance_wake(flow, dt_s, par.reborrow())?;
+        self.finish_step(flow, dt_s, refactored, par)
+    }
+
+    /// First stage of [`Uvlm::step`]: checks the step's inputs and brings the rings, the
+    /// influence matrix and its factors to the geometry handed over since the last step.
+    /// Returns whether the matrix was re-assembled.
+    pub fn begin_step(
+        &mut self,
+        flow: &FlowState,
+        dt_s: f64,
+        par: Par<'_>,
+    ) -> Result<bool, AeroStepError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(AeroStepError::BadTimeStep { dt_s });
         }
@@ -653,30 +699,50 @@ impl Uvlm {
         self.horseshoe_dir = wake::horseshoe_direction(flow);
         let refactored = self.geometry_dirty;
         if self.geometry_dirty {
-            self.update_geometry()?;
+            self.update_geometry(par)?;
         }
-        // Wake: convect with the state at the start of the step, then shed.
-        let wake_start = std::time::Instant::now();
+        Ok(refactored)
+    }
+
+    /// Second stage of [`Uvlm::step`], the wake: convects it with the state at the start of
+    /// the step, then sheds a row (on the first step it is only attached to the trailing
+    /// edges).
+    pub fn advance_wake(
+        &mut self,
+        flow: &FlowState,
+        dt_s: f64,
+        par: Par<'_>,
+    ) -> Result<(), AeroStepError> {
         if self.has_solution {
-            self.convect_and_shed(flow, dt_s)?;
+            self.convect_and_shed(flow, dt_s, par)?;
         } else {
             for s in &mut self.surfaces {
                 s.wake.attach(&s.rings.corner, s.m, s.n);
             }
         }
-        let wake_ns = wake_start.elapsed().as_nanos();
+        Ok(())
+    }
+
+    /// Last stage of [`Uvlm::step`]: the non-penetration solve and the loads at the new time
+    /// level. `refactored` is what [`Uvlm::begin_step`] returned.
+    pub fn finish_step(
+        &mut self,
+        flow: &FlowState,
+        dt_s: f64,
+        refactored: bool,
+        mut par: Par<'_>,
+    ) -> Result<StepInfo, AeroStepError> {
         self.gamma_prev.copy_from_slice(&self.gamma);
         self.evaluate_air_at_collocation(flow);
         self.build_wake_segments(false);
-        self.evaluate_wake_at_collocation();
+        self.evaluate_wake_at_collocation(par.reborrow());
         self.solve_unsteady()?;
         self.has_solution = true;
-        self.compute_loads(flow, Some(dt_s))?;
+        self.compute_loads(flow, Some(dt_s), par)?;
         self.last_flow = Some(*flow);
         self.last_dt_s = dt_s;
         let mut info = StepInfo {
             refactored,
-            wake_ns: wake_ns as u64,
             ..StepInfo::default()
         };
         for (w, s) in info.wake_rows.iter_mut().zip(&self.surfaces) {
@@ -691,14 +757,16 @@ impl Uvlm {
     /// circulation (the wake columns are folded into the influence matrix), ended by the
     /// horseshoe when configured. Loads are computed with `∂Γ/∂t = 0`. Afterwards the wake and
     /// circulations are those of the steady state, so [`Uvlm::step`] continues from it without
-    /// a starting-vortex transient.
+    /// a starting-vortex transient. Runs on the calling thread alone: it is not on the step
+    /// path, and its result is the same on any number of threads.
     pub fn solve_steady(&mut self, flow: &FlowState, dt_s: f64) -> Result<(), AeroError> {
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(AeroStepError::BadTimeStep { dt_s }.into());
         }
         check_flow(flow)?;
         if self.geometry_dirty {
-            self.update_geometry().map_err(|e| self.describe(e))?;
+            self.update_geometry(Par::seq())
+                .map_err(|e| self.describe(e))?;
         }
         self.lay_out_steady_wake(flow, dt_s)?;
         self.evaluate_air_at_collocation(flow);
@@ -715,8 +783,8 @@ impl Uvlm {
         self.has_solution = true;
         self.build_wake_segments(false);
         // The steady start stays on the direct sum: it is not on the step path.
-        self.evaluate_wake_at_collocation_with(false);
-        self.compute_loads(flow, None)?;
+        self.evaluate_wake_at_collocation_with(false, Par::seq());
+        self.compute_loads(flow, None, Par::seq())?;
         self.last_flow = Some(*flow);
         self.last_dt_s = dt_s;
         Ok(())
@@ -770,33 +838,10 @@ impl Uvlm {
     pub fn treecode_active(&self) -> bool {
         self.uses_treecode()
     }
-    /// Threads the step runs on (`[aero] threads`).
+    /// Threads the configuration asks the step to run on (`[aero] threads`): the runtime
+    /// lends that many ([`crate::parallel`]); the results are the same on any number.
     pub fn threads(&self) -> usize {
-        self.accel.threads()
-    }
-    /// Restricts the second worker thread (`threads = 2`) to `cpus`; `Ok(false)` when the step
-    /// runs on one thread.
-    pub fn place_worker(&mut self, cpus: &[usize]) -> Result<bool, String> {
-        match self.accel.pair_mut() {
-            Some(p) => p.set_affinity(cpus).map(|_| true),
-            None => Ok(false),
-        }
-    }
-    /// CPU time used so far by the step's second thread, ns (`None` on one thread).
-    pub fn worker_cpu_ns(&self) -> Option<u64> {
-        self.accel.pair().and_then(|p| p.cpu_ns())
-    }
-    /// Jobs the step thread took back from its second thread because that one had not started
-    /// them when the step thread was done with its own part (`None` on one thread).
-    pub fn worker_takeovers(&self) -> Option<u64> {
-        self.accel.pair().map(|p| p.takeovers())
-    }
-    /// How long the step's second thread spins after a job before it parks (default 2 ms;
-    /// the real-time server sets its period). No effect on one thread.
-    pub fn set_worker_spin(&mut self, spin: std::time::Duration) {
-        if let Some(p) = self.accel.pair_mut() {
-            p.set_spin(spin);
-        }
+        self.threads
     }
     /// Most wake rows a surface keeps: the configured `wake_rows` full-resolution rows plus
     /// `far_wake_rows` coarse ones.
@@ -893,7 +938,7 @@ impl Uvlm {
 
     /// Rebuilds ring geometry (with controls), the bound segment set, the influence matrix and
     /// its factorisation.
-    fn update_geometry(&mut self) -> Result<(), AeroStepError> {
+    fn update_geometry(&mut self, par: Par<'_>) -> Result<(), AeroStepError> {
         for (si, s) in self.surfaces.iter_mut().enumerate() {
             control::apply_controls(
                 si,
@@ -917,7 +962,7 @@ impl Uvlm {
                 *fp = Vector3::new(p[0], p[1], p[2]);
             }
         }
-        self.assemble_and_factor()?;
+        self.assemble_and_factor(par)?;
         self.geometry_dirty = false;
         Ok(())
     }

@@ -22,9 +22,8 @@
 
 use super::biot_savart;
 use super::lattice::{dot, norm, sub, P3};
-use super::share::{piece, Claims, PIECES};
-use super::wake::share;
 use super::{AeroError, AeroStage, AeroStepError, BoundSegment, FlowState, Uvlm};
+use crate::parallel::{self, piece, Claims, PIECES};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::lu::partial_pivoting::{factor, solve};
 use faer::{MatMut, MatRef, Par};
@@ -617,11 +616,14 @@ impl Uvlm {
     }
 
     /// Assembles the influence matrix and the loads' bound-velocity vectors (rows split over
-    /// the two threads when the worker runs; every row is the same arithmetic on either thread,
+    /// the threads of `par`; every row is the same arithmetic on either thread,
     /// so the result is bit-identical), checks for collocation points on bound segments, and
     /// factorises when a refactorisation is due (see [`Solver`]); otherwise the factors of an
     /// earlier geometry stay and [`Uvlm::solve_unsteady`] refines on them.
-    pub(crate) fn assemble_and_factor(&mut self) -> Result<(), AeroStepError> {
+    pub(crate) fn assemble_and_factor(
+        &mut self,
+        par: parallel::Par<'_>,
+    ) -> Result<(), AeroStepError> {
         self.fill_bound_segments();
         let k = self.k_total;
         {
@@ -646,7 +648,7 @@ impl Uvlm {
             full_clearance: !sv.clearance_checked,
             k,
         };
-        // Row blocks claimed by both threads as they go (`wake::share`), each thread with its
+        // Row blocks claimed by the threads of `par` as they go, each thread with its
         // own row scratch.
         let [scratch_main, scratch_worker] = &mut sv.scratch;
         let scratch = Claims::new([Some(scratch_main), Some(scratch_worker)]);
@@ -660,7 +662,7 @@ impl Uvlm {
         }));
         // The lowest ring index on a bound segment, if any (the same whichever thread met it).
         let bad_ring = std::sync::atomic::AtomicUsize::new(usize::MAX);
-        share(self.accel.pair_mut().filter(|_| k >= 32), &|end| {
+        par.when(k >= 32).share(&|end| {
             // At most two threads run this, and there are two scratches.
             let Some(sc) = scratch.claim(end) else { return };
             while let Some((rows, a, b)) = blocks.claim(end) {

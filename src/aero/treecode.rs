@@ -130,11 +130,11 @@
 // Kernels index several coupled arrays with one counter; iterator chains would obscure them.
 #![allow(clippy::needless_range_loop)]
 
-use crate::aero::share::{Claims, End};
 use crate::aero::simd::{
     add_velocities_f32_range_simd, add_velocities_simd, fast, pair_f32, CoreTerm, PointSlices,
     Segment32, SegmentSlices, VelocitySlicesMut, INV_FOUR_PI,
 };
+use crate::parallel::{Claims, End};
 use pulp::{Arch, Simd, WithSimd};
 
 /// Default leaf size (segments or targets per leaf): the fastest of 16, 24, 32, 48, 64 and 96 at

@@ -60,16 +60,12 @@
 
 use super::biot_savart;
 use super::lattice::{norm, scale, P3};
-use super::share::{piece, Claims, End, PIECES};
 use super::simd::{PointSlices, SegmentSlices, VelocitySlicesMut};
 use super::treecode::{Treecode, TreecodeStats};
 use super::{air_velocity, AeroStage, AeroStepError, FlowState, Uvlm};
 use crate::config::aero::{CoreModel, WakeConvection};
-use crossbeam::sync::{Parker, Unparker};
+use crate::parallel::{piece, Claims, End, Par, PIECES};
 use nalgebra::Vector3;
-use std::cell::UnsafeCell;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
-use std::sync::Arc;
 
 /// The wake of one surface: a near wake of full-resolution rows and, behind it, an optional
 /// coarse far wake (module docs, "Coarse far wake").
@@ -219,6 +215,7 @@ impl Uvlm {
         &mut self,
         flow: &FlowState,
         dt_s: f64,
+        mut par: Par<'_>,
     ) -> Result<(), AeroStepError> {
         // Gather the points to move.
         let mut np = 0;
@@ -236,8 +233,8 @@ impl Uvlm {
         if free {
             self.build_wake_segments(true);
             self.build_field_segments(true);
-            self.add_field_velocities(np)?;
-            self.add_leg_velocities(np);
+            self.add_field_velocities(np, par.reborrow())?;
+            self.add_leg_velocities(np, par);
         }
         let mut np = 0;
         for (si, s) in self.surfaces.iter_mut().enumerate() {
@@ -382,9 +379,9 @@ impl Uvlm {
     /// larger of the surface and the wake core radius. A wake point that the roll-up carries
     /// through a surface (the paper's wake–tail crossing) then sees a regularised bound vortex,
     /// as it sees every wake filament; without it a point passing within millimetres of a
-    /// core-free bound segment of the tail is flung away and the free-wake HALE aircraft
-    /// diverged one plunge period in. The collocation points (influence matrix) keep the
-    /// surface core, as `../shared/REFERENCE.md` requires.
+    /// core-free bound segment of the tail is flung away and the roll-up diverges. The
+    /// collocation points (influence matrix) keep the small surface core, which the lift
+    /// slope needs (`docs/verification.md`, Vortex core on the lattice).
     pub(crate) fn build_field_segments(&mut self, for_wake_points: bool) {
         let f = &mut self.field_segs;
         f.clear();
@@ -422,15 +419,15 @@ impl Uvlm {
     }
 
     /// Adds the horseshoe legs' velocity at `self.points[..np]` to `self.point_velocity`
-    /// (on two threads when configured; each point's sum is unchanged by the split).
-    fn add_leg_velocities(&mut self, np: usize) {
+    /// (on the threads of `par`; each point's sum is unchanged by the split).
+    fn add_leg_velocities(&mut self, np: usize, par: Par<'_>) {
         let (model, cutoff, rc) = (self.model, self.cutoff_m, self.wake_core_m);
         let legs = &self.legs[..];
         if legs.is_empty() {
             return;
         }
         share_points(
-            self.accel.pair.as_mut(),
+            par,
             &self.points[..np],
             &mut self.point_velocity[..np],
             &|p, o| add_leg_velocities_to(model, legs, rc, cutoff, p, o),
@@ -449,15 +446,14 @@ impl Uvlm {
     /// `self.points[..np]` to `self.point_velocity`: through the treecode (module docs of
     /// [`super::treecode`]: Barnes–Hut, quadrupole moments, near field summed directly with the
     /// same offset core) when [`Uvlm::uses_treecode`], else by the direct sum (Eq. (10)).
-    fn add_field_velocities(&mut self, np: usize) -> Result<(), AeroStepError> {
+    fn add_field_velocities(&mut self, np: usize, par: Par<'_>) -> Result<(), AeroStepError> {
         let use_tree = self.uses_treecode();
         let ns = self.field_segs.len();
-        let pair = self.accel.pair.as_mut();
         let tw = match self.accel.tree.as_mut() {
             Some(tw) if use_tree && ns >= tw.min_segments => tw,
             _ => {
                 add_velocities_split(
-                    pair,
+                    par,
                     self.model,
                     &self.field_segs,
                     &self.points[..np],
@@ -469,7 +465,7 @@ impl Uvlm {
         };
         add_tree_velocities(
             tw,
-            pair,
+            par,
             &self.field_segs,
             &self.points[..np],
             self.wake_core_m,
@@ -481,14 +477,14 @@ impl Uvlm {
     /// `allow_tree` and the treecode in use ([`Uvlm::uses_treecode`], at least
     /// `treecode_min_segments` wake segments) the wake segments act through the treecode,
     /// otherwise by the direct sum (Eq. (10)); the legs always directly.
-    pub(crate) fn evaluate_wake_at_collocation(&mut self) {
-        self.evaluate_wake_at_collocation_with(true);
+    pub(crate) fn evaluate_wake_at_collocation(&mut self, par: Par<'_>) {
+        self.evaluate_wake_at_collocation_with(true, par);
     }
 
     /// [`Uvlm::evaluate_wake_at_collocation`], the treecode allowed or not. A treecode error
     /// (only a non-finite wake, since every capacity is sized at construction) falls back to
     /// the direct sum, whose non-finite result the solve stage reports.
-    pub(crate) fn evaluate_wake_at_collocation_with(&mut self, allow_tree: bool) {
+    pub(crate) fn evaluate_wake_at_collocation_with(&mut self, allow_tree: bool, mut par: Par<'_>) {
         let mut np = 0;
         for s in &self.surfaces {
             for c in &s.rings.colloc {
@@ -506,7 +502,7 @@ impl Uvlm {
         let tree_done = match tree {
             Some(tw) => add_tree_velocities(
                 tw,
-                self.accel.pair.as_mut(),
+                par.reborrow(),
                 &self.wake_segs,
                 &self.points[..np],
                 self.wake_core_m,
@@ -518,7 +514,7 @@ impl Uvlm {
         if !tree_done && !self.wake_segs.is_empty() {
             self.point_velocity[..np].fill([0.0; 3]);
             add_velocities_split(
-                self.accel.pair.as_mut(),
+                par.reborrow(),
                 self.model,
                 &self.wake_segs,
                 &self.points[..np],
@@ -526,7 +522,7 @@ impl Uvlm {
                 &mut self.point_velocity[..np],
             );
         }
-        self.add_leg_velocities(np);
+        self.add_leg_velocities(np, par);
         // Surfaces are stored in global ring order, so the points are too.
         self.wake_colloc.copy_from_slice(&self.point_velocity[..np]);
     }
@@ -580,8 +576,9 @@ pub(crate) fn horseshoe_direction(flow: &FlowState) -> P3 {
 }
 
 /// Workspaces of the accelerated wake evaluation: the treecode over the field segments for the
-/// free-wake roll-up, its structure-of-arrays target and output buffers, and the optional
-/// second worker thread. Sized once in [`Uvlm::new`]; nothing here allocates during a step.
+/// free-wake roll-up and its structure-of-arrays target and output buffers. Sized once in
+/// [`Uvlm::new`]; nothing here allocates during a step.
+#[derive(Clone)]
 pub(crate) struct WakeAccel {
     /// Treecode of the free-wake roll-up (`None`: direct sum).
     tree: Option<TreeWork>,
@@ -589,8 +586,6 @@ pub(crate) struct WakeAccel {
     /// each keeps the topology of its own segment and target sets
     /// ([`Treecode::set_topology_steps`]).
     tree_colloc: Option<TreeWork>,
-    /// Persistent second worker (`None`: one thread).
-    pair: Option<WorkerPair>,
 }
 
 /// The treecode and its buffers.
@@ -637,27 +632,24 @@ impl TreeWork {
 
 impl WakeAccel {
     /// `use_tree`: build the treecode for `max_segments` field segments and `max_targets`
-    /// wake points (used once the field holds `min_segments`); `threads` 2 starts the
-    /// persistent worker.
+    /// wake points (used once the field holds `min_segments`).
     pub(crate) fn new(
         use_tree: bool,
         max_segments: usize,
         max_targets: usize,
         (leaf_size, theta, min_segments): (usize, f64, usize),
-        threads: usize,
     ) -> Self {
         Self {
             tree: use_tree
                 .then(|| TreeWork::new(max_segments, max_targets, leaf_size, theta, min_segments)),
             tree_colloc: use_tree
                 .then(|| TreeWork::new(max_segments, max_targets, leaf_size, theta, min_segments)),
-            pair: (threads >= 2).then(WorkerPair::new),
         }
     }
     /// Builds that share one treecode topology ([`Treecode::set_topology_steps`]), with the
     /// four partitions (roll-up sources and targets, collocation sources and targets) renewed
-    /// at different steps ([`Treecode::set_topology_phase`]): on the free-wake HALE aircraft a
-    /// step that renewed them all at once took 1.9 ms longer than the others.
+    /// at different steps ([`Treecode::set_topology_phase`]), so that no one step pays for
+    /// renewing all four.
     pub(crate) fn set_topology_steps(&mut self, steps: u32) {
         let q = steps / 4;
         if let Some(tw) = self.tree.as_mut() {
@@ -671,10 +663,9 @@ impl WakeAccel {
     }
     /// The error-controlled acceptance ([`Treecode::set_error_tolerance`]) of the roll-up tree.
     /// The collocation tree keeps `b < θ d` alone: the loads are far more sensitive to the
-    /// wake's velocity at the collocation points than the roll-up is to its own. On the UVLM
-    /// benchmark wing with the tolerance on both trees, lift and induced drag moved from
-    /// 6e-6 and 9e-5 of the direct sum's to 4e-4 and 1.1e-3 at a tolerance of 1e-3, for 10 %
-    /// fewer pairs.
+    /// wake's velocity at the collocation points than the roll-up is to its own: with the
+    /// tolerance on both trees the loads' error against the direct sum grows by orders of
+    /// magnitude for few pairs saved.
     pub(crate) fn set_error_tolerance(&mut self, tolerance: f64, theta_max: f64) {
         if let Some(tw) = self.tree.as_mut() {
             tw.tc.set_error_tolerance(tolerance, theta_max);
@@ -697,34 +688,6 @@ impl WakeAccel {
         let get = |t: &Option<TreeWork>| t.as_ref().map(|t| t.stats).unwrap_or_default();
         (get(&self.tree), get(&self.tree_colloc))
     }
-    /// The persistent second worker, if the step runs on two threads.
-    pub(crate) fn pair(&self) -> Option<&WorkerPair> {
-        self.pair.as_ref()
-    }
-    /// The persistent second worker, if the step runs on two threads.
-    pub(crate) fn pair_mut(&mut self) -> Option<&mut WorkerPair> {
-        self.pair.as_mut()
-    }
-    /// Number of threads the step runs on.
-    pub(crate) fn threads(&self) -> usize {
-        if self.pair.is_some() {
-            2
-        } else {
-            1
-        }
-    }
-}
-
-impl Clone for WakeAccel {
-    /// The same trees (with the topology they reuse, so that a copy continues exactly as the
-    /// original) and a worker thread of its own; the rest is scratch, rebuilt every step.
-    fn clone(&self) -> Self {
-        Self {
-            tree: self.tree.clone(),
-            tree_colloc: self.tree_colloc.clone(),
-            pair: self.pair.as_ref().map(|_| WorkerPair::new()),
-        }
-    }
 }
 
 impl std::fmt::Debug for WakeAccel {
@@ -734,43 +697,31 @@ impl std::fmt::Debug for WakeAccel {
                 "treecode",
                 &self.tree.as_ref().map(|t| (t.theta, t.leaf_size)),
             )
-            .field("threads", &self.threads())
             .finish()
-    }
-}
-
-/// Runs `job` on both threads of `pair` at once ([`WorkerPair::run_shared`]), or here alone
-/// without one. `job` claims its work from a [`Claims`] until none is left, from the [`End`] it
-/// is given, so the split follows the speed each thread gets and the result does not depend on
-/// it ([`super::share`]).
-pub(crate) fn share(pair: Option<&mut WorkerPair>, job: &(dyn Fn(End) + Sync)) {
-    match pair {
-        Some(pair) => pair.run_shared(job),
-        None => job(End::Front),
     }
 }
 
 /// `out[k] += v(points[k])` from `segs` (direct sum), on one or two threads. Each point's sum
 /// is the same arithmetic whichever thread runs it, so the result is bit-identical.
 fn add_velocities_split(
-    pair: Option<&mut WorkerPair>,
+    par: Par<'_>,
     model: crate::config::aero::CoreModel,
     segs: &biot_savart::Segments,
     points: &[P3],
     cutoff_m: Option<f64>,
     out: &mut [P3],
 ) {
-    share_points(pair, points, out, &|p, o| {
+    share_points(par, points, out, &|p, o| {
         biot_savart::add_velocities(model, segs, p, cutoff_m, o)
     });
 }
 
-/// `f(points, out)` over [`PIECES`] runs of the points, [`share`]d by both threads when there
-/// are at least 16 points. Each run starts on an 8-point lane boundary, so that a point meets
+/// `f(points, out)` over [`PIECES`] runs of the points, shared by the threads of `par`
+/// ([`Par::share`]) when there are at least 16 points. Each run starts on an 8-point lane boundary, so that a point meets
 /// the same vector arithmetic whichever run holds it (and the runs do not depend on the thread
 /// count).
 fn share_points(
-    pair: Option<&mut WorkerPair>,
+    par: Par<'_>,
     points: &[P3],
     out: &mut [P3],
     f: &(dyn Fn(&[P3], &mut [P3]) + Sync),
@@ -783,7 +734,7 @@ fn share_points(
         rest = r;
         (len > 0).then(|| (&points[first..first + len], o))
     }));
-    share(pair.filter(|_| n >= 16), &|end| {
+    par.when(n >= 16).share(&|end| {
         while let Some((p, o)) = pieces.claim(end) {
             f(p, o);
         }
@@ -795,7 +746,7 @@ fn share_points(
 /// result is bit-identical ([`super::treecode`] module docs, "Determinism and threads").
 fn add_tree_velocities(
     tw: &mut TreeWork,
-    pair: Option<&mut WorkerPair>,
+    mut par: Par<'_>,
     f: &biot_savart::Segments,
     points: &[P3],
     rc: f64,
@@ -812,11 +763,10 @@ fn add_tree_velocities(
         z2: &f.zb[..ns],
         gamma: &f.gamma[..ns],
     };
-    let mut pair = pair;
     {
         // The per-leaf half of the build on both threads (bit-identical either way).
         let mut fork = |w: &mut (dyn FnMut() + Send), m: &mut dyn FnMut()| {
-            fork_join(pair.as_deref_mut().filter(|_| ns >= 512), w, m)
+            par.reborrow().when(ns >= 512).fork_join(w, m)
         };
         tw.tc
             .build_with_core_params_forked(&segs, &f.core[..ns], &mut fork)
@@ -842,18 +792,18 @@ fn add_tree_velocities(
     // targets one step earlier; the first evaluation has none and uses `b < θ d` alone).
     let scale = tw.tc.last_max_speed();
     tw.tc.set_velocity_scale(scale);
-    match pair {
-        None => {
+    match par.threads() {
+        1 => {
             tw.stats += tw
                 .tc
                 .velocities(&targets, theta, rc, &mut out)
                 .map_err(AeroStepError::Treecode)?;
         }
-        Some(pair) => {
+        _ => {
             {
                 // A new target partition's two halves on both threads (the same tree).
                 let mut fork = |w: &mut (dyn FnMut() + Send), m: &mut dyn FnMut()| {
-                    fork_join(Some(&mut *pair).filter(|_| np >= 512), w, m)
+                    par.reborrow().when(np >= 512).fork_join(w, m)
                 };
                 tw.tc
                     .prepare_targets_forked(&targets, np, &mut fork)
@@ -861,7 +811,7 @@ fn add_tree_velocities(
             }
             // Chunks of targets claimed by both threads as they go (see
             // `Treecode::evaluate_shared`): the slower thread, whichever it is, does less.
-            let mut share = |job: &(dyn Fn(End) + Sync)| pair.run_shared(job);
+            let mut share = |job: &(dyn Fn(End) + Sync)| par.share(job);
             tw.stats += tw
                 .tc
                 .evaluate_shared(theta, rc, &mut share)
@@ -900,427 +850,6 @@ fn add_leg_velocities_to(
             for q in 0..3 {
                 v[q] += leg.gamma * u[q];
             }
-        }
-    }
-}
-
-const IDLE: u8 = 0;
-/// A job is published and no thread has claimed it yet.
-const JOB: u8 = 1;
-const DONE: u8 = 2;
-const QUIT: u8 = 3;
-/// The worker has claimed the published job (`JOB → RUNNING`) and runs it.
-const RUNNING: u8 = 4;
-
-/// A job handed to the worker: a type-erased pointer to the caller's closure, valid while
-/// [`WorkerPair::run`] waits for it.
-struct JobPtr(*mut (dyn FnMut() + Send + 'static));
-
-/// State shared by the caller and the worker.
-struct PairShared {
-    state: AtomicU8,
-    panicked: AtomicBool,
-    /// Jobs the caller withdrew before the worker claimed them ([`WorkerPair::takeovers`]).
-    takeovers: AtomicU64,
-    /// How long the worker spins after a job before it parks, ns ([`SPIN_BEFORE_PARK`] until
-    /// [`WorkerPair::set_spin`]).
-    spin_ns: AtomicU64,
-    job: UnsafeCell<Option<JobPtr>>,
-    worker_unparker: Unparker,
-    caller_unparker: Unparker,
-}
-
-// SAFETY: `job` is written only by the caller while the state is IDLE (the worker does not read
-// it then) and read only by the worker after its compare-exchange JOB → RUNNING succeeded (the
-// caller does not touch it again until the state is DONE; a caller that withdraws the job
-// moves JOB → IDLE first, after which the worker's claim fails); the Release/Acquire state
-// transitions order the accesses. The closure behind the pointer is `Send`.
-unsafe impl Sync for PairShared {}
-unsafe impl Send for PairShared {}
-
-/// A persistent second thread with one preallocated job slot: the caller publishes a closure,
-/// runs its own part, and waits until the worker has run the closure. Hand-off is an atomic
-/// state word plus crossbeam's `Parker` (a futex on Linux): no allocation, no lock, per job.
-/// Threads are created (and allocate) only in [`WorkerPair::new`].
-pub(crate) struct WorkerPair {
-    shared: Arc<PairShared>,
-    caller_parker: Parker,
-    handle: Option<std::thread::JoinHandle<()>>,
-    /// The worker's CPU-time clock (`pthread_getcpuclockid`), if the system gave one.
-    cpu_clock: Option<libc::clockid_t>,
-}
-
-impl WorkerPair {
-    fn new() -> Self {
-        let worker_parker = Parker::new();
-        let caller_parker = Parker::new();
-        let shared = Arc::new(PairShared {
-            state: AtomicU8::new(IDLE),
-            panicked: AtomicBool::new(false),
-            takeovers: AtomicU64::new(0),
-            spin_ns: AtomicU64::new(SPIN_BEFORE_PARK.as_nanos() as u64),
-            job: UnsafeCell::new(None),
-            worker_unparker: worker_parker.unparker().clone(),
-            caller_unparker: caller_parker.unparker().clone(),
-        });
-        let sh = Arc::clone(&shared);
-        let handle = std::thread::Builder::new()
-            .name("aero-worker".into())
-            .spawn(move || worker_loop(&sh, &worker_parker))
-            .ok();
-        let cpu_clock = handle.as_ref().and_then(|h| {
-            use std::os::unix::thread::JoinHandleExt;
-            let mut id: libc::clockid_t = 0;
-            // SAFETY: the pthread handle belongs to the live worker thread; `id` is a valid
-            // out-pointer.
-            let rc = unsafe { libc::pthread_getcpuclockid(h.as_pthread_t(), &mut id) };
-            (rc == 0).then_some(id)
-        });
-        let mut pair = Self {
-            shared,
-            caller_parker,
-            handle,
-            cpu_clock,
-        };
-        // Hand the worker one empty job before returning: a new thread allocates while it
-        // starts (its handle and thread-local bookkeeping), and without this that start-up can
-        // fall into the first steps (the counting-allocator test caught one allocation there
-        // with `threads = 2`).
-        // (Not withdrawable: the worker itself must run it.)
-        pair.publish_and(&mut || {}, || {}, false);
-        pair
-    }
-
-    /// Restricts the worker thread to `cpus` (a real-time server keeps it off the step
-    /// thread's CPU: the thread is made with the plant, before the server places its own).
-    pub(crate) fn set_affinity(&self, cpus: &[usize]) -> Result<(), String> {
-        let Some(h) = self.handle.as_ref() else {
-            return Err("no worker thread".into());
-        };
-        use std::os::unix::thread::JoinHandleExt;
-        // SAFETY: an all-zero `cpu_set_t` is a valid empty set; CPU_SET writes within it.
-        let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
-        for &c in cpus {
-            if c >= libc::CPU_SETSIZE as usize {
-                return Err(format!("CPU {c} is beyond CPU_SETSIZE"));
-            }
-            // SAFETY: `c` is below CPU_SETSIZE (checked above).
-            unsafe { libc::CPU_SET(c, &mut set) };
-        }
-        // SAFETY: the pthread handle belongs to the live worker thread (joined only on drop);
-        // `set` is a valid cpu_set_t of the size passed.
-        let rc = unsafe {
-            libc::pthread_setaffinity_np(
-                h.as_pthread_t(),
-                std::mem::size_of::<libc::cpu_set_t>(),
-                &set,
-            )
-        };
-        if rc == 0 {
-            Ok(())
-        } else {
-            Err(format!(
-                "pthread_setaffinity_np({cpus:?}): {}",
-                std::io::Error::from_raw_os_error(rc)
-            ))
-        }
-    }
-
-    /// CPU time the worker thread has used, ns (`None` without a worker or its clock). A
-    /// `clock_gettime` on another thread's clock: no allocation, no lock.
-    pub(crate) fn cpu_ns(&self) -> Option<u64> {
-        let id = self.cpu_clock?;
-        let mut ts = libc::timespec {
-            tv_sec: 0,
-            tv_nsec: 0,
-        };
-        // SAFETY: `ts` is a valid out-pointer; the clock id names the live worker thread.
-        let rc = unsafe { libc::clock_gettime(id, &mut ts) };
-        (rc == 0).then(|| ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64)
-    }
-
-    /// How long the worker spins after a job before it parks (the real-time server sets a
-    /// period, so that the worker spins through the gap between two steps).
-    pub(crate) fn set_spin(&self, spin: std::time::Duration) {
-        self.shared.spin_ns.store(
-            spin.as_nanos().min(u64::MAX as u128) as u64,
-            Ordering::Relaxed,
-        );
-    }
-
-    /// Runs `job` on the worker and `mine` on the calling thread at once; returns when both are
-    /// done. Without a worker thread (it failed to start) both run here, one after the other.
-    /// When `mine` is done before the worker has even started `job` (its vCPU paused or not yet
-    /// woken), this thread takes the job back and runs it itself: the worker would finish it
-    /// later still.
-    fn run(&mut self, job: &mut (dyn FnMut() + Send), mine: impl FnOnce()) {
-        if self.publish_and(job, mine, true) {
-            job();
-        }
-    }
-
-    /// Runs `job` on both threads at once (the work inside is claimed piece by piece, as in
-    /// [`Treecode::evaluate_shared`]); returns when this thread's run is done and the worker has
-    /// either finished its run or not started it (then it never will: the job is taken back).
-    /// So a worker that the host has paused holds the caller up by at most the piece it was in.
-    fn run_shared(&mut self, job: &(dyn Fn(End) + Sync)) {
-        let mut on_worker = || job(End::Back);
-        self.publish_and(&mut on_worker, || job(End::Front), true);
-    }
-
-    /// Jobs taken back from the worker because it had not started them when the caller was
-    /// done with its own part (diagnostics: how often the second thread was late).
-    pub(crate) fn takeovers(&self) -> u64 {
-        self.shared.takeovers.load(Ordering::Relaxed)
-    }
-
-    /// Publishes `job` to the worker, runs `mine`, then either waits until the worker has run
-    /// `job` or, if the worker has not claimed it yet and `withdrawable`, withdraws it. Returns
-    /// whether `job` was withdrawn (it has not run then). Without a worker thread only `mine`
-    /// runs, and `job` is reported withdrawn.
-    fn publish_and(
-        &mut self,
-        job: &mut (dyn FnMut() + Send),
-        mine: impl FnOnce(),
-        withdrawable: bool,
-    ) -> bool {
-        if self.handle.is_none() {
-            mine();
-            return true;
-        }
-        let ptr: *mut (dyn FnMut() + Send + '_) = job;
-        // SAFETY: only the lifetime is erased; the guard below waits for the worker to finish
-        // with the closure before this function returns or unwinds, so the pointer never
-        // outlives the borrow.
-        let ptr: *mut (dyn FnMut() + Send + 'static) = unsafe { std::mem::transmute(ptr) };
-        // SAFETY: state is IDLE: the worker does not read the slot (see `PairShared`).
-        unsafe { *self.shared.job.get() = Some(JobPtr(ptr)) };
-        self.shared.state.store(JOB, Ordering::Release);
-        self.shared.worker_unparker.unpark();
-        // Finishes on return and on unwinding alike: the closure behind the slot must be out of
-        // the worker's hands before this frame's borrow of it ends.
-        struct Wait<'a> {
-            sh: &'a PairShared,
-            parker: &'a Parker,
-            withdrawable: bool,
-            finished: bool,
-        }
-        impl Wait<'_> {
-            /// Withdraws the job if the worker has not claimed it (returns true), else waits
-            /// until the worker is done with it.
-            fn finish(&mut self) -> bool {
-                self.finished = true;
-                let sh = self.sh;
-                if self.withdrawable
-                    && sh
-                        .state
-                        .compare_exchange(JOB, IDLE, Ordering::AcqRel, Ordering::Acquire)
-                        .is_ok()
-                {
-                    // The worker claims only from JOB, so it never reads the slot now.
-                    // SAFETY: state is IDLE (see `PairShared`).
-                    unsafe { *sh.job.get() = None };
-                    sh.takeovers.fetch_add(1, Ordering::Relaxed);
-                    return true;
-                }
-                let t0 = std::time::Instant::now();
-                while sh.state.load(Ordering::Acquire) != DONE {
-                    if t0.elapsed() > SPIN_BEFORE_PARK {
-                        self.parker
-                            .park_timeout(std::time::Duration::from_millis(1));
-                    } else {
-                        std::hint::spin_loop();
-                    }
-                }
-                sh.state.store(IDLE, Ordering::Release);
-                false
-            }
-        }
-        impl Drop for Wait<'_> {
-            fn drop(&mut self) {
-                if !self.finished {
-                    self.finish();
-                }
-            }
-        }
-        let mut wait = Wait {
-            sh: &self.shared,
-            parker: &self.caller_parker,
-            withdrawable,
-            finished: false,
-        };
-        mine();
-        let withdrawn = wait.finish();
-        drop(wait);
-        if self.shared.panicked.swap(false, Ordering::AcqRel) {
-            // A panic in the worker's part is a bug of this module; pass it on.
-            panic!("aero worker thread panicked");
-        }
-        withdrawn
-    }
-}
-
-/// Runs `worker` on the pair's second thread and `mine` on this one, and returns when both are
-/// done; without a pair (one thread configured, or a split not worth making) both run here,
-/// `mine` first. Every caller splits work whose parts are independent, so the result is the
-/// same either way.
-pub(crate) fn fork_join(
-    pair: Option<&mut WorkerPair>,
-    worker: impl FnOnce() + Send,
-    mine: impl FnOnce(),
-) {
-    match pair {
-        Some(pair) => {
-            let mut worker = Some(worker);
-            let mut job = || {
-                if let Some(f) = worker.take() {
-                    f();
-                }
-            };
-            pair.run(&mut job, mine);
-        }
-        None => {
-            mine();
-            worker();
-        }
-    }
-}
-
-/// How long either thread of a [`WorkerPair`] spins for the other before it parks. A parked
-/// thread costs a futex wake-up, and on a virtual machine waking an idle vCPU takes tens of
-/// microseconds (an inter-processor interrupt to the host); worse, a vCPU left idle is given
-/// to other guests, and the step after it starts on cold caches. A step hands work over a
-/// dozen times with short serial stretches in between, and in real time the gap between two
-/// steps is what dt leaves. Serving the free-wake HALE aircraft (dt 6.67 ms, step ~5 ms) for 30 s,
-/// a 300 µs window gave step p50 5.37 ms and 771 overruns in 4,500 steps, a 2 ms window (the
-/// worker then spins through the gap) 4.81 ms and 76. The price is a CPU kept busy while
-/// serving, which is what a real-time plant's helper CPU is for; outside a step loop the
-/// worker parks 2 ms after its last job. This is the worker's default: once the step took
-/// half of dt the gap outgrew it, and the real-time server now sets the worker's spin to its
-/// period ([`WorkerPair::set_spin`]); the caller's side keeps this window.
-const SPIN_BEFORE_PARK: std::time::Duration = std::time::Duration::from_micros(2000);
-
-fn worker_loop(sh: &PairShared, parker: &Parker) {
-    let mut idle_since = std::time::Instant::now();
-    let mut spin = std::time::Duration::from_nanos(sh.spin_ns.load(Ordering::Relaxed));
-    loop {
-        match sh.state.load(Ordering::Acquire) {
-            JOB => {
-                // Claim the job; the caller may have withdrawn it meanwhile (then it is IDLE).
-                if sh
-                    .state
-                    .compare_exchange(JOB, RUNNING, Ordering::AcqRel, Ordering::Acquire)
-                    .is_err()
-                {
-                    continue;
-                }
-                // SAFETY: state is RUNNING: the caller published the slot and waits for DONE
-                // (see `PairShared`).
-                let job = unsafe { (*sh.job.get()).take() };
-                if let Some(JobPtr(f)) = job {
-                    // SAFETY: the closure outlives this call (the caller waits for DONE).
-                    let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| unsafe {
-                        (*f)()
-                    }));
-                    if r.is_err() {
-                        sh.panicked.store(true, Ordering::Release);
-                    }
-                }
-                sh.state.store(DONE, Ordering::Release);
-                sh.caller_unparker.unpark();
-                idle_since = std::time::Instant::now();
-                spin = std::time::Duration::from_nanos(sh.spin_ns.load(Ordering::Relaxed));
-            }
-            QUIT => return,
-            _ => {
-                if idle_since.elapsed() > spin {
-                    parker.park();
-                    idle_since = std::time::Instant::now();
-                } else {
-                    std::hint::spin_loop();
-                }
-            }
-        }
-    }
-}
-
-impl Drop for WorkerPair {
-    fn drop(&mut self) {
-        if let Some(h) = self.handle.take() {
-            self.shared.state.store(QUIT, Ordering::Release);
-            self.shared.worker_unparker.unpark();
-            let _ = h.join();
-        }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use std::sync::atomic::AtomicUsize;
-
-    /// Every piece goes to exactly one thread, whichever threads run the job.
-    #[test]
-    fn shared_pieces_are_each_claimed_once() {
-        let mut pair = WorkerPair::new();
-        for round in 0..300 {
-            let hits = [const { AtomicUsize::new(0) }; PIECES];
-            let mut out = [0usize; 100];
-            let mut rest = &mut out[..];
-            let pieces = Claims::new(std::array::from_fn::<_, PIECES, _>(|c| {
-                let (first, len) = piece(100, c, 8);
-                let (o, r) = std::mem::take(&mut rest).split_at_mut(len);
-                rest = r;
-                (len > 0).then_some((c, first, o))
-            }));
-            pair.run_shared(&|end| {
-                while let Some((c, first, o)) = pieces.claim(end) {
-                    hits[c].fetch_add(1, Ordering::Relaxed);
-                    for (i, x) in o.iter_mut().enumerate() {
-                        *x += first + i + round;
-                    }
-                }
-            });
-            for (c, h) in hits.iter().enumerate() {
-                let (_, len) = piece(100, c, 8);
-                assert_eq!(h.load(Ordering::Relaxed), usize::from(len > 0), "piece {c}");
-            }
-            assert!(out.iter().enumerate().all(|(i, &x)| x == i + round));
-        }
-    }
-
-    /// A worker that has not started its half when the caller is done with its own (here: it
-    /// parks after every job, and waking it takes longer than the caller's empty half) has the
-    /// half taken back; every half still runs exactly once.
-    #[test]
-    fn a_late_worker_has_its_job_taken_back() {
-        let mut pair = WorkerPair::new();
-        pair.set_spin(std::time::Duration::ZERO);
-        let before = pair.takeovers();
-        for _ in 0..500 {
-            let runs = AtomicUsize::new(0);
-            fork_join(
-                Some(&mut pair),
-                || {
-                    runs.fetch_add(1, Ordering::Relaxed);
-                },
-                || {},
-            );
-            assert_eq!(runs.load(Ordering::Relaxed), 1);
-        }
-        assert!(
-            pair.takeovers() > before,
-            "no job was taken back from a parked worker in 500 tries"
-        );
-        // A shared job is not run again by this thread after a take-over, and the worker
-        // never runs a job it lost.
-        for _ in 0..500 {
-            let entries = AtomicUsize::new(0);
-            pair.run_shared(&|_| {
-                entries.fetch_add(1, Ordering::Relaxed);
-            });
-            let e = entries.load(Ordering::Relaxed);
-            assert!((1..=2).contains(&e), "{e} entries");
         }
     }
 }

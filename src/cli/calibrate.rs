@@ -12,7 +12,9 @@
 //! or loaded machine calibrates shorter, which is the point.
 
 use super::ConfigArgs;
-use crate::plant_io::{Plant, PlantInputs, PlantOutputs};
+use crate::parallel::{self, Par};
+use crate::plant_io::{Plant, PlantInputs, PlantOutputs, StepContext};
+use crate::timing::MonotonicClock;
 use anyhow::{bail, Context};
 use serde_json::json;
 use std::time::Instant;
@@ -159,21 +161,30 @@ fn measure(
     overrides.push(format!("aero.wake_rows={near}"));
     overrides.push(format!("aero.far_wake_rows={far}"));
     let cfg = crate::config::load_with_overrides(&args.cfg.config, &overrides)?;
-    let mut plant = crate::coupling::plant::build(&cfg)
+    let mut plant = crate::coupling::build(&cfg)
         .with_context(|| format!("building the plant with {near} + {far} wake rows"))?;
     *dt_s = plant.dt_s();
     let inputs = PlantInputs::default();
     let mut out = PlantOutputs::default();
+    let mut team = parallel::team_for(plant.threads());
     for k in 0..WARM_UP_STEPS {
         plant
-            .step(&inputs, &mut out)
+            .step(
+                &inputs,
+                &mut out,
+                StepContext::new(Par::optional(team.as_mut()), &MonotonicClock),
+            )
             .map_err(|e| anyhow::anyhow!("warm-up step {k}: {e:?}"))?;
     }
     let mut t_ms = Vec::with_capacity(args.steps);
     for k in 0..args.steps {
         let t0 = Instant::now();
         plant
-            .step(&inputs, &mut out)
+            .step(
+                &inputs,
+                &mut out,
+                StepContext::new(Par::optional(team.as_mut()), &MonotonicClock),
+            )
             .map_err(|e| anyhow::anyhow!("step {k}: {e:?}"))?;
         t_ms.push(t0.elapsed().as_secs_f64() * 1e3);
     }

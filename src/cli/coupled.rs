@@ -5,7 +5,9 @@ use super::ConfigArgs;
 use crate::coupling::analysis;
 use crate::coupling::plant::CoupledPlant;
 use crate::coupling::vtk;
-use crate::plant_io::{Plant, PlantInputs, PlantOutputs};
+use crate::parallel::{self, Par, Scoped};
+use crate::plant_io::{Plant, PlantInputs, PlantOutputs, StepContext};
+use crate::timing::MonotonicClock;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::{json, Value};
@@ -211,7 +213,7 @@ pub fn run_flutter(args: &FlutterArgs) -> anyhow::Result<()> {
         &path.display().to_string(),
         &args.config.overrides,
         &speeds,
-        args.threads,
+        Par::team(&mut Scoped::new(args.threads)),
         &|| bar.inc(1),
     )?;
     bar.finish_and_clear();
@@ -370,10 +372,15 @@ pub fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
     let mut tip_max = vec![f64::NEG_INFINITY; ns];
     let t0 = Instant::now();
     let mut step_s_max: f64 = 0.0;
+    let mut team = parallel::team_for(plant.threads());
     for _ in 0..steps {
         let ts = Instant::now();
         plant
-            .step(&inputs, &mut out)
+            .step(
+                &inputs,
+                &mut out,
+                StepContext::new(Par::optional(team.as_mut()), &MonotonicClock),
+            )
             .map_err(|e| anyhow::anyhow!("step {}: {e}", plant.step_index() + 1))?;
         step_s_max = step_s_max.max(ts.elapsed().as_secs_f64());
         for s in 0..ns {

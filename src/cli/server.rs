@@ -11,6 +11,7 @@ use crate::config::Config;
 use crate::executive::{self, RunReport, RunSettings};
 use crate::ipc::describe::describe;
 use crate::ipc::{IpcOptions, ServerPorts};
+use crate::parallel;
 use crate::plant_io::Plant;
 use crate::timing::histograms::{fixed_histogram, hgrm_text, Metric};
 use crate::timing::writer::ReportWriter;
@@ -334,13 +335,14 @@ pub fn serve_with_plant(
     if let Err(e) = env::set_thread_affinity(&placement.helper_cpus) {
         refused.push(format!("helper threads: {e}"));
     }
-    // The plant's second step thread was made with the plant, on every CPU: it joins the
-    // helpers, so that the two halves of a step never queue on the step thread's CPU.
+    // The plant's second step thread, when its configuration asks for two, is the server's
+    // to start and place: it joins the helpers, so that the two halves of a step never queue
+    // on the step thread's CPU.
+    let mut team = parallel::team_for(plant.threads());
     let mut worker_cpus = Vec::new();
-    if !placement.helper_cpus.is_empty() {
-        match plant.place_workers(&placement.helper_cpus) {
-            Ok(true) => worker_cpus = placement.helper_cpus.clone(),
-            Ok(false) => {}
+    if let Some(t) = team.as_mut().filter(|_| !placement.helper_cpus.is_empty()) {
+        match t.set_affinity(&placement.helper_cpus) {
+            Ok(()) => worker_cpus = placement.helper_cpus.clone(),
             Err(e) => refused.push(format!("plant worker thread: {e}")),
         }
     }
@@ -355,7 +357,9 @@ pub fn serve_with_plant(
         let spin_ns = sc
             .worker_spin_us
             .map_or(settings.period_ns, |us| (us * 1e3) as u64);
-        plant.set_worker_spin(std::time::Duration::from_nanos(spin_ns));
+        if let Some(t) = team.as_ref() {
+            t.set_spin(std::time::Duration::from_nanos(spin_ns));
+        }
     }
     let ipc = IpcOptions {
         instance: sc.instance.clone(),
@@ -463,6 +467,7 @@ pub fn serve_with_plant(
         &settings,
         &stop,
         Some(&mut writer),
+        team.as_mut().map(|t| t as &mut dyn parallel::StepThreads),
     );
     let concurrent_floor = concurrent.and_then(|f| f.finish());
     let report = report?;

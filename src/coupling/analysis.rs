@@ -4,8 +4,11 @@
 use super::flutter::{growth_rate, onset, Growth, SweepPoint};
 use super::plant::{CoupledPlant, PlantError, StaticOutcome};
 use crate::config::{self, Config};
-use crate::plant_io::{Plant, PlantInputs, PlantOutputs};
+use crate::parallel::Par;
+use crate::plant_io::{Plant, PlantInputs, PlantOutputs, StepContext};
 use nalgebra::Vector3;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::OnceLock;
 
 /// Result of a trim.
 #[derive(Debug, Clone, PartialEq)]
@@ -213,7 +216,7 @@ pub fn flutter_response(config: &Config) -> Result<(Vec<f64>, f64), PlantError> 
     let mut history = Vec::with_capacity(steps);
     for _ in 0..steps {
         plant
-            .step(&inputs, &mut out)
+            .step(&inputs, &mut out, StepContext::default())
             .map_err(|source| PlantError::Step {
                 step: plant.step_index() + 1,
                 source,
@@ -223,16 +226,17 @@ pub fn flutter_response(config: &Config) -> Result<(Vec<f64>, f64), PlantError> 
     Ok((history, dt))
 }
 
-/// Time-domain flutter sweep: one coupled simulation per speed (two at a time, one per core),
-/// each from the static equilibrium at the config's α with a small velocity perturbation; the
-/// growth rate of the tracked tip's vertical displacement at each speed; the onset where it
-/// changes sign. `progress` is called after each speed.
+/// Time-domain flutter sweep: one coupled simulation per speed, the speeds claimed one at a
+/// time by the threads of `par` (each simulation itself runs on one thread), each from the
+/// static equilibrium at the config's α with a small velocity perturbation; the growth rate
+/// of the tracked tip's vertical displacement at each speed; the onset where it changes sign.
+/// `progress` is called after each speed.
 pub fn flutter_sweep(
     text: &str,
     origin: &str,
     overrides: &[String],
     speeds_m_s: &[f64],
-    threads: usize,
+    mut par: Par<'_>,
     progress: &(dyn Fn() + Sync),
 ) -> Result<FlutterSweep, anyhow::Error> {
     let configs: Vec<Config> = speeds_m_s
@@ -249,30 +253,20 @@ pub fn flutter_sweep(
         .as_ref()
         .map(|f| f.discard_s)
         .unwrap_or(0.0);
-    let mut results: Vec<Option<Result<Option<Growth>, PlantError>>> =
-        (0..configs.len()).map(|_| None).collect();
-    let threads = threads.max(1);
-    std::thread::scope(|scope| {
-        let chunks: Vec<_> = results
-            .chunks_mut(configs.len().div_ceil(threads))
-            .collect();
-        let mut start = 0;
-        for chunk in chunks {
-            let len = chunk.len();
-            let cfgs = &configs[start..start + len];
-            start += len;
-            scope.spawn(move || {
-                for (slot, cfg) in chunk.iter_mut().zip(cfgs) {
-                    let r = flutter_response(cfg).map(|(h, dt)| growth_rate(&h, dt, discard));
-                    *slot = Some(r);
-                    progress();
-                }
-            });
-        }
+    let results: Vec<OnceLock<Result<Option<Growth>, PlantError>>> =
+        (0..configs.len()).map(|_| OnceLock::new()).collect();
+    let next = AtomicUsize::new(0);
+    par.share(&|_| loop {
+        let i = next.fetch_add(1, Ordering::Relaxed);
+        let Some(cfg) = configs.get(i) else { break };
+        let r = flutter_response(cfg).map(|(h, dt)| growth_rate(&h, dt, discard));
+        let _ = results[i].set(r);
+        progress();
     });
     let mut points = Vec::with_capacity(configs.len());
     for (v, r) in speeds_m_s.iter().zip(results) {
-        let growth = match r.expect("every speed ran") {
+        let r = r.into_inner().expect("every speed ran");
+        let growth = match r {
             Ok(g) => g,
             // A response that blows up numerically is beyond flutter: report it as growing fast.
             Err(PlantError::Step { .. }) => Some(Growth {

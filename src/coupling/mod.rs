@@ -12,10 +12,20 @@ pub mod vtk;
 use crate::config::Config;
 use crate::plant_io::Plant;
 
-/// Builds the coupled aeroelastic plant from a validated configuration and brings it to its
-/// initial state (the static aeroelastic equilibrium at the config's angle of attack).
+/// Builds and initialises the coupled plant: trimmed first when `coupling.trim.at_start`, then
+/// the static equilibrium at α0 with its steady wake.
+pub fn build(config: &Config) -> Result<plant::CoupledPlant, plant::PlantError> {
+    let mut plant = plant::CoupledPlant::new(config)?;
+    if config.coupling.trim.as_ref().is_some_and(|t| t.at_start) {
+        analysis::trim(&mut plant)?;
+    }
+    plant.initialise()?;
+    Ok(plant)
+}
+
+/// [`build`], boxed as the [`Plant`] a server steps.
 pub fn build_plant(config: &Config) -> Result<Box<dyn Plant + Send>, plant::PlantError> {
-    Ok(Box::new(plant::build(config)?))
+    Ok(Box::new(build(config)?))
 }
 
 /// The text of the stiffened HALE aircraft configuration shipped as `config/hale-aircraft.toml`.

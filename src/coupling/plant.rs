@@ -34,19 +34,19 @@
 use super::mapping::{AnchorSet, MappedElement, NodalKinematics};
 use super::motion::{body_kinematics, command_at, BodyKinematics};
 use crate::aero::{FlowState, Uvlm};
-use crate::config::coupling::{CouplingConfig, TimeStep};
+use crate::config::coupling::{Attach as AttachConfig, CouplingConfig, TimeStep};
 use crate::config::flight::Flight;
+use crate::config::structure::StructureConfig;
 use crate::config::Config;
 use crate::plant_io::{
     BodyState, ControlDescription, Plant, PlantDescription, PlantInputs, PlantOutputs, Stage,
-    StepError, MAX_BEAM_NODES, MAX_CONTROLS, MAX_SURFACES,
+    StepContext, StepError, MAX_BEAM_NODES, MAX_CONTROLS, MAX_SURFACES,
 };
 use crate::structure::{
     Beam, BeamState, BeamStepError, BodyMotion, Newmark, NewmarkOptions, NodalLoads, StaticOptions,
     StaticSolver,
 };
 use nalgebra::{Matrix3, Vector3};
-use std::time::Instant;
 
 /// Errors of building or initialising the coupled plant (outside the step).
 #[derive(Debug, thiserror::Error)]
@@ -218,42 +218,7 @@ impl CoupledPlant {
         let dt_s = time_step_s(&coupling, &flight, &uvlm);
 
         let mut structure = match &config.structure {
-            Some(s) => {
-                let beam = Beam::from_config(s)?;
-                let n = beam.node_count();
-                if n > MAX_BEAM_NODES {
-                    return Err(cfg_err(format!(
-                        "the beam has {n} nodes; the plant reports at most {MAX_BEAM_NODES}"
-                    )));
-                }
-                let state = BeamState::undeformed(&beam);
-                let newmark =
-                    Newmark::new(&beam, NewmarkOptions::new(dt_s, coupling.newmark_damping));
-                let options = StaticOptions::from(beam.static_solver_config());
-                let statics = StaticSolver::new(&beam, options);
-                let statics_incremental = StaticSolver::new(
-                    &beam,
-                    StaticOptions {
-                        load_steps: 1,
-                        ..options
-                    },
-                );
-                Some(StructurePart {
-                    start: state.clone(),
-                    undeformed: state.clone(),
-                    state,
-                    newmark,
-                    statics,
-                    statics_incremental,
-                    loads: NodalLoads::zeros(n),
-                    loads_new: NodalLoads::zeros(n),
-                    position_a: vec![Vector3::zeros(); n],
-                    c_a_from_b: vec![Matrix3::identity(); n],
-                    velocity_a: vec![Vector3::zeros(); n],
-                    angular_velocity_a: vec![Vector3::zeros(); n],
-                    beam,
-                })
-            }
+            Some(s) => Some(StructurePart::build(s, dt_s, &coupling, &cfg_err)?),
             None => None,
         };
 
@@ -275,48 +240,9 @@ impl CoupledPlant {
                     a.surface
                 ))
             })?;
-            st.gather();
-            let mut elements = Vec::new();
-            let mut tip: Option<usize> = None;
-            for name in &a.members {
-                let m = st.beam.member_index(name).ok_or_else(|| {
-                    cfg_err(format!(
-                        "{path}.members names `{name}`, which is not a structure member"
-                    ))
-                })?;
-                let nodes = st.beam.member_nodes(m);
-                for k in 0..nodes.len().saturating_sub(1) {
-                    elements.push(MappedElement {
-                        node_1: nodes[k],
-                        node_2: nodes[k + 1],
-                        node_to_section_1: st.beam.member_node_to_section(m, k),
-                        node_to_section_2: st.beam.member_node_to_section(m, k + 1),
-                    });
-                }
-                let last = nodes[nodes.len() - 1];
-                // The tip is the member end farthest out to starboard.
-                if tip.is_none_or(|t| {
-                    st.beam.reference_position_a(last).y > st.beam.reference_position_a(t).y
-                }) {
-                    tip = Some(last);
-                }
-            }
+            let (surface, tip) = AttachedSurface::build(&path, s, a, &uvlm, st, &cfg_err)?;
             tip_node[s] = tip;
-            let grid = uvlm.reference_grid_a(s).to_vec();
-            let (m, n) = uvlm.grid_shape(s);
-            let force_points = leading_segment_midpoints(&grid, m, n);
-            let kin = st.kinematics();
-            let grid_anchors = AnchorSet::build(&grid, &elements, &kin, a.mirror)
-                .ok_or_else(|| cfg_err(format!("{path}.members carry no element")))?;
-            let force_anchors = AnchorSet::build(&force_points, &elements, &kin, a.mirror)
-                .ok_or_else(|| cfg_err(format!("{path}.members carry no element")))?;
-            attached.push(AttachedSurface {
-                surface: s,
-                grid_anchors,
-                force_anchors,
-                grid_velocity_a: vec![Vector3::zeros(); grid.len()],
-                grid_a: grid,
-            });
+            attached.push(surface);
         }
 
         let controls = uvlm
@@ -765,6 +691,106 @@ fn structure_error(e: BeamStepError) -> StepError {
     }
 }
 
+impl AttachedSurface {
+    /// Aero surface `s`, attached by `a` (the `coupling.attach` entry at `path`) to the
+    /// elements of its beam members; with the member end farthest out to starboard, its tip.
+    fn build(
+        path: &str,
+        s: usize,
+        a: &AttachConfig,
+        uvlm: &Uvlm,
+        st: &mut StructurePart,
+        cfg_err: &dyn Fn(String) -> PlantError,
+    ) -> Result<(Self, Option<usize>), PlantError> {
+        st.gather();
+        let mut elements = Vec::new();
+        let mut tip: Option<usize> = None;
+        for name in &a.members {
+            let m = st.beam.member_index(name).ok_or_else(|| {
+                cfg_err(format!(
+                    "{path}.members names `{name}`, which is not a structure member"
+                ))
+            })?;
+            let nodes = st.beam.member_nodes(m);
+            for k in 0..nodes.len().saturating_sub(1) {
+                elements.push(MappedElement {
+                    node_1: nodes[k],
+                    node_2: nodes[k + 1],
+                    node_to_section_1: st.beam.member_node_to_section(m, k),
+                    node_to_section_2: st.beam.member_node_to_section(m, k + 1),
+                });
+            }
+            let last = nodes[nodes.len() - 1];
+            // The tip is the member end farthest out to starboard.
+            if tip.is_none_or(|t| {
+                st.beam.reference_position_a(last).y > st.beam.reference_position_a(t).y
+            }) {
+                tip = Some(last);
+            }
+        }
+        let grid = uvlm.reference_grid_a(s).to_vec();
+        let (m, n) = uvlm.grid_shape(s);
+        let force_points = leading_segment_midpoints(&grid, m, n);
+        let kin = st.kinematics();
+        let grid_anchors = AnchorSet::build(&grid, &elements, &kin, a.mirror)
+            .ok_or_else(|| cfg_err(format!("{path}.members carry no element")))?;
+        let force_anchors = AnchorSet::build(&force_points, &elements, &kin, a.mirror)
+            .ok_or_else(|| cfg_err(format!("{path}.members carry no element")))?;
+        let surface = AttachedSurface {
+            surface: s,
+            grid_anchors,
+            force_anchors,
+            grid_velocity_a: vec![Vector3::zeros(); grid.len()],
+            grid_a: grid,
+        };
+        Ok((surface, tip))
+    }
+}
+
+impl StructurePart {
+    /// The beam of `s`, its states and solvers for time step `dt_s`, and its load buffers.
+    fn build(
+        s: &StructureConfig,
+        dt_s: f64,
+        coupling: &CouplingConfig,
+        cfg_err: &dyn Fn(String) -> PlantError,
+    ) -> Result<Self, PlantError> {
+        let beam = Beam::from_config(s)?;
+        let n = beam.node_count();
+        if n > MAX_BEAM_NODES {
+            return Err(cfg_err(format!(
+                "the beam has {n} nodes; the plant reports at most {MAX_BEAM_NODES}"
+            )));
+        }
+        let state = BeamState::undeformed(&beam);
+        let newmark = Newmark::new(&beam, NewmarkOptions::new(dt_s, coupling.newmark_damping));
+        let options = StaticOptions::from(beam.static_solver_config());
+        let statics = StaticSolver::new(&beam, options);
+        let statics_incremental = StaticSolver::new(
+            &beam,
+            StaticOptions {
+                load_steps: 1,
+                ..options
+            },
+        );
+        Ok(Self {
+            start: state.clone(),
+            undeformed: state.clone(),
+            state,
+            newmark,
+            statics,
+            statics_incremental,
+            loads: NodalLoads::zeros(n),
+            loads_new: NodalLoads::zeros(n),
+            position_a: vec![Vector3::zeros(); n],
+            c_a_from_b: vec![Matrix3::identity(); n],
+            velocity_a: vec![Vector3::zeros(); n],
+            angular_velocity_a: vec![Vector3::zeros(); n],
+            beam,
+        })
+    }
+}
+
 impl Plant for CoupledPlant {
     fn description(&self) -> &PlantDescription {
         &self.description
@@ -774,23 +800,17 @@ impl Plant for CoupledPlant {
         self.current_outputs(outputs);
     }
 
-    fn place_workers(&mut self, cpus: &[usize]) -> Result<bool, String> {
-        self.uvlm.place_worker(cpus)
+    fn threads(&self) -> usize {
+        self.uvlm.threads()
     }
 
-    fn worker_cpu_ns(&self) -> Option<u64> {
-        self.uvlm.worker_cpu_ns()
-    }
-
-    fn worker_takeovers(&self) -> Option<u64> {
-        self.uvlm.worker_takeovers()
-    }
-
-    fn set_worker_spin(&mut self, spin: std::time::Duration) {
-        self.uvlm.set_worker_spin(spin);
-    }
-
-    fn step(&mut self, inputs: &PlantInputs, out: &mut PlantOutputs) -> Result<(), StepError> {
+    fn step(
+        &mut self,
+        inputs: &PlantInputs,
+        out: &mut PlantOutputs,
+        ctx: StepContext<'_>,
+    ) -> Result<(), StepError> {
+        let StepContext { mut par, clock } = ctx;
         let next = self.step_index + 1;
         let t_s = next as f64 * self.dt_s;
         let cmd = inputs
@@ -805,7 +825,7 @@ impl Plant for CoupledPlant {
         let body = beam_motion(&kin);
 
         // Structure, under the loads of the last aerodynamic solve.
-        let t0 = Instant::now();
+        let t0 = clock.now_ns();
         if let Some(st) = self.structure.as_mut() {
             if self.coupling.sub_iterations > 0 {
                 st.start.clone_from(&st.state);
@@ -814,7 +834,7 @@ impl Plant for CoupledPlant {
                 .step(&st.beam, &mut st.state, &st.loads, &body)
                 .map_err(structure_error)?;
         }
-        let t1 = Instant::now();
+        let t1 = clock.now_ns();
 
         // Geometry and aerodynamics at the new time.
         self.place_lattices()?;
@@ -822,15 +842,27 @@ impl Plant for CoupledPlant {
         self.controls_rad[..nc].copy_from_slice(&inputs.control_deflection_rad[..nc]);
         self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
         let flow = flow_state(&kin, t_s, inputs.gust);
-        let aero_info = self.uvlm.step(&flow, self.dt_s).map_err(aero_error)?;
-        let t2 = Instant::now();
+        // The UVLM's stages one by one, so that the wake stage is timed on its own.
+        let refactored = self
+            .uvlm
+            .begin_step(&flow, self.dt_s, par.reborrow())
+            .map_err(aero_error)?;
+        let wake_start = clock.now_ns();
+        self.uvlm
+            .advance_wake(&flow, self.dt_s, par.reborrow())
+            .map_err(aero_error)?;
+        let wake_ns = clock.now_ns().saturating_sub(wake_start);
+        self.uvlm
+            .finish_step(&flow, self.dt_s, refactored, par.reborrow())
+            .map_err(aero_error)?;
+        let t2 = clock.now_ns();
 
         // Loads back to the beam. Strong coupling: re-solve the structure from the start of
         // the step with the relaxed new loads, move the lattice and re-solve the aerodynamics
         // at the same time level (the wake already shed), until the displacement settles.
         self.gather_loads();
-        let mut aero_ns = (t2 - t1).as_nanos() as u64;
-        let mut structure_ns = (t1 - t0).as_nanos() as u64;
+        let mut aero_ns = t2.saturating_sub(t1);
+        let mut structure_ns = t1.saturating_sub(t0);
         for _ in 0..self.coupling.sub_iterations {
             let Some(st) = self.structure.as_mut() else {
                 break;
@@ -838,7 +870,7 @@ impl Plant for CoupledPlant {
             relax_loads(&mut st.loads, &st.loads_new, self.coupling.relaxation);
             // `st.position_a` still holds the positions the lattice was last placed with.
             let scale = st.state.max_displacement_m().max(1e-9);
-            let ts = Instant::now();
+            let ts = clock.now_ns();
             st.state.clone_from(&st.start);
             st.newmark
                 .step(&st.beam, &mut st.state, &st.loads, &body)
@@ -847,11 +879,13 @@ impl Plant for CoupledPlant {
                 .map(|i| (st.state.position_a(i) - st.position_a[i]).norm())
                 .fold(0.0, f64::max)
                 / scale;
-            let ta = Instant::now();
-            structure_ns += (ta - ts).as_nanos() as u64;
+            let ta = clock.now_ns();
+            structure_ns += ta.saturating_sub(ts);
             self.place_lattices()?;
-            self.uvlm.resolve(&flow, self.dt_s).map_err(aero_error)?;
-            aero_ns += ta.elapsed().as_nanos() as u64;
+            self.uvlm
+                .resolve(&flow, self.dt_s, par.reborrow())
+                .map_err(aero_error)?;
+            aero_ns += clock.now_ns().saturating_sub(ta);
             self.gather_loads();
             if change < self.coupling.tolerance {
                 break;
@@ -863,19 +897,8 @@ impl Plant for CoupledPlant {
         self.step_index = next;
         self.fill_outputs(&kin, out);
         out.stage_times.structure_ns = structure_ns;
-        out.stage_times.wake_ns = aero_info.wake_ns;
-        out.stage_times.aero_solve_ns = aero_ns.saturating_sub(aero_info.wake_ns);
+        out.stage_times.wake_ns = wake_ns;
+        out.stage_times.aero_solve_ns = aero_ns.saturating_sub(wake_ns);
         Ok(())
     }
-}
-
-/// Builds and initialises the coupled plant: trimmed first when `coupling.trim.at_start`, then
-/// the static equilibrium at α0 with its steady wake.
-pub fn build(config: &Config) -> Result<CoupledPlant, PlantError> {
-    let mut plant = CoupledPlant::new(config)?;
-    if config.coupling.trim.as_ref().is_some_and(|t| t.at_start) {
-        super::analysis::trim(&mut plant)?;
-    }
-    plant.initialise()?;
-    Ok(plant)
 }

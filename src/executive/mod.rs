@@ -27,7 +27,7 @@
 //! A step overruns when it ends after the next tick was due. It is a *compute* overrun when the
 //! step itself took longer than a period on the CPU; a *preempted* one when it took longer than
 //! a period of wall time but not of its thread's CPU time (the machine took the CPU away
-//! mid-step), or when the plant's second step thread ([`Plant::worker_cpu_ns`]) was off its
+//! mid-step), or when the plant's second step thread ([`StepThreads::cpu_ns`]) was off its
 //! CPU during the step for at least as long as the step overran (the step thread waited for
 //! it: `worker_preempted_overruns`); otherwise a *late start* (the machine woke it late).
 //! A step that took longer than a period on the CPU while the CPU ran slowly is *slowed*
@@ -58,9 +58,10 @@ use crate::config::server::{
 };
 use crate::ipc::messages::flags;
 use crate::ipc::{StateMsg, TelemetryMsg, LAYOUT_VERSION};
+use crate::parallel::{Par, StepThreads};
 use crate::plant_io::{
-    Plant, PlantDescription, PlantInputs, PlantOutputs, StepError, MAX_BEAM_NODES, MAX_CONTROLS,
-    MAX_SURFACES,
+    Plant, PlantDescription, PlantInputs, PlantOutputs, StepContext, StepError, MAX_BEAM_NODES,
+    MAX_CONTROLS, MAX_SURFACES,
 };
 use crate::timing::env::ThreadUsage;
 use crate::timing::histograms::{fixed_histogram, record_ns, Metric};
@@ -225,7 +226,7 @@ pub struct Counters {
     pub status_dropped: u64,
     /// Pieces of step work the step thread took back from the plant's worker thread because
     /// the worker had not started them when the step thread was done with its own
-    /// ([`Plant::worker_takeovers`]): how often the second thread was late.
+    /// ([`StepThreads::takeovers`]): how often the second thread was late.
     pub worker_takeovers: u64,
     /// Realtime ticks whose sleep returned only at or after the tick itself (the timer woke
     /// the loop later than `spin_us` before it; [`crate::timing::WaitTrace`]).
@@ -456,9 +457,10 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
     s: &RunSettings,
     stop: &AtomicBool,
     mut writer: Option<&mut ReportWriter>,
+    mut team: Option<&mut dyn StepThreads>,
 ) -> Result<RunReport, ExecutiveError> {
     let desc = plant.description().clone();
-    let takeovers_start = plant.worker_takeovers().unwrap_or(0);
+    let takeovers_start = team.as_ref().map_or(0, |t| t.takeovers());
     let rec = Recorders::new(s.histogram_highest_ns)?;
     let mut interval_hists = if s.interval_log {
         Some((
@@ -597,7 +599,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
         // `WaitTrace::woke_ns`); in the other modes, now.
         let start = wait.start_ns(&clock);
         let cpu_start = clock.thread_cpu_ns();
-        let worker_cpu_start = lp.plant.worker_cpu_ns();
+        let worker_cpu_start = team.as_ref().and_then(|t| t.cpu_ns());
         if s.mode != ServeMode::Realtime {
             scheduled = start;
         }
@@ -635,7 +637,13 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
         lp.table.merge(s.silent_policy, &mut lp.inputs);
 
         let t_plant = clock.now_ns();
-        let stepped = lp.plant.step(&lp.inputs, &mut lp.outputs);
+        let par = match team.as_deref_mut() {
+            Some(t) => Par::team(t),
+            None => Par::seq(),
+        };
+        let stepped = lp
+            .plant
+            .step(&lp.inputs, &mut lp.outputs, StepContext::new(par, lp.clock));
         let t_plant_end = clock.now_ns();
         step = n;
         lp.c.steps = n;
@@ -679,7 +687,7 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
                 let in_grace = n <= s.overrun.startup_grace_steps;
                 let cpu = cpu_start.zip(clock.thread_cpu_ns()).map(|(a, b)| b - a);
                 let worker_cpu = worker_cpu_start
-                    .zip(lp.plant.worker_cpu_ns())
+                    .zip(team.as_ref().and_then(|t| t.cpu_ns()))
                     .map(|(a, b)| b.saturating_sub(a));
                 // Only after an overrun: a step that kept its deadline pays nothing.
                 let speed = s.speed_gauge.as_ref().and_then(|g| g.speed());
@@ -836,10 +844,9 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
     let wall_end = clock.now_ns();
     let wall_s = (wall_end - t_start) as f64 * 1e-9;
     let sim_time_s = step as f64 * s.dt_s;
-    lp.c.worker_takeovers = lp
-        .plant
-        .worker_takeovers()
-        .unwrap_or(0)
+    lp.c.worker_takeovers = team
+        .as_ref()
+        .map_or(0, |t| t.takeovers())
         .saturating_sub(takeovers_start);
     lp.c.inputs_accepted = lp.table.accepted_total;
     lp.c.inputs_rejected = lp.table.rejected_total;

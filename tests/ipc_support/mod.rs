@@ -29,8 +29,34 @@ pub struct BendingPlant {
     step: u64,
     /// Called inside every step (e.g. to advance a mock clock by a compute time).
     pub on_step: Option<Box<dyn FnMut() + Send>>,
-    /// A stand-in for the CPU clock of a plant worker thread (`Plant::worker_cpu_ns`).
-    pub worker_cpu_ns: Option<std::sync::Arc<std::sync::atomic::AtomicU64>>,
+}
+
+/// A stand-in for the plant's second step thread as the executive watches it: its CPU clock
+/// is whatever the test sets (`StepThreads::cpu_ns`); its jobs run on the calling thread.
+pub struct MockWorker {
+    pub cpu_ns: std::sync::Arc<std::sync::atomic::AtomicU64>,
+}
+
+impl aeroplant::parallel::Team for MockWorker {
+    fn threads(&self) -> usize {
+        2
+    }
+    fn fork_join(&mut self, other: &mut (dyn FnMut() + Send), mine: &mut dyn FnMut()) {
+        mine();
+        other();
+    }
+    fn share(&mut self, job: &(dyn Fn(aeroplant::parallel::End) + Sync)) {
+        job(aeroplant::parallel::End::Front);
+    }
+}
+
+impl aeroplant::parallel::StepThreads for MockWorker {
+    fn cpu_ns(&self) -> Option<u64> {
+        Some(self.cpu_ns.load(std::sync::atomic::Ordering::SeqCst))
+    }
+    fn takeovers(&self) -> u64 {
+        0
+    }
 }
 
 impl BendingPlant {
@@ -64,7 +90,6 @@ impl BendingPlant {
             qdd: 0.0,
             step: 0,
             on_step: None,
-            worker_cpu_ns: None,
         }
     }
 
@@ -95,13 +120,12 @@ impl Plant for BendingPlant {
         &self.desc
     }
 
-    fn worker_cpu_ns(&self) -> Option<u64> {
-        self.worker_cpu_ns
-            .as_ref()
-            .map(|c| c.load(std::sync::atomic::Ordering::SeqCst))
-    }
-
-    fn step(&mut self, inputs: &PlantInputs, out: &mut PlantOutputs) -> Result<(), StepError> {
+    fn step(
+        &mut self,
+        inputs: &PlantInputs,
+        out: &mut PlantOutputs,
+        _ctx: StepContext<'_>,
+    ) -> Result<(), StepError> {
         if let Some(f) = self.on_step.as_mut() {
             f();
         }

@@ -4,6 +4,7 @@
 #[path = "../../../tests/ipc_support/mod.rs"]
 mod ipc_support;
 
+use aeroplant::plant_io::StepContext;
 use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
 use ipc_support::procs::{wait, Scope};
 use ipc_support::BendingPlant;
@@ -31,7 +32,7 @@ fn open_loop_reference() -> f64 {
     let mut out = PlantOutputs::default();
     let (mut base, mut peak) = (0.0, 0.0f64);
     for n in 1..600u64 {
-        p.step(&inputs, &mut out).unwrap();
+        p.step(&inputs, &mut out, StepContext::default()).unwrap();
         let t = n as f64 * 0.01;
         let q = out.surfaces[0].tip_displacement_m[2];
         if t < 2.0 {
