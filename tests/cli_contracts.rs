@@ -34,7 +34,7 @@ fn modes_json_is_ascending_frequencies() {
     assert!(modes.len() >= 4);
     let hz: Vec<f64> = modes.iter().map(|m| num(&m["frequency_hz"])).collect();
     assert!(hz.windows(2).all(|w| w[0] <= w[1]));
-    // Patil's first flap mode, 2.243 rad/s (REFERENCE.md), within 1%.
+    // Patil's first flap mode, 2.243 rad/s (docs/verification.md, "Patil's HALE wing"), within 1%.
     assert!((num(&modes[0]["frequency_rad_s"]) - 2.243).abs() / 2.243 < 0.01);
 }
 

@@ -92,7 +92,7 @@ fn an_unknown_key_in_the_file_gives_line_and_column() {
 
 #[test]
 fn prescribed_motion_defaults_its_pitch_amplitude_from_the_plunge() {
-    // Eq. (23) of the paper: A_alpha = atan(A_h omega / V); REFERENCE.md: 8.5 deg at 25 m/s for
+    // Eq. (23) of the paper: A_alpha = atan(A_h omega / V); docs/verification.md, "Prescribed motions": 8.5 deg at 25 m/s for
     // A_h = 0.7487 m, omega = 5 rad/s.
     let text = format!(
         "{FLIGHT}\n[coupling.motion]\nkind = \"constant-incidence\"\nfrequency_rad_s = 5.0\nplunge_amplitude_m = 0.7487\n"

@@ -1,6 +1,7 @@
 //! Time-domain flutter as Section VI.A of the paper does it: each speed is a coupled run from the
 //! static equilibrium with a small perturbation; the growth rate of the tip response tells damped
-//! from growing. References from `/work/shared/REFERENCE.md`.
+//! from growing. References: `docs/verification.md` ("Goland wing",
+//! "Patil's HALE wing", "Stiffened HALE aircraft").
 //!
 //! The full sweeps take minutes and are `#[ignore]`d; run them with
 //! `cargo test --release --test coupled_flutter -- --ignored`. The default test checks the

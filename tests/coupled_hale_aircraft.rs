@@ -1,7 +1,8 @@
 //! The stiffened HALE aircraft of the paper's Section VI.C (`config/hale-aircraft.toml`):
 //! trim, the tail's lift-curve slope in the "full aircraft" approximation (Table 5), and the
 //! wake–tail encounters under the plunge of Eq. (22) (Figures 9–12). Reference values from
-//! `/work/shared/REFERENCE.md` (the paper's Tables 4 and 5 and Section VI.C.1).
+//! `docs/verification.md`, "Stiffened HALE aircraft" and "Prescribed motions" (the paper's
+//! Tables 4 and 5 and Section VI.C.1).
 
 use aeroplant::config::{self, Config};
 use aeroplant::coupling::analysis;

@@ -3,8 +3,8 @@
 //! wake"): `[aero] far_wake_rows` coarse rows of `far_wake_merge` near-wake rows each behind
 //! `wake_rows` full-resolution rows (`src/aero/wake.rs`, "Coarse far wake").
 //!
-//! References: `../shared/REFERENCE.md` (wake truncation error of the steady lattice, Wagner's
-//! and Theodorsen's functions), the full-resolution wake of the same length (what the coarse
+//! References: `docs/verification.md` ("Wake truncation", "Wagner's function", "Theodorsen's
+//! function"), the full-resolution wake of the same length (what the coarse
 //! wake approximates), the dipole moment `Σ Γ A` of a strip of vortex rings (Katz & Plotkin,
 //! *Low-Speed Aerodynamics*, 2nd ed., §10.4: a vortex ring is a doublet panel of strength Γ,
 //! whose far field is a point doublet of moment Γ·A) and Kelvin's theorem.
@@ -28,7 +28,7 @@ fn steady_lift(ar: f64, m: usize, extra: &str) -> f64 {
 }
 
 /// Steady wake of 20 chords behind the AR 8 wing (4 chordwise panels, 80 rows of a quarter
-/// chord at full resolution). REFERENCE.md ("Wake truncation"): cutting the wake at 20 chords
+/// chord at full resolution). docs/verification.md ("Wake truncation"): cutting the wake at 20 chords
 /// leaves a lift error of −0.18 % against the horseshoe-ended wake. The same 20 chords as
 /// 5 chords of full rows plus 20 coarse rows of 3 give the same lift as the full-resolution
 /// wake to 1e-9 relative — in a steady planar wake every row carries the trailing-edge
@@ -49,7 +49,7 @@ fn steady_coarse_far_wake_gives_the_full_wake_lift() {
     let e_full = (full / reference - 1.0) * 100.0;
     let e_coarse = (coarse / reference - 1.0) * 100.0;
     println!(
-        "20-chord wake: full {e_full:.4} %, coarse {e_coarse:.4} % (REFERENCE.md −0.18 %); coarse/full − 1 = {:.2e}",
+        "20-chord wake: full {e_full:.4} %, coarse {e_coarse:.4} % (docs/verification.md −0.18 %); coarse/full − 1 = {:.2e}",
         coarse / full - 1.0
     );
     assert!((coarse / full - 1.0).abs() < 1e-9, "{coarse} vs {full}");
@@ -67,8 +67,8 @@ fn steady_coarse_far_wake_gives_the_full_wake_lift() {
 /// Impulsive start of the AR 8 wing (4 x 16 panels per half-span, frozen wake, horseshoe
 /// ending) stepped for 60 chords of travel with 2 chords of full rows and 8 coarse rows of 4
 /// behind them (10 chords): the rows merge, the starting vortex is dropped into the horseshoe,
-/// and the lift settles on the steady lift of the horseshoe-ended wake (REFERENCE.md: the
-/// horseshoe removes the truncation error) to 0.02 %, as the full-resolution wake of the same
+/// and the lift settles on the steady lift of the horseshoe-ended wake (docs/verification.md,
+/// "Wake truncation": the horseshoe removes the truncation error) to 0.02 %, as the full-resolution wake of the same
 /// length does. Reference: the steady solution with a 1-row horseshoe wake.
 #[test]
 fn impulsive_start_settles_on_the_steady_lift() {
@@ -103,7 +103,7 @@ fn impulsive_start_settles_on_the_steady_lift() {
 /// on from the steady solution keeps its lift to 1e-9 relative, as `tests/uvlm_unsteady.rs`
 /// checks for the full-resolution wake. Reference: the steady solution itself. Without the
 /// horseshoe the cut end moves by up to `far_wake_merge − 1` rows and the lift ripples by the
-/// change of the truncation error (REFERENCE.md: −0.18 % at 20 chords, falling like
+/// change of the truncation error (docs/verification.md, "Wake truncation": −0.18 % at 20 chords, falling like
 /// (span / length)²; unsteadily the dropped row also acts like a shed vortex): measured
 /// 0.017 %, asserted under 0.03 %.
 #[test]
@@ -177,7 +177,7 @@ fn harmonic(l: &[f64], first: usize, omega_dt: f64) -> (f64, f64) {
 /// full rows alone. Over the last of four periods the lift's first harmonic of the coarse wake
 /// is within 0.5 % in amplitude and 0.5° in phase of the full wake's (measured: see the
 /// output), at least 5 times closer than the truncated wake in amplitude, and within the
-/// issue's 5 % / 3° of Theodorsen's lift (REFERENCE.md: C(0.1) = 0.8319 − 0.1723 i; the full
+/// issue's 5 % / 3° of Theodorsen's lift (docs/verification.md, "Theodorsen's function": C(0.1) = 0.8319 − 0.1723 i; the full
 /// wake's lift is checked against it in `tests/uvlm_unsteady.rs`).
 #[test]
 fn plunge_coarse_far_wake_matches_the_full_wake() {
@@ -243,7 +243,7 @@ fn plunge_coarse_far_wake_matches_the_full_wake() {
     assert!(ea_t.abs() > 5.0 * ea_c.abs());
 }
 
-/// Sudden start at α = 1° (Wagner's function, REFERENCE.md: φ = 0.758, 0.875, 0.937 at
+/// Sudden start at α = 1° (docs/verification.md, "Wagner's function": φ = 0.758, 0.875, 0.937 at
 /// s = U t / b = 4, 10, 20), the case of `tests/uvlm_unsteady.rs` (16 chordwise panels, frozen
 /// wake, no horseshoe, lift over the steady lift of the horseshoe-ended lattice). The starting
 /// vortex itself passes through the merges here. Wakes: (full) 200 full rows = 12.5 chords;

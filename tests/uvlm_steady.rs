@@ -1,5 +1,5 @@
-//! Steady verification of the vortex lattice. Reference values: `../shared/REFERENCE.md`
-//! ("Aerodynamics"). Each case states its source and why its tolerance is what it is.
+//! Steady verification of the vortex lattice. Reference values: `docs/verification.md`
+//! ("Aerodynamic references"). Each case states its source and why its tolerance is what it is.
 
 mod common_uvlm;
 use aeroplant::aero::{FlowState, Uvlm};
@@ -29,7 +29,7 @@ fn helmbold(ar: f64) -> f64 {
     2.0 * std::f64::consts::PI * ar / (2.0 + (ar * ar + 4.0).sqrt())
 }
 
-/// Rectangular flat wings, AR 4, 8 and 20 (REFERENCE.md: converged lattice lift slopes 3.61,
+/// Rectangular flat wings, AR 4, 8 and 20 (docs/verification.md, "Rectangular wings": converged lift slopes 3.61,
 /// 4.59, 5.43 per rad, computed with an independent horseshoe lattice and extrapolated;
 /// convergence about first order in the panel count, led by the tips; Helmbold's formula
 /// 2π·AR/(2 + √(AR² + 4)) is about 7 % high for rectangular wings).
@@ -92,7 +92,7 @@ fn steady_lift(text: &str) -> f64 {
     u.surface_loads(0).lift_n
 }
 
-/// Wake truncation (REFERENCE.md, computed for this project with the same kind of lattice):
+/// Wake truncation (docs/verification.md, "Wake truncation"; computed for this project with the same kind of lattice):
 /// dropping the oldest rows leaves a steady lift error falling like (span / wake length)²:
 /// −0.66 %, −0.18 %, −0.03 % at 10, 20, 50 chords for AR 8; a horseshoe ending removes it.
 /// Checked: the error is negative and falls with wake length, each value within ±0.1

@@ -1,9 +1,9 @@
 //! Unsteady verification of the UVLM against classical 2-D theory and Kelvin's theorem.
-//! Reference values: `../shared/REFERENCE.md` (Wagner's function, Theodorsen's function).
+//! Reference values: `docs/verification.md` ("Wagner's function", "Theodorsen's function").
 //!
 //! All cases use a flat rectangular wing of chord 1 m (semichord b = 0.5 m) and aspect ratio
 //! 400, so that it is two-dimensional to within its own steady lift (the finite-span loss
-//! 2/(AR + 2) = 0.5 %), normalised by its own steady lift as REFERENCE.md advises, a frozen
+//! 2/(AR + 2) = 0.5 %), normalised by its own steady lift as docs/verification.md ("Wagner's function") advises, a frozen
 //! wake and dt = panel chord / speed.
 
 mod common_uvlm;
@@ -77,7 +77,7 @@ impl Complex {
 /// Bisplinghoff, Ashley & Halfman Eq. 5-311 with h down positive), the circulatory part scaled
 /// by the lattice's own steady lift slope over 2π. The UVLM lift over the last of four cycles is
 /// fitted with `A sin ωt + B cos ωt + C` and compared in amplitude and phase.
-/// C(0.1) = 0.8319 − 0.1723 i, C(0.5) = 0.5979 − 0.1507 i (REFERENCE.md).
+/// C(0.1) = 0.8319 − 0.1723 i, C(0.5) = 0.5979 − 0.1507 i (docs/verification.md, "Theodorsen's function").
 /// Tolerances 5 % and 3° (the issue's). Measured: k = 0.1 with 8 chordwise panels and a
 /// 25-chord wake, +1.3 % / +1.0°; k = 0.5 with 16 chordwise panels and a 25-chord wake,
 /// +3.3 % / −0.3°. The amplitude error at k = 0.5 is first order in the panel chord (about +11 %
