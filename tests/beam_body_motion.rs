@@ -9,34 +9,26 @@ use aeroplant::structure::{
 use nalgebra::Vector3;
 use std::f64::consts::PI;
 
-/// A cantilever along +x of a, clamped at the origin.
+#[path = "common/configs.rs"]
+mod configs;
+use configs::{Section, Straight};
+
+/// A cantilever of Patil's wing section with axial stiffness `ea_n`, 16 m along +x of a,
+/// clamped at the origin.
 fn bar(ea_n: f64, elements: usize) -> Beam {
+    let bar = Straight {
+        name: "bar",
+        ..Straight::cantilever(elements, [16.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    };
     let text = format!(
-        r#"
-[structure]
-clamped_nodes = ["root"]
-[[structure.sections]]
-name = "s"
-ea_n = {ea_n:e}
-ga_edge_n = 1.0e9
-ga_flap_n = 1.0e9
-gj_n_m2 = 1.0e4
-ei_flap_n_m2 = 2.0e4
-ei_edge_n_m2 = 4.0e6
-mass_per_length_kg_m = 0.75
-inertia_torsion_kg_m = 0.1
-inertia_flap_kg_m = 0.001
-inertia_edge_kg_m = 0.099
-mass_axis_offset_m = [0.0, 0.0]
-[[structure.members]]
-name = "bar"
-section = "s"
-start_node = "root"
-end_node = "tip"
-elements = {elements}
-section_y_axis = [0.0, 1.0, 0.0]
-straight_m = [[0.0, 0.0, 0.0], [16.0, 0.0, 0.0]]
-"#
+        "{}{}{}",
+        configs::structure(&["root"]),
+        Section {
+            ea_n,
+            ..Section::patil()
+        }
+        .toml(),
+        bar.toml()
     );
     let cfg = config::from_str(&text, "test").expect("config");
     Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam")

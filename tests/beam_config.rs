@@ -2,32 +2,19 @@
 
 use aeroplant::config::{self, ConfigError};
 
-const SECTION: &str = r#"
-[[structure.sections]]
-name = "s"
-ea_n = 1.0e9
-ga_edge_n = 1.0e9
-ga_flap_n = 1.0e9
-gj_n_m2 = 1.0e4
-ei_flap_n_m2 = 2.0e4
-ei_edge_n_m2 = 4.0e6
-mass_per_length_kg_m = 0.75
-inertia_torsion_kg_m = 0.1
-inertia_flap_kg_m = 0.001
-inertia_edge_kg_m = 0.099
-mass_axis_offset_m = [0.0, 0.0]
-"#;
+#[path = "common/configs.rs"]
+mod configs;
+use configs::{Section, Straight};
 
-const MEMBER: &str = r#"
-[[structure.members]]
-name = "beam"
-section = "s"
-start_node = "root"
-end_node = "tip"
-elements = 4
-section_y_axis = [-1.0, 0.0, 0.0]
-straight_m = [[0.0, 0.0, 0.0], [0.0, 16.0, 0.0]]
-"#;
+/// Patil's wing section, valid.
+fn section() -> String {
+    Section::patil().toml()
+}
+
+/// A 16 m member along +y of a, 4 elements, valid.
+fn member() -> String {
+    Straight::cantilever(4, [0.0, 16.0, 0.0], [-1.0, 0.0, 0.0]).toml()
+}
 
 fn errors(text: &str) -> String {
     match config::from_str(text, "test") {
@@ -66,7 +53,8 @@ inertia_torsion_kg_m = 0.1
 inertia_flap_kg_m = 0.001
 inertia_edge_kg_m = 0.099
 mass_axis_offset_m = [0.0, 0.0]
-{MEMBER}"#
+{}"#,
+        member()
     );
     let e = errors(&text);
     assert_names(&e, "structure.sections.0.stiffness_matrix_si", "-20000");
@@ -77,12 +65,15 @@ mass_axis_offset_m = [0.0, 0.0]
 /// 0.75 kg/m × (1 m)² > 0.1 kg·m.
 #[test]
 fn non_positive_definite_mass_matrix() {
+    let offset = Section {
+        mass_axis_offset_m: [1.0, 0.0],
+        ..Section::patil()
+    };
     let text = format!(
-        "[structure]\nclamped_nodes = [\"root\"]\n{}{MEMBER}",
-        SECTION.replace(
-            "mass_axis_offset_m = [0.0, 0.0]",
-            "mass_axis_offset_m = [1.0, 0.0]"
-        )
+        "{}{}{}",
+        configs::structure(&["root"]),
+        offset.toml(),
+        member()
     );
     let e = errors(&text);
     assert_names(&e, "structure.sections.0.mass_axis_offset_m", "[1.0, 0.0]");
@@ -102,7 +93,9 @@ section_y_axis = [-1.0, 0.0, 0.0]
 points_m = [[0.0, 0.0, 0.0], [0.0, 8.0, 0.0], [0.0, 8.0, 0.0], [0.0, 16.0, 0.0]]
 "#;
     let e = errors(&format!(
-        "[structure]\nclamped_nodes = [\"root\"]\n{SECTION}{member}"
+        "{}{}{member}",
+        configs::structure(&["root"]),
+        section()
     ));
     assert_names(&e, "structure.members.0.points_m", "zero-length element 1");
     assert!(e.contains("[0.0, 8.0, 0.0]"));
@@ -111,12 +104,18 @@ points_m = [[0.0, 0.0, 0.0], [0.0, 8.0, 0.0], [0.0, 8.0, 0.0], [0.0, 16.0, 0.0]]
 /// A second member whose ends join nothing.
 #[test]
 fn member_attached_to_nothing() {
-    let stray = MEMBER
-        .replace("name = \"beam\"", "name = \"stray\"")
-        .replace("\"root\"", "\"a\"")
-        .replace("\"tip\"", "\"b\"");
+    let stray = Straight {
+        name: "stray",
+        start_node: "a",
+        end_node: "b",
+        ..Straight::cantilever(4, [0.0, 16.0, 0.0], [-1.0, 0.0, 0.0])
+    };
     let e = errors(&format!(
-        "[structure]\nclamped_nodes = [\"root\"]\n{SECTION}{MEMBER}{stray}"
+        "{}{}{}{}",
+        configs::structure(&["root"]),
+        section(),
+        member(),
+        stray.toml()
     ));
     assert_names(&e, "structure.members.1", "\"a\"");
     assert!(e.contains("attached to nothing"));
@@ -140,7 +139,10 @@ moment_n_m = [0.0, 0.0, 0.0]
 follower = false
 "#;
     let e = errors(&format!(
-        "[structure]\nclamped_nodes = [\"root\"]\n{SECTION}{MEMBER}{loads}"
+        "{}{}{}{loads}",
+        configs::structure(&["root"]),
+        section(),
+        member()
     ));
     assert_names(&e, "structure.loads.0.node_index", "99");
     assert_names(&e, "structure.loads.1.node", "\"nowhere\"");
@@ -150,11 +152,15 @@ follower = false
 /// A physical parameter cannot be left out (no silent default) and a bad value is named.
 #[test]
 fn missing_and_negative_section_properties() {
-    let section = SECTION
-        .replace("gj_n_m2 = 1.0e4\n", "")
-        .replace("ei_flap_n_m2 = 2.0e4", "ei_flap_n_m2 = -5.0");
+    let negative = Section {
+        ei_flap_n_m2: -5.0,
+        ..Section::patil()
+    };
+    let section = configs::without_key(&negative.toml(), "gj_n_m2");
     let e = errors(&format!(
-        "[structure]\nclamped_nodes = [\"root\"]\n{section}{MEMBER}"
+        "{}{section}{}",
+        configs::structure(&["root"]),
+        member()
     ));
     assert_names(&e, "structure.sections.0.gj_n_m2", "missing");
     assert_names(&e, "structure.sections.0.ei_flap_n_m2", "-5");

@@ -4,99 +4,82 @@ use aeroplant::config;
 use aeroplant::structure::{modes, Beam, BeamState, BodyMotion, NodalLoads, StaticSolver};
 use nalgebra::Vector3;
 
-const SECTIONS: &str = r#"
-[[structure.sections]]
-name = "wing"
-ea_n = 1.0e9
-ga_edge_n = 1.0e9
-ga_flap_n = 1.0e9
-gj_n_m2 = 1.0e4
-ei_flap_n_m2 = 2.0e4
-ei_edge_n_m2 = 4.0e6
-mass_per_length_kg_m = 0.75
-inertia_torsion_kg_m = 0.1
-inertia_flap_kg_m = 1.0e-4
-inertia_edge_kg_m = 0.1
-mass_axis_offset_m = [0.0, 0.0]
+#[path = "common/configs.rs"]
+mod configs;
+use configs::{Section, Straight};
 
-[[structure.sections]]
-name = "fuselage"
-ea_n = 1.0e9
-ga_edge_n = 1.0e9
-ga_flap_n = 1.0e9
-gj_n_m2 = 1.0e6
-ei_flap_n_m2 = 1.0e6
-ei_edge_n_m2 = 1.0e6
-mass_per_length_kg_m = 0.1
-inertia_torsion_kg_m = 0.01
-inertia_flap_kg_m = 0.005
-inertia_edge_kg_m = 0.005
-mass_axis_offset_m = [0.0, 0.0]
+/// The wing (Patil's section, flap and chordwise rotary inertia 1e-4 and 0.1 kg·m), a light
+/// fuselage and a light tail, stiff in bending and torsion.
+fn sections() -> String {
+    let wing = Section {
+        name: "wing",
+        inertia_flap_kg_m: 1.0e-4,
+        inertia_edge_kg_m: 0.1,
+        ..Section::patil()
+    };
+    let fuselage = Section {
+        name: "fuselage",
+        gj_n_m2: 1.0e6,
+        ei_flap_n_m2: 1.0e6,
+        ei_edge_n_m2: 1.0e6,
+        mass_per_length_kg_m: 0.1,
+        inertia_torsion_kg_m: 0.01,
+        inertia_flap_kg_m: 0.005,
+        inertia_edge_kg_m: 0.005,
+        ..Section::patil()
+    };
+    let tail = Section {
+        name: "tail",
+        mass_per_length_kg_m: 0.08,
+        inertia_flap_kg_m: 1.0e-4,
+        inertia_edge_kg_m: 0.01,
+        ..fuselage.clone()
+    };
+    [wing, fuselage, tail].iter().map(Section::toml).collect()
+}
 
-[[structure.sections]]
-name = "tail"
-ea_n = 1.0e9
-ga_edge_n = 1.0e9
-ga_flap_n = 1.0e9
-gj_n_m2 = 1.0e6
-ei_flap_n_m2 = 1.0e6
-ei_edge_n_m2 = 1.0e6
-mass_per_length_kg_m = 0.08
-inertia_torsion_kg_m = 0.01
-inertia_flap_kg_m = 1.0e-4
-inertia_edge_kg_m = 0.01
-mass_axis_offset_m = [0.0, 0.0]
-"#;
-
-const MEMBERS: &str = r#"
-[[structure.members]]
-name = "right_wing"
-section = "wing"
-start_node = "root"
-end_node = "right_tip"
-elements = 16
-section_y_axis = [-1.0, 0.0, 0.0]
-straight_m = [[0.0, 0.0, 0.0], [0.0, 16.0, 0.0]]
-
-[[structure.members]]
-name = "left_wing"
-section = "wing"
-start_node = "root"
-end_node = "left_tip"
-elements = 16
-section_y_axis = [1.0, 0.0, 0.0]
-straight_m = [[0.0, 0.0, 0.0], [0.0, -16.0, 0.0]]
-
-[[structure.members]]
-name = "fuselage"
-section = "fuselage"
-start_node = "root"
-end_node = "tail"
-elements = 20
-section_y_axis = [0.0, 1.0, 0.0]
-straight_m = [[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]]
-
-[[structure.members]]
-name = "right_tail"
-section = "tail"
-start_node = "tail"
-end_node = "right_tail_tip"
-elements = 8
-section_y_axis = [-1.0, 0.0, 0.0]
-straight_m = [[10.0, 0.0, 0.0], [10.0, 2.5, 0.0]]
-
-[[structure.members]]
-name = "left_tail"
-section = "tail"
-start_node = "tail"
-end_node = "left_tail_tip"
-elements = 8
-section_y_axis = [1.0, 0.0, 0.0]
-straight_m = [[10.0, 0.0, 0.0], [10.0, -2.5, 0.0]]
-"#;
+/// Two 16 m wing halves from "root", a 10 m fuselage aft to "tail" and two 2.5 m tail halves
+/// from there. Each half's section y axis points along ∓x so that its flap axis points up.
+fn members() -> String {
+    let wing = |name, tip, y_axis_x: f64, span_m: f64| Straight {
+        name,
+        section: "wing",
+        end_node: tip,
+        ..Straight::cantilever(16, [0.0, span_m, 0.0], [y_axis_x, 0.0, 0.0])
+    };
+    let tail = |name, tip, y_axis_x: f64, span_m: f64| Straight {
+        name,
+        section: "tail",
+        start_node: "tail",
+        end_node: tip,
+        from_m: [10.0, 0.0, 0.0],
+        ..Straight::cantilever(8, [10.0, span_m, 0.0], [y_axis_x, 0.0, 0.0])
+    };
+    let fuselage = Straight {
+        name: "fuselage",
+        section: "fuselage",
+        end_node: "tail",
+        ..Straight::cantilever(20, [10.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    };
+    [
+        wing("right_wing", "right_tip", -1.0, 16.0),
+        wing("left_wing", "left_tip", 1.0, -16.0),
+        fuselage,
+        tail("right_tail", "right_tail_tip", -1.0, 2.5),
+        tail("left_tail", "left_tail_tip", 1.0, -2.5),
+    ]
+    .iter()
+    .map(Straight::toml)
+    .collect()
+}
 
 fn aircraft() -> Beam {
-    let text = format!("[structure]\nclamped_nodes = [\"root\"]\n{SECTIONS}{MEMBERS}");
+    let text = format!(
+        "{}{}{}",
+        configs::structure(&["root"]),
+        sections(),
+        members()
+    );
     let cfg = config::from_str(&text, "test").expect("config");
     Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam")
 }
@@ -147,7 +130,7 @@ fn weight_of_the_tail_passes_through_the_junction() {
 }
 
 /// The joined structure's modes come as mirror pairs of the wings; the HALE wing's first flap
-/// (REFERENCE.md, 2.243 rad/s) stays within 1% with the light fuselage and tail attached at the
+/// (docs/verification.md, "Patil's HALE wing": 2.243 rad/s) stays within 1% with the light fuselage and tail attached at the
 /// clamped root (they do not load the wings).
 #[test]
 fn joined_structure_has_the_wing_flap_mode() {

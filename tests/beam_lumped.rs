@@ -5,6 +5,10 @@ use aeroplant::config;
 use aeroplant::structure::{modes, Beam, BeamState, BodyMotion, NodalLoads, StaticSolver};
 use nalgebra::Vector3;
 
+#[path = "common/configs.rs"]
+mod configs;
+use configs::{Section, Straight};
+
 const EI_N_M2: f64 = 2.0e4;
 const GJ_N_M2: f64 = 1.0e4;
 const MASS_KG_M: f64 = 0.75;
@@ -18,38 +22,20 @@ fn cantilever_with_tip_mass(
     ei_flap_n_m2: f64,
     mass_per_length_kg_m: f64,
 ) -> Beam {
+    let section = Section {
+        gj_n_m2: GJ_N_M2,
+        ei_flap_n_m2,
+        mass_per_length_kg_m,
+        inertia_flap_kg_m: 1.0e-4,
+        inertia_edge_kg_m: 0.1,
+        ..Section::patil()
+    };
     let text = format!(
-        r#"
-[structure]
-clamped_nodes = ["root"]
-[[structure.sections]]
-name = "s"
-ea_n = 1.0e9
-ga_edge_n = 1.0e9
-ga_flap_n = 1.0e9
-gj_n_m2 = {GJ_N_M2:e}
-ei_flap_n_m2 = {ei_flap_n_m2:e}
-ei_edge_n_m2 = 4.0e6
-mass_per_length_kg_m = {mass_per_length_kg_m}
-inertia_torsion_kg_m = 0.1
-inertia_flap_kg_m = 1.0e-4
-inertia_edge_kg_m = 0.1
-mass_axis_offset_m = [0.0, 0.0]
-[[structure.members]]
-name = "beam"
-section = "s"
-start_node = "root"
-end_node = "tip"
-elements = {elements}
-section_y_axis = [-1.0, 0.0, 0.0]
-straight_m = [[0.0, 0.0, 0.0], [0.0, {LENGTH_M}, 0.0]]
-[[structure.lumped_masses]]
-node = "tip"
-mass_kg = {mass_kg}
-offset_m = [{}, {}, {}]
-inertia_kg_m2 = [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
-"#,
-        offset_m[0], offset_m[1], offset_m[2]
+        "{}{}{}{}",
+        configs::structure(&["root"]),
+        section.toml(),
+        Straight::cantilever(elements, [0.0, LENGTH_M, 0.0], [-1.0, 0.0, 0.0]).toml(),
+        configs::point_mass("tip", mass_kg, offset_m)
     );
     let cfg = config::from_str(&text, "test").expect("config");
     Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam")

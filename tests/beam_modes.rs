@@ -1,9 +1,13 @@
 //! Vibration modes of the shipped configurations against the reference frequencies of
-//! `/work/shared/REFERENCE.md`.
+//! `docs/verification.md` ("Patil's HALE wing", "Stiffened HALE aircraft", "Goland wing").
 
 use aeroplant::config;
 use aeroplant::structure::{modes, Beam, BeamState, Mode};
 use std::path::Path;
+
+#[path = "common/configs.rs"]
+mod configs;
+use configs::{Section, Straight};
 
 fn modes_of(path: &str, overrides: &[String], count: usize) -> (Beam, Vec<Mode>) {
     let cfg =
@@ -63,7 +67,7 @@ fn check(name: &str, got: f64, reference: f64, tolerance: f64) {
 }
 
 /// Patil's HALE wing clamped at the root, 16 elements per half-span (config/hale-wing.toml).
-/// Reference: REFERENCE.md, "Analytic frequencies of the clamped wing" (uniform Euler–Bernoulli
+/// Reference: docs/verification.md, "Patil's HALE wing", analytic frequencies (uniform Euler–Bernoulli
 /// bending and St Venant torsion): flap 2.243 and 14.06 rad/s, torsion 31.05 rad/s, first
 /// chordwise 31.72 rad/s. Tolerance 1% (the issue's target for 16 elements).
 #[test]
@@ -131,7 +135,7 @@ fn stiffened_hale_wing_matches_table_4() {
 }
 
 /// Goland wing clamped at the root, 10 elements, centre of gravity 10% of chord aft of the
-/// elastic axis (config/goland.toml). Reference: REFERENCE.md, coupled bending–torsion
+/// elastic axis (config/goland.toml). Reference: docs/verification.md, "Goland wing": coupled bending–torsion
 /// frequencies 7.66 Hz (first bending), 15.24 Hz (first torsion), 38.9 Hz (second bending);
 /// within 2%.
 #[test]
@@ -152,38 +156,22 @@ fn modes_about_a_compressed_state_vanish_at_the_buckling_load() {
     use aeroplant::structure::{BodyMotion, NodalLoads, StaticSolver};
     let (l, ei) = (10.0f64, 1.0e4f64);
     let beam_with_load = |p_n: f64| {
+        let section = Section {
+            ei_flap_n_m2: ei,
+            ei_edge_n_m2: 1.0e6,
+            mass_per_length_kg_m: 1.0,
+            ..Section::patil()
+        };
+        let column = Straight {
+            name: "column",
+            ..Straight::cantilever(16, [l, 0.0, 0.0], [0.0, 1.0, 0.0])
+        };
         let text = format!(
-            r#"
-[structure]
-clamped_nodes = ["root"]
-[[structure.sections]]
-name = "s"
-ea_n = 1.0e9
-ga_edge_n = 1.0e9
-ga_flap_n = 1.0e9
-gj_n_m2 = 1.0e4
-ei_flap_n_m2 = {ei:e}
-ei_edge_n_m2 = 1.0e6
-mass_per_length_kg_m = 1.0
-inertia_torsion_kg_m = 0.1
-inertia_flap_kg_m = 0.001
-inertia_edge_kg_m = 0.099
-mass_axis_offset_m = [0.0, 0.0]
-[[structure.members]]
-name = "column"
-section = "s"
-start_node = "root"
-end_node = "tip"
-elements = 16
-section_y_axis = [0.0, 1.0, 0.0]
-straight_m = [[0.0, 0.0, 0.0], [{l}, 0.0, 0.0]]
-[[structure.loads]]
-node = "tip"
-force_n = [{}, 0.0, 0.0]
-moment_n_m = [0.0, 0.0, 0.0]
-follower = false
-"#,
-            -p_n
+            "{}{}{}{}",
+            configs::structure(&["root"]),
+            section.toml(),
+            column.toml(),
+            configs::load("tip", [-p_n, 0.0, 0.0], [0.0; 3], false)
         );
         let cfg = config::from_str(&text, "test").expect("config");
         Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam")

@@ -8,36 +8,22 @@ use aeroplant::structure::{
 use nalgebra::Vector3;
 use std::f64::consts::PI;
 
-const CANTILEVER: &str = r#"
-[structure]
-clamped_nodes = ["root"]
+#[path = "common/configs.rs"]
+mod configs;
+use configs::{Section, Straight};
 
-[[structure.sections]]
-name = "s"
-ea_n = 1.0e9
-ga_edge_n = 1.0e9
-ga_flap_n = 1.0e9
-gj_n_m2 = 1.0e4
-ei_flap_n_m2 = 2.0e4
-ei_edge_n_m2 = 4.0e6
-mass_per_length_kg_m = 0.75
-inertia_torsion_kg_m = 0.1
-inertia_flap_kg_m = 0.001
-inertia_edge_kg_m = 0.099
-mass_axis_offset_m = [0.0, 0.0]
-
-[[structure.members]]
-name = "beam"
-section = "s"
-start_node = "root"
-end_node = "tip"
-elements = 16
-section_y_axis = [-1.0, 0.0, 0.0]
-straight_m = [[0.0, 0.0, 0.0], [0.0, 16.0, 0.0]]
-"#;
+/// Patil's wing section on a 16 m cantilever along +y of a, 16 elements.
+fn cantilever() -> String {
+    format!(
+        "{}{}{}",
+        configs::structure(&["root"]),
+        Section::patil().toml(),
+        Straight::cantilever(16, [0.0, 16.0, 0.0], [-1.0, 0.0, 0.0]).toml()
+    )
+}
 
 fn beam() -> Beam {
-    let cfg = config::from_str(CANTILEVER, "test").expect("valid config");
+    let cfg = config::from_str(&cantilever(), "test").expect("valid config");
     Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam")
 }
 

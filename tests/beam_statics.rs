@@ -8,40 +8,38 @@ use aeroplant::structure::{
 use nalgebra::Vector3;
 use std::f64::consts::PI;
 
+#[path = "common/configs.rs"]
+mod configs;
+use configs::{Section, Straight};
+
 const LENGTH_M: f64 = 10.0;
 const EI_N_M2: f64 = 1.0e6;
 
-/// A straight cantilever along +x of a, clamped at "root", with `load` appended to `[structure]`.
+/// The cantilever's section: EI flap `EI_N_M2`, stiff in everything else.
+fn section() -> Section {
+    Section {
+        ea_n: 1.0e10,
+        ga_edge_n: 1.0e10,
+        ga_flap_n: 1.0e10,
+        gj_n_m2: 1.0e6,
+        ei_flap_n_m2: EI_N_M2,
+        ei_edge_n_m2: 4.0e6,
+        mass_per_length_kg_m: 1.0,
+        inertia_torsion_kg_m: 0.1,
+        inertia_flap_kg_m: 0.01,
+        inertia_edge_kg_m: 0.09,
+        ..Section::patil()
+    }
+}
+
+/// A straight cantilever along +x of a, clamped at "root", with `extra` appended to `[structure]`.
 fn cantilever(elements: usize, extra: &str) -> String {
+    let member = Straight::cantilever(elements, [LENGTH_M, 0.0, 0.0], [0.0, 1.0, 0.0]);
     format!(
-        r#"
-[structure]
-clamped_nodes = ["root"]
-
-[[structure.sections]]
-name = "s"
-ea_n = 1.0e10
-ga_edge_n = 1.0e10
-ga_flap_n = 1.0e10
-gj_n_m2 = 1.0e6
-ei_flap_n_m2 = {EI_N_M2}
-ei_edge_n_m2 = 4.0e6
-mass_per_length_kg_m = 1.0
-inertia_torsion_kg_m = 0.1
-inertia_flap_kg_m = 0.01
-inertia_edge_kg_m = 0.09
-mass_axis_offset_m = [0.0, 0.0]
-
-[[structure.members]]
-name = "beam"
-section = "s"
-start_node = "root"
-end_node = "tip"
-elements = {elements}
-section_y_axis = [0.0, 1.0, 0.0]
-straight_m = [[0.0, 0.0, 0.0], [{LENGTH_M}, 0.0, 0.0]]
-{extra}
-"#
+        "{}{}{}{extra}",
+        configs::structure(&["root"]),
+        section().toml(),
+        member.toml()
     )
 }
 
@@ -59,15 +57,13 @@ fn solve(text: &str) -> Result<(Beam, BeamState, usize), BeamError> {
     Ok((beam, state, report.iterations))
 }
 
-/// Small tip load P on a cantilever: tip deflection P L³ / (3 EI) (REFERENCE.md, "Structures";
+/// Small tip load P on a cantilever: tip deflection P L³ / (3 EI) (docs/verification.md, "Structures references";
 /// Euler–Bernoulli theory). Within 0.5%: the 2-noded one-point element adds a relative error of
 /// about 1/(4 N²) (0.06% at N = 20) and the shear flexibility is 1e-5 of the bending one.
 #[test]
 fn small_tip_load_matches_linear_theory() {
     let p_n = 10.0;
-    let load = format!(
-        "[[structure.loads]]\nnode = \"tip\"\nforce_n = [0.0, 0.0, {p_n}]\nmoment_n_m = [0.0, 0.0, 0.0]\nfollower = false\n"
-    );
+    let load = configs::load("tip", [0.0, 0.0, p_n], [0.0; 3], false);
     let (beam, state, _) = solve(&cantilever(20, &load)).expect("converges");
     let tip = beam.node_index("tip").expect("tip");
     let expected = p_n * LENGTH_M.powi(3) / (3.0 * EI_N_M2);
@@ -81,14 +77,15 @@ fn small_tip_load_matches_linear_theory() {
 }
 
 /// Tip follower moment M = 2π EI / L rolls the cantilever into a full circle and its tip returns
-/// to the root (REFERENCE.md, "Structures"). Within 1% of L: the uniform-curvature element
+/// to the root (docs/verification.md, "Structures references"). Within 1% of L: the uniform-curvature element
 /// represents a constant curvature exactly, so only the load stepping's convergence matters.
 #[test]
 fn tip_follower_moment_rolls_a_full_circle() {
     let moment = 2.0 * PI * EI_N_M2 / LENGTH_M;
     // Bending about local y (flap): moment along y of the section, follower.
     let load = format!(
-        "[[structure.loads]]\nnode = \"tip\"\nforce_n = [0.0, 0.0, 0.0]\nmoment_n_m = [0.0, {moment}, 0.0]\nfollower = true\n\n[structure.static_solver]\nload_steps = 20\n"
+        "{}\n[structure.static_solver]\nload_steps = 20\n",
+        configs::load("tip", [0.0; 3], [0.0, moment, 0.0], true)
     );
     let (beam, state, iterations) = solve(&cantilever(40, &load)).expect("converges");
     let tip = beam.node_index("tip").expect("tip");
@@ -113,8 +110,11 @@ fn tip_follower_moment_rolls_a_full_circle() {
 /// `NotConverged` with its iteration count and residual norm, and leaves the state untouched.
 #[test]
 fn non_convergence_is_an_error_not_a_panic_or_hang() {
-    let load = "[[structure.loads]]\nnode = \"tip\"\nforce_n = [0.0, 0.0, 1.0e6]\nmoment_n_m = [0.0, 0.0, 0.0]\nfollower = true\n\n[structure.static_solver]\nload_steps = 1\nmax_iterations = 2\n";
-    let cfg = config::from_str(&cantilever(10, load), "test").expect("valid config");
+    let load = format!(
+        "{}\n[structure.static_solver]\nload_steps = 1\nmax_iterations = 2\n",
+        configs::load("tip", [0.0, 0.0, 1.0e6], [0.0; 3], true)
+    );
+    let cfg = config::from_str(&cantilever(10, &load), "test").expect("valid config");
     let beam = Beam::from_config(cfg.structure.as_ref().expect("structure")).expect("beam");
     let mut state = BeamState::undeformed(&beam);
     let options: StaticOptions = beam.static_solver_config().into();
@@ -151,24 +151,14 @@ fn non_convergence_is_an_error_not_a_panic_or_hang() {
 #[test]
 fn quarter_circle_arc_under_out_of_plane_tip_load() {
     let (radius_m, ei, gj, p_n): (f64, f64, f64, f64) = (5.0, 2.0e6, 1.0e6, 10.0);
-    let text = format!(
-        r#"
-[structure]
-clamped_nodes = ["root"]
-[[structure.sections]]
-name = "s"
-ea_n = 1.0e10
-ga_edge_n = 1.0e10
-ga_flap_n = 1.0e10
-gj_n_m2 = {gj:e}
-ei_flap_n_m2 = {ei:e}
-ei_edge_n_m2 = 1.0e8
-mass_per_length_kg_m = 1.0
-inertia_torsion_kg_m = 0.1
-inertia_flap_kg_m = 0.01
-inertia_edge_kg_m = 0.09
-mass_axis_offset_m = [0.0, 0.0]
-[[structure.members]]
+    let arc_section = Section {
+        gj_n_m2: gj,
+        ei_flap_n_m2: ei,
+        ei_edge_n_m2: 1.0e8,
+        ..section()
+    };
+    let arc = format!(
+        r#"[[structure.members]]
 name = "arc"
 section = "s"
 start_node = "root"
@@ -176,12 +166,13 @@ end_node = "tip"
 elements = 32
 section_y_axis = [1.0, 1.0, 0.0]
 arc = {{ start_m = [{radius_m}, 0.0, 0.0], centre_m = [0.0, 0.0, 0.0], axis = [0.0, 0.0, 1.0], angle_deg = 90.0 }}
-[[structure.loads]]
-node = "tip"
-force_n = [0.0, 0.0, {p_n}]
-moment_n_m = [0.0, 0.0, 0.0]
-follower = false
 "#
+    );
+    let text = format!(
+        "{}{}{arc}{}",
+        configs::structure(&["root"]),
+        arc_section.toml(),
+        configs::load("tip", [0.0, 0.0, p_n], [0.0; 3], false)
     );
     let (beam, state, _) = solve(&text).expect("converges");
     let tip = beam.node_index("tip").expect("tip");
