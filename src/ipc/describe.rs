@@ -67,278 +67,77 @@ pub struct ServicesDescription {
     pub telemetry_event_id: usize,
 }
 
-fn var(
-    name: &str,
-    unit: &'static str,
-    ty: &'static str,
-    offset: usize,
-    count: usize,
-    causality: &'static str,
-    description: &'static str,
-) -> Variable {
-    Variable {
-        name: name.to_string(),
-        unit,
-        ty,
-        offset,
-        count,
-        causality,
-        description,
-        min: None,
-        max: None,
-        elements: Vec::new(),
-    }
+type Str = &'static str;
+/// One row of a message table: (name, unit, type, offset, count, description).
+type Row = (Str, Str, Str, usize, usize, Str);
+
+/// The rows of fields of `$msg`, each named after its field and placed at its
+/// `offset_of!`: `(field, unit, type, count, description)`.
+macro_rules! rows {
+    ($msg:ty, $(($field:ident, $unit:literal, $ty:literal, $count:expr, $desc:literal)),* $(,)?) =>
+    {
+        [$((stringify!($field), $unit, $ty, offset_of!($msg, $field), $count, $desc)),*]
+    };
+}
+
+/// The variables of `rows`, each named `prefix` + its row's name at `base` + its row's offset.
+fn vars(prefix: &str, base: usize, causality: &'static str, rows: &[Row]) -> Vec<Variable> {
+    rows.iter()
+        .map(|&(name, unit, ty, offset, count, description)| Variable {
+            name: format!("{prefix}{name}"),
+            unit,
+            ty,
+            offset: base + offset,
+            count,
+            causality,
+            description,
+            min: None,
+            max: None,
+            elements: Vec::new(),
+        })
+        .collect()
 }
 
 fn state_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
     use crate::plant_io::{MAX_BEAM_NODES as N, MAX_CONTROLS as C, MAX_SURFACES as S};
+    let header = rows! {
+        StateHeader,
+        (layout_version, "1", "u32", 1, "message layout version"),
+        (flags, "1", "u32", 1, "state flag bits"),
+        (step, "1", "u64", 1, "step index (0 = initial)"),
+        (sim_time_s, "s", "f64", 1, "simulation time at the end of the step"),
+        (dt_s, "s", "f64", 1, "time step"),
+        (scheduled_tick_ns, "ns", "u64", 1, "scheduled start, CLOCK_MONOTONIC"),
+        (publish_time_ns, "ns", "u64", 1, "publish time, CLOCK_MONOTONIC"),
+        (surface_count, "1", "u32", 1, "lifting surfaces reported"),
+        (control_count, "1", "u32", 1, "control surfaces accepted"),
+        (node_count, "1", "u32", 1, "beam nodes reported"),
+        (controllers_connected, "1", "u32", 1, "controllers connected and not silent"),
+        (inputs_rejected_total, "1", "u64", 1, "inputs rejected since start"),
+        (overruns_total, "1", "u64", 1, "overruns since start"),
+    };
+    let body = rows! {
+        StateMsg,
+        (position_m, "m", "f64", 3, "body origin position in G"),
+        (velocity_m_s, "m/s", "f64", 3, "body origin velocity in G"),
+        (alpha_rad, "rad", "f64", 1, "angle of attack of the body frame"),
+        (pitch_rate_rad_s, "rad/s", "f64", 1, "pitch rate"),
+        (free_stream_m_s, "m/s", "f64", 1, "free-stream speed"),
+        (applied_control_rad, "rad", "f64", C, "control deflections applied this step"),
+        (cl, "1", "f64", S, "per-surface lift coefficient"),
+        (cd, "1", "f64", S, "per-surface induced drag coefficient"),
+        (cm, "1", "f64", S, "per-surface pitching moment coefficient"),
+        (lift_n, "N", "f64", S, "per-surface lift"),
+        (tip_displacement_m, "m", "f64", 3 * S,
+            "per-surface tip displacement [surface][xyz], body frame a"),
+        (wake_rows, "1", "u32", S, "wake rows kept per surface"),
+        (node_displacement_m, "m", "f64", 3 * N,
+            "beam nodal displacements [node][xyz], body frame a"),
+        (node_rotation_rad, "rad", "f64", 3 * N, "beam nodal rotation vectors [node][xyz]"),
+    };
     let o = "output";
-    let h = offset_of!(StateMsg, header);
-    let mut v = vec![
-        var(
-            "header.layout_version",
-            "1",
-            "u32",
-            h + offset_of!(StateHeader, layout_version),
-            1,
-            o,
-            "message layout version",
-        ),
-        var(
-            "header.flags",
-            "1",
-            "u32",
-            h + offset_of!(StateHeader, flags),
-            1,
-            o,
-            "state flag bits",
-        ),
-        var(
-            "header.step",
-            "1",
-            "u64",
-            h + offset_of!(StateHeader, step),
-            1,
-            o,
-            "step index (0 = initial)",
-        ),
-        var(
-            "header.sim_time_s",
-            "s",
-            "f64",
-            h + offset_of!(StateHeader, sim_time_s),
-            1,
-            o,
-            "simulation time at the end of the step",
-        ),
-        var(
-            "header.dt_s",
-            "s",
-            "f64",
-            h + offset_of!(StateHeader, dt_s),
-            1,
-            o,
-            "time step",
-        ),
-        var(
-            "header.scheduled_tick_ns",
-            "ns",
-            "u64",
-            h + offset_of!(StateHeader, scheduled_tick_ns),
-            1,
-            o,
-            "scheduled start, CLOCK_MONOTONIC",
-        ),
-        var(
-            "header.publish_time_ns",
-            "ns",
-            "u64",
-            h + offset_of!(StateHeader, publish_time_ns),
-            1,
-            o,
-            "publish time, CLOCK_MONOTONIC",
-        ),
-        var(
-            "header.surface_count",
-            "1",
-            "u32",
-            h + offset_of!(StateHeader, surface_count),
-            1,
-            o,
-            "lifting surfaces reported",
-        ),
-        var(
-            "header.control_count",
-            "1",
-            "u32",
-            h + offset_of!(StateHeader, control_count),
-            1,
-            o,
-            "control surfaces accepted",
-        ),
-        var(
-            "header.node_count",
-            "1",
-            "u32",
-            h + offset_of!(StateHeader, node_count),
-            1,
-            o,
-            "beam nodes reported",
-        ),
-        var(
-            "header.controllers_connected",
-            "1",
-            "u32",
-            h + offset_of!(StateHeader, controllers_connected),
-            1,
-            o,
-            "controllers connected and not silent",
-        ),
-        var(
-            "header.inputs_rejected_total",
-            "1",
-            "u64",
-            h + offset_of!(StateHeader, inputs_rejected_total),
-            1,
-            o,
-            "inputs rejected since start",
-        ),
-        var(
-            "header.overruns_total",
-            "1",
-            "u64",
-            h + offset_of!(StateHeader, overruns_total),
-            1,
-            o,
-            "overruns since start",
-        ),
-        var(
-            "position_m",
-            "m",
-            "f64",
-            offset_of!(StateMsg, position_m),
-            3,
-            o,
-            "body origin position in G",
-        ),
-        var(
-            "velocity_m_s",
-            "m/s",
-            "f64",
-            offset_of!(StateMsg, velocity_m_s),
-            3,
-            o,
-            "body origin velocity in G",
-        ),
-        var(
-            "alpha_rad",
-            "rad",
-            "f64",
-            offset_of!(StateMsg, alpha_rad),
-            1,
-            o,
-            "angle of attack of the body frame",
-        ),
-        var(
-            "pitch_rate_rad_s",
-            "rad/s",
-            "f64",
-            offset_of!(StateMsg, pitch_rate_rad_s),
-            1,
-            o,
-            "pitch rate",
-        ),
-        var(
-            "free_stream_m_s",
-            "m/s",
-            "f64",
-            offset_of!(StateMsg, free_stream_m_s),
-            1,
-            o,
-            "free-stream speed",
-        ),
-        var(
-            "applied_control_rad",
-            "rad",
-            "f64",
-            offset_of!(StateMsg, applied_control_rad),
-            C,
-            o,
-            "control deflections applied this step",
-        ),
-        var(
-            "cl",
-            "1",
-            "f64",
-            offset_of!(StateMsg, cl),
-            S,
-            o,
-            "per-surface lift coefficient",
-        ),
-        var(
-            "cd",
-            "1",
-            "f64",
-            offset_of!(StateMsg, cd),
-            S,
-            o,
-            "per-surface induced drag coefficient",
-        ),
-        var(
-            "cm",
-            "1",
-            "f64",
-            offset_of!(StateMsg, cm),
-            S,
-            o,
-            "per-surface pitching moment coefficient",
-        ),
-        var(
-            "lift_n",
-            "N",
-            "f64",
-            offset_of!(StateMsg, lift_n),
-            S,
-            o,
-            "per-surface lift",
-        ),
-        var(
-            "tip_displacement_m",
-            "m",
-            "f64",
-            offset_of!(StateMsg, tip_displacement_m),
-            3 * S,
-            o,
-            "per-surface tip displacement [surface][xyz], body frame a",
-        ),
-        var(
-            "wake_rows",
-            "1",
-            "u32",
-            offset_of!(StateMsg, wake_rows),
-            S,
-            o,
-            "wake rows kept per surface",
-        ),
-        var(
-            "node_displacement_m",
-            "m",
-            "f64",
-            offset_of!(StateMsg, node_displacement_m),
-            3 * N,
-            o,
-            "beam nodal displacements [node][xyz], body frame a",
-        ),
-        var(
-            "node_rotation_rad",
-            "rad",
-            "f64",
-            offset_of!(StateMsg, node_rotation_rad),
-            3 * N,
-            o,
-            "beam nodal rotation vectors [node][xyz]",
-        ),
-    ];
+    let mut v = vars("header.", offset_of!(StateMsg, header), o, &header);
+    v.extend(vars("", 0, o, &body));
     if let Some(d) = d {
         for x in v.iter_mut() {
             if x.name == "applied_control_rad" {
@@ -354,153 +153,31 @@ fn state_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
 
 fn input_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
     use crate::plant_io::MAX_CONTROLS as C;
-    let (p, i) = ("parameter", "input");
-    let mut v = vec![
-        var(
-            "layout_version",
-            "1",
-            "u32",
-            offset_of!(InputMsg, layout_version),
-            1,
-            p,
-            "must equal the server's layout version",
-        ),
-        var(
-            "controller_id",
-            "1",
-            "u32",
-            offset_of!(InputMsg, controller_id),
-            1,
-            p,
-            "controller identity",
-        ),
-        var(
-            "step_answered",
-            "1",
-            "u64",
-            offset_of!(InputMsg, step_answered),
-            1,
-            p,
-            "state step this input answers",
-        ),
-        var(
-            "send_time_ns",
-            "ns",
-            "u64",
-            offset_of!(InputMsg, send_time_ns),
-            1,
-            p,
-            "send time, CLOCK_MONOTONIC",
-        ),
-        var(
-            "channels",
-            "1",
-            "u32",
-            offset_of!(InputMsg, channels),
-            1,
-            p,
-            "channel bits: controls 0..7, gust 30, motion 31",
-        ),
-        var(
-            "gust_kind",
-            "1",
-            "u32",
-            offset_of!(InputMsg, gust_kind),
-            1,
-            i,
-            "0 none, 1 constant, 2 one-minus-cosine",
-        ),
-        var(
-            "control_deflection_rad",
-            "rad",
-            "f64",
-            offset_of!(InputMsg, control_deflection_rad),
-            C,
-            i,
-            "control deflections, trailing edge down positive",
-        ),
-        var(
-            "gust_amplitude_m_s",
-            "m/s",
-            "f64",
-            offset_of!(InputMsg, gust_amplitude_m_s),
-            1,
-            i,
-            "peak vertical gust velocity",
-        ),
-        var(
-            "gust_length_m",
-            "m",
-            "f64",
-            offset_of!(InputMsg, gust_length_m),
-            1,
-            i,
-            "gust length",
-        ),
-        var(
-            "gust_front_x_m",
-            "m",
-            "f64",
-            offset_of!(InputMsg, gust_front_x_m),
-            1,
-            i,
-            "inertial x of the gust front at t = 0",
-        ),
-        var(
-            "plunge_m",
-            "m",
-            "f64",
-            offset_of!(InputMsg, plunge_m),
-            1,
-            i,
-            "prescribed plunge",
-        ),
-        var(
-            "plunge_rate_m_s",
-            "m/s",
-            "f64",
-            offset_of!(InputMsg, plunge_rate_m_s),
-            1,
-            i,
-            "prescribed plunge rate",
-        ),
-        var(
-            "plunge_accel_m_s2",
-            "m/s2",
-            "f64",
-            offset_of!(InputMsg, plunge_accel_m_s2),
-            1,
-            i,
-            "prescribed plunge acceleration",
-        ),
-        var(
-            "pitch_rad",
-            "rad",
-            "f64",
-            offset_of!(InputMsg, pitch_rad),
-            1,
-            i,
-            "prescribed pitch added to trim",
-        ),
-        var(
-            "pitch_rate_rad_s",
-            "rad/s",
-            "f64",
-            offset_of!(InputMsg, pitch_rate_rad_s),
-            1,
-            i,
-            "prescribed pitch rate",
-        ),
-        var(
-            "pitch_accel_rad_s2",
-            "rad/s2",
-            "f64",
-            offset_of!(InputMsg, pitch_accel_rad_s2),
-            1,
-            i,
-            "prescribed pitch acceleration",
-        ),
-    ];
+    let parameters = rows! {
+        InputMsg,
+        (layout_version, "1", "u32", 1, "must equal the server's layout version"),
+        (controller_id, "1", "u32", 1, "controller identity"),
+        (step_answered, "1", "u64", 1, "state step this input answers"),
+        (send_time_ns, "ns", "u64", 1, "send time, CLOCK_MONOTONIC"),
+        (channels, "1", "u32", 1, "channel bits: controls 0..7, gust 30, motion 31"),
+    };
+    let inputs = rows! {
+        InputMsg,
+        (gust_kind, "1", "u32", 1, "0 none, 1 constant, 2 one-minus-cosine"),
+        (control_deflection_rad, "rad", "f64", C,
+            "control deflections, trailing edge down positive"),
+        (gust_amplitude_m_s, "m/s", "f64", 1, "peak vertical gust velocity"),
+        (gust_length_m, "m", "f64", 1, "gust length"),
+        (gust_front_x_m, "m", "f64", 1, "inertial x of the gust front at t = 0"),
+        (plunge_m, "m", "f64", 1, "prescribed plunge"),
+        (plunge_rate_m_s, "m/s", "f64", 1, "prescribed plunge rate"),
+        (plunge_accel_m_s2, "m/s2", "f64", 1, "prescribed plunge acceleration"),
+        (pitch_rad, "rad", "f64", 1, "prescribed pitch added to trim"),
+        (pitch_rate_rad_s, "rad/s", "f64", 1, "prescribed pitch rate"),
+        (pitch_accel_rad_s2, "rad/s2", "f64", 1, "prescribed pitch acceleration"),
+    };
+    let mut v = vars("", 0, "parameter", &parameters);
+    v.extend(vars("", 0, "input", &inputs));
     v[5].min = Some(0.0);
     v[5].max = Some(2.0);
     if let Some(d) = d {
@@ -515,99 +192,30 @@ fn input_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
 }
 
 fn telemetry_vars() -> Vec<Variable> {
+    let counters = rows! {
+        TelemetryMsg,
+        (layout_version, "1", "u32", 1, "message layout version"),
+        (controllers_connected, "1", "u32", 1, "controllers connected"),
+        (step, "1", "u64", 1, "last step"),
+        (sim_time_s, "s", "f64", 1, "simulation time"),
+        (achieved_rtf, "1", "f64", 1, "simulated over wall time"),
+        (overruns, "1", "u64", 1, "overruns"),
+        (compute_overruns, "1", "u64", 1, "overruns caused by a long step"),
+        (late_start_overruns, "1", "u64", 1, "overruns caused by a late start"),
+        (skipped_ticks, "1", "u64", 1, "ticks skipped"),
+        (inputs_rejected, "1", "u64", 1, "inputs rejected"),
+    };
+    let percentiles = rows! {
+        PercentilesMsg,
+        (p50_us, "us", "f64", 1, "median"),
+        (p90_us, "us", "f64", 1, "90th percentile"),
+        (p99_us, "us", "f64", 1, "99th percentile"),
+        (p99_9_us, "us", "f64", 1, "99.9th percentile"),
+        (max_us, "us", "f64", 1, "maximum"),
+        (count, "1", "u64", 1, "samples"),
+    };
     let o = "output";
-    let mut v = vec![
-        var(
-            "layout_version",
-            "1",
-            "u32",
-            offset_of!(TelemetryMsg, layout_version),
-            1,
-            o,
-            "message layout version",
-        ),
-        var(
-            "controllers_connected",
-            "1",
-            "u32",
-            offset_of!(TelemetryMsg, controllers_connected),
-            1,
-            o,
-            "controllers connected",
-        ),
-        var(
-            "step",
-            "1",
-            "u64",
-            offset_of!(TelemetryMsg, step),
-            1,
-            o,
-            "last step",
-        ),
-        var(
-            "sim_time_s",
-            "s",
-            "f64",
-            offset_of!(TelemetryMsg, sim_time_s),
-            1,
-            o,
-            "simulation time",
-        ),
-        var(
-            "achieved_rtf",
-            "1",
-            "f64",
-            offset_of!(TelemetryMsg, achieved_rtf),
-            1,
-            o,
-            "simulated over wall time",
-        ),
-        var(
-            "overruns",
-            "1",
-            "u64",
-            offset_of!(TelemetryMsg, overruns),
-            1,
-            o,
-            "overruns",
-        ),
-        var(
-            "compute_overruns",
-            "1",
-            "u64",
-            offset_of!(TelemetryMsg, compute_overruns),
-            1,
-            o,
-            "overruns caused by a long step",
-        ),
-        var(
-            "late_start_overruns",
-            "1",
-            "u64",
-            offset_of!(TelemetryMsg, late_start_overruns),
-            1,
-            o,
-            "overruns caused by a late start",
-        ),
-        var(
-            "skipped_ticks",
-            "1",
-            "u64",
-            offset_of!(TelemetryMsg, skipped_ticks),
-            1,
-            o,
-            "ticks skipped",
-        ),
-        var(
-            "inputs_rejected",
-            "1",
-            "u64",
-            offset_of!(TelemetryMsg, inputs_rejected),
-            1,
-            o,
-            "inputs rejected",
-        ),
-    ];
+    let mut v = vars("", 0, o, &counters);
     for (name, off) in [
         ("step_us", offset_of!(TelemetryMsg, step_us)),
         ("lateness_us", offset_of!(TelemetryMsg, lateness_us)),
@@ -617,60 +225,7 @@ fn telemetry_vars() -> Vec<Variable> {
             offset_of!(TelemetryMsg, floor_lateness_us),
         ),
     ] {
-        v.push(var(
-            &format!("{name}.p50_us"),
-            "us",
-            "f64",
-            off + offset_of!(PercentilesMsg, p50_us),
-            1,
-            o,
-            "median",
-        ));
-        v.push(var(
-            &format!("{name}.p90_us"),
-            "us",
-            "f64",
-            off + offset_of!(PercentilesMsg, p90_us),
-            1,
-            o,
-            "90th percentile",
-        ));
-        v.push(var(
-            &format!("{name}.p99_us"),
-            "us",
-            "f64",
-            off + offset_of!(PercentilesMsg, p99_us),
-            1,
-            o,
-            "99th percentile",
-        ));
-        v.push(var(
-            &format!("{name}.p99_9_us"),
-            "us",
-            "f64",
-            off + offset_of!(PercentilesMsg, p99_9_us),
-            1,
-            o,
-            "99.9th percentile",
-        ));
-        v.push(var(
-            &format!("{name}.max_us"),
-            "us",
-            "f64",
-            off + offset_of!(PercentilesMsg, max_us),
-            1,
-            o,
-            "maximum",
-        ));
-        v.push(var(
-            &format!("{name}.count"),
-            "1",
-            "u64",
-            off + offset_of!(PercentilesMsg, count),
-            1,
-            o,
-            "samples",
-        ));
+        v.extend(vars(&format!("{name}."), off, o, &percentiles));
     }
     v
 }
