@@ -9,6 +9,7 @@ use aeroplant::config;
 use aeroplant::structure::{
     Beam, BeamState, BodyMotion, Newmark, NewmarkOptions, NodalLoads, StaticSolver,
 };
+use aeroplant::timing::Percentiles;
 use hdrhistogram::Histogram;
 use nalgebra::Vector3;
 use std::path::Path;
@@ -79,16 +80,16 @@ fn run(elements_per_half: usize) {
         (Some(a), Some(b)) => format!("{:.1} us", (b - a) as f64 / steps as f64 / 1e3),
         _ => "n/a".to_string(),
     };
-    let us = |q: f64| hist.value_at_quantile(q) as f64 / 1e3;
+    let p = Percentiles::of(&hist);
     println!(
         "HALE wing, {} elements ({} nodes, {} equations): one Newmark step p50 {:.1} us, p99 {:.1} us, p99.9 {:.1} us, max {:.1} us; CPU time {} a step (mean, includes the loop's own work); {:.2} Newton iterations and {:.2} tangent updates a step",
         beam.element_count(),
         n,
         beam.equation_count(),
-        us(0.5),
-        us(0.99),
-        us(0.999),
-        hist.max() as f64 / 1e3,
+        p.p50,
+        p.p99,
+        p.p99_9,
+        p.max,
         cpu_us_per_step,
         iterations as f64 / steps as f64,
         tangents as f64 / steps as f64

@@ -10,6 +10,7 @@
 use aeroplant::config;
 use aeroplant::coupling::plant::CoupledPlant;
 use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs};
+use aeroplant::timing::Percentiles;
 use std::path::Path;
 use std::time::Instant;
 
@@ -80,9 +81,8 @@ fn main() {
     let mut p50_ref = 0.0;
     let mut p99_ref = 0.0;
     for (i, t) in times.iter_mut().enumerate() {
-        t.sort_by(f64::total_cmp);
-        let q = |p: f64| t[(((t.len() - 1) as f64) * p).round() as usize];
-        let (p50, p99, p999, max) = (q(0.5), q(0.99), q(0.999), t[t.len() - 1]);
+        let p = Percentiles::of_samples(t);
+        let (p50, p99, p999, max) = (p.p50, p.p99, p.p99_9, p.max);
         if i == 0 {
             p50_ref = p50;
             p99_ref = p99;

@@ -26,6 +26,7 @@
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
 use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
+use aeroplant::timing::Percentiles;
 use std::path::Path;
 use std::time::Instant;
 
@@ -42,9 +43,8 @@ fn steps_env(default: usize) -> usize {
 
 /// Prints one row of percentiles (ms) and their fraction of dt.
 fn report(name: &str, mut t_ms: Vec<f64>, dt_ms: f64) {
-    t_ms.sort_by(f64::total_cmp);
-    let q = |p: f64| t_ms[(((t_ms.len() - 1) as f64) * p).round() as usize];
-    let (p50, p90, p99, p999, max) = (q(0.5), q(0.9), q(0.99), q(0.999), t_ms[t_ms.len() - 1]);
+    let p = Percentiles::of_samples(&mut t_ms);
+    let (p50, p90, p99, p999, max) = (p.p50, p.p90, p.p99, p.p99_9, p.max);
     println!(
         "{name:44} n={:5} dt={dt_ms:6.3} ms | p50 {p50:7.3} p90 {p90:7.3} p99 {p99:7.3} p99.9 {p999:7.3} max {max:7.3} ms | p99.9/dt {:5.2} max/dt {:5.2}",
         t_ms.len(),

@@ -11,6 +11,7 @@
 
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
+use aeroplant::timing::Percentiles;
 use std::time::Instant;
 
 /// User + system CPU time of this process, s (Linux; 0 elsewhere).
@@ -62,13 +63,12 @@ fn main() {
                 best = best.min(t_run.elapsed().as_secs_f64() * 1e3 / 100.0);
                 best_cpu = best_cpu.min((cpu_time_s() - c_run) * 1e3 / 100.0);
             }
-            all.sort_by(f64::total_cmp);
-            let pct = |q: f64| all[((all.len() - 1) as f64 * q).round() as usize];
+            let p = Percentiles::of_samples(&mut all);
             println!(
                 "{convection:6} {rows:3} rows   {best:8.3} ms  {:7.3}  {:7.3}  {:7.3}  {best_cpu:7.2} ms   {:6.1} ms     {:6.1}x",
-                pct(0.5),
-                pct(0.99),
-                all[all.len() - 1],
+                p.p50,
+                p.p99,
+                p.max,
                 sharpy[c],
                 sharpy[c] / best_cpu
             );

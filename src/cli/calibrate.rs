@@ -13,6 +13,7 @@
 
 use super::ConfigArgs;
 use crate::plant_io::{Plant, PlantInputs, PlantOutputs};
+use crate::timing::Percentiles;
 use anyhow::{bail, Context};
 use serde_json::json;
 use std::time::Instant;
@@ -177,16 +178,14 @@ fn measure(
             .map_err(|e| anyhow::anyhow!("step {k}: {e:?}"))?;
         t_ms.push(t0.elapsed().as_secs_f64() * 1e3);
     }
-    t_ms.sort_by(f64::total_cmp);
-    let q = |p: f64| t_ms[(((t_ms.len() - 1) as f64) * p).round() as usize];
-    let p99_9_ms = q(0.999);
+    let p = Percentiles::of_samples(&mut t_ms);
     Ok(Candidate {
         wake_rows: near,
         far_wake_rows: far,
-        p50_ms: q(0.5),
-        p99_ms: q(0.99),
-        p99_9_ms,
-        max_ms: t_ms[t_ms.len() - 1],
-        fits: p99_9_ms <= args.fraction * *dt_s * 1e3,
+        p50_ms: p.p50,
+        p99_ms: p.p99,
+        p99_9_ms: p.p99_9,
+        max_ms: p.max,
+        fits: p.p99_9 <= args.fraction * *dt_s * 1e3,
     })
 }

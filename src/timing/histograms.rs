@@ -38,7 +38,7 @@ pub fn record_corrected_ns(h: &mut Histogram<u64>, value_ns: u64, period_ns: u64
     let _ = h.record_correct(v, period_ns.max(1));
 }
 
-/// The percentile table of one histogram, µs.
+/// The percentile table of one histogram, µs (or of a set of samples, in their unit).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Default)]
 pub struct Percentiles {
     pub p50: f64,
@@ -63,6 +63,26 @@ impl Percentiles {
             p99_9: us(h.value_at_quantile(0.999)),
             max: us(h.max()),
             count: h.len(),
+        }
+    }
+
+    /// The table of a set of timed samples, in the samples' own unit (e.g. ms): each
+    /// percentile is the nearest-rank sample, the one at index `round((n - 1) · q)` once
+    /// sorted, and `max` the largest. Sorts `samples` in place; an empty set gives zeros.
+    /// For the offline tools (calibration, benches), which keep every sample.
+    pub fn of_samples(samples: &mut [f64]) -> Self {
+        if samples.is_empty() {
+            return Self::default();
+        }
+        samples.sort_by(f64::total_cmp);
+        let q = |p: f64| samples[(((samples.len() - 1) as f64) * p).round() as usize];
+        Self {
+            p50: q(0.5),
+            p90: q(0.9),
+            p99: q(0.99),
+            p99_9: q(0.999),
+            max: samples[samples.len() - 1],
+            count: samples.len() as u64,
         }
     }
 }
@@ -226,6 +246,20 @@ mod tests {
         assert_eq!(r.get(Metric::LatenessCorrected).len(), 10);
         let p = r.percentiles(Metric::LatenessCorrected);
         assert!((p.p50 - 5000.0).abs() < 10.0, "{p:?}");
+    }
+
+    /// Samples 1..=1000 in any order: the nearest-rank percentiles are the samples at index
+    /// round(999 q) once sorted (p50 = 501, p90 = 900, p99 = 990, p99.9 = 999), max 1000;
+    /// no samples give zeros.
+    #[test]
+    fn sample_percentiles_are_nearest_rank() {
+        let mut v: Vec<f64> = (1..=1000).rev().map(f64::from).collect();
+        let p = Percentiles::of_samples(&mut v);
+        assert_eq!(
+            (p.p50, p.p90, p.p99, p.p99_9, p.max, p.count),
+            (501.0, 900.0, 990.0, 999.0, 1000.0, 1000)
+        );
+        assert_eq!(Percentiles::of_samples(&mut []), Percentiles::default());
     }
 
     /// Out-of-range values saturate at the bound instead of failing or resizing.
