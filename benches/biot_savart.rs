@@ -1,5 +1,5 @@
-//! Segment-kernel throughput (issue 6: "segment evaluations per second per core and what
-//! fraction of this CPU's peak that is").
+//! Segment-kernel throughput: segment evaluations per second on one core, and what fraction of
+//! the CPU's peak that is.
 //!
 //! Run: `cargo bench --bench biot_savart`. One thread; 4,096 segments × 4,099 targets per
 //! evaluation, best of 7 repetitions. The flop count per pair is

@@ -1,10 +1,10 @@
-//! Paired step times of the coarse far wake (issue 6): `config/hale-aircraft-free-wake.toml`
+//! Paired step times of the coarse far wake: `config/hale-aircraft-free-wake.toml`
 //! as shipped (100 full free-wake rows) against the same wake length with a coarse far wake,
 //! each plant stepping in turn (A, B, C, A, B, C, ...) so that a machine shared with other
 //! jobs loads every variant alike; the ratios of the percentiles are the figures to read.
 //! `fast` mode: the compute time of `CoupledPlant::step`, no timer.
 //!
-//! Run: `cargo bench --bench far_wake_step` (about a minute). `FAR_WAKE_STEPS=N` changes the
+//! Run: `cargo bench --bench far_wake_step`. `FAR_WAKE_STEPS=N` changes the
 //! timed steps per variant (default 1000, after 50 untimed ones).
 
 use aeroplant::config;

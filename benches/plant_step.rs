@@ -1,4 +1,4 @@
-//! Step-time distributions of the real-time cases of issue 6, in `fast` mode (steps back to
+//! Step-time distributions of the real-time cases, in `fast` mode (steps back to
 //! back, no timer): after a warm-up, `CoupledPlant::step` (or `Uvlm::step`) is timed one call at
 //! a time and the p50 / p90 / p99 / p99.9 / max of the compute time are printed with their
 //! fraction of the case's dt.
@@ -7,15 +7,15 @@
 //!     long (64 full + 12 coarse rows of 3), treecode, 2 threads, plunging (target: p99.9 < dt, goal dt/2);
 //! (b) Patil's HALE wing as SHARPy ran it, `config/hale-wing.toml` as shipped (8 x 32 panels and
 //!     16 elements per half-span, 80 frozen rows, dt 5 ms) flying through a 1-cos gust
-//!     (target: p99.9 < 5 ms; SHARPy 1.53 s a step);
+//!     (target: p99.9 < 5 ms);
 //! (b') the same with `--set aero.treecode=true aero.threads=2` (wake-on-wing through the
 //!     treecode, both cores);
-//! (c) the UVLM benchmark of issue 3 alone: 8 x 32 rectangular wing, 160 free rows, treecode,
+//! (c) the UVLM benchmark alone: 8 x 32 rectangular wing, 160 free rows, treecode,
 //!     with 1 and 2 threads, with a coarse far wake of the same length (40 full rows then 40
 //!     coarse rows of 3), and the direct sum for the treecode's error (target: < 3.9 ms,
-//!     100 x faster than SHARPy's 386 ms).
+//!     a hundredth of SHARPy's step for the same case).
 //!
-//! Run: `cargo bench --bench plant_step` (a few minutes). `PLANT_STEP_STEPS=N` changes the
+//! Run: `cargo bench --bench plant_step`. `PLANT_STEP_STEPS=N` changes the
 //! timed steps per case (default 2000 for (a) and (b), at most 300 for (c));
 //! `PLANT_STEP_CASES=a` (any of `abc`; `B` is (b') alone) runs only those cases; `PLANT_STEP_A_SET=key=value,...`
 //! adds `--set`-style overrides to case (a) (e.g. `aero.threads=1`), `PLANT_STEP_B_SET` to (b')
@@ -156,7 +156,7 @@ fn coupled(name: &str, cfg_path: &str, overrides: &[&str], gust: bool, warm: usi
     report(name, t, dt_ms);
 }
 
-/// The UVLM benchmark wing alone (issue 3): 8 x 32, dt = panel chord / speed, `rows` free rows
+/// The UVLM benchmark wing alone: 8 x 32, dt = panel chord / speed, `rows` free rows
 /// kept full from the steady state.
 fn uvlm_case(rows: usize, extra: &[&str]) -> (Uvlm, FlowState, f64) {
     let mut o = vec![

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The 60-second real-time check of issue 5: `aeroplant serve` on its built-in default
+# The 60-second real-time check: `aeroplant serve` on its built-in default
 # configuration, realtime, with `aeroplant-echo` connected, then the percentile table (step,
 # lateness, the floor before serving and the floor measured during serving) and the criterion
 # "server lateness within 10% of the floor at p99, no overrun caused by compute".
@@ -9,12 +9,12 @@
 #   --seconds S   simulated (= wall, at real-time factor 1) seconds to serve (default 60)
 #   --tuned       lock memory (server.lock_memory=true) and place the threads:
 #                 server.cpu_affinity=[1,0] puts the step thread alone on CPU 0 and the helpers
-#                 on CPU 1, and the echo runs on CPU 1 too (on the VM this was written on the
-#                 block-device interrupts land on CPU 1)
+#                 on CPU 1, and the echo runs on CPU 1 too (so that device interrupts routed
+#                 to CPU 1, see /proc/interrupts, stay off the step thread)
 #   --fifo PRIO   also ask for SCHED_FIFO at PRIO (server.realtime_priority)
 #   --no-build    use the binaries in target/release as they are
 #   --config FILE serve this configuration instead of the built-in default (e.g.
-#                 config/hale-aircraft-free-wake.toml, the real-time case of issue 6)
+#                 config/hale-aircraft-free-wake.toml, the free-wake real-time case)
 #   --set K=V     passed on to `aeroplant serve`
 # Needs a quiet machine for figures worth quoting: the load is printed before and after.
 set -euo pipefail
@@ -98,8 +98,8 @@ for key, what in [("floor_lateness_us", "floor before serving"),
     f = h[key]["p99"]
     ok = f > 0 and lat <= 1.1 * f
     ratio = lat / f if f > 0 else float("nan")
-    # Three decimals: with the spin's own clock read as the tick's start both are often tens
-    # of ns, the interval between two reads of the spin.
+    # Three decimals: with the spin's own clock read as the tick's start both can be as small
+    # as the interval between two reads of the spin.
     print(f"{what:<22} p99 {f:10.3f} us   server p99 {lat:10.3f} us   ratio {ratio:6.2f}   "
           f"{'within 10%' if ok else 'NOT within 10%'}   (server - floor {1000 * (lat - f):+.0f} ns)")
 g = h["spin_gap_us"]

@@ -1,7 +1,7 @@
-//! One evaluation of all wake-on-wake velocities against wake size, direct sum against treecode
-//! (issue 6: "shows the treecode's cost growing like N log N; the note gives the table").
+//! One evaluation of all wake-on-wake velocities against wake size, direct sum against treecode,
+//! to show how the treecode's cost grows with N (N log N expected) against the direct sum's N².
 //!
-//! Run: `cargo bench --bench treecode_scaling` (about a minute on an idle machine). The wake is
+//! Run: `cargo bench --bench treecode_scaling`. The wake is
 //! `aero::treecode::SyntheticWake` (32 spanwise rings, rows of 0.125 m behind an 8 m span, rolled
 //! up), packed into unique segments (about 2 per ring); the targets are its corner points. The
 //! treecode time includes `build` (tree and moments) and `velocities` at the default θ, leaf size

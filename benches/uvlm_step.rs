@@ -7,7 +7,8 @@
 //! process CPU time per step of the best run (from `/proc/self/stat`, 10 ms ticks over a run),
 //! which is what to read on a machine shared with other jobs: wall time then includes waiting
 //! for a core.
-//! SHARPy 2.4 on this kind of machine (2 threads): frozen 27, 40, 65 ms; free 50, 122, 386 ms.
+//! The SHARPy column holds SHARPy 2.4's step times for the same cases (2 threads), the reference
+//! the speed-up is computed against.
 
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;

@@ -11,8 +11,8 @@
 //!
 //! Cores ([`CoreModel`]), with `h` the distance from `p` to the segment's line and `r_c` the core
 //! radius:
-//! - `Offset` (van Garrel, used by OpenFAST's free vortex wake; `../shared/REFERENCE.md`):
-//!   `(r_c |r0|)²` added to the denominator of the second form;
+//! - `Offset` (van Garrel, used by OpenFAST's free vortex wake; `docs/verification.md`,
+//!   Biot–Savart kernel): `(r_c |r0|)²` added to the denominator of the second form;
 //! - `Vatistas` (n = 2): the singular velocity times `h² / sqrt(r_c⁴ + h⁴)`;
 //! - `LambOseen`: times `1 − exp(−1.25643 h² / r_c²)`;
 //! - `Rankine`: times `min(1, h² / r_c²)` (solid-body rotation inside the core).
@@ -629,8 +629,9 @@ fn dispatch_unit<const MODEL: u8>(
 /// square roots and division from `vrsqrt14`/`vrcp14` refined by Newton steps
 /// ([`crate::aero::simd::fast`], a few ulp), elsewhere the exact instructions. The formula is
 /// [`kernel`]'s with `r1 × r2` formed as `r0 × r1` (as the treecode's near field). The influence
-/// matrix is assembled from these each time the geometry changes: on the free-wake HALE
-/// aircraft about 200,000 evaluations a step, where the AVX2 lane loop's divider was the limit.
+/// matrix is assembled from these each time the geometry changes (every step with a free wake
+/// or a flexible surface), so this evaluation keeps off the divider, which would otherwise
+/// bound it.
 fn unit_offset_dispatch(s: &Segments, p: [f64; 3], vx: &mut [f64], vy: &mut [f64], vz: &mut [f64]) {
     struct Op<'a> {
         s: &'a Segments,

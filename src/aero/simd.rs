@@ -1,7 +1,7 @@
 //! Vectorised Biot–Savart kernel for straight vortex segments with the offset (van Garrel) core.
 //!
 //! The induced velocity of a straight segment from `x1` to `x2` with circulation `Γ` at a point `p` is
-//! (REFERENCE.md, "Biot–Savart segment kernel with an offset core"; van Garrel 2003, as used by
+//! (`docs/verification.md`, Biot–Savart kernel; van Garrel 2003, as used by
 //! OpenFAST's free vortex wake):
 //!
 //! ```text
@@ -38,8 +38,8 @@ use pulp::{Arch, Simd, WithSimd};
 /// Square roots and divisions without the divider unit, on AVX-512.
 ///
 /// The segment kernels need two square roots and one division per pair, and on x86 those run
-/// on the one divider unit: on this machine's AVX-512 cores a pair cost about 8 cycles, nearly
-/// all of it waiting for `vsqrtpd`/`vdivpd` (`perf annotate` of the free-wake HALE step). AVX-512F
+/// on the one divider unit, so a pair's time is mostly spent waiting for `vsqrtpd`/`vdivpd`
+/// while the multiply and FMA ports idle. AVX-512F
 /// has 14-bit estimates of `1/√x` and `1/x` (`vrsqrt14`, `vrcp14`, relative error < 2⁻¹⁴,
 /// Intel SDM) that run on the multiply ports; Newton–Raphson steps on the FMA units then double
 /// the correct bits each (`y ← y (3/2 − x y²/2)` for `1/√x`, `y ← y + y (1 − x y)` for `1/x`;
@@ -49,8 +49,9 @@ use pulp::{Arch, Simd, WithSimd};
 ///
 /// Only pulp's AVX-512 level takes this path: it is recognised by type (`TypeId` of the
 /// dispatched token, folded at compile time after monomorphisation). Every other level keeps the
-/// exact `sqrt` and `div`, so AVX2, SSE, NEON and scalar results are unchanged, and on any one
-/// machine the results are deterministic and independent of the thread split as before.
+/// exact `sqrt` and `div`, so AVX2, SSE, NEON and scalar results are those of the exact
+/// operations, and on any one machine the results are deterministic and independent of the
+/// thread split.
 pub(crate) mod fast {
     use pulp::Simd;
 

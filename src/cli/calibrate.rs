@@ -1,4 +1,4 @@
-//! `aeroplant calibrate`: the start-up calibration of issue 6. It steps the coupled plant in
+//! `aeroplant calibrate`: the start-up calibration. It steps the coupled plant in
 //! `fast` mode for a few hundred steps at each of a shrinking sequence of wake extents and picks
 //! the longest wake whose p99.9 step compute time stays under a fraction of `dt`, then prints
 //! the `--set` overrides that select it (for `serve`, `simulate` or any other subcommand).
@@ -8,8 +8,8 @@
 //! at the configured value, because larger θ trades the treecode's tested accuracy (0.1% of the
 //! largest velocity at the default, `src/aero/treecode.rs`) for speed, which a calibration
 //! should not do behind the user's back. Near and far (coarse) rows shrink by the same factor,
-//! so the near wake keeps its share of the length. Measured on this machine as it is: a shared
-//! or loaded machine calibrates shorter, which is the point.
+//! so the near wake keeps its share of the length. It measures the machine it runs on, as loaded
+//! at the time: a shared or loaded machine calibrates shorter, which is the point.
 
 use super::ConfigArgs;
 use crate::plant_io::{Plant, PlantInputs, PlantOutputs};

@@ -30,23 +30,21 @@
 //!   stresses rather than to the (large) axial and shear stiffnesses, so Newton stays quadratic
 //!   in practice ([`assembly`]).
 //! - **Linear algebra**: a banded LU with partial pivoting on a node ordering found by
-//!   breadth-first search from a far node ([`banded`]); the wing's tangent has a half-bandwidth
-//!   of 11, so a factorisation costs microseconds.
+//!   breadth-first search from a far node ([`banded`]); the half-bandwidth stays small, so a
+//!   factorisation is cheap next to the aerodynamics of a step.
 //!
-//! **Why 2-noded** (measured, `tests/beam_modes.rs`): with 16 elements per half-span the HALE
-//! wing's first and second flap, first torsion and first edgewise frequencies come out 0.11%,
-//! 0.13%, 0.05% and 0.23% below the analytic values, and the Goland wing's three coupled
-//! frequencies with 10 elements 0.20%, 0.07% and 0.75% low, an order of magnitude inside the 1%
-//! and 2% targets, so a 3-noded element buys nothing the tests need. The uniform-curvature 2-node
-//! element is exact for the follower-moment circle (tip back at the root to 1e-15 m), its
-//! one-point quadrature cannot shear-lock, and it keeps the kernel small and the band narrow
-//! (half-bandwidth 11 for a chain of nodes).
+//! **Why 2-noded**: with the shipped meshes the HALE wing's and the Goland wing's modal
+//! frequencies are well inside the 1% and 2% targets of `tests/beam_modes.rs`, so a 3-noded
+//! element buys nothing the tests need. The uniform-curvature 2-node element is exact for the
+//! follower-moment circle (tip back at the root to 1e-15 m), its one-point quadrature cannot
+//! shear-lock, and it keeps the kernel small and the band narrow (half-bandwidth 11 for a chain
+//! of nodes).
 //!
 //! **Tangent**: the material part is analytic; the geometric part's translational columns are
 //! analytic, its rotational columns and the nodal terms are forward differences (step 1e-7) of
 //! analytic residuals at frozen stress resultants. `element::tests` checks forces against the
-//! energy gradient and the tangent against central differences of the forces; Newton converges in
-//! 2–3 iterations per Newmark step and ~5 per static load increment.
+//! energy gradient and the tangent against central differences of the forces: an accurate
+//! tangent is what keeps Newton to a few iterations per Newmark step and per load increment.
 //!
 //! **Shear and axial stiffness**: the element is shear-deformable (Timoshenko) with the full 6x6
 //! section stiffness; a section whose source gives no shear or axial stiffness takes a large value

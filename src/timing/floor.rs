@@ -1,5 +1,5 @@
 //! The machine's timer floor: empty ticks at the serving period, measuring how late the wake-up
-//! is with nothing else to do. Any program on this machine sees at least this lateness, so the
+//! is with nothing else to do. Any program on the machine sees at least this lateness, so the
 //! server's own lateness is read against it. Two floors, both with the executive's wait
 //! (absolute `clock_nanosleep` to `deadline - spin`, then a spin on the clock):
 //!
@@ -274,8 +274,7 @@ mod tests {
 
 /// What a busy loop sees of the machine: every gap between two consecutive reads of the
 /// monotonic clock longer than a threshold, split by what the thread's own CPU-time clock
-/// (`CLOCK_THREAD_CPUTIME_ID`) did during it (issue 5: "a busy loop sees about a hundred pauses
-/// a second longer than 100 µs").
+/// (`CLOCK_THREAD_CPUTIME_ID`) did during it, so that a pause can be told apart by its cause.
 ///
 /// - **Descheduled**: the thread's CPU time advanced by less than half the gap: the kernel ran
 ///   something else (another task, an interrupt handler charged elsewhere). Placement, memory
@@ -284,9 +283,8 @@ mod tests {
 ///   guest kernel the thread was running all along, yet it made no progress. On a virtual
 ///   machine this is the host stopping the vCPU without reporting it as steal time; nothing
 ///   inside the guest can prevent it, and a step it hits shows as a long step with a long CPU
-///   time, exactly like a step that did too much work. On the 2-vCPU VM this was written on, two
-///   40-second probes (one per CPU, `taskset`) saw 32 and 46 gaps over 2 ms; five of them were
-///   charged stalls of 4–19 ms, three hitting both CPUs within the same 0.1 s.
+///   time, exactly like a step that did too much work. Such stalls can hit several vCPUs at
+///   once, so probing each CPU (`taskset`) tells whether moving the step thread would help.
 /// - The rest (between half and 90%) are counted in `gaps` only.
 #[derive(Debug, Clone, Serialize)]
 pub struct BusyProbe {

@@ -7,16 +7,14 @@
 //! plant's data do not change its time): timed when the CPU is at
 //! its best (the minimum over a calibration), its time at any later moment gives the speed the
 //! machine grants the thread then. The executive runs it after an overrun only, so it costs
-//! nothing on a step that kept its deadline. A first version timed one latency-bound scalar
-//! chain; it read full speed through a 60-s run in which the step ran 1.5× slower than in
-//! quiet minutes, so what slowed then was not the clock; the likeliest shared resource is the
-//! vector units (a busy sibling hyperthread on the host), and the probe now loads them as the
-//! kernels do.
+//! nothing on a step that kept its deadline. The probe loads the vector units as the plant's
+//! kernels do, rather than timing a latency-bound scalar chain: a step can slow while the
+//! clock keeps its rate, when a shared resource such as the vector units is taken (a busy
+//! sibling hyperthread on the host), and only a probe that uses that resource sees it.
 //!
-//! Evidence that this matters here: in a 10-minute real-time run of the free-wake HALE
-//! aircraft the steps that overran "by compute" had their structure stage (fixed work, the
-//! same each step) at a median 2.0× its quiet-machine time, above that stage's quiet p99.9
-//! (1.8×); the whole step had slowed with it.
+//! Why it matters: a step that overran while a fixed-work stage (the structure, the same work
+//! each step) also ran slow was slowed by the machine, not by more work; the speed reading
+//! tells the executive which of the two it was.
 
 use std::time::Instant;
 
@@ -26,8 +24,8 @@ pub trait SpeedGauge: Send + Sync + std::fmt::Debug {
     fn speed(&self) -> Option<f64>;
 }
 
-/// Rounds of the probe's multiply-add block: 5.3 µs at full speed on the AVX-512 VM this was
-/// written on (`environment.speed_probe_best_us` in the server's report).
+/// Rounds of the probe's multiply-add block: long enough for a steady time, short next to a
+/// step (the calibrated time is `environment.speed_probe_best_us` in the server's report).
 pub const PROBE_ITERATIONS: u32 = 4_000;
 
 /// The fixed probe ([`SpeedGauge`]) with its calibrated best time.
