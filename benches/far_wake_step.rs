@@ -1,10 +1,10 @@
-//! Paired step times of the coarse far wake (issue 6): `config/hale-aircraft-free-wake.toml`
+//! Paired step times of the coarse far wake: `config/hale-aircraft-free-wake.toml`
 //! as shipped (100 full free-wake rows) against the same wake length with a coarse far wake,
 //! each plant stepping in turn (A, B, C, A, B, C, ...) so that a machine shared with other
 //! jobs loads every variant alike; the ratios of the percentiles are the figures to read.
 //! `fast` mode: the compute time of `CoupledPlant::step`, no timer.
 //!
-//! Run: `cargo bench --bench far_wake_step` (about a minute). `FAR_WAKE_STEPS=N` changes the
+//! Run: `cargo bench --bench far_wake_step`. `FAR_WAKE_STEPS=N` changes the
 //! timed steps per variant (default 1000, after 50 untimed ones).
 
 use aeroplant::config;
@@ -12,7 +12,7 @@ use aeroplant::coupling::plant::CoupledPlant;
 use aeroplant::parallel::{team_for, Par};
 use aeroplant::plant_io::StepContext;
 use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs};
-use aeroplant::timing::MonotonicClock;
+use aeroplant::timing::{MonotonicClock, Percentiles};
 use std::path::Path;
 use std::time::Instant;
 
@@ -86,9 +86,8 @@ fn main() {
     let mut p50_ref = 0.0;
     let mut p99_ref = 0.0;
     for (i, t) in times.iter_mut().enumerate() {
-        t.sort_by(f64::total_cmp);
-        let q = |p: f64| t[(((t.len() - 1) as f64) * p).round() as usize];
-        let (p50, p99, p999, max) = (q(0.5), q(0.99), q(0.999), t[t.len() - 1]);
+        let p = Percentiles::of_samples(t);
+        let (p50, p99, p999, max) = (p.p50, p.p99, p.p99_9, p.max);
         if i == 0 {
             p50_ref = p50;
             p99_ref = p99;

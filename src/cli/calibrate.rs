@@ -1,4 +1,4 @@
-//! `aeroplant calibrate`: the start-up calibration of issue 6. It steps the coupled plant in
+//! `aeroplant calibrate`: the start-up calibration. It steps the coupled plant in
 //! `fast` mode for a few hundred steps at each of a shrinking sequence of wake extents and picks
 //! the longest wake whose p99.9 step compute time stays under a fraction of `dt`, then prints
 //! the `--set` overrides that select it (for `serve`, `simulate` or any other subcommand).
@@ -8,13 +8,13 @@
 //! at the configured value, because larger θ trades the treecode's tested accuracy (0.1% of the
 //! largest velocity at the default, `src/aero/treecode.rs`) for speed, which a calibration
 //! should not do behind the user's back. Near and far (coarse) rows shrink by the same factor,
-//! so the near wake keeps its share of the length. Measured on this machine as it is: a shared
-//! or loaded machine calibrates shorter, which is the point.
+//! so the near wake keeps its share of the length. It measures the machine it runs on, as loaded
+//! at the time: a shared or loaded machine calibrates shorter, which is the point.
 
 use super::ConfigArgs;
 use crate::parallel::{self, Par};
 use crate::plant_io::{Plant, PlantInputs, PlantOutputs, StepContext};
-use crate::timing::MonotonicClock;
+use crate::timing::{MonotonicClock, Percentiles};
 use anyhow::{bail, Context};
 use serde_json::json;
 use std::time::Instant;
@@ -188,16 +188,14 @@ fn measure(
             .map_err(|e| anyhow::anyhow!("step {k}: {e:?}"))?;
         t_ms.push(t0.elapsed().as_secs_f64() * 1e3);
     }
-    t_ms.sort_by(f64::total_cmp);
-    let q = |p: f64| t_ms[(((t_ms.len() - 1) as f64) * p).round() as usize];
-    let p99_9_ms = q(0.999);
+    let p = Percentiles::of_samples(&mut t_ms);
     Ok(Candidate {
         wake_rows: near,
         far_wake_rows: far,
-        p50_ms: q(0.5),
-        p99_ms: q(0.99),
-        p99_9_ms,
-        max_ms: t_ms[t_ms.len() - 1],
-        fits: p99_9_ms <= args.fraction * *dt_s * 1e3,
+        p50_ms: p.p50,
+        p99_ms: p.p99,
+        p99_9_ms: p.p99_9,
+        max_ms: p.max,
+        fits: p.p99_9 <= args.fraction * *dt_s * 1e3,
     })
 }
