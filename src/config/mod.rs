@@ -19,6 +19,7 @@
 pub mod aero;
 pub mod coupling;
 pub mod flight;
+pub(crate) mod geometry;
 pub mod server;
 pub mod structure;
 

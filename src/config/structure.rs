@@ -6,8 +6,8 @@
 //! the order written, each member's nodes from its start to its end, a named end already numbered
 //! by an earlier member reused (that is how members are joined).
 
+use super::geometry;
 use super::Violations;
-use crate::structure::geometry;
 use nalgebra::{Matrix3, Matrix6, Vector3};
 use serde::Deserialize;
 
@@ -449,287 +449,51 @@ fn node_ref(
 
 pub fn validate(raw: &RawStructure, path: &str, v: &mut Violations) -> Option<StructureConfig> {
     let n0 = v.len();
-    let sections: Vec<Option<SectionConfig>> = raw
-        .sections
-        .iter()
-        .enumerate()
-        .map(|(i, s)| validate_section(s, &format!("{path}.sections.{i}"), v))
-        .collect();
-    for (i, s) in raw.sections.iter().enumerate() {
-        if raw.sections[..i].iter().any(|t| t.name == s.name) {
-            v.push(
-                format!("{path}.sections.{i}.name"),
-                format!("must be unique (got \"{}\" twice)", s.name),
-            );
-        }
-    }
+    let sections = validate_sections(&raw.sections, path, v);
     if raw.members.is_empty() {
         v.push(
             format!("{path}.members"),
             "must hold at least one member (got none)",
         );
     }
-
-    let mut named: Vec<(String, usize)> = Vec::new();
-    let mut named_pos: Vec<Vector3<f64>> = Vec::new();
-    let mut node_count = 0usize;
-    let mut members = Vec::new();
-    for (i, m) in raw.members.iter().enumerate() {
-        let mp = format!("{path}.members.{i}");
-        if raw.members[..i].iter().any(|t| t.name == m.name) {
-            v.push(
-                format!("{mp}.name"),
-                format!("must be unique (got \"{}\" twice)", m.name),
-            );
-        }
-        if m.start_node == m.end_node {
-            v.push(
-                format!("{mp}.end_node"),
-                format!(
-                    "must differ from start_node (got \"{}\" for both)",
-                    m.end_node
-                ),
-            );
-        }
-        let section = raw.sections.iter().position(|s| s.name == m.section);
-        if section.is_none() {
-            let names: Vec<&str> = raw.sections.iter().map(|s| s.name.as_str()).collect();
-            v.push(
-                format!("{mp}.section"),
-                format!(
-                    "must name a section (got \"{}\"; sections are {names:?})",
-                    m.section
-                ),
-            );
-        }
-        let y = vec3(&m.section_y_axis);
-        if !(y.iter().all(|x| x.is_finite()) && y.norm() > 0.0) {
-            v.push(
-                format!("{mp}.section_y_axis"),
-                format!(
-                    "must be a finite non-zero vector (got {:?})",
-                    m.section_y_axis
-                ),
-            );
-        }
-        let Some(points) = geometry::discretise_member(m, &mp, v) else {
-            continue;
-        };
-        // Zero-length elements and an orientation vector along the reference line.
-        let mut ok = true;
-        for e in 0..points.len() - 1 {
-            let d = points[e + 1] - points[e];
-            let len = d.norm();
-            if len.is_nan() || len <= 1e-9 {
-                let key = if m.points_m.is_some() {
-                    "points_m"
-                } else if m.arc.is_some() {
-                    "arc"
-                } else {
-                    "elements"
-                };
-                v.push(
-                    format!("{mp}.{key}"),
-                    format!(
-                        "gives a zero-length element {e} (length {len:e} m between {:?} and {:?})",
-                        points[e].as_slice(),
-                        points[e + 1].as_slice()
-                    ),
-                );
-                ok = false;
-                break;
-            }
-            if y.norm() > 0.0 && d.cross(&y).norm() < 1e-6 * len * y.norm() {
-                v.push(
-                    format!("{mp}.section_y_axis"),
-                    format!(
-                        "must not be parallel to the reference line (got {:?}, element {e} runs along {:?})",
-                        m.section_y_axis,
-                        d.as_slice()
-                    ),
-                );
-                ok = false;
-                break;
-            }
-        }
-        if !ok {
-            continue;
-        }
-        // Global numbering; shared names join members and must sit at the same place.
-        let mut nodes = Vec::with_capacity(points.len());
-        let last = points.len() - 1;
-        for (k, p) in points.iter().enumerate() {
-            let name = if k == 0 {
-                Some(&m.start_node)
-            } else if k == last {
-                Some(&m.end_node)
-            } else {
-                None
-            };
-            let idx = match name {
-                Some(n) => match named.iter().position(|(s, _)| s == n) {
-                    Some(j) => {
-                        let gap = (named_pos[j] - p).norm();
-                        if gap > 1e-6 * (1.0 + p.norm()) {
-                            let key = if k == 0 { "start_node" } else { "end_node" };
-                            v.push(
-                                format!("{mp}.{key}"),
-                                format!(
-                                    "joins node \"{n}\" at {:?} but the reference line puts it at {:?} ({gap:e} m apart)",
-                                    named_pos[j].as_slice(),
-                                    p.as_slice()
-                                ),
-                            );
-                        }
-                        named[j].1
-                    }
-                    None => {
-                        named.push((n.clone(), node_count));
-                        named_pos.push(*p);
-                        node_count += 1;
-                        node_count - 1
-                    }
-                },
-                None => {
-                    node_count += 1;
-                    node_count - 1
-                }
-            };
-            nodes.push(idx);
-        }
-        members.push(MemberConfig {
-            name: m.name.clone(),
-            section: section.unwrap_or(0),
-            start_node: m.start_node.clone(),
-            end_node: m.end_node.clone(),
-            node_positions_a_m: points,
-            nodes,
-            section_y_axis: if y.norm() > 0.0 { y.normalize() } else { y },
-        });
-    }
-    // Connectivity: every member must share a node with the rest (one connected structure).
+    let mut numbering = Numbering::default();
+    let members: Vec<MemberConfig> = raw
+        .members
+        .iter()
+        .enumerate()
+        .filter_map(|(i, m)| validate_member(raw, i, m, path, &mut numbering, v))
+        .collect();
     if members.len() == raw.members.len() && members.len() > 1 {
-        let mut reached = vec![false; members.len()];
-        reached[0] = true;
-        let mut changed = true;
-        while changed {
-            changed = false;
-            for a in 0..members.len() {
-                if reached[a] {
-                    continue;
-                }
-                let touches = (0..members.len()).any(|b| {
-                    reached[b]
-                        && [members[a].nodes[0], *members[a].nodes.last().unwrap_or(&0)]
-                            .iter()
-                            .any(|n| members[b].nodes.contains(n))
-                });
-                if touches {
-                    reached[a] = true;
-                    changed = true;
-                }
-            }
-        }
-        for (a, r) in reached.iter().enumerate() {
-            if !r {
-                v.push(
-                    format!("{path}.members.{a}"),
-                    format!(
-                        "is attached to nothing: its ends \"{}\" and \"{}\" join no other member",
-                        members[a].start_node, members[a].end_node
-                    ),
-                );
-            }
-        }
+        check_connected(&members, path, v);
     }
     // Node references are only checked once every member is numbered (otherwise a broken member
     // would make every reference to its ends look wrong too).
     if members.len() != raw.members.len() {
         return None;
     }
-    let mut clamped = Vec::new();
-    for (i, c) in raw.clamped_nodes.iter().enumerate() {
-        match named.iter().find(|(n, _)| n == c) {
-            Some((_, idx)) => clamped.push(*idx),
-            None => {
-                let names: Vec<&str> = named.iter().map(|(m, _)| m.as_str()).collect();
-                v.push(
-                    format!("{path}.clamped_nodes.{i}"),
-                    format!("must name a member end (got \"{c}\"; named nodes are {names:?})"),
-                );
-            }
-        }
-    }
-    let mut lumped = Vec::new();
-    for (i, l) in raw.lumped_masses.iter().enumerate() {
-        let lp = format!("{path}.lumped_masses.{i}");
-        let node = node_ref(&l.node, &l.node_index, &lp, &named, node_count, v);
-        let ok_m = v.positive(&format!("{lp}.mass_kg"), l.mass_kg, "kilograms");
-        let ok_o = v.finite_vec(&format!("{lp}.offset_m"), &l.offset_m, "metres");
-        let j = Matrix3::from_fn(|r, c| l.inertia_kg_m2[r][c]);
-        let ok_j = if !j.iter().all(|x| x.is_finite())
-            || (j - j.transpose()).abs().max() > 1e-9 * j.abs().max()
-            || j.symmetric_eigenvalues().min() < -1e-12 * j.abs().max()
-        {
-            v.push(
-                format!("{lp}.inertia_kg_m2"),
-                format!(
-                    "must be a symmetric positive semi-definite tensor (got {:?})",
-                    l.inertia_kg_m2
-                ),
-            );
-            false
-        } else {
-            true
-        };
-        if let (Some(node), true, true, true) = (node, ok_m, ok_o, ok_j) {
-            lumped.push(LumpedMassConfig {
-                node,
-                mass_kg: l.mass_kg,
-                offset_a_m: vec3(&l.offset_m),
-                inertia_a_kg_m2: j,
-            });
-        }
-    }
-    let mut loads = Vec::new();
-    for (i, l) in raw.loads.iter().enumerate() {
-        let lp = format!("{path}.loads.{i}");
-        let node = node_ref(&l.node, &l.node_index, &lp, &named, node_count, v);
-        let ok_f = v.finite_vec(&format!("{lp}.force_n"), &l.force_n, "newtons");
-        let ok_m = v.finite_vec(&format!("{lp}.moment_n_m"), &l.moment_n_m, "newton metres");
-        if let (Some(node), true, true) = (node, ok_f, ok_m) {
-            loads.push(LoadConfig {
-                node,
-                force_n: vec3(&l.force_n),
-                moment_n_m: vec3(&l.moment_n_m),
-                follower: l.follower,
-            });
-        }
-    }
-    let mut solver = StaticSolverConfig::default();
-    if let Some(s) = &raw.static_solver {
-        let sp = format!("{path}.static_solver");
-        if let Some(x) = s.load_steps {
-            v.count_in(&format!("{sp}.load_steps"), x, 1, 100_000);
-            solver.load_steps = x;
-        }
-        if let Some(x) = s.max_iterations {
-            v.count_in(&format!("{sp}.max_iterations"), x, 1, 100_000);
-            solver.max_iterations = x;
-        }
-        if let Some(x) = s.residual_tolerance {
-            v.positive(
-                &format!("{sp}.residual_tolerance"),
-                x,
-                "(relative, dimensionless)",
-            );
-            solver.residual_tolerance = x;
-        }
-        if let Some(x) = s.increment_tolerance {
-            v.positive(&format!("{sp}.increment_tolerance"), x, "metres or radians");
-            solver.increment_tolerance = x;
-        }
-    }
+    let Numbering {
+        named, node_count, ..
+    } = numbering;
+    let clamped = validate_clamped_nodes(&raw.clamped_nodes, &named, path, v);
+    let lumped: Vec<LumpedMassConfig> = raw
+        .lumped_masses
+        .iter()
+        .enumerate()
+        .filter_map(|(i, l)| {
+            let lp = format!("{path}.lumped_masses.{i}");
+            validate_lumped_mass(l, &lp, &named, node_count, v)
+        })
+        .collect();
+    let loads: Vec<LoadConfig> = raw
+        .loads
+        .iter()
+        .enumerate()
+        .filter_map(|(i, l)| {
+            let lp = format!("{path}.loads.{i}");
+            validate_load(l, &lp, &named, node_count, v)
+        })
+        .collect();
+    let solver = validate_static_solver(raw.static_solver.as_ref(), path, v);
     if v.len() != n0 {
         return None;
     }
@@ -743,6 +507,355 @@ pub fn validate(raw: &RawStructure, path: &str, v: &mut Violations) -> Option<St
         loads,
         static_solver: solver,
     })
+}
+
+/// `[[structure.sections]]`: each section, then the uniqueness of their names. `None` for a
+/// section with violations.
+fn validate_sections(
+    raw: &[RawSection],
+    path: &str,
+    v: &mut Violations,
+) -> Vec<Option<SectionConfig>> {
+    let sections = raw
+        .iter()
+        .enumerate()
+        .map(|(i, s)| validate_section(s, &format!("{path}.sections.{i}"), v))
+        .collect();
+    for (i, s) in raw.iter().enumerate() {
+        if raw[..i].iter().any(|t| t.name == s.name) {
+            v.push(
+                format!("{path}.sections.{i}.name"),
+                format!("must be unique (got \"{}\" twice)", s.name),
+            );
+        }
+    }
+    sections
+}
+
+/// The global node numbering as members are added: named nodes (member ends) with their index
+/// and position, and the number of nodes so far.
+#[derive(Default)]
+struct Numbering {
+    named: Vec<(String, usize)>,
+    named_pos: Vec<Vector3<f64>>,
+    node_count: usize,
+}
+
+impl Numbering {
+    /// Numbers the nodes of member `m` (at `points`, path `mp`): a named end already numbered is
+    /// reused, and must sit where the earlier member put it; every other node is new.
+    fn number(
+        &mut self,
+        m: &RawMember,
+        points: &[Vector3<f64>],
+        mp: &str,
+        v: &mut Violations,
+    ) -> Vec<usize> {
+        let mut nodes = Vec::with_capacity(points.len());
+        let last = points.len() - 1;
+        for (k, p) in points.iter().enumerate() {
+            let name = if k == 0 {
+                Some(&m.start_node)
+            } else if k == last {
+                Some(&m.end_node)
+            } else {
+                None
+            };
+            let idx = match name {
+                Some(n) => match self.named.iter().position(|(s, _)| s == n) {
+                    Some(j) => {
+                        let gap = (self.named_pos[j] - p).norm();
+                        if gap > 1e-6 * (1.0 + p.norm()) {
+                            let key = if k == 0 { "start_node" } else { "end_node" };
+                            v.push(
+                                format!("{mp}.{key}"),
+                                format!(
+                                    "joins node \"{n}\" at {:?} but the reference line puts it at {:?} ({gap:e} m apart)",
+                                    self.named_pos[j].as_slice(),
+                                    p.as_slice()
+                                ),
+                            );
+                        }
+                        self.named[j].1
+                    }
+                    None => {
+                        self.named.push((n.clone(), self.node_count));
+                        self.named_pos.push(*p);
+                        self.node_count += 1;
+                        self.node_count - 1
+                    }
+                },
+                None => {
+                    self.node_count += 1;
+                    self.node_count - 1
+                }
+            };
+            nodes.push(idx);
+        }
+        nodes
+    }
+}
+
+/// `[[structure.members]]` entry `i`: its keys, its reference line and its elements; a member
+/// without violations in its geometry is numbered (even if other keys are wrong) so that later
+/// members join it. `None` when it could not be numbered.
+fn validate_member(
+    raw: &RawStructure,
+    i: usize,
+    m: &RawMember,
+    path: &str,
+    numbering: &mut Numbering,
+    v: &mut Violations,
+) -> Option<MemberConfig> {
+    let mp = format!("{path}.members.{i}");
+    if raw.members[..i].iter().any(|t| t.name == m.name) {
+        v.push(
+            format!("{mp}.name"),
+            format!("must be unique (got \"{}\" twice)", m.name),
+        );
+    }
+    if m.start_node == m.end_node {
+        v.push(
+            format!("{mp}.end_node"),
+            format!(
+                "must differ from start_node (got \"{}\" for both)",
+                m.end_node
+            ),
+        );
+    }
+    let section = raw.sections.iter().position(|s| s.name == m.section);
+    if section.is_none() {
+        let names: Vec<&str> = raw.sections.iter().map(|s| s.name.as_str()).collect();
+        v.push(
+            format!("{mp}.section"),
+            format!(
+                "must name a section (got \"{}\"; sections are {names:?})",
+                m.section
+            ),
+        );
+    }
+    let y = vec3(&m.section_y_axis);
+    if !(y.iter().all(|x| x.is_finite()) && y.norm() > 0.0) {
+        v.push(
+            format!("{mp}.section_y_axis"),
+            format!(
+                "must be a finite non-zero vector (got {:?})",
+                m.section_y_axis
+            ),
+        );
+    }
+    let points = geometry::discretise_member(m, &mp, v)?;
+    if !check_elements(m, &points, &y, &mp, v) {
+        return None;
+    }
+    let nodes = numbering.number(m, &points, &mp, v);
+    Some(MemberConfig {
+        name: m.name.clone(),
+        section: section.unwrap_or(0),
+        start_node: m.start_node.clone(),
+        end_node: m.end_node.clone(),
+        node_positions_a_m: points,
+        nodes,
+        section_y_axis: if y.norm() > 0.0 { y.normalize() } else { y },
+    })
+}
+
+/// The elements of a discretised member: none of zero length, and none along the orientation
+/// vector `y` (its `section_y_axis`). Reports the first offending element only.
+fn check_elements(
+    m: &RawMember,
+    points: &[Vector3<f64>],
+    y: &Vector3<f64>,
+    mp: &str,
+    v: &mut Violations,
+) -> bool {
+    for e in 0..points.len() - 1 {
+        let d = points[e + 1] - points[e];
+        let len = d.norm();
+        if len.is_nan() || len <= 1e-9 {
+            let key = if m.points_m.is_some() {
+                "points_m"
+            } else if m.arc.is_some() {
+                "arc"
+            } else {
+                "elements"
+            };
+            v.push(
+                format!("{mp}.{key}"),
+                format!(
+                    "gives a zero-length element {e} (length {len:e} m between {:?} and {:?})",
+                    points[e].as_slice(),
+                    points[e + 1].as_slice()
+                ),
+            );
+            return false;
+        }
+        if y.norm() > 0.0 && d.cross(y).norm() < 1e-6 * len * y.norm() {
+            v.push(
+                format!("{mp}.section_y_axis"),
+                format!(
+                    "must not be parallel to the reference line (got {:?}, element {e} runs along {:?})",
+                    m.section_y_axis,
+                    d.as_slice()
+                ),
+            );
+            return false;
+        }
+    }
+    true
+}
+
+/// Connectivity: every member must share a node with the rest (one connected structure).
+fn check_connected(members: &[MemberConfig], path: &str, v: &mut Violations) {
+    let mut reached = vec![false; members.len()];
+    reached[0] = true;
+    let mut changed = true;
+    while changed {
+        changed = false;
+        for a in 0..members.len() {
+            if reached[a] {
+                continue;
+            }
+            let touches = (0..members.len()).any(|b| {
+                reached[b]
+                    && [members[a].nodes[0], *members[a].nodes.last().unwrap_or(&0)]
+                        .iter()
+                        .any(|n| members[b].nodes.contains(n))
+            });
+            if touches {
+                reached[a] = true;
+                changed = true;
+            }
+        }
+    }
+    for (a, r) in reached.iter().enumerate() {
+        if !r {
+            v.push(
+                format!("{path}.members.{a}"),
+                format!(
+                    "is attached to nothing: its ends \"{}\" and \"{}\" join no other member",
+                    members[a].start_node, members[a].end_node
+                ),
+            );
+        }
+    }
+}
+
+/// `structure.clamped_nodes`: each must name a member end.
+fn validate_clamped_nodes(
+    raw: &[String],
+    named: &[(String, usize)],
+    path: &str,
+    v: &mut Violations,
+) -> Vec<usize> {
+    let mut clamped = Vec::new();
+    for (i, c) in raw.iter().enumerate() {
+        match named.iter().find(|(n, _)| n == c) {
+            Some((_, idx)) => clamped.push(*idx),
+            None => {
+                let names: Vec<&str> = named.iter().map(|(m, _)| m.as_str()).collect();
+                v.push(
+                    format!("{path}.clamped_nodes.{i}"),
+                    format!("must name a member end (got \"{c}\"; named nodes are {names:?})"),
+                );
+            }
+        }
+    }
+    clamped
+}
+
+/// One `[[structure.lumped_masses]]` entry at path `lp`.
+fn validate_lumped_mass(
+    l: &RawLumpedMass,
+    lp: &str,
+    named: &[(String, usize)],
+    node_count: usize,
+    v: &mut Violations,
+) -> Option<LumpedMassConfig> {
+    let node = node_ref(&l.node, &l.node_index, lp, named, node_count, v);
+    let ok_m = v.positive(&format!("{lp}.mass_kg"), l.mass_kg, "kilograms");
+    let ok_o = v.finite_vec(&format!("{lp}.offset_m"), &l.offset_m, "metres");
+    let j = Matrix3::from_fn(|r, c| l.inertia_kg_m2[r][c]);
+    let ok_j = if !j.iter().all(|x| x.is_finite())
+        || (j - j.transpose()).abs().max() > 1e-9 * j.abs().max()
+        || j.symmetric_eigenvalues().min() < -1e-12 * j.abs().max()
+    {
+        v.push(
+            format!("{lp}.inertia_kg_m2"),
+            format!(
+                "must be a symmetric positive semi-definite tensor (got {:?})",
+                l.inertia_kg_m2
+            ),
+        );
+        false
+    } else {
+        true
+    };
+    match (node, ok_m, ok_o, ok_j) {
+        (Some(node), true, true, true) => Some(LumpedMassConfig {
+            node,
+            mass_kg: l.mass_kg,
+            offset_a_m: vec3(&l.offset_m),
+            inertia_a_kg_m2: j,
+        }),
+        _ => None,
+    }
+}
+
+/// One `[[structure.loads]]` entry at path `lp`.
+fn validate_load(
+    l: &RawLoad,
+    lp: &str,
+    named: &[(String, usize)],
+    node_count: usize,
+    v: &mut Violations,
+) -> Option<LoadConfig> {
+    let node = node_ref(&l.node, &l.node_index, lp, named, node_count, v);
+    let ok_f = v.finite_vec(&format!("{lp}.force_n"), &l.force_n, "newtons");
+    let ok_m = v.finite_vec(&format!("{lp}.moment_n_m"), &l.moment_n_m, "newton metres");
+    match (node, ok_f, ok_m) {
+        (Some(node), true, true) => Some(LoadConfig {
+            node,
+            force_n: vec3(&l.force_n),
+            moment_n_m: vec3(&l.moment_n_m),
+            follower: l.follower,
+        }),
+        _ => None,
+    }
+}
+
+/// `[structure.static_solver]`: each key given replaces its default.
+fn validate_static_solver(
+    raw: Option<&RawStaticSolver>,
+    path: &str,
+    v: &mut Violations,
+) -> StaticSolverConfig {
+    let mut solver = StaticSolverConfig::default();
+    let Some(s) = raw else {
+        return solver;
+    };
+    let sp = format!("{path}.static_solver");
+    if let Some(x) = s.load_steps {
+        v.count_in(&format!("{sp}.load_steps"), x, 1, 100_000);
+        solver.load_steps = x;
+    }
+    if let Some(x) = s.max_iterations {
+        v.count_in(&format!("{sp}.max_iterations"), x, 1, 100_000);
+        solver.max_iterations = x;
+    }
+    if let Some(x) = s.residual_tolerance {
+        v.positive(
+            &format!("{sp}.residual_tolerance"),
+            x,
+            "(relative, dimensionless)",
+        );
+        solver.residual_tolerance = x;
+    }
+    if let Some(x) = s.increment_tolerance {
+        v.positive(&format!("{sp}.increment_tolerance"), x, "metres or radians");
+        solver.increment_tolerance = x;
+    }
+    solver
 }
 
 /// The convenience keys of a section property that can instead be given as a full 6x6 matrix

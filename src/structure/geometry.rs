@@ -1,192 +1,68 @@
-//! Reference-line geometry of members (straight segments, circular arc, list of points) and the
-//! section mass matrix built from convenience properties.
+//! Geometry of the beam model built from a validated configuration: the section frame of an
+//! element and the nodal rigid bodies (section mass lumped at the element ends, lumped masses),
+//! written in the node triads.
+//!
+//! The members' node positions and the section mass matrices come validated from
+//! [`crate::config::structure`]; [`section_mass_matrix`] is the configuration's formula, re-exported
+//! here because the nodal bodies of lumped masses have the same layout.
 
-use crate::config::structure::RawMember;
-use crate::config::Violations;
+use crate::config::structure::LumpedMassConfig;
 use nalgebra::{Matrix3, Matrix6, Vector3};
 
-use super::rotation::{exp_crv, skew};
+use super::rotation::{from_columns, skew};
 
-/// Section mass matrix per unit length about the reference line, Eq. (2) of the paper:
-/// `[[m I, −m ξ̃], [m ξ̃, J_ref]]`, with `ξ` the mass-axis offset and `J_ref` the inertia about the
-/// reference line (it already includes the `m (ξᵀξ I − ξ ξᵀ)` of the offset). The kinetic energy
-/// density `½ m |V + Ω × ξ|² + ½ Ωᵀ J_cg Ω` expands to exactly this form.
-pub fn section_mass_matrix(
-    mass_per_length_kg_m: f64,
-    inertia_ref_kg_m: &Matrix3<f64>,
-    offset_m: &Vector3<f64>,
+pub use crate::config::geometry::section_mass_matrix;
+
+/// Section frame of an element: x along its chord `dx`, y the part of `y_hint` normal to it,
+/// z = x × y (columns, a components).
+pub(crate) fn section_frame(dx: &Vector3<f64>, y_hint: &Vector3<f64>) -> Matrix3<f64> {
+    let x = dx.normalize();
+    let y = (y_hint - x * y_hint.dot(&x)).normalize();
+    let z = x.cross(&y);
+    from_columns(&x, &y, &z)
+}
+
+/// Half an element's section mass (per unit length `mass`, element length `length_m`), turned
+/// from the section frame into a node triad by `node_to_section` (triad axes to section axes).
+pub(crate) fn half_element_mass_in_triad(
+    node_to_section: &Matrix3<f64>,
+    mass: &Matrix6<f64>,
+    length_m: f64,
 ) -> Matrix6<f64> {
-    let m = mass_per_length_kg_m;
-    let s = skew(offset_m) * m;
-    let mut out = Matrix6::zeros();
-    out.fixed_view_mut::<3, 3>(0, 0)
-        .copy_from(&(Matrix3::identity() * m));
-    out.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-s));
-    out.fixed_view_mut::<3, 3>(3, 0).copy_from(&s);
-    out.fixed_view_mut::<3, 3>(3, 3).copy_from(inertia_ref_kg_m);
-    out
+    let mut t = Matrix6::zeros();
+    t.fixed_view_mut::<3, 3>(0, 0).copy_from(node_to_section);
+    t.fixed_view_mut::<3, 3>(3, 3).copy_from(node_to_section);
+    t * mass * t.transpose() * (0.5 * length_m)
 }
 
-fn v3(a: &[f64; 3]) -> Vector3<f64> {
-    Vector3::new(a[0], a[1], a[2])
+/// Rigid body of a lumped mass about its node in the node's triad axes, `c0` the triad's
+/// undeformed `c_a_from_b`: the offset and the inertia about the mass's centre (given in a) are
+/// turned into the triad and the inertia moved to the node (parallel axes).
+pub(crate) fn lumped_mass_in_triad(l: &LumpedMassConfig, c0: &Matrix3<f64>) -> Matrix6<f64> {
+    let offset_b = c0.transpose() * l.offset_a_m;
+    let j_cg_b = c0.transpose() * l.inertia_a_kg_m2 * c0;
+    let s = skew(&offset_b);
+    let j_ref = j_cg_b + s.transpose() * s * l.mass_kg;
+    section_mass_matrix(l.mass_kg, &j_ref, &offset_b)
 }
 
-/// Splits `elements` among segments in proportion to their lengths (largest remainder), at least
-/// one each.
-fn split_elements(lengths: &[f64], elements: usize) -> Vec<usize> {
-    let total: f64 = lengths.iter().sum();
-    let mut counts: Vec<usize> = lengths
-        .iter()
-        .map(|l| ((l / total) * elements as f64).floor().max(1.0) as usize)
-        .collect();
-    while counts.iter().sum::<usize>() < elements {
-        // Give one more to the segment with the longest elements.
-        let mut best = 0;
-        for i in 1..counts.len() {
-            if lengths[i] / counts[i] as f64 > lengths[best] / counts[best] as f64 {
-                best = i;
-            }
-        }
-        counts[best] += 1;
-    }
-    counts
-}
+#[cfg(test)]
+mod tests {
+    use super::super::rotation::exp_crv;
+    use crate::config::geometry::rotation_of_vector;
+    use nalgebra::Vector3;
 
-/// Node positions of a member from start to end, or `None` with the violations recorded.
-pub fn discretise_member(
-    m: &RawMember,
-    path: &str,
-    v: &mut Violations,
-) -> Option<Vec<Vector3<f64>>> {
-    let given = [
-        m.straight_m.is_some(),
-        m.arc.is_some(),
-        m.points_m.is_some(),
-    ];
-    if given.iter().filter(|g| **g).count() != 1 {
-        v.push(
-            path,
-            format!(
-                "needs exactly one reference line: straight_m, arc or points_m (got straight_m {}, arc {}, points_m {})",
-                given[0], given[1], given[2]
-            ),
-        );
-        return None;
-    }
-    if let Some(points) = &m.points_m {
-        if points.len() < 2 {
-            v.push(
-                format!("{path}.points_m"),
-                format!("must hold at least 2 points (got {})", points.len()),
-            );
-            return None;
-        }
-        if let Some(e) = m.elements {
-            if e != points.len() - 1 {
-                v.push(
-                    format!("{path}.elements"),
-                    format!(
-                        "must equal the number of points_m minus one, {} (got {e})",
-                        points.len() - 1
-                    ),
-                );
-                return None;
+    /// The configuration's arc nodes use its own copy of Rodrigues' formula; it must give the
+    /// same bits as the beam's, on both sides of the small-angle switch.
+    #[test]
+    fn config_rotation_matches_exp_crv_bit_for_bit() {
+        for scale in [0.0, 1e-9, 3e-5, 9.9e-5, 1e-4, 1.1e-4, 0.3, 1.0, 3.0, 6.2] {
+            let psi = Vector3::new(0.3, -0.8, 0.52).normalize() * scale;
+            let a = rotation_of_vector(&psi);
+            let b = exp_crv(&psi);
+            for (x, y) in a.iter().zip(b.iter()) {
+                assert_eq!(x.to_bits(), y.to_bits(), "angle {scale}");
             }
         }
-        let flat: Vec<f64> = points.iter().flatten().copied().collect();
-        if !v.finite_vec(&format!("{path}.points_m"), &flat, "metres") {
-            return None;
-        }
-        return Some(points.iter().map(v3).collect());
     }
-    let Some(elements) = m.elements else {
-        v.push(
-            format!("{path}.elements"),
-            "is required with straight_m or arc (missing)",
-        );
-        return None;
-    };
-    if !v.count_in(&format!("{path}.elements"), elements, 1, 10_000) {
-        return None;
-    }
-    if let Some(vertices) = &m.straight_m {
-        let flat: Vec<f64> = vertices.iter().flatten().copied().collect();
-        if !v.finite_vec(&format!("{path}.straight_m"), &flat, "metres") {
-            return None;
-        }
-        if vertices.len() < 2 || vertices.len() - 1 > elements {
-            v.push(
-                format!("{path}.straight_m"),
-                format!(
-                    "must hold at least 2 vertices and no more segments than elements ({elements}) (got {} vertices)",
-                    vertices.len()
-                ),
-            );
-            return None;
-        }
-        let pts: Vec<Vector3<f64>> = vertices.iter().map(v3).collect();
-        let lengths: Vec<f64> = pts.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
-        if let Some(s) = lengths.iter().position(|l| l.is_nan() || *l <= 1e-9) {
-            v.push(
-                format!("{path}.straight_m"),
-                format!(
-                    "segment {s} has zero length (vertices {:?} and {:?})",
-                    vertices[s],
-                    vertices[s + 1]
-                ),
-            );
-            return None;
-        }
-        let counts = split_elements(&lengths, elements);
-        let mut out = vec![pts[0]];
-        for (s, n) in counts.iter().enumerate() {
-            for k in 1..=*n {
-                let t = k as f64 / *n as f64;
-                out.push(pts[s] + (pts[s + 1] - pts[s]) * t);
-            }
-        }
-        return Some(out);
-    }
-    let arc = m.arc.as_ref()?;
-    let axis = v3(&arc.axis);
-    let start = v3(&arc.start_m);
-    let centre = v3(&arc.centre_m);
-    let flat: Vec<f64> = arc
-        .start_m
-        .iter()
-        .chain(arc.centre_m.iter())
-        .chain(arc.axis.iter())
-        .copied()
-        .collect();
-    if !v.finite_vec(&format!("{path}.arc"), &flat, "metres") {
-        return None;
-    }
-    let radius_vec = start - centre;
-    if axis.norm() == 0.0 || radius_vec.cross(&axis.normalize()).norm() < 1e-9 {
-        v.push(
-            format!("{path}.arc"),
-            format!(
-                "needs a non-zero axis and a start point off the axis (got axis {:?}, start {:?}, centre {:?})",
-                arc.axis, arc.start_m, arc.centre_m
-            ),
-        );
-        return None;
-    }
-    if !(arc.angle_deg.is_finite() && arc.angle_deg.abs() > 0.0 && arc.angle_deg.abs() <= 360.0) {
-        v.push(
-            format!("{path}.arc.angle_deg"),
-            format!(
-                "must be non-zero and within ±360 degrees (got {})",
-                arc.angle_deg
-            ),
-        );
-        return None;
-    }
-    let n = axis.normalize();
-    let angle = arc.angle_deg.to_radians();
-    Some(
-        (0..=elements)
-            .map(|k| centre + exp_crv(&(n * (angle * k as f64 / elements as f64))) * radius_vec)
-            .collect(),
-    )
 }

@@ -2,8 +2,7 @@
 //! section stiffness, nodal rigid bodies (lumped section mass plus lumped masses), the applied
 //! loads and the equation numbering.
 
-use super::geometry::section_mass_matrix;
-use super::rotation::{from_columns, skew};
+use super::geometry::{half_element_mass_in_triad, lumped_mass_in_triad, section_frame};
 use super::BeamError;
 use crate::config::structure::{LoadConfig, StaticSolverConfig, StructureConfig};
 use nalgebra::{Matrix3, Matrix6, Vector3};
@@ -72,11 +71,193 @@ pub struct Beam {
     pub(crate) static_solver: StaticSolverConfig,
 }
 
-fn section_frame(dx: &Vector3<f64>, y_hint: &Vector3<f64>) -> Matrix3<f64> {
-    let x = dx.normalize();
-    let y = (y_hint - x * y_hint.dot(&x)).normalize();
-    let z = x.cross(&y);
-    from_columns(&x, &y, &z)
+/// A member after the first pass: its elements exist, their ends' triads are not yet known.
+struct LaidOutMember {
+    name: String,
+    nodes: Vec<usize>,
+    elements: Vec<usize>,
+    /// Section frame of each element (columns, a components).
+    frames: Vec<Matrix3<f64>>,
+    /// Section mass per unit length of the member.
+    mass: Matrix6<f64>,
+}
+
+/// The first pass over the members: node positions, elements with their section frames and
+/// stiffness, and each node's triad, the section frame of the first element that reaches it.
+struct Layout {
+    positions: Vec<Vector3<f64>>,
+    triads: Vec<Option<Matrix3<f64>>>,
+    elements: Vec<Element>,
+    members: Vec<LaidOutMember>,
+}
+
+fn lay_out(cfg: &StructureConfig) -> Result<Layout, BeamError> {
+    let n = cfg.node_count;
+    let mut out = Layout {
+        positions: vec![Vector3::zeros(); n],
+        triads: vec![None; n],
+        elements: Vec::new(),
+        members: Vec::new(),
+    };
+    for m in &cfg.members {
+        let section = cfg
+            .sections
+            .get(m.section)
+            .ok_or_else(|| BeamError::Model(format!("member {} has no section", m.name)))?;
+        for (k, &node) in m.nodes.iter().enumerate() {
+            out.positions[node] = m.node_positions_a_m[k];
+        }
+        let mut elem_ids = Vec::new();
+        let mut frames = Vec::new();
+        for e in 0..m.nodes.len() - 1 {
+            let (a, b) = (m.nodes[e], m.nodes[e + 1]);
+            let d = m.node_positions_a_m[e + 1] - m.node_positions_a_m[e];
+            let frame = section_frame(&d, &m.section_y_axis);
+            for node in [a, b] {
+                if out.triads[node].is_none() {
+                    out.triads[node] = Some(frame);
+                }
+            }
+            frames.push(frame);
+            out.elements.push(Element {
+                nodes: [a, b],
+                length_m: d.norm(),
+                node_to_section: [Matrix3::identity(); 2],
+                stiffness: section.stiffness,
+                initial_force_strain: Vector3::x(),
+                initial_curvature: Vector3::zeros(),
+            });
+            elem_ids.push(out.elements.len() - 1);
+        }
+        out.members.push(LaidOutMember {
+            name: m.name.clone(),
+            nodes: m.nodes.clone(),
+            elements: elem_ids,
+            frames,
+            mass: section.mass,
+        });
+    }
+    Ok(out)
+}
+
+/// The second pass, once the triads are fixed: each element's and member's rotation from the
+/// node triads to its section frame, and half of each element's section mass lumped at each end.
+fn attach_members(
+    laid_out: Vec<LaidOutMember>,
+    elements: &mut [Element],
+    reference_rotation: &[Matrix3<f64>],
+    node_mass: &mut [Matrix6<f64>],
+) -> Vec<Member> {
+    let mut members = Vec::with_capacity(laid_out.len());
+    for m in laid_out {
+        for (k, &eid) in m.elements.iter().enumerate() {
+            let frame = m.frames[k];
+            let e = &mut elements[eid];
+            for end in 0..2 {
+                e.node_to_section[end] = reference_rotation[e.nodes[end]].transpose() * frame;
+            }
+            for end in 0..2 {
+                node_mass[e.nodes[end]] +=
+                    half_element_mass_in_triad(&e.node_to_section[end], &m.mass, e.length_m);
+            }
+        }
+        let node_to_section = m
+            .nodes
+            .iter()
+            .enumerate()
+            .map(|(k, &node)| {
+                let frame = m.frames[k.min(m.frames.len() - 1)];
+                reference_rotation[node].transpose() * frame
+            })
+            .collect();
+        members.push(Member {
+            name: m.name,
+            nodes: m.nodes,
+            elements: m.elements,
+            node_to_section,
+        });
+    }
+    members
+}
+
+/// Nodes in breadth-first order from `start`, then from each node not yet reached (in index
+/// order), so that every node appears once.
+fn breadth_first_order(adjacency: &[Vec<usize>], start: usize) -> Vec<usize> {
+    let n = adjacency.len();
+    let mut seen = vec![false; n];
+    let mut order = Vec::with_capacity(n);
+    for root in std::iter::once(start).chain(0..n) {
+        if seen[root] {
+            continue;
+        }
+        seen[root] = true;
+        let mut head = order.len();
+        order.push(root);
+        while head < order.len() {
+            let v = order[head];
+            head += 1;
+            for &w in &adjacency[v] {
+                if !seen[w] {
+                    seen[w] = true;
+                    order.push(w);
+                }
+            }
+        }
+    }
+    order
+}
+
+/// Equation numbering, six per free node, in breadth-first order from a node far from node 0
+/// (the last one a search from node 0 reaches), which keeps the band narrow for chains and trees.
+/// Returns each node's first equation and the number of equations.
+fn number_equations(
+    n: usize,
+    elements: &[Element],
+    clamped: &[bool],
+) -> (Vec<Option<usize>>, usize) {
+    let mut adjacency = vec![Vec::new(); n];
+    for e in elements {
+        adjacency[e.nodes[0]].push(e.nodes[1]);
+        adjacency[e.nodes[1]].push(e.nodes[0]);
+    }
+    let far = *breadth_first_order(&adjacency, 0).last().unwrap_or(&0);
+    let mut equation_of_node: Vec<Option<usize>> = vec![None; n];
+    let mut next = 0;
+    for node in breadth_first_order(&adjacency, far) {
+        if !clamped[node] {
+            equation_of_node[node] = Some(next);
+            next += 6;
+        }
+    }
+    (equation_of_node, next)
+}
+
+/// Half-bandwidth of the tangent in equations: the widest element coupling between free nodes,
+/// plus the five other equations of a node.
+fn half_bandwidth(elements: &[Element], equation_of_node: &[Option<usize>]) -> usize {
+    let mut half_bandwidth: usize = 5;
+    for e in elements {
+        if let (Some(a), Some(b)) = (equation_of_node[e.nodes[0]], equation_of_node[e.nodes[1]]) {
+            half_bandwidth = half_bandwidth.max(a.abs_diff(b) + 5);
+        }
+    }
+    half_bandwidth
+}
+
+/// The configuration's loads summed per node, dead and follower apart.
+fn sum_node_loads(n: usize, loads: &[LoadConfig]) -> Vec<NodeLoad> {
+    let mut node_loads = vec![NodeLoad::default(); n];
+    for l in loads {
+        let nl = &mut node_loads[l.node];
+        if l.follower {
+            nl.follower_force_b += l.force_n;
+            nl.follower_moment_b += l.moment_n_m;
+        } else {
+            nl.dead_force_a += l.force_n;
+            nl.dead_moment_a += l.moment_n_m;
+        }
+    }
+    node_loads
 }
 
 impl Beam {
@@ -86,171 +267,43 @@ impl Beam {
     /// node far from node 0, which keeps the band narrow for chains and trees.
     pub fn from_config(cfg: &StructureConfig) -> Result<Beam, BeamError> {
         let n = cfg.node_count;
-        let mut pos = vec![Vector3::zeros(); n];
-        let mut triad: Vec<Option<Matrix3<f64>>> = vec![None; n];
-        let mut elements = Vec::new();
-        let mut members = Vec::new();
-        let mut node_mass = vec![Matrix6::zeros(); n];
-        for m in &cfg.members {
-            let section = cfg
-                .sections
-                .get(m.section)
-                .ok_or_else(|| BeamError::Model(format!("member {} has no section", m.name)))?;
-            for (k, &node) in m.nodes.iter().enumerate() {
-                pos[node] = m.node_positions_a_m[k];
-            }
-            let mut elem_ids = Vec::new();
-            let mut frames = Vec::new();
-            for e in 0..m.nodes.len() - 1 {
-                let (a, b) = (m.nodes[e], m.nodes[e + 1]);
-                let d = m.node_positions_a_m[e + 1] - m.node_positions_a_m[e];
-                let frame = section_frame(&d, &m.section_y_axis);
-                for node in [a, b] {
-                    if triad[node].is_none() {
-                        triad[node] = Some(frame);
-                    }
-                }
-                frames.push(frame);
-                let length_m = d.norm();
-                elements.push(Element {
-                    nodes: [a, b],
-                    length_m,
-                    node_to_section: [Matrix3::identity(); 2],
-                    stiffness: section.stiffness,
-                    initial_force_strain: Vector3::x(),
-                    initial_curvature: Vector3::zeros(),
-                });
-                elem_ids.push(elements.len() - 1);
-            }
-            members.push((
-                m.name.clone(),
-                m.nodes.clone(),
-                elem_ids,
-                frames,
-                section.mass,
-            ));
-        }
-        let reference_rotation: Vec<Matrix3<f64>> = triad
+        let Layout {
+            positions,
+            triads,
+            mut elements,
+            members,
+        } = lay_out(cfg)?;
+        let reference_rotation: Vec<Matrix3<f64>> = triads
             .iter()
             .map(|t| t.unwrap_or_else(Matrix3::identity))
             .collect();
-        let mut out_members = Vec::new();
-        for (name, nodes, elem_ids, frames, mass) in members {
-            for (k, &eid) in elem_ids.iter().enumerate() {
-                let frame = frames[k];
-                let e = &mut elements[eid];
-                for end in 0..2 {
-                    e.node_to_section[end] = reference_rotation[e.nodes[end]].transpose() * frame;
-                }
-                // Lump half the element's section mass at each end, turned into the node triad.
-                for end in 0..2 {
-                    let r = e.node_to_section[end];
-                    let mut t = Matrix6::zeros();
-                    t.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-                    t.fixed_view_mut::<3, 3>(3, 3).copy_from(&r);
-                    node_mass[e.nodes[end]] += t * mass * t.transpose() * (0.5 * e.length_m);
-                }
-            }
-            let node_to_section = nodes
-                .iter()
-                .enumerate()
-                .map(|(k, &node)| {
-                    let frame = frames[k.min(frames.len() - 1)];
-                    reference_rotation[node].transpose() * frame
-                })
-                .collect();
-            out_members.push(Member {
-                name,
-                nodes,
-                elements: elem_ids,
-                node_to_section,
-            });
-        }
+        let mut node_mass = vec![Matrix6::zeros(); n];
+        let members = attach_members(members, &mut elements, &reference_rotation, &mut node_mass);
         // Lumped masses: offset and inertia given in a at the undeformed state.
         for l in &cfg.lumped_masses {
-            let c0 = reference_rotation[l.node];
-            let offset_b = c0.transpose() * l.offset_a_m;
-            let j_cg_b = c0.transpose() * l.inertia_a_kg_m2 * c0;
-            let s = skew(&offset_b);
-            let j_ref = j_cg_b + s.transpose() * s * l.mass_kg;
-            node_mass[l.node] += section_mass_matrix(l.mass_kg, &j_ref, &offset_b);
+            node_mass[l.node] += lumped_mass_in_triad(l, &reference_rotation[l.node]);
         }
         let mut clamped = vec![false; n];
         for &c in &cfg.clamped_nodes {
             clamped[c] = true;
         }
-        // Equation numbering by breadth-first search from a node far from node 0.
-        let mut adjacency = vec![Vec::new(); n];
-        for e in &elements {
-            adjacency[e.nodes[0]].push(e.nodes[1]);
-            adjacency[e.nodes[1]].push(e.nodes[0]);
-        }
-        let bfs = |start: usize| -> Vec<usize> {
-            let mut seen = vec![false; n];
-            let mut order = Vec::with_capacity(n);
-            for root in std::iter::once(start).chain(0..n) {
-                if seen[root] {
-                    continue;
-                }
-                seen[root] = true;
-                let mut head = order.len();
-                order.push(root);
-                while head < order.len() {
-                    let v = order[head];
-                    head += 1;
-                    for &w in &adjacency[v] {
-                        if !seen[w] {
-                            seen[w] = true;
-                            order.push(w);
-                        }
-                    }
-                }
-            }
-            order
-        };
-        let far = *bfs(0).last().unwrap_or(&0);
-        let order = bfs(far);
-        let mut equation_of_node: Vec<Option<usize>> = vec![None; n];
-        let mut next = 0;
-        for &node in &order {
-            if !clamped[node] {
-                equation_of_node[node] = Some(next);
-                next += 6;
-            }
-        }
-        let mut half_bandwidth: usize = 5;
-        for e in &elements {
-            if let (Some(a), Some(b)) = (equation_of_node[e.nodes[0]], equation_of_node[e.nodes[1]])
-            {
-                half_bandwidth = half_bandwidth.max(a.abs_diff(b) + 5);
-            }
-        }
-        if pos.iter().any(|p| !p.iter().all(|x| x.is_finite())) {
+        let (equation_of_node, equation_count) = number_equations(n, &elements, &clamped);
+        let half_bandwidth = half_bandwidth(&elements, &equation_of_node);
+        if positions.iter().any(|p| !p.iter().all(|x| x.is_finite())) {
             return Err(BeamError::Model("non-finite node position".into()));
-        }
-        let mut node_loads = vec![NodeLoad::default(); n];
-        for l in &cfg.loads {
-            let nl = &mut node_loads[l.node];
-            if l.follower {
-                nl.follower_force_b += l.force_n;
-                nl.follower_moment_b += l.moment_n_m;
-            } else {
-                nl.dead_force_a += l.force_n;
-                nl.dead_moment_a += l.moment_n_m;
-            }
         }
         let length_scale_m = elements.iter().map(|e| e.length_m).fold(0.0, f64::max);
         Ok(Beam {
-            node_loads,
+            node_loads: sum_node_loads(n, &cfg.loads),
             length_scale_m,
-            members: out_members,
+            members,
             elements,
-            reference_position_a: pos,
+            reference_position_a: positions,
             reference_rotation,
             node_mass,
             clamped,
             equation_of_node,
-            equation_count: next,
+            equation_count,
             half_bandwidth,
             loads: cfg.loads.clone(),
             named_nodes: cfg.named_nodes.clone(),
