@@ -252,13 +252,10 @@ pub const MAX_PANELS_PER_DIRECTION: usize = 4096;
 pub const MAX_WAKE_ROWS: usize = 100_000;
 /// Default of `threads`: one, so that the determinism tests keep their meaning.
 pub const DEFAULT_THREADS: usize = 1;
-/// Default of `treecode_min_segments`: with the AVX-512 walk and the reused partition the
-/// treecode beats the direct sum from a few hundred segments on. The free-wake HALE aircraft
-/// with 3 + 1, 6 + 2 and 13 + 3 wake rows (about 0.5, 0.9 and 1.9 thousand field segments)
-/// stepped at p50 1.7 / 2.1 / 3.0 ms through the tree against 2.5 / 4.2 / 3.8 ms by the direct
-/// sum (`PLANT_STEP_CASES=a PLANT_STEP_A_SET=aero.wake_rows=6,aero.far_wake_rows=2,
-/// aero.treecode_min_segments=256 cargo bench --bench plant_step`); below 256 the direct sum
-/// is exact and its cost small.
+/// Default of `treecode_min_segments`: building and walking the tree has a fixed cost that only
+/// pays off over the direct sum once there are a few hundred field segments; below that the
+/// direct sum is exact and cheap. The `plant_step` bench, with `aero.treecode_min_segments`
+/// overridden, compares the two on the free-wake aircraft.
 pub const DEFAULT_TREECODE_MIN_SEGMENTS: usize = 256;
 /// Default of `treecode_topology_steps`: a wake moves a fraction of a panel per step, so ten
 /// steps of one partition cost little efficiency and save nine k-d partitions.
@@ -279,181 +276,277 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
             "must list at least one lifting surface (got none)",
         );
     }
-    let mut surfaces = Vec::with_capacity(raw.surfaces.len());
-    let mut names: Vec<&str> = Vec::new();
-    let mut control_names: Vec<&str> = Vec::new();
-    for (k, s) in raw.surfaces.iter().enumerate() {
-        let p = format!("{path}.surfaces.{k}");
-        if s.name.trim().is_empty() {
-            v.push(format!("{p}.name"), "must not be empty");
-        }
-        if names.contains(&s.name.as_str()) {
-            v.push(
-                format!("{p}.name"),
-                format!("must be unique (got `{}` twice)", s.name),
-            );
-        }
-        names.push(&s.name);
-        v.count_in(
-            &format!("{p}.chordwise_panels"),
-            s.chordwise_panels,
-            1,
-            MAX_PANELS_PER_DIRECTION,
+    let mut names = UniqueNames::default();
+    let surfaces: Vec<SurfaceConfig> = raw
+        .surfaces
+        .iter()
+        .enumerate()
+        .map(|(k, s)| validate_surface(s, &format!("{path}.surfaces.{k}"), &mut names, v))
+        .collect();
+    let wake = validate_wake(raw, path, v);
+    let (surface_core_radius_m, wake_core_radius_m) = validate_kernel(raw, path, v);
+    let treecode = validate_treecode(raw, path, v);
+    let threads = raw.threads.unwrap_or(DEFAULT_THREADS);
+    v.count_in(&format!("{path}.threads"), threads, 1, 2);
+    (v.len() == n0).then(|| AeroConfig {
+        surfaces,
+        wake_rows: wake.rows,
+        far_wake_rows: wake.far_rows,
+        far_wake_merge: wake.far_merge,
+        wake_convection: raw.wake_convection.unwrap_or_default(),
+        wake_horseshoe: raw.wake_horseshoe.unwrap_or(false),
+        cutoff_distance_m: raw.cutoff_distance_m,
+        core_model: raw.core_model.unwrap_or_default(),
+        surface_core_radius_m,
+        wake_core_radius_m,
+        treecode: raw
+            .treecode
+            .unwrap_or(raw.wake_convection == Some(WakeConvection::Free)),
+        treecode_theta: treecode.theta,
+        treecode_tolerance: treecode.tolerance,
+        treecode_theta_max: treecode.theta_max,
+        treecode_leaf_size: treecode.leaf_size,
+        treecode_min_segments: raw
+            .treecode_min_segments
+            .unwrap_or(DEFAULT_TREECODE_MIN_SEGMENTS),
+        threads,
+        treecode_topology_steps: treecode.topology_steps,
+        reuse_factors: raw.reuse_factors.unwrap_or(true),
+    })
+}
+
+/// Names seen so far: surface names and control names must each be unique across `[aero]`.
+#[derive(Default)]
+struct UniqueNames<'a> {
+    surfaces: Vec<&'a str>,
+    controls: Vec<&'a str>,
+}
+
+/// One `[[aero.surfaces]]` entry at path `p`.
+fn validate_surface<'a>(
+    s: &'a RawSurface,
+    p: &str,
+    names: &mut UniqueNames<'a>,
+    v: &mut Violations,
+) -> SurfaceConfig {
+    if s.name.trim().is_empty() {
+        v.push(format!("{p}.name"), "must not be empty");
+    }
+    if names.surfaces.contains(&s.name.as_str()) {
+        v.push(
+            format!("{p}.name"),
+            format!("must be unique (got `{}` twice)", s.name),
         );
-        v.count_in(
-            &format!("{p}.spanwise_panels"),
-            s.spanwise_panels,
-            1,
-            MAX_PANELS_PER_DIRECTION,
+    }
+    names.surfaces.push(&s.name);
+    v.count_in(
+        &format!("{p}.chordwise_panels"),
+        s.chordwise_panels,
+        1,
+        MAX_PANELS_PER_DIRECTION,
+    );
+    v.count_in(
+        &format!("{p}.spanwise_panels"),
+        s.spanwise_panels,
+        1,
+        MAX_PANELS_PER_DIRECTION,
+    );
+    let stations = validate_stations(s, p, v);
+    if let Some(r) = s.moment_reference_m {
+        v.finite_vec(&format!("{p}.moment_reference_m"), &r, "metres");
+    }
+    if let Some(a) = s.reference_area_m2 {
+        v.positive(&format!("{p}.reference_area_m2"), a, "square metres");
+    }
+    if let Some(c) = s.reference_chord_m {
+        v.positive(&format!("{p}.reference_chord_m"), c, "metres");
+    }
+    let controls = s
+        .controls
+        .iter()
+        .enumerate()
+        .map(|(c, ctl)| {
+            validate_control(
+                ctl,
+                &format!("{p}.controls.{c}"),
+                s.mirror,
+                &mut names.controls,
+                v,
+            )
+        })
+        .collect();
+    SurfaceConfig {
+        name: s.name.clone(),
+        stations,
+        chordwise_panels: s.chordwise_panels,
+        spanwise_panels: s.spanwise_panels,
+        mirror: s.mirror,
+        chordwise_spacing: s.chordwise_spacing,
+        spanwise_spacing: s.spanwise_spacing,
+        moment_reference_m: s.moment_reference_m,
+        reference_area_m2: s.reference_area_m2,
+        reference_chord_m: s.reference_chord_m,
+        controls,
+    }
+}
+
+/// `stations` of the surface at path `p`: at least two, each finite with a positive chord,
+/// each offset across the span from the one before, and the root at y = 0 when mirrored.
+fn validate_stations(s: &RawSurface, p: &str, v: &mut Violations) -> Vec<Station> {
+    if s.stations.len() < 2 {
+        v.push(
+            format!("{p}.stations"),
+            format!("must hold at least two stations (got {})", s.stations.len()),
         );
-        if s.stations.len() < 2 {
+    }
+    let mut stations = Vec::with_capacity(s.stations.len());
+    for (i, st) in s.stations.iter().enumerate() {
+        let sp = format!("{p}.stations.{i}");
+        v.finite_vec(
+            &format!("{sp}.leading_edge_m"),
+            &st.leading_edge_m,
+            "metres",
+        );
+        v.positive(&format!("{sp}.chord_m"), st.chord_m, "metres");
+        v.in_range(
+            &format!("{sp}.twist_deg"),
+            st.twist_deg,
+            -90.0,
+            90.0,
+            "degrees",
+        );
+        stations.push(Station {
+            leading_edge_m: st.leading_edge_m,
+            chord_m: st.chord_m,
+            twist_rad: st.twist_deg.to_radians(),
+        });
+    }
+    for i in 1..s.stations.len() {
+        let a = s.stations[i - 1].leading_edge_m;
+        let b = s.stations[i].leading_edge_m;
+        let dyz = ((b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
+        if !(dyz > 0.0) {
             v.push(
-                format!("{p}.stations"),
-                format!("must hold at least two stations (got {})", s.stations.len()),
+                format!("{p}.stations.{i}.leading_edge_m"),
+                format!(
+                    "must be offset from the previous station across the span (y or z) (got a distance of {dyz} m)"
+                ),
             );
         }
-        let mut stations = Vec::with_capacity(s.stations.len());
-        for (i, st) in s.stations.iter().enumerate() {
-            let sp = format!("{p}.stations.{i}");
-            v.finite_vec(
-                &format!("{sp}.leading_edge_m"),
-                &st.leading_edge_m,
-                "metres",
-            );
-            v.positive(&format!("{sp}.chord_m"), st.chord_m, "metres");
-            v.in_range(
-                &format!("{sp}.twist_deg"),
-                st.twist_deg,
-                -90.0,
-                90.0,
-                "degrees",
-            );
-            stations.push(Station {
-                leading_edge_m: st.leading_edge_m,
-                chord_m: st.chord_m,
-                twist_rad: st.twist_deg.to_radians(),
-            });
-        }
-        for i in 1..s.stations.len() {
-            let a = s.stations[i - 1].leading_edge_m;
-            let b = s.stations[i].leading_edge_m;
-            let dyz = ((b[1] - a[1]).powi(2) + (b[2] - a[2]).powi(2)).sqrt();
-            if !(dyz > 0.0) {
+    }
+    if s.mirror {
+        if let Some(root) = s.stations.first() {
+            if root.leading_edge_m[1].abs() > 1e-9 {
                 v.push(
-                    format!("{p}.stations.{i}.leading_edge_m"),
+                    format!("{p}.stations.0.leading_edge_m"),
                     format!(
-                        "must be offset from the previous station across the span (y or z) (got a distance of {dyz} m)"
+                        "must lie at y = 0 when mirror = true (got y = {} m)",
+                        root.leading_edge_m[1]
                     ),
                 );
             }
         }
-        if s.mirror {
-            if let Some(root) = s.stations.first() {
-                if root.leading_edge_m[1].abs() > 1e-9 {
-                    v.push(
-                        format!("{p}.stations.0.leading_edge_m"),
-                        format!(
-                            "must lie at y = 0 when mirror = true (got y = {} m)",
-                            root.leading_edge_m[1]
-                        ),
-                    );
-                }
-            }
-        }
-        if let Some(r) = s.moment_reference_m {
-            v.finite_vec(&format!("{p}.moment_reference_m"), &r, "metres");
-        }
-        if let Some(a) = s.reference_area_m2 {
-            v.positive(&format!("{p}.reference_area_m2"), a, "square metres");
-        }
-        if let Some(c) = s.reference_chord_m {
-            v.positive(&format!("{p}.reference_chord_m"), c, "metres");
-        }
-        let mut controls = Vec::with_capacity(s.controls.len());
-        for (c, ctl) in s.controls.iter().enumerate() {
-            let cp = format!("{p}.controls.{c}");
-            if ctl.name.trim().is_empty() {
-                v.push(format!("{cp}.name"), "must not be empty");
-            }
-            if control_names.contains(&ctl.name.as_str()) {
-                v.push(
-                    format!("{cp}.name"),
-                    format!("must be unique (got `{}` twice)", ctl.name),
-                );
-            }
-            control_names.push(&ctl.name);
-            let h = ctl.hinge_chord_fraction;
-            if !(h.is_finite() && h > 0.0 && h < 1.0) {
-                v.push(
-                    format!("{cp}.hinge_chord_fraction"),
-                    format!("must be a fraction of the chord strictly between 0 and 1 (got {h})"),
-                );
-            }
-            let [a, b] = ctl.span_fraction;
-            if !(a.is_finite()
-                && b.is_finite()
-                && (0.0..=1.0).contains(&a)
-                && (0.0..=1.0).contains(&b)
-                && a < b)
-            {
-                v.push(
-                    format!("{cp}.span_fraction"),
-                    format!("must be [start, end] with 0 <= start < end <= 1 (got [{a}, {b}])"),
-                );
-            }
-            if ctl.antisymmetric && !s.mirror {
-                v.push(
-                    format!("{cp}.antisymmetric"),
-                    "needs a mirrored surface (mirror = true) (got antisymmetric = true)",
-                );
-            }
-            let max_deg = ctl.max_deflection_deg.unwrap_or(DEFAULT_MAX_DEFLECTION_DEG);
-            v.in_range(
-                &format!("{cp}.max_deflection_deg"),
-                max_deg,
-                0.0,
-                89.0,
-                "degrees",
-            );
-            controls.push(ControlConfig {
-                name: ctl.name.clone(),
-                hinge_chord_fraction: h,
-                span_fraction: ctl.span_fraction,
-                antisymmetric: ctl.antisymmetric,
-                max_deflection_rad: max_deg.to_radians(),
-            });
-        }
-        surfaces.push(SurfaceConfig {
-            name: s.name.clone(),
-            stations,
-            chordwise_panels: s.chordwise_panels,
-            spanwise_panels: s.spanwise_panels,
-            mirror: s.mirror,
-            chordwise_spacing: s.chordwise_spacing,
-            spanwise_spacing: s.spanwise_spacing,
-            moment_reference_m: s.moment_reference_m,
-            reference_area_m2: s.reference_area_m2,
-            reference_chord_m: s.reference_chord_m,
-            controls,
-        });
     }
-    let wake_rows = raw.wake_rows.unwrap_or(DEFAULT_WAKE_ROWS);
-    v.count_in(&format!("{path}.wake_rows"), wake_rows, 1, MAX_WAKE_ROWS);
-    let far_wake_rows = raw.far_wake_rows.unwrap_or(DEFAULT_FAR_WAKE_ROWS);
+    stations
+}
+
+/// One `controls` entry at path `cp` of a surface (`mirror` its `mirror` key); `control_names`
+/// holds the names of every control seen so far.
+fn validate_control<'a>(
+    ctl: &'a RawControl,
+    cp: &str,
+    mirror: bool,
+    control_names: &mut Vec<&'a str>,
+    v: &mut Violations,
+) -> ControlConfig {
+    if ctl.name.trim().is_empty() {
+        v.push(format!("{cp}.name"), "must not be empty");
+    }
+    if control_names.contains(&ctl.name.as_str()) {
+        v.push(
+            format!("{cp}.name"),
+            format!("must be unique (got `{}` twice)", ctl.name),
+        );
+    }
+    control_names.push(&ctl.name);
+    let h = ctl.hinge_chord_fraction;
+    if !(h.is_finite() && h > 0.0 && h < 1.0) {
+        v.push(
+            format!("{cp}.hinge_chord_fraction"),
+            format!("must be a fraction of the chord strictly between 0 and 1 (got {h})"),
+        );
+    }
+    let [a, b] = ctl.span_fraction;
+    if !(a.is_finite()
+        && b.is_finite()
+        && (0.0..=1.0).contains(&a)
+        && (0.0..=1.0).contains(&b)
+        && a < b)
+    {
+        v.push(
+            format!("{cp}.span_fraction"),
+            format!("must be [start, end] with 0 <= start < end <= 1 (got [{a}, {b}])"),
+        );
+    }
+    if ctl.antisymmetric && !mirror {
+        v.push(
+            format!("{cp}.antisymmetric"),
+            "needs a mirrored surface (mirror = true) (got antisymmetric = true)",
+        );
+    }
+    let max_deg = ctl.max_deflection_deg.unwrap_or(DEFAULT_MAX_DEFLECTION_DEG);
+    v.in_range(
+        &format!("{cp}.max_deflection_deg"),
+        max_deg,
+        0.0,
+        89.0,
+        "degrees",
+    );
+    ControlConfig {
+        name: ctl.name.clone(),
+        hinge_chord_fraction: h,
+        span_fraction: ctl.span_fraction,
+        antisymmetric: ctl.antisymmetric,
+        max_deflection_rad: max_deg.to_radians(),
+    }
+}
+
+/// The wake's row counts, defaults applied.
+struct WakeRows {
+    rows: usize,
+    far_rows: usize,
+    far_merge: usize,
+}
+
+/// `wake_rows`, `far_wake_rows` and `far_wake_merge`.
+fn validate_wake(raw: &RawAero, path: &str, v: &mut Violations) -> WakeRows {
+    let rows = raw.wake_rows.unwrap_or(DEFAULT_WAKE_ROWS);
+    v.count_in(&format!("{path}.wake_rows"), rows, 1, MAX_WAKE_ROWS);
+    let far_rows = raw.far_wake_rows.unwrap_or(DEFAULT_FAR_WAKE_ROWS);
     // Near and far rows share the wake buffers: their sum is what MAX_WAKE_ROWS bounds.
     v.count_in(
         &format!("{path}.far_wake_rows"),
-        far_wake_rows,
+        far_rows,
         0,
-        MAX_WAKE_ROWS.saturating_sub(wake_rows),
+        MAX_WAKE_ROWS.saturating_sub(rows),
     );
-    let far_wake_merge = raw.far_wake_merge.unwrap_or(DEFAULT_FAR_WAKE_MERGE);
+    let far_merge = raw.far_wake_merge.unwrap_or(DEFAULT_FAR_WAKE_MERGE);
     v.count_in(
         &format!("{path}.far_wake_merge"),
-        far_wake_merge,
+        far_merge,
         2,
         MAX_FAR_WAKE_MERGE,
     );
+    WakeRows {
+        rows,
+        far_rows,
+        far_merge,
+    }
+}
+
+/// `cutoff_distance_m` and the core radii of the Biot–Savart kernel; returns the surface and
+/// wake core radii, defaults applied.
+fn validate_kernel(raw: &RawAero, path: &str, v: &mut Violations) -> (f64, f64) {
     if let Some(c) = raw.cutoff_distance_m {
         v.positive(&format!("{path}.cutoff_distance_m"), c, "metres");
     }
@@ -469,6 +562,21 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
         wake_core_radius_m,
         "metres",
     );
+    (surface_core_radius_m, wake_core_radius_m)
+}
+
+/// The treecode's knobs, defaults applied.
+struct TreecodeKeys {
+    theta: f64,
+    tolerance: f64,
+    theta_max: f64,
+    leaf_size: usize,
+    topology_steps: u32,
+}
+
+/// `treecode_theta`, `treecode_tolerance`, `treecode_theta_max`, `treecode_leaf_size` and
+/// `treecode_topology_steps`.
+fn validate_treecode(raw: &RawAero, path: &str, v: &mut Violations) -> TreecodeKeys {
     let treecode_theta = raw
         .treecode_theta
         .unwrap_or(crate::aero::treecode::DEFAULT_THETA);
@@ -520,33 +628,13 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
         1,
         MAX_TREECODE_TOPOLOGY_STEPS as usize,
     );
-    let threads = raw.threads.unwrap_or(DEFAULT_THREADS);
-    v.count_in(&format!("{path}.threads"), threads, 1, 2);
-    (v.len() == n0).then(|| AeroConfig {
-        surfaces,
-        wake_rows,
-        far_wake_rows,
-        far_wake_merge,
-        wake_convection: raw.wake_convection.unwrap_or_default(),
-        wake_horseshoe: raw.wake_horseshoe.unwrap_or(false),
-        cutoff_distance_m: raw.cutoff_distance_m,
-        core_model: raw.core_model.unwrap_or_default(),
-        surface_core_radius_m,
-        wake_core_radius_m,
-        treecode: raw
-            .treecode
-            .unwrap_or(raw.wake_convection == Some(WakeConvection::Free)),
-        treecode_theta,
-        treecode_tolerance,
-        treecode_theta_max,
-        treecode_leaf_size,
-        treecode_min_segments: raw
-            .treecode_min_segments
-            .unwrap_or(DEFAULT_TREECODE_MIN_SEGMENTS),
-        threads,
-        treecode_topology_steps,
-        reuse_factors: raw.reuse_factors.unwrap_or(true),
-    })
+    TreecodeKeys {
+        theta: treecode_theta,
+        tolerance: treecode_tolerance,
+        theta_max: treecode_theta_max,
+        leaf_size: treecode_leaf_size,
+        topology_steps: treecode_topology_steps,
+    }
 }
 
 #[cfg(test)]
