@@ -300,107 +300,25 @@ pub fn validate_with_airspeed(
         100_000,
     );
 
-    let mut attach = Vec::new();
-    for (i, a) in raw.attach.iter().enumerate() {
-        let p = format!("{path}.attach.{i}");
-        if a.members.is_empty() {
-            v.push(
-                format!("{p}.members"),
-                format!(
-                    "must name at least one beam member (surface `{}`)",
-                    a.surface
-                ),
-            );
-        }
-        if raw.attach[..i].iter().any(|b| b.surface == a.surface) {
-            v.push(
-                format!("{p}.surface"),
-                format!("`{}` is attached twice", a.surface),
-            );
-        }
-        attach.push(Attach {
-            surface: a.surface.clone(),
-            members: a.members.clone(),
-            mirror: a.mirror.unwrap_or(false),
-        });
-    }
+    let attach = validate_attach(&raw.attach, path, v);
 
     let motion = match &raw.motion {
         None => Motion::None,
         Some(m) => validate_motion(m, &format!("{path}.motion"), v, airspeed_m_s),
     };
 
-    let trim = raw.trim.as_ref().map(|t| {
-        let p = format!("{path}.trim");
-        v.non_negative(&format!("{p}.extra_mass_kg"), t.extra_mass_kg, "kilograms");
-        let tolerance = t.tolerance.unwrap_or(1e-4);
-        v.positive(&format!("{p}.tolerance"), tolerance, "(relative)");
-        let moment_reference_m = t.moment_reference_m.unwrap_or([0.0; 3]);
-        v.finite_vec(
-            &format!("{p}.moment_reference_m"),
-            &moment_reference_m,
-            "metres",
-        );
-        let extra_mass_position_m = t.extra_mass_position_m.unwrap_or(moment_reference_m);
-        v.finite_vec(
-            &format!("{p}.extra_mass_position_m"),
-            &extra_mass_position_m,
-            "metres",
-        );
-        Trim {
-            extra_mass_kg: t.extra_mass_kg,
-            extra_mass_position_m,
-            elevator: t.elevator.clone(),
-            moment_reference_m,
-            tolerance,
-            at_start: t.at_start.unwrap_or(false),
-        }
-    });
+    let trim = raw
+        .trim
+        .as_ref()
+        .map(|t| validate_trim(t, &format!("{path}.trim"), v));
 
-    let flutter = raw.flutter.as_ref().map(|f| {
-        let p = format!("{path}.flutter");
-        v.positive(&format!("{p}.duration_s"), f.duration_s, "seconds");
-        let discard_s = f.discard_s.unwrap_or(0.2 * f.duration_s);
-        if !(discard_s.is_finite() && discard_s >= 0.0 && discard_s < f.duration_s) {
-            v.push(
-                format!("{p}.discard_s"),
-                format!(
-                    "must be a number of seconds in [0, duration_s = {}) (got {discard_s})",
-                    f.duration_s
-                ),
-            );
-        }
-        let perturbation_velocity_m_s = f.perturbation_velocity_m_s.unwrap_or(0.01);
-        v.positive(
-            &format!("{p}.perturbation_velocity_m_s"),
-            perturbation_velocity_m_s,
-            "metres per second",
-        );
-        Flutter {
-            duration_s: f.duration_s,
-            discard_s,
-            perturbation_velocity_m_s,
-            member: f.member.clone(),
-        }
-    });
+    let flutter = raw
+        .flutter
+        .as_ref()
+        .map(|f| validate_flutter(f, &format!("{path}.flutter"), v));
 
-    let simulate_gust = match raw.simulate.as_ref().and_then(|s| s.gust.as_ref()) {
-        None => crate::plant_io::GustCommand::default(),
-        Some(g) => validate_gust(g, &format!("{path}.simulate.gust"), v),
-    };
-    let (simulate_steps, start_from_static) = match &raw.simulate {
-        None => (d.simulate_steps, d.start_from_static),
-        Some(s) => {
-            let steps = s.steps.unwrap_or(d.simulate_steps);
-            if steps == 0 {
-                v.push(
-                    format!("{path}.simulate.steps"),
-                    "must be at least 1 (got 0)",
-                );
-            }
-            (steps, s.start_from_static.unwrap_or(d.start_from_static))
-        }
-    };
+    let (simulate_steps, start_from_static, simulate_gust) =
+        validate_simulate(raw.simulate.as_ref(), &d, path, v);
 
     (v.len() == n).then_some(CouplingConfig {
         time_step,
@@ -417,6 +335,117 @@ pub fn validate_with_airspeed(
         start_from_static,
         simulate_gust,
     })
+}
+
+/// `[[coupling.attach]]`: each entry names members, and no surface is attached twice.
+fn validate_attach(raw: &[RawAttach], path: &str, v: &mut Violations) -> Vec<Attach> {
+    let mut attach = Vec::new();
+    for (i, a) in raw.iter().enumerate() {
+        let p = format!("{path}.attach.{i}");
+        if a.members.is_empty() {
+            v.push(
+                format!("{p}.members"),
+                format!(
+                    "must name at least one beam member (surface `{}`)",
+                    a.surface
+                ),
+            );
+        }
+        if raw[..i].iter().any(|b| b.surface == a.surface) {
+            v.push(
+                format!("{p}.surface"),
+                format!("`{}` is attached twice", a.surface),
+            );
+        }
+        attach.push(Attach {
+            surface: a.surface.clone(),
+            members: a.members.clone(),
+            mirror: a.mirror.unwrap_or(false),
+        });
+    }
+    attach
+}
+
+/// `[coupling.trim]` at path `p`.
+fn validate_trim(t: &RawTrim, p: &str, v: &mut Violations) -> Trim {
+    v.non_negative(&format!("{p}.extra_mass_kg"), t.extra_mass_kg, "kilograms");
+    let tolerance = t.tolerance.unwrap_or(1e-4);
+    v.positive(&format!("{p}.tolerance"), tolerance, "(relative)");
+    let moment_reference_m = t.moment_reference_m.unwrap_or([0.0; 3]);
+    v.finite_vec(
+        &format!("{p}.moment_reference_m"),
+        &moment_reference_m,
+        "metres",
+    );
+    let extra_mass_position_m = t.extra_mass_position_m.unwrap_or(moment_reference_m);
+    v.finite_vec(
+        &format!("{p}.extra_mass_position_m"),
+        &extra_mass_position_m,
+        "metres",
+    );
+    Trim {
+        extra_mass_kg: t.extra_mass_kg,
+        extra_mass_position_m,
+        elevator: t.elevator.clone(),
+        moment_reference_m,
+        tolerance,
+        at_start: t.at_start.unwrap_or(false),
+    }
+}
+
+/// `[coupling.flutter]` at path `p`.
+fn validate_flutter(f: &RawFlutter, p: &str, v: &mut Violations) -> Flutter {
+    v.positive(&format!("{p}.duration_s"), f.duration_s, "seconds");
+    let discard_s = f.discard_s.unwrap_or(0.2 * f.duration_s);
+    if !(discard_s.is_finite() && discard_s >= 0.0 && discard_s < f.duration_s) {
+        v.push(
+            format!("{p}.discard_s"),
+            format!(
+                "must be a number of seconds in [0, duration_s = {}) (got {discard_s})",
+                f.duration_s
+            ),
+        );
+    }
+    let perturbation_velocity_m_s = f.perturbation_velocity_m_s.unwrap_or(0.01);
+    v.positive(
+        &format!("{p}.perturbation_velocity_m_s"),
+        perturbation_velocity_m_s,
+        "metres per second",
+    );
+    Flutter {
+        duration_s: f.duration_s,
+        discard_s,
+        perturbation_velocity_m_s,
+        member: f.member.clone(),
+    }
+}
+
+/// `[coupling.simulate]` (its gust first, then its own keys): the number of steps, whether to
+/// start from the static equilibrium and the gust, the defaults `d` where absent.
+fn validate_simulate(
+    raw: Option<&RawSimulate>,
+    d: &CouplingConfig,
+    path: &str,
+    v: &mut Violations,
+) -> (u64, bool, crate::plant_io::GustCommand) {
+    let simulate_gust = match raw.and_then(|s| s.gust.as_ref()) {
+        None => crate::plant_io::GustCommand::default(),
+        Some(g) => validate_gust(g, &format!("{path}.simulate.gust"), v),
+    };
+    let (simulate_steps, start_from_static) = match raw {
+        None => (d.simulate_steps, d.start_from_static),
+        Some(s) => {
+            let steps = s.steps.unwrap_or(d.simulate_steps);
+            if steps == 0 {
+                v.push(
+                    format!("{path}.simulate.steps"),
+                    "must be at least 1 (got 0)",
+                );
+            }
+            (steps, s.start_from_static.unwrap_or(d.start_from_static))
+        }
+    };
+    (simulate_steps, start_from_static, simulate_gust)
 }
 
 fn validate_gust(g: &RawGust, p: &str, v: &mut Violations) -> crate::plant_io::GustCommand {
