@@ -6,7 +6,7 @@
 //! check looks at. The beam model (`crate::structure`) is built from their results and uses
 //! [`section_mass_matrix`] for its nodal rigid bodies, so the formula is written once, here.
 
-use super::structure::RawMember;
+use super::structure::{RawArc, RawMember};
 use super::Violations;
 use nalgebra::{Matrix3, Matrix6, Vector3};
 
@@ -100,30 +100,7 @@ pub(super) fn discretise_member(
         return None;
     }
     if let Some(points) = &m.points_m {
-        if points.len() < 2 {
-            v.push(
-                format!("{path}.points_m"),
-                format!("must hold at least 2 points (got {})", points.len()),
-            );
-            return None;
-        }
-        if let Some(e) = m.elements {
-            if e != points.len() - 1 {
-                v.push(
-                    format!("{path}.elements"),
-                    format!(
-                        "must equal the number of points_m minus one, {} (got {e})",
-                        points.len() - 1
-                    ),
-                );
-                return None;
-            }
-        }
-        let flat: Vec<f64> = points.iter().flatten().copied().collect();
-        if !v.finite_vec(&format!("{path}.points_m"), &flat, "metres") {
-            return None;
-        }
-        return Some(points.iter().map(v3).collect());
+        return points_line(points, m.elements, path, v);
     }
     let Some(elements) = m.elements else {
         v.push(
@@ -136,44 +113,96 @@ pub(super) fn discretise_member(
         return None;
     }
     if let Some(vertices) = &m.straight_m {
-        let flat: Vec<f64> = vertices.iter().flatten().copied().collect();
-        if !v.finite_vec(&format!("{path}.straight_m"), &flat, "metres") {
-            return None;
-        }
-        if vertices.len() < 2 || vertices.len() - 1 > elements {
-            v.push(
-                format!("{path}.straight_m"),
-                format!(
-                    "must hold at least 2 vertices and no more segments than elements ({elements}) (got {} vertices)",
-                    vertices.len()
-                ),
-            );
-            return None;
-        }
-        let pts: Vec<Vector3<f64>> = vertices.iter().map(v3).collect();
-        let lengths: Vec<f64> = pts.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
-        if let Some(s) = lengths.iter().position(|l| l.is_nan() || *l <= 1e-9) {
-            v.push(
-                format!("{path}.straight_m"),
-                format!(
-                    "segment {s} has zero length (vertices {:?} and {:?})",
-                    vertices[s],
-                    vertices[s + 1]
-                ),
-            );
-            return None;
-        }
-        let counts = split_elements(&lengths, elements);
-        let mut out = vec![pts[0]];
-        for (s, n) in counts.iter().enumerate() {
-            for k in 1..=*n {
-                let t = k as f64 / *n as f64;
-                out.push(pts[s] + (pts[s + 1] - pts[s]) * t);
-            }
-        }
-        return Some(out);
+        return straight_line(vertices, elements, path, v);
     }
-    let arc = m.arc.as_ref()?;
+    arc_line(m.arc.as_ref()?, elements, path, v)
+}
+
+/// `points_m`: the nodes themselves; `elements`, if given, must agree with their number.
+fn points_line(
+    points: &[[f64; 3]],
+    elements: Option<usize>,
+    path: &str,
+    v: &mut Violations,
+) -> Option<Vec<Vector3<f64>>> {
+    if points.len() < 2 {
+        v.push(
+            format!("{path}.points_m"),
+            format!("must hold at least 2 points (got {})", points.len()),
+        );
+        return None;
+    }
+    if let Some(e) = elements {
+        if e != points.len() - 1 {
+            v.push(
+                format!("{path}.elements"),
+                format!(
+                    "must equal the number of points_m minus one, {} (got {e})",
+                    points.len() - 1
+                ),
+            );
+            return None;
+        }
+    }
+    let flat: Vec<f64> = points.iter().flatten().copied().collect();
+    if !v.finite_vec(&format!("{path}.points_m"), &flat, "metres") {
+        return None;
+    }
+    Some(points.iter().map(v3).collect())
+}
+
+/// `straight_m`: `elements` equal elements shared among the segments by length.
+fn straight_line(
+    vertices: &[[f64; 3]],
+    elements: usize,
+    path: &str,
+    v: &mut Violations,
+) -> Option<Vec<Vector3<f64>>> {
+    let flat: Vec<f64> = vertices.iter().flatten().copied().collect();
+    if !v.finite_vec(&format!("{path}.straight_m"), &flat, "metres") {
+        return None;
+    }
+    if vertices.len() < 2 || vertices.len() - 1 > elements {
+        v.push(
+            format!("{path}.straight_m"),
+            format!(
+                "must hold at least 2 vertices and no more segments than elements ({elements}) (got {} vertices)",
+                vertices.len()
+            ),
+        );
+        return None;
+    }
+    let pts: Vec<Vector3<f64>> = vertices.iter().map(v3).collect();
+    let lengths: Vec<f64> = pts.windows(2).map(|w| (w[1] - w[0]).norm()).collect();
+    if let Some(s) = lengths.iter().position(|l| l.is_nan() || *l <= 1e-9) {
+        v.push(
+            format!("{path}.straight_m"),
+            format!(
+                "segment {s} has zero length (vertices {:?} and {:?})",
+                vertices[s],
+                vertices[s + 1]
+            ),
+        );
+        return None;
+    }
+    let counts = split_elements(&lengths, elements);
+    let mut out = vec![pts[0]];
+    for (s, n) in counts.iter().enumerate() {
+        for k in 1..=*n {
+            let t = k as f64 / *n as f64;
+            out.push(pts[s] + (pts[s + 1] - pts[s]) * t);
+        }
+    }
+    Some(out)
+}
+
+/// `arc`: `elements` equal steps of the angle.
+fn arc_line(
+    arc: &RawArc,
+    elements: usize,
+    path: &str,
+    v: &mut Violations,
+) -> Option<Vec<Vector3<f64>>> {
     let axis = v3(&arc.axis);
     let start = v3(&arc.start_m);
     let centre = v3(&arc.centre_m);
