@@ -29,5 +29,6 @@ pub mod executive;
 pub mod ipc;
 pub mod parallel;
 pub mod plant_io;
+pub mod rotation;
 pub mod structure;
 pub mod timing;

@@ -8,30 +8,8 @@
 
 use super::structure::{RawArc, RawMember};
 use super::Violations;
+use crate::rotation::{exp_crv, skew};
 use nalgebra::{Matrix3, Matrix6, Vector3};
-
-/// Skew-symmetric matrix of `v`: `skew(v) * w = v × w`.
-fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
-}
-
-/// Rodrigues' formula: the rotation matrix of the rotation vector `psi` (angle `|psi|` about
-/// `psi/|psi|`), with the series expansion below 1e-4 rad. The same arithmetic as
-/// `structure::rotation::exp_crv`, which this module cannot use because the beam model depends on
-/// the configuration and not the other way round; a test in `structure::geometry` checks that the
-/// two agree bit for bit.
-pub(crate) fn rotation_of_vector(psi: &Vector3<f64>) -> Matrix3<f64> {
-    const SMALL_ANGLE_RAD: f64 = 1e-4;
-    let theta2 = psi.norm_squared();
-    let theta = theta2.sqrt();
-    let (a, b) = if theta < SMALL_ANGLE_RAD {
-        (1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0)
-    } else {
-        (theta.sin() / theta, (1.0 - theta.cos()) / theta2)
-    };
-    let k = skew(psi);
-    Matrix3::identity() + k * a + k * k * b
-}
 
 /// Section mass matrix per unit length about the reference line, Eq. (2) of the paper:
 /// `[[m I, −m ξ̃], [m ξ̃, J_ref]]`, with `ξ` the mass-axis offset and `J_ref` the inertia about the
@@ -243,7 +221,7 @@ fn arc_line(
         (0..=elements)
             .map(|k| {
                 centre
-                    + rotation_of_vector(&(n * (angle * k as f64 / elements as f64))) * radius_vec
+                    + exp_crv(&(n * (angle * k as f64 / elements as f64))) * radius_vec
             })
             .collect(),
     )

@@ -45,24 +45,3 @@ pub(crate) fn lumped_mass_in_triad(l: &LumpedMassConfig, c0: &Matrix3<f64>) -> M
     let j_ref = j_cg_b + s.transpose() * s * l.mass_kg;
     section_mass_matrix(l.mass_kg, &j_ref, &offset_b)
 }
-
-#[cfg(test)]
-mod tests {
-    use super::super::rotation::exp_crv;
-    use crate::config::geometry::rotation_of_vector;
-    use nalgebra::Vector3;
-
-    /// The configuration's arc nodes use its own copy of Rodrigues' formula; it must give the
-    /// same bits as the beam's, on both sides of the small-angle switch.
-    #[test]
-    fn config_rotation_matches_exp_crv_bit_for_bit() {
-        for scale in [0.0, 1e-9, 3e-5, 9.9e-5, 1e-4, 1.1e-4, 0.3, 1.0, 3.0, 6.2] {
-            let psi = Vector3::new(0.3, -0.8, 0.52).normalize() * scale;
-            let a = rotation_of_vector(&psi);
-            let b = exp_crv(&psi);
-            for (x, y) in a.iter().zip(b.iter()) {
-                assert_eq!(x.to_bits(), y.to_bits(), "angle {scale}");
-            }
-        }
-    }
-}

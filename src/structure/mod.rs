@@ -79,7 +79,7 @@ pub mod inertia;
 pub mod model;
 pub mod modes;
 pub mod newmark;
-pub mod rotation;
+pub use crate::rotation;
 pub mod state;
 pub mod statics;
 

@@ -1,6 +1,7 @@
 //! Rotation maths: the Cartesian rotation vector (CRV) of Géradin & Cardona, its exponential and
 //! logarithm maps, and the tangent operators that relate a change of the CRV to an incremental
-//! rotation.
+//! rotation. Shared by the beam ([`crate::structure`]) and the configuration, whose arc members'
+//! nodes are laid out by the same Rodrigues formula.
 //!
 //! Conventions: a CRV `psi` with angle `|psi|` about the unit axis `psi/|psi|` maps to the rotation
 //! matrix `exp(skew(psi))` (Rodrigues' formula). `exp(skew(psi))` rotates vectors actively; used as
