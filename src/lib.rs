@@ -2,9 +2,9 @@
 //!
 //! A real-time plant server for very flexible aircraft: a geometrically-exact composite beam
 //! ([`structure`]) coupled to an unsteady vortex-lattice method with a shed, truncated and cut-off
-//! wake ([`aero`]), stepped at a fixed rate ([`coupling`], [`executive`]) and served to controller
-//! processes over zero-copy iceoryx2 publish/subscribe ([`ipc`]), with every step timed into
-//! latency histograms ([`timing`]).
+//! wake ([`aero`]), stepped at a fixed rate ([`coupling`], [`executive`]) and served ([`server`]) to
+//! controller processes over zero-copy iceoryx2 publish/subscribe ([`ipc`]), with every step timed
+//! into latency histograms ([`timing`]).
 //!
 //! The physics follows Murua, Palacios and Graham, "Modeling of Nonlinear Flexible Aircraft Dynamics
 //! Including Free-Wake Effects" (Imperial College London), called "the paper" throughout; equation
@@ -28,5 +28,6 @@ pub mod coupling;
 pub mod executive;
 pub mod ipc;
 pub mod plant_io;
+pub mod server;
 pub mod structure;
 pub mod timing;

@@ -1,6 +1,6 @@
 //! What the executive needs from the transport: drain inputs, publish a state, wait for an input.
-//! [`crate::ipc::ServerPorts`] is the iceoryx2 implementation; [`MemoryLink`] keeps everything
-//! in the process (in-process tests with a mock clock).
+//! [`crate::ipc::ServerPorts`] is the iceoryx2 implementation ([`crate::server::link`]);
+//! [`MemoryLink`] keeps everything in the process (in-process tests with a mock clock).
 
 use crate::ipc::{InputMsg, StateMsg, TelemetryMsg};
 

@@ -305,48 +305,73 @@ impl ServerPorts {
     }
 }
 
-impl crate::executive::Link for ServerPorts {
-    fn drain_inputs(
-        &mut self,
-        f: &mut dyn FnMut(&InputMsg),
-    ) -> Result<(), crate::executive::LinkError> {
+/// Where the server's ports failed on the step path: small and `Copy`, so that a failure
+/// allocates nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PortFailure {
+    /// Receiving an input failed.
+    Receive,
+    /// No sample could be loaned.
+    Loan,
+    /// Sending a loaned sample failed.
+    Send,
+    /// Waiting on the input event failed (the listener cannot block).
+    Wait,
+}
+
+/// The server's side of the services on the step path: none of these allocates.
+impl ServerPorts {
+    /// Calls `f` for every input that arrived, oldest first.
+    #[inline]
+    pub fn receive_inputs(&self, f: &mut dyn FnMut(&InputMsg)) -> Result<(), PortFailure> {
         loop {
             match self.input_sub.receive() {
                 Ok(Some(sample)) => f(&sample),
                 Ok(None) => return Ok(()),
-                Err(_) => return Err(crate::executive::LinkError::Receive),
+                Err(_) => return Err(PortFailure::Receive),
             }
         }
     }
-    fn publish_state(&mut self, state: &StateMsg) -> Result<(), crate::executive::LinkError> {
+
+    /// Publishes one state and notifies the state event.
+    #[inline]
+    pub fn send_state(&self, state: &StateMsg) -> Result<(), PortFailure> {
         let sample = self
             .state_pub
             .loan_uninit()
-            .map_err(|_| crate::executive::LinkError::Loan)?;
+            .map_err(|_| PortFailure::Loan)?;
         sample
             .write_payload(*state)
             .send()
-            .map_err(|_| crate::executive::LinkError::Send)?;
+            .map_err(|_| PortFailure::Send)?;
         let _ = self.state_notifier.notify();
         Ok(())
     }
-    fn publish_telemetry(&mut self, t: &TelemetryMsg) {
+
+    /// Publishes a timing summary and notifies the telemetry event, best effort: nothing is sent
+    /// when no sample can be loaned.
+    #[inline]
+    pub fn send_telemetry(&self, t: &TelemetryMsg) {
         if let Ok(sample) = self.telemetry_pub.loan_uninit() {
             let _ = sample.write_payload(*t).send();
             let _ = self.telemetry_notifier.notify();
         }
     }
-    fn wait_for_input(&mut self, timeout_ns: u64) -> crate::executive::WaitOutcome {
-        match self
-            .input_listener
-            .timed_wait(|_| {}, Duration::from_nanos(timeout_ns))
-        {
-            Ok(0) => crate::executive::WaitOutcome::TimedOut,
-            Ok(_) => crate::executive::WaitOutcome::Woke,
-            Err(_) => crate::executive::WaitOutcome::Unsupported,
+
+    /// Blocks until an input event arrives (`Ok(true)`) or `timeout` passes (`Ok(false)`).
+    #[inline]
+    pub fn wait_input_event(&self, timeout: Duration) -> Result<bool, PortFailure> {
+        match self.input_listener.timed_wait(|_| {}, timeout) {
+            Ok(0) => Ok(false),
+            Ok(_) => Ok(true),
+            Err(_) => Err(PortFailure::Wait),
         }
     }
-    fn update_connections(&mut self) {
+
+    /// Lets late subscribers of the state and telemetry connect (and get the history) without
+    /// a send.
+    #[inline]
+    pub fn refresh_connections(&self) {
         let _ = self.state_pub.update_connections();
         let _ = self.telemetry_pub.update_connections();
     }

@@ -303,9 +303,9 @@ pub mod procs {
 /// What the child processes do.
 pub mod roles {
     use super::BendingPlant;
-    use aeroplant::cli::server::{serve_with_plant, ServeOptions};
     use aeroplant::ipc::messages::{channels, flags};
     use aeroplant::ipc::{ControllerPorts, InputMsg, IpcOptions};
+    use aeroplant::server::{serve_with_plant, ServeOptions};
     use iceoryx2::prelude::ZeroCopySend;
     use std::io::Write;
     use std::time::{Duration, Instant};
