@@ -65,7 +65,8 @@ use crate::plant_io::{
 use crate::timing::env::ThreadUsage;
 use crate::timing::histograms::{fixed_histogram, record_ns, Metric};
 use crate::timing::writer::{Interval, ReportWriter, StatusLine};
-use crate::timing::{Clock, Percentiles, Recorders, TimingError};
+use crate::timing::{Clock, Percentiles, Recorders, TimingError, WaitTrace};
+use hdrhistogram::Histogram;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -315,12 +316,18 @@ pub struct OverrunRecord {
     pub cpu_speed: f64,
 }
 
+/// Interval histograms of step time and lateness, handed to the report thread once per status
+/// interval (`server.interval_log`).
+type IntervalHists = (Box<Histogram<u64>>, Box<Histogram<u64>>);
+
 struct Loop<'a, P: Plant + ?Sized, C: Clock, L: Link> {
     plant: &'a mut P,
     clock: &'a C,
     link: &'a mut L,
     s: &'a RunSettings,
+    writer: Option<&'a mut ReportWriter>,
     rec: Recorders,
+    interval_hists: Option<IntervalHists>,
     table: ControllerTable,
     limits: Limits,
     inputs: PlantInputs,
@@ -331,6 +338,115 @@ struct Loop<'a, P: Plant + ?Sized, C: Clock, L: Link> {
     c: Counters,
     /// Preallocated to [`OVERRUN_LOG_CAPACITY`].
     overrun_log: Vec<OverrunRecord>,
+    /// When the loop was set up: the interval log's time zero.
+    wall0: u64,
+    /// Origin of the tick grid: the first tick is due a period after it.
+    t_start: u64,
+    /// When the next tick is due.
+    scheduled: u64,
+    /// The last step run.
+    step: u64,
+    /// Overruns in a row (after the grace period).
+    consecutive: u64,
+    /// Missed ticks run back to back so far (`catch_up`).
+    burst: u32,
+    /// When the last status interval ended.
+    last_status: u64,
+    /// Flags of the final state besides `SHUTTING_DOWN`.
+    final_flags: u32,
+    error: Option<ExecutiveError>,
+    /// `duration` or `signal`; the error's kind when there is one.
+    stop_reason: &'static str,
+}
+
+/// The times of one tick, ns.
+#[derive(Debug, Clone, Copy)]
+struct Tick {
+    /// The step this tick runs.
+    n: u64,
+    /// When the tick began (the wait saw its deadline pass).
+    start: u64,
+    /// The step thread's CPU time at the start.
+    cpu_start: Option<u64>,
+    /// The plant worker thread's CPU time at the start.
+    worker_cpu_start: Option<u64>,
+    /// The start after its scheduled tick.
+    late: u64,
+    /// When the step's state was published.
+    end: u64,
+}
+
+/// The CPU time of the plant's second step thread, if it has one ([`Plant::worker_cpu_ns`]).
+fn worker_cpu_ns<P: Plant + ?Sized>(plant: &P) -> Option<u64> {
+    plant.worker_cpu_ns()
+}
+
+/// Jobs the step thread took back from the plant's worker thread so far
+/// ([`Plant::worker_takeovers`]; 0 when it has none).
+fn worker_takeovers<P: Plant + ?Sized>(plant: &P) -> u64 {
+    plant.worker_takeovers().unwrap_or(0)
+}
+
+impl<'a, P: Plant + ?Sized, C: Clock, L: Link> Loop<'a, P, C, L> {
+    /// Every buffer of the loop, built before it; the plant's initial outputs in the state.
+    fn new(
+        plant: &'a mut P,
+        clock: &'a C,
+        link: &'a mut L,
+        s: &'a RunSettings,
+        writer: Option<&'a mut ReportWriter>,
+    ) -> Result<Self, ExecutiveError> {
+        let desc = plant.description().clone();
+        let rec = Recorders::new(s.histogram_highest_ns)?;
+        let interval_hists = if s.interval_log {
+            Some((
+                Box::new(fixed_histogram(s.histogram_highest_ns)?),
+                Box::new(fixed_histogram(s.histogram_highest_ns)?),
+            ))
+        } else {
+            None
+        };
+        let mut outputs = PlantOutputs {
+            surface_count: desc.surfaces.len().min(MAX_SURFACES),
+            node_count: desc.node_count.min(MAX_BEAM_NODES),
+            ..PlantOutputs::default()
+        };
+        // State 0 carries the plant's initial state (e.g. its trimmed equilibrium).
+        plant.initial_outputs(&mut outputs);
+        let mut state = StateMsg::default();
+        state.header.surface_count = outputs.surface_count as u32;
+        state.header.control_count = desc.controls.len().min(MAX_CONTROLS) as u32;
+        state.header.node_count = outputs.node_count as u32;
+        let mut lp = Loop {
+            plant,
+            clock,
+            link,
+            s,
+            writer,
+            rec,
+            interval_hists,
+            table: ControllerTable::default(),
+            limits: Limits::from_description(&desc),
+            inputs: PlantInputs::default(),
+            outputs,
+            state,
+            ring: [(u64::MAX, 0); RING],
+            c: Counters::default(),
+            overrun_log: Vec::with_capacity(OVERRUN_LOG_CAPACITY),
+            wall0: 0,
+            t_start: 0,
+            scheduled: 0,
+            step: 0,
+            consecutive: 0,
+            burst: 0,
+            last_status: 0,
+            final_flags: 0,
+            error: None,
+            stop_reason: "duration",
+        };
+        lp.wall0 = clock.now_ns();
+        Ok(lp)
+    }
 }
 
 impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
@@ -444,6 +560,480 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
             }
         }
     }
+
+    /// Shows the loop's work in [`RunSettings::busy`] (relaxed store; nothing if unset).
+    fn set_busy(&self, busy: bool) {
+        if let Some(f) = &self.s.busy {
+            f.store(busy, Ordering::Relaxed);
+        }
+    }
+
+    /// Publishes the initial state (step 0) and, in lockstep, waits for the expected
+    /// controllers to answer it.
+    fn publish_initial(&mut self, stop: &AtomicBool) {
+        let s = self.s;
+        self.fill_state(0, self.wall0, flags::INITIAL);
+        self.link.update_connections();
+        if let Err(e) = self.publish() {
+            self.error = Some(ExecutiveError::Link { step: 0, error: e });
+        }
+        if self.error.is_some() || s.mode != ServeMode::Lockstep || s.lockstep_expected == 0 {
+            return;
+        }
+        let expected = s.lockstep_expected;
+        match self.wait_lockstep(stop, |t| t.registered_count() >= expected, 50_000_000) {
+            Ok(true) => {}
+            Ok(false) if stop_requested(stop) => self.stop_reason = "signal",
+            Ok(false) => {
+                self.c.controller_timeouts += 1;
+                self.error = Some(ExecutiveError::LockstepStart {
+                    expected,
+                    registered: self.table.registered_count(),
+                    timeout_s: s.lockstep_timeout_ns as f64 * 1e-9,
+                });
+            }
+            Err(e) => self.error = Some(ExecutiveError::Link { step: 0, error: e }),
+        }
+    }
+
+    /// Lays the tick grid from now (realtime: on [`RunSettings::tick_origin_ns`] if given).
+    fn start_grid(&mut self) {
+        let s = self.s;
+        let now = self.clock.now_ns();
+        self.t_start = match s.tick_origin_ns {
+            Some(origin) if s.mode == ServeMode::Realtime && now > origin => {
+                origin + (now - origin).div_ceil(s.period_ns) * s.period_ns
+            }
+            Some(origin) if s.mode == ServeMode::Realtime => origin,
+            _ => now,
+        };
+        self.scheduled = self.t_start + s.period_ns;
+        self.last_status = self.t_start;
+    }
+
+    /// Whether another step is to run: not after the stop flag (`signal`) or the step count.
+    fn another_step(&mut self, stop: &AtomicBool) -> bool {
+        if stop_requested(stop) {
+            self.stop_reason = "signal";
+            return false;
+        }
+        !self.s.max_steps.is_some_and(|m| self.step >= m)
+    }
+
+    /// Waits for the tick of step `n` (realtime) or for every answer to step `n - 1`
+    /// (lockstep). `None`: the run ends (signal, lockstep timeout or transport failure).
+    fn wait_for_tick(&mut self, n: u64, stop: &AtomicBool) -> Option<WaitTrace> {
+        let s = self.s;
+        let mut wait = WaitTrace::default();
+        match s.mode {
+            ServeMode::Realtime => {
+                // The same wait as the timer floor (absolute sleep, then spin), so that the
+                // server's lateness compares with the floor; inputs are drained at the tick.
+                // Everything the step sends was sent before this wait: nothing but the wait
+                // sits between the previous step and the tick.
+                self.set_busy(false);
+                wait = self.clock.wait_traced(self.scheduled, s.spin_ns);
+                self.set_busy(true);
+            }
+            ServeMode::Lockstep => {
+                match self.wait_lockstep(stop, |t| t.first_behind(n - 1).is_none(), 0) {
+                    Ok(true) => {}
+                    Ok(false) if stop_requested(stop) => {
+                        self.stop_reason = "signal";
+                        return None;
+                    }
+                    Ok(false) => {
+                        self.c.controller_timeouts += 1;
+                        let (id, last) = self.table.first_behind(n - 1).unwrap_or((0, 0));
+                        self.final_flags |= flags::CONTROLLER_TIMEOUT;
+                        self.error = Some(ExecutiveError::LockstepTimeout {
+                            controller_id: id,
+                            last_answered: last,
+                            waited_for: n - 1,
+                            timeout_s: s.lockstep_timeout_ns as f64 * 1e-9,
+                        });
+                    }
+                    Err(e) => self.error = Some(ExecutiveError::Link { step: n, error: e }),
+                }
+            }
+            ServeMode::Fast => {}
+        }
+        self.error.is_none().then_some(wait)
+    }
+
+    /// Starts step `n` after its wait: reads the start and the CPU times, and records the
+    /// lateness (realtime).
+    fn begin_tick(&mut self, n: u64, wait: &WaitTrace) -> Tick {
+        let s = self.s;
+        // The tick began when the wait saw its deadline pass (the floor's start too,
+        // `WaitTrace::woke_ns`); in the other modes, now.
+        let start = wait.start_ns(self.clock);
+        let cpu_start = self.clock.thread_cpu_ns();
+        let worker_cpu_start = worker_cpu_ns(self.plant);
+        if s.mode != ServeMode::Realtime {
+            self.scheduled = start;
+        }
+        let late = start.saturating_sub(self.scheduled);
+        if s.mode == ServeMode::Realtime {
+            self.rec.record(Metric::Lateness, late);
+            // Recorded after the start is read: a histogram write after a long sleep can miss
+            // the caches, and it would count as lateness before it.
+            self.rec.record(Metric::SpinGap, wait.max_gap_ns);
+            if wait.overslept {
+                self.c.overslept_ticks += 1;
+            }
+            self.rec
+                .record_corrected(Metric::LatenessCorrected, late, s.period_ns);
+            if let Some((_, h)) = self.interval_hists.as_mut() {
+                record_ns(h, late);
+            }
+        }
+        Tick {
+            n,
+            start,
+            cpu_start,
+            worker_cpu_start,
+            late,
+            end: start,
+        }
+    }
+
+    /// Drains the inputs, applies the silent-controller policy (realtime) and merges the
+    /// controllers' inputs into the plant's. `false`: the run ends.
+    fn take_inputs(&mut self, tick: &Tick) -> bool {
+        let s = self.s;
+        if let Err(e) = self.drain() {
+            self.error = Some(ExecutiveError::Link {
+                step: tick.n,
+                error: e,
+            });
+            return false;
+        }
+        if s.mode == ServeMode::Realtime {
+            if let Some((id, last)) = self.table.update_silence(tick.start, s.silent_after_ns) {
+                self.c.silent_events += 1;
+                if s.silent_policy == SilentPolicy::Stop {
+                    self.error = Some(ExecutiveError::ControllerSilent {
+                        controller_id: id,
+                        last_answered: last,
+                    });
+                    return false;
+                }
+            }
+        }
+        self.table.merge(s.silent_policy, &mut self.inputs);
+        true
+    }
+
+    /// Steps the plant, publishes its state and records the step's times; sets `tick.end`.
+    /// `false`: the run ends (plant or transport failure).
+    fn step_and_publish(&mut self, tick: &mut Tick) -> bool {
+        let s = self.s;
+        let n = tick.n;
+        // The clock is read around the step; the step's own time is recorded from the tick's
+        // start, and its end starts the publish time.
+        let _t_plant = self.clock.now_ns();
+        let stepped = self.plant.step(&self.inputs, &mut self.outputs);
+        let t_plant_end = self.clock.now_ns();
+        self.step = n;
+        self.c.steps = n;
+        let mut f = 0;
+        if let Err(e) = stepped {
+            f |= flags::DIVERGED | flags::SHUTTING_DOWN;
+            self.error = Some(ExecutiveError::Plant { step: n, error: e });
+        }
+        let overrun = s.mode == ServeMode::Realtime && t_plant_end > self.scheduled + s.period_ns;
+        if overrun {
+            f |= flags::OVERRUN;
+        }
+        self.fill_state(n, self.scheduled, f);
+        if let Err(e) = self.publish() {
+            self.error = Some(ExecutiveError::Link { step: n, error: e });
+            // A failed publish reads the clock once more, for the time it would have had.
+            let _t_pub = self.clock.now_ns();
+        }
+        let end = self.clock.now_ns();
+        let st = self.outputs.stage_times;
+        self.rec.record(Metric::Step, end - tick.start);
+        self.rec.record(Metric::AeroSolve, st.aero_solve_ns);
+        self.rec.record(Metric::Wake, st.wake_ns);
+        self.rec.record(Metric::Structure, st.structure_ns);
+        // State fill plus publish.
+        self.rec.record(Metric::Publish, end - t_plant_end);
+        if let Some((h, _)) = self.interval_hists.as_mut() {
+            record_ns(h, end - tick.start);
+        }
+        tick.end = end;
+        self.error.is_none()
+    }
+
+    /// Schedules the next tick a period on; in realtime, accounts an overrun first (its class,
+    /// the log, skipped or caught-up ticks, the stop limits).
+    fn schedule_next(&mut self, tick: &Tick) {
+        let mut next = self.scheduled + self.s.period_ns;
+        if self.s.mode == ServeMode::Realtime {
+            if tick.end > next {
+                next = self.account_overrun(tick, next);
+            } else {
+                self.consecutive = 0;
+                self.burst = 0;
+            }
+        }
+        self.scheduled = next;
+    }
+
+    /// One realtime overrun: ended after `next` was due. Returns the tick to schedule next.
+    fn account_overrun(&mut self, tick: &Tick, next: u64) -> u64 {
+        let s = self.s;
+        let in_grace = tick.n <= s.overrun.startup_grace_steps;
+        let cpu = tick
+            .cpu_start
+            .zip(self.clock.thread_cpu_ns())
+            .map(|(a, b)| b - a);
+        let worker_cpu = tick
+            .worker_cpu_start
+            .zip(worker_cpu_ns(self.plant))
+            .map(|(a, b)| b.saturating_sub(a));
+        // Only after an overrun: a step that kept its deadline pays nothing.
+        let speed = s.speed_gauge.as_ref().and_then(|g| g.speed());
+        let class = if in_grace {
+            self.c.grace_overruns += 1;
+            OverrunClass::Grace
+        } else {
+            self.c.overruns += 1;
+            self.consecutive += 1;
+            self.c.max_consecutive_overruns = self.c.max_consecutive_overruns.max(self.consecutive);
+            self.classify_overrun(tick, next, cpu, worker_cpu, speed)
+        };
+        if self.overrun_log.len() < self.overrun_log.capacity() {
+            let st = self.outputs.stage_times;
+            self.overrun_log.push(OverrunRecord {
+                step: tick.n,
+                class,
+                late_ns: tick.late,
+                over_ns: tick.end - next,
+                wall_ns: tick.end - tick.start,
+                cpu_ns: cpu.unwrap_or(0),
+                worker_cpu_ns: worker_cpu.unwrap_or(0),
+                aero_solve_ns: st.aero_solve_ns,
+                wake_ns: st.wake_ns,
+                structure_ns: st.structure_ns,
+                cpu_speed: speed.unwrap_or(0.0),
+            });
+        }
+        let next = self.skip_or_catch_up(tick.end, next);
+        if !in_grace {
+            self.check_overrun_limits();
+        }
+        next
+    }
+
+    /// The class of an overrun after the grace period (module docs, "Overruns"), counted.
+    fn classify_overrun(
+        &mut self,
+        tick: &Tick,
+        next: u64,
+        cpu: Option<u64>,
+        worker_cpu: Option<u64>,
+        speed: Option<f64>,
+    ) -> OverrunClass {
+        let period_ns = self.s.period_ns;
+        let wall = tick.end - tick.start;
+        let c = &mut self.c;
+        if wall <= period_ns {
+            c.late_start_overruns += 1;
+            return OverrunClass::LateStart;
+        }
+        // The plant's second thread runs (or spins) through the whole step; the time it was
+        // off its CPU is time the step thread waited for it.
+        let worker_off = worker_cpu.map(|w| wall.saturating_sub(w));
+        if cpu.is_some_and(|t| t <= period_ns) {
+            c.preempted_overruns += 1;
+            OverrunClass::Preempted
+        } else if worker_off.is_some_and(|off| off >= tick.end - next) {
+            c.preempted_overruns += 1;
+            c.worker_preempted_overruns += 1;
+            OverrunClass::WorkerPreempted
+        } else if speed.is_some_and(|v| v < SLOWED_SPEED && wall as f64 * v <= period_ns as f64) {
+            c.slowed_overruns += 1;
+            OverrunClass::Slowed
+        } else {
+            c.compute_overruns += 1;
+            OverrunClass::Compute
+        }
+    }
+
+    /// After an overrun that ended at `end`: runs the missed ticks back to back (`catch_up`,
+    /// up to `max_burst`) or skips them. Returns the tick to schedule next.
+    fn skip_or_catch_up(&mut self, end: u64, next: u64) -> u64 {
+        let s = self.s;
+        let behind = (end - next).div_ceil(s.period_ns);
+        let catch_up =
+            s.overrun.policy == MissedTickPolicy::CatchUp && self.burst < s.overrun.max_burst;
+        if catch_up {
+            self.burst += 1;
+            self.c.caught_up_ticks += 1;
+            next
+        } else {
+            self.burst = 0;
+            self.c.skipped_ticks += behind;
+            next + behind * s.period_ns
+        }
+    }
+
+    /// Ends the run after too many overruns in a row or in all (0 = no limit).
+    fn check_overrun_limits(&mut self) {
+        let o = &self.s.overrun;
+        if (o.stop_after_consecutive > 0 && self.consecutive >= o.stop_after_consecutive)
+            || (o.stop_after_total > 0 && self.c.overruns >= o.stop_after_total)
+        {
+            self.error = Some(ExecutiveError::TooManyOverruns {
+                consecutive: self.consecutive,
+                total: self.c.overruns,
+                limit_consecutive: o.stop_after_consecutive,
+                limit_total: o.stop_after_total,
+            });
+        }
+    }
+
+    /// Once per status interval: telemetry, the status line and the interval histograms.
+    fn report_status(&mut self, tick: &Tick) {
+        let s = self.s;
+        let (n, end) = (tick.n, tick.end);
+        if end.saturating_sub(self.last_status) < s.status_interval_ns {
+            return;
+        }
+        let wall = (end - self.t_start) as f64 * 1e-9;
+        let sim = n as f64 * s.dt_s;
+        let rtf = if wall > 0.0 { sim / wall } else { 0.0 };
+        let step_p = self.rec.percentiles(Metric::Step);
+        let tel = TelemetryMsg {
+            layout_version: LAYOUT_VERSION,
+            controllers_connected: self.table.connected_count(),
+            step: n,
+            sim_time_s: sim,
+            achieved_rtf: rtf,
+            overruns: self.c.overruns,
+            compute_overruns: self.c.compute_overruns,
+            late_start_overruns: self.c.late_start_overruns,
+            skipped_ticks: self.c.skipped_ticks,
+            inputs_rejected: self.table.rejected_total,
+            step_us: step_p.into(),
+            lateness_us: self.rec.percentiles(Metric::Lateness).into(),
+            round_trip_us: self.rec.percentiles(Metric::RoundTrip).into(),
+            floor_lateness_us: s.floor_lateness_us.into(),
+        };
+        self.link.publish_telemetry(&tel);
+        if let Some(w) = self.writer.as_deref_mut() {
+            w.status(StatusLine {
+                sim_time_s: sim,
+                achieved_rtf: rtf,
+                steps: n,
+                overruns: self.c.overruns,
+                compute_overruns: self.c.compute_overruns,
+                p99_step_us: step_p.p99,
+                controllers_connected: self.table.connected_count(),
+                inputs_rejected: self.table.rejected_total,
+            });
+            if let Some(hists) = self.interval_hists.as_mut() {
+                let t0 = (self.last_status - self.wall0) as f64 * 1e-9;
+                let d = (end - self.last_status) as f64 * 1e-9;
+                send_intervals(w, hists, t0, d);
+            }
+        }
+        self.last_status = end;
+    }
+
+    /// The final state: the last step again, flagged as shutting down (and with the failure).
+    fn publish_final(&mut self) {
+        if matches!(self.error, Some(ExecutiveError::Plant { .. })) {
+            self.final_flags |= flags::DIVERGED;
+        }
+        self.fill_state(
+            self.step,
+            self.scheduled,
+            self.final_flags | flags::SHUTTING_DOWN,
+        );
+        if self.step == 0 {
+            self.state.header.flags |= flags::INITIAL;
+        }
+        let _ = self.publish();
+    }
+
+    /// The run's report, after the final state.
+    fn into_report(mut self, takeovers_start: u64, loop_usage: ThreadUsage) -> RunReport {
+        let s = self.s;
+        let wall_end = self.clock.now_ns();
+        let wall_s = (wall_end - self.t_start) as f64 * 1e-9;
+        let sim_time_s = self.step as f64 * s.dt_s;
+        self.c.worker_takeovers = worker_takeovers(self.plant).saturating_sub(takeovers_start);
+        self.c.inputs_accepted = self.table.accepted_total;
+        self.c.inputs_rejected = self.table.rejected_total;
+        if let Some(w) = self.writer.as_deref() {
+            self.c.status_dropped = w.dropped();
+        }
+        let mut histograms = BTreeMap::new();
+        for m in Metric::ALL {
+            histograms.insert(m.key(), self.rec.percentiles(m));
+        }
+        let error = self.error;
+        if let Some(e) = &error {
+            self.stop_reason = match e {
+                ExecutiveError::LockstepTimeout { .. } | ExecutiveError::LockstepStart { .. } => {
+                    "lockstep timeout"
+                }
+                ExecutiveError::ControllerSilent { .. } => "controller silent",
+                ExecutiveError::TooManyOverruns { .. } => "too many overruns",
+                ExecutiveError::Plant { .. } => "plant step failed",
+                _ => "error",
+            };
+        }
+        RunReport {
+            mode: s.mode.as_str(),
+            dt_s: s.dt_s,
+            period_us: s.period_ns as f64 * 1e-3,
+            sim_time_s,
+            wall_s,
+            achieved_rtf: if wall_s > 0.0 {
+                sim_time_s / wall_s
+            } else {
+                0.0
+            },
+            counters: self.c,
+            overrun_log: self.overrun_log,
+            histograms,
+            controllers: self.table.report(),
+            stop_reason: match &error {
+                Some(e) => format!("{}: {e}", self.stop_reason),
+                None => self.stop_reason.to_string(),
+            },
+            loop_usage,
+            error,
+            recorders: self.rec,
+        }
+    }
+}
+
+/// Hands the full interval histograms to the report thread, in exchange for two spares (kept,
+/// and nothing sent, when it has none).
+fn send_intervals(w: &mut ReportWriter, hists: &mut IntervalHists, start_s: f64, duration_s: f64) {
+    let (hs, hl) = hists;
+    if let (Some(s1), Some(s2)) = (w.take_spare(), w.take_spare()) {
+        let full_s = std::mem::replace(hs, s1);
+        let full_l = std::mem::replace(hl, s2);
+        w.interval(Interval {
+            tag: "step",
+            start_s,
+            duration_s,
+            hist: full_s,
+        });
+        w.interval(Interval {
+            tag: "lateness",
+            start_s,
+            duration_s,
+            hist: full_l,
+        });
+    }
 }
 
 /// Runs the executive until the step count, the stop flag or an error. Only set-up failures
@@ -455,435 +1045,33 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
     link: &mut L,
     s: &RunSettings,
     stop: &AtomicBool,
-    mut writer: Option<&mut ReportWriter>,
+    writer: Option<&mut ReportWriter>,
 ) -> Result<RunReport, ExecutiveError> {
-    let desc = plant.description().clone();
-    let takeovers_start = plant.worker_takeovers().unwrap_or(0);
-    let rec = Recorders::new(s.histogram_highest_ns)?;
-    let mut interval_hists = if s.interval_log {
-        Some((
-            Box::new(fixed_histogram(s.histogram_highest_ns)?),
-            Box::new(fixed_histogram(s.histogram_highest_ns)?),
-        ))
-    } else {
-        None
-    };
-    let mut outputs = PlantOutputs {
-        surface_count: desc.surfaces.len().min(MAX_SURFACES),
-        node_count: desc.node_count.min(MAX_BEAM_NODES),
-        ..PlantOutputs::default()
-    };
-    // State 0 carries the plant's initial state (e.g. its trimmed equilibrium).
-    plant.initial_outputs(&mut outputs);
-    let mut state = StateMsg::default();
-    state.header.surface_count = outputs.surface_count as u32;
-    state.header.control_count = desc.controls.len().min(MAX_CONTROLS) as u32;
-    state.header.node_count = outputs.node_count as u32;
-    let mut lp = Loop {
-        plant,
-        clock,
-        link,
-        s,
-        rec,
-        table: ControllerTable::default(),
-        limits: Limits::from_description(&desc),
-        inputs: PlantInputs::default(),
-        outputs,
-        state,
-        ring: [(u64::MAX, 0); RING],
-        c: Counters::default(),
-        overrun_log: Vec::with_capacity(OVERRUN_LOG_CAPACITY),
-    };
-
-    let wall0 = clock.now_ns();
-    let mut error: Option<ExecutiveError> = None;
-    let mut stop_reason = "duration";
-
-    // The initial state, step 0.
-    lp.fill_state(0, wall0, flags::INITIAL);
-    lp.link.update_connections();
-    if let Err(e) = lp.publish() {
-        error = Some(ExecutiveError::Link { step: 0, error: e });
-    }
-    if error.is_none() && s.mode == ServeMode::Lockstep && s.lockstep_expected > 0 {
-        let expected = s.lockstep_expected;
-        match lp.wait_lockstep(stop, |t| t.registered_count() >= expected, 50_000_000) {
-            Ok(true) => {}
-            Ok(false) if stop_requested(stop) => stop_reason = "signal",
-            Ok(false) => {
-                lp.c.controller_timeouts += 1;
-                error = Some(ExecutiveError::LockstepStart {
-                    expected,
-                    registered: lp.table.registered_count(),
-                    timeout_s: s.lockstep_timeout_ns as f64 * 1e-9,
-                });
-            }
-            Err(e) => error = Some(ExecutiveError::Link { step: 0, error: e }),
-        }
-    }
-
-    let now = clock.now_ns();
-    let t_start = match s.tick_origin_ns {
-        Some(origin) if s.mode == ServeMode::Realtime && now > origin => {
-            origin + (now - origin).div_ceil(s.period_ns) * s.period_ns
-        }
-        Some(origin) if s.mode == ServeMode::Realtime => origin,
-        _ => now,
-    };
-    let mut scheduled = t_start + s.period_ns;
-    let set_busy = |b: bool| {
-        if let Some(f) = &s.busy {
-            f.store(b, Ordering::Relaxed);
-        }
-    };
-    set_busy(true);
+    let takeovers_start = worker_takeovers(plant);
+    let mut lp = Loop::new(plant, clock, link, s, writer)?;
+    lp.publish_initial(stop);
+    lp.start_grid();
+    lp.set_busy(true);
     let usage0 = ThreadUsage::now();
-    let mut step: u64 = 0;
-    let mut consecutive: u64 = 0;
-    let mut burst: u32 = 0;
-    let mut last_status = t_start;
-    let mut final_flags = 0u32;
-
-    while error.is_none() && stop_reason == "duration" {
-        if stop_requested(stop) {
-            stop_reason = "signal";
+    while lp.error.is_none() && lp.stop_reason == "duration" {
+        if !lp.another_step(stop) {
             break;
         }
-        if s.max_steps.is_some_and(|m| step >= m) {
+        let n = lp.step + 1;
+        let Some(wait) = lp.wait_for_tick(n, stop) else {
             break;
-        }
-        let n = step + 1;
-
-        // Wait for the tick (realtime) or for every answer (lockstep).
-        let mut wait = crate::timing::WaitTrace::default();
-        match s.mode {
-            ServeMode::Realtime => {
-                // The same wait as the timer floor (absolute sleep, then spin), so that the
-                // server's lateness compares with the floor; inputs are drained at the tick.
-                // Everything the step sends was sent before this wait: nothing but the wait
-                // sits between the previous step and the tick.
-                set_busy(false);
-                wait = clock.wait_traced(scheduled, s.spin_ns);
-                set_busy(true);
-            }
-            ServeMode::Lockstep => {
-                match lp.wait_lockstep(stop, |t| t.first_behind(n - 1).is_none(), 0) {
-                    Ok(true) => {}
-                    Ok(false) if stop_requested(stop) => {
-                        stop_reason = "signal";
-                        break;
-                    }
-                    Ok(false) => {
-                        lp.c.controller_timeouts += 1;
-                        let (id, last) = lp.table.first_behind(n - 1).unwrap_or((0, 0));
-                        final_flags |= flags::CONTROLLER_TIMEOUT;
-                        error = Some(ExecutiveError::LockstepTimeout {
-                            controller_id: id,
-                            last_answered: last,
-                            waited_for: n - 1,
-                            timeout_s: s.lockstep_timeout_ns as f64 * 1e-9,
-                        });
-                    }
-                    Err(e) => error = Some(ExecutiveError::Link { step: n, error: e }),
-                }
-            }
-            ServeMode::Fast => {}
-        }
-        if error.is_some() {
-            break;
-        }
-
-        // The tick began when the wait saw its deadline pass (the floor's start too,
-        // `WaitTrace::woke_ns`); in the other modes, now.
-        let start = wait.start_ns(&clock);
-        let cpu_start = clock.thread_cpu_ns();
-        let worker_cpu_start = lp.plant.worker_cpu_ns();
-        if s.mode != ServeMode::Realtime {
-            scheduled = start;
-        }
-        let late = start.saturating_sub(scheduled);
-        if s.mode == ServeMode::Realtime {
-            lp.rec.record(Metric::Lateness, late);
-            // Recorded after the start is read: a histogram write after a long sleep can miss
-            // the caches, and it would count as lateness before it.
-            lp.rec.record(Metric::SpinGap, wait.max_gap_ns);
-            if wait.overslept {
-                lp.c.overslept_ticks += 1;
-            }
-            lp.rec
-                .record_corrected(Metric::LatenessCorrected, late, s.period_ns);
-            if let Some((_, h)) = interval_hists.as_mut() {
-                record_ns(h, late);
-            }
-        }
-        if let Err(e) = lp.drain() {
-            error = Some(ExecutiveError::Link { step: n, error: e });
-            break;
-        }
-        if s.mode == ServeMode::Realtime {
-            if let Some((id, last)) = lp.table.update_silence(start, s.silent_after_ns) {
-                lp.c.silent_events += 1;
-                if s.silent_policy == SilentPolicy::Stop {
-                    error = Some(ExecutiveError::ControllerSilent {
-                        controller_id: id,
-                        last_answered: last,
-                    });
-                    break;
-                }
-            }
-        }
-        lp.table.merge(s.silent_policy, &mut lp.inputs);
-
-        let t_plant = clock.now_ns();
-        let stepped = lp.plant.step(&lp.inputs, &mut lp.outputs);
-        let t_plant_end = clock.now_ns();
-        step = n;
-        lp.c.steps = n;
-        let mut f = 0;
-        if let Err(e) = stepped {
-            f |= flags::DIVERGED | flags::SHUTTING_DOWN;
-            error = Some(ExecutiveError::Plant { step: n, error: e });
-        }
-        let overrun = s.mode == ServeMode::Realtime && t_plant_end > scheduled + s.period_ns;
-        if overrun {
-            f |= flags::OVERRUN;
-        }
-        lp.fill_state(n, scheduled, f);
-        let t_pub = match lp.publish() {
-            Ok(t) => t,
-            Err(e) => {
-                error = Some(ExecutiveError::Link { step: n, error: e });
-                clock.now_ns()
-            }
         };
-        let end = clock.now_ns();
-        let st = lp.outputs.stage_times;
-        lp.rec.record(Metric::Step, end - start);
-        lp.rec.record(Metric::AeroSolve, st.aero_solve_ns);
-        lp.rec.record(Metric::Wake, st.wake_ns);
-        lp.rec.record(Metric::Structure, st.structure_ns);
-        // State fill plus publish.
-        lp.rec.record(Metric::Publish, end - t_plant_end);
-        let _ = (t_plant, t_pub);
-        if let Some((h, _)) = interval_hists.as_mut() {
-            record_ns(h, end - start);
-        }
-        if error.is_some() {
+        let mut tick = lp.begin_tick(n, &wait);
+        if !lp.take_inputs(&tick) || !lp.step_and_publish(&mut tick) {
             break;
         }
-
-        // Overrun accounting and the next tick.
-        let mut next = scheduled + s.period_ns;
-        if s.mode == ServeMode::Realtime {
-            if end > next {
-                let in_grace = n <= s.overrun.startup_grace_steps;
-                let cpu = cpu_start.zip(clock.thread_cpu_ns()).map(|(a, b)| b - a);
-                let worker_cpu = worker_cpu_start
-                    .zip(lp.plant.worker_cpu_ns())
-                    .map(|(a, b)| b.saturating_sub(a));
-                // Only after an overrun: a step that kept its deadline pays nothing.
-                let speed = s.speed_gauge.as_ref().and_then(|g| g.speed());
-                let class;
-                if in_grace {
-                    lp.c.grace_overruns += 1;
-                    class = OverrunClass::Grace;
-                } else {
-                    lp.c.overruns += 1;
-                    consecutive += 1;
-                    lp.c.max_consecutive_overruns = lp.c.max_consecutive_overruns.max(consecutive);
-                    if end - start > s.period_ns {
-                        // The plant's second thread runs (or spins) through the whole step;
-                        // the time it was off its CPU is time the step thread waited for it.
-                        let worker_off = worker_cpu.map(|w| (end - start).saturating_sub(w));
-                        if cpu.is_some_and(|c| c <= s.period_ns) {
-                            lp.c.preempted_overruns += 1;
-                            class = OverrunClass::Preempted;
-                        } else if worker_off.is_some_and(|off| off >= end - next) {
-                            lp.c.preempted_overruns += 1;
-                            lp.c.worker_preempted_overruns += 1;
-                            class = OverrunClass::WorkerPreempted;
-                        } else if speed.is_some_and(|v| {
-                            v < SLOWED_SPEED && (end - start) as f64 * v <= s.period_ns as f64
-                        }) {
-                            lp.c.slowed_overruns += 1;
-                            class = OverrunClass::Slowed;
-                        } else {
-                            lp.c.compute_overruns += 1;
-                            class = OverrunClass::Compute;
-                        }
-                    } else {
-                        lp.c.late_start_overruns += 1;
-                        class = OverrunClass::LateStart;
-                    }
-                }
-                if lp.overrun_log.len() < lp.overrun_log.capacity() {
-                    lp.overrun_log.push(OverrunRecord {
-                        step: n,
-                        class,
-                        late_ns: late,
-                        over_ns: end - next,
-                        wall_ns: end - start,
-                        cpu_ns: cpu.unwrap_or(0),
-                        worker_cpu_ns: worker_cpu.unwrap_or(0),
-                        aero_solve_ns: st.aero_solve_ns,
-                        wake_ns: st.wake_ns,
-                        structure_ns: st.structure_ns,
-                        cpu_speed: speed.unwrap_or(0.0),
-                    });
-                }
-                let behind = (end - next).div_ceil(s.period_ns);
-                let catch_up =
-                    s.overrun.policy == MissedTickPolicy::CatchUp && burst < s.overrun.max_burst;
-                if catch_up {
-                    burst += 1;
-                    lp.c.caught_up_ticks += 1;
-                } else {
-                    burst = 0;
-                    next += behind * s.period_ns;
-                    lp.c.skipped_ticks += behind;
-                }
-                let o = &s.overrun;
-                if !in_grace
-                    && ((o.stop_after_consecutive > 0 && consecutive >= o.stop_after_consecutive)
-                        || (o.stop_after_total > 0 && lp.c.overruns >= o.stop_after_total))
-                {
-                    error = Some(ExecutiveError::TooManyOverruns {
-                        consecutive,
-                        total: lp.c.overruns,
-                        limit_consecutive: o.stop_after_consecutive,
-                        limit_total: o.stop_after_total,
-                    });
-                }
-            } else {
-                consecutive = 0;
-                burst = 0;
-            }
-        }
-        scheduled = next;
-
-        // Once per status interval: status line, telemetry, interval histograms.
-        if end.saturating_sub(last_status) >= s.status_interval_ns {
-            let wall = (end - t_start) as f64 * 1e-9;
-            let sim = n as f64 * s.dt_s;
-            let rtf = if wall > 0.0 { sim / wall } else { 0.0 };
-            let step_p = lp.rec.percentiles(Metric::Step);
-            let tel = TelemetryMsg {
-                layout_version: LAYOUT_VERSION,
-                controllers_connected: lp.table.connected_count(),
-                step: n,
-                sim_time_s: sim,
-                achieved_rtf: rtf,
-                overruns: lp.c.overruns,
-                compute_overruns: lp.c.compute_overruns,
-                late_start_overruns: lp.c.late_start_overruns,
-                skipped_ticks: lp.c.skipped_ticks,
-                inputs_rejected: lp.table.rejected_total,
-                step_us: step_p.into(),
-                lateness_us: lp.rec.percentiles(Metric::Lateness).into(),
-                round_trip_us: lp.rec.percentiles(Metric::RoundTrip).into(),
-                floor_lateness_us: s.floor_lateness_us.into(),
-            };
-            lp.link.publish_telemetry(&tel);
-            if let Some(w) = writer.as_deref_mut() {
-                w.status(StatusLine {
-                    sim_time_s: sim,
-                    achieved_rtf: rtf,
-                    steps: n,
-                    overruns: lp.c.overruns,
-                    compute_overruns: lp.c.compute_overruns,
-                    p99_step_us: step_p.p99,
-                    controllers_connected: lp.table.connected_count(),
-                    inputs_rejected: lp.table.rejected_total,
-                });
-                if let Some((hs, hl)) = interval_hists.as_mut() {
-                    if let (Some(s1), Some(s2)) = (w.take_spare(), w.take_spare()) {
-                        let t0 = (last_status - wall0) as f64 * 1e-9;
-                        let d = (end - last_status) as f64 * 1e-9;
-                        let full_s = std::mem::replace(hs, s1);
-                        let full_l = std::mem::replace(hl, s2);
-                        w.interval(Interval {
-                            tag: "step",
-                            start_s: t0,
-                            duration_s: d,
-                            hist: full_s,
-                        });
-                        w.interval(Interval {
-                            tag: "lateness",
-                            start_s: t0,
-                            duration_s: d,
-                            hist: full_l,
-                        });
-                    }
-                }
-            }
-            last_status = end;
-        }
+        lp.schedule_next(&tick);
+        lp.report_status(&tick);
     }
-
-    set_busy(false);
+    lp.set_busy(false);
     let loop_usage = ThreadUsage::now().since(&usage0);
-    // The final state: the last step again, flagged as shutting down (and with the failure).
-    if matches!(error, Some(ExecutiveError::Plant { .. })) {
-        final_flags |= flags::DIVERGED;
-    }
-    let sched = scheduled;
-    lp.fill_state(step, sched, final_flags | flags::SHUTTING_DOWN);
-    if step == 0 {
-        lp.state.header.flags |= flags::INITIAL;
-    }
-    let _ = lp.publish();
-
-    let wall_end = clock.now_ns();
-    let wall_s = (wall_end - t_start) as f64 * 1e-9;
-    let sim_time_s = step as f64 * s.dt_s;
-    lp.c.worker_takeovers = lp
-        .plant
-        .worker_takeovers()
-        .unwrap_or(0)
-        .saturating_sub(takeovers_start);
-    lp.c.inputs_accepted = lp.table.accepted_total;
-    lp.c.inputs_rejected = lp.table.rejected_total;
-    if let Some(w) = writer.as_deref() {
-        lp.c.status_dropped = w.dropped();
-    }
-    let mut histograms = BTreeMap::new();
-    for m in Metric::ALL {
-        histograms.insert(m.key(), lp.rec.percentiles(m));
-    }
-    if let Some(e) = &error {
-        stop_reason = match e {
-            ExecutiveError::LockstepTimeout { .. } | ExecutiveError::LockstepStart { .. } => {
-                "lockstep timeout"
-            }
-            ExecutiveError::ControllerSilent { .. } => "controller silent",
-            ExecutiveError::TooManyOverruns { .. } => "too many overruns",
-            ExecutiveError::Plant { .. } => "plant step failed",
-            _ => "error",
-        };
-    }
-    Ok(RunReport {
-        mode: s.mode.as_str(),
-        dt_s: s.dt_s,
-        period_us: s.period_ns as f64 * 1e-3,
-        sim_time_s,
-        wall_s,
-        achieved_rtf: if wall_s > 0.0 {
-            sim_time_s / wall_s
-        } else {
-            0.0
-        },
-        counters: lp.c,
-        overrun_log: core::mem::take(&mut lp.overrun_log),
-        histograms,
-        controllers: lp.table.report(),
-        stop_reason: match &error {
-            Some(e) => format!("{stop_reason}: {e}"),
-            None => stop_reason.to_string(),
-        },
-        loop_usage,
-        error,
-        recorders: lp.rec,
-    })
+    lp.publish_final();
+    Ok(lp.into_report(takeovers_start, loop_usage))
 }
 
 fn stop_requested(stop: &AtomicBool) -> bool {
