@@ -617,7 +617,7 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
             self.stop_reason = "signal";
             return false;
         }
-        !self.s.max_steps.is_some_and(|m| self.step >= m)
+        self.s.max_steps.is_none_or(|m| self.step < m)
     }
 
     /// Waits for the tick of step `n` (realtime) or for every answer to step `n - 1`
