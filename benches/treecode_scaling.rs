@@ -11,9 +11,11 @@
 //! over all treecode sizes; for N log N over 1e3–1e5 that slope is about 1.1 (d ln(N ln N) /
 //! d ln N = 1 + 1/ln N), for N² it would be 2.
 
-use aeroplant::aero::simd::{add_velocities, VelocitySlicesMut};
+use aeroplant::aero::share::End;
+use aeroplant::aero::simd::{add_velocities, PointSlices, VelocitySlicesMut};
 use aeroplant::aero::treecode::{
-    SyntheticWake, Treecode, TreecodeStats, DEFAULT_F32_THETA, DEFAULT_LEAF_SIZE, DEFAULT_THETA,
+    SyntheticWake, Treecode, TreecodeError, TreecodeStats, DEFAULT_F32_THETA, DEFAULT_LEAF_SIZE,
+    DEFAULT_THETA,
 };
 use std::time::Instant;
 
@@ -90,11 +92,39 @@ fn tree_time_stats(
     let mut stats = TreecodeStats::default();
     let t = best_of(reps, || {
         tc.build(&segs.as_slices()).expect("build");
-        stats = tc
-            .velocities_threaded(&wake.corners(), theta, CORE_M, &mut out.view(), threads)
+        stats = velocities_threaded(tc, &wake.corners(), theta, CORE_M, &mut out.view(), threads)
             .expect("velocities");
     });
     (t, stats)
+}
+
+/// [`Treecode::velocities`] on `n_threads` threads: the calling thread and `n_threads − 1`
+/// scoped threads claim the chunks of [`Treecode::evaluate_shared`] (the treecode starts no
+/// threads of its own). Spawning allocates, so the plant's step keeps persistent workers.
+fn velocities_threaded(
+    tc: &mut Treecode,
+    targets: &PointSlices<'_>,
+    theta: f64,
+    core_radius_m: f64,
+    out: &mut VelocitySlicesMut<'_>,
+    n_threads: usize,
+) -> Result<TreecodeStats, TreecodeError> {
+    tc.prepare_targets(targets, out.len())?;
+    let helpers = n_threads.max(1) - 1;
+    let mut share = |job: &(dyn Fn(End) + Sync)| {
+        if helpers == 0 {
+            return job(End::Front);
+        }
+        std::thread::scope(|scope| {
+            for _ in 0..helpers {
+                scope.spawn(|| job(End::Back));
+            }
+            job(End::Front);
+        });
+    };
+    let stats = tc.evaluate_shared(theta, core_radius_m, &mut share)?;
+    tc.finish(out);
+    Ok(stats)
 }
 
 /// Least-squares slope of y against x.

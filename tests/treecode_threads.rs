@@ -3,8 +3,10 @@
 //! bit-for-bit the same for 1, 2, 3 and 5 threads and through the caller-threaded API.
 
 use aeroplant::aero::share::End;
-use aeroplant::aero::simd::VelocitySlicesMut;
-use aeroplant::aero::treecode::{SyntheticWake, Treecode, DEFAULT_LEAF_SIZE, DEFAULT_THETA};
+use aeroplant::aero::simd::{PointSlices, VelocitySlicesMut};
+use aeroplant::aero::treecode::{
+    SyntheticWake, Treecode, TreecodeError, TreecodeStats, DEFAULT_LEAF_SIZE, DEFAULT_THETA,
+};
 
 fn run(tc: &mut Treecode, wake: &SyntheticWake, threads: usize) -> [Vec<f64>; 3] {
     let n = wake.x.len();
@@ -14,9 +16,38 @@ fn run(tc: &mut Treecode, wake: &SyntheticWake, threads: usize) -> [Vec<f64>; 3]
         v: &mut v,
         w: &mut w,
     };
-    tc.velocities_threaded(&wake.corners(), DEFAULT_THETA, 0.025, &mut out, threads)
+    velocities_threaded(tc, &wake.corners(), DEFAULT_THETA, 0.025, &mut out, threads)
         .expect("velocities");
     [u, v, w]
+}
+
+/// [`Treecode::velocities`] on `n_threads` threads: the calling thread and `n_threads − 1`
+/// scoped threads claim the chunks of [`Treecode::evaluate_shared`] (the treecode starts no
+/// threads of its own).
+fn velocities_threaded(
+    tc: &mut Treecode,
+    targets: &PointSlices<'_>,
+    theta: f64,
+    core_radius_m: f64,
+    out: &mut VelocitySlicesMut<'_>,
+    n_threads: usize,
+) -> Result<TreecodeStats, TreecodeError> {
+    tc.prepare_targets(targets, out.len())?;
+    let helpers = n_threads.max(1) - 1;
+    let mut share = |job: &(dyn Fn(End) + Sync)| {
+        if helpers == 0 {
+            return job(End::Front);
+        }
+        std::thread::scope(|scope| {
+            for _ in 0..helpers {
+                scope.spawn(|| job(End::Back));
+            }
+            job(End::Front);
+        });
+    };
+    let stats = tc.evaluate_shared(theta, core_radius_m, &mut share)?;
+    tc.finish(out);
+    Ok(stats)
 }
 
 /// The evaluated velocities of `n` targets ([`Treecode::finish`]) as bits.
