@@ -165,7 +165,7 @@ impl SourceTree {
             let (l, r) = (self.nodes[0].left as usize, self.nodes[0].right as usize);
             self.cells[0] = parent_cell(&self.cells[l], &self.cells[r]);
             self.core_ratio[0] = self.core_ratio[l].max(self.core_ratio[r]);
-            self.cells32[0] = self.cells[0].mom.to_f32();
+            self.cells32[0] = self.cells[0].mom.rounded();
         }
     }
 
@@ -432,7 +432,7 @@ fn fill_half_impl(input: &Source<'_>, h: Half<'_>) {
             cells[i] = parent_cell(&cells[l], &cells[r]);
             ratio[i] = ratio[l].max(ratio[r]);
         }
-        cells32[i] = cells[i].mom.to_f32();
+        cells32[i] = cells[i].mom.rounded();
     }
 }
 

@@ -298,18 +298,13 @@ mod tests {
             add_velocities_scalar(&buf.as_slices(), &tgt, 0.0, &mut out);
             let exact = [u[0], v[0], w[0]];
             let (mut fu, mut fv, mut fw) = ([0.0], [0.0], [0.0]);
-            let mut fout = VelocitySlicesMut {
-                u: &mut fu,
-                v: &mut fv,
-                w: &mut fw,
-            };
             far_field(
                 pulp::Scalar::new(),
                 &cell.mom,
                 cell.centre,
                 [&[p[0]], &[p[1]], &[p[2]]],
                 0..1,
-                [&mut *fout.u, &mut *fout.v, &mut *fout.w],
+                [&mut fu, &mut fv, &mut fw],
             );
             let far = [
                 fu[0] * INV_FOUR_PI,

@@ -24,7 +24,7 @@ pub(super) type CellF32 = Moments<f32>;
 
 impl Moments<f64> {
     /// The moments rounded to f32.
-    pub(super) fn to_f32(&self) -> CellF32 {
+    pub(super) fn rounded(&self) -> CellF32 {
         let v3 = |a: [f64; 3]| a.map(|x| x as f32);
         let v6 = |a: [f64; 6]| a.map(|x| x as f32);
         Moments {

@@ -180,7 +180,7 @@ pub fn append_ring_lattice(
 
 /// Packs a structured lattice of vortex rings (layout as [`pack_ring_lattice`]) as four segments
 /// per ring, in ring order `(i, j)` row-major, each carrying the ring's own circulation: the
-/// input of [`Treecode::build_grouped`] with `group_len = 4`. Shared edges appear twice (once
+/// input of [`super::Treecode::build_grouped`] with `group_len = 4`. Shared edges appear twice (once
 /// per ring), which doubles the near-field work against [`pack_ring_lattice`] but keeps every
 /// tree cell closed (zero monopole). Clears `out` first; fails rather than reallocate.
 pub fn pack_rings(
