@@ -219,10 +219,7 @@ fn arc_line(
     let angle = arc.angle_deg.to_radians();
     Some(
         (0..=elements)
-            .map(|k| {
-                centre
-                    + exp_crv(&(n * (angle * k as f64 / elements as f64))) * radius_vec
-            })
+            .map(|k| centre + exp_crv(&(n * (angle * k as f64 / elements as f64))) * radius_vec)
             .collect(),
     )
 }
