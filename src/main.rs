@@ -29,13 +29,13 @@ enum Command {
     Simulate(aeroplant::cli::coupled::SimulateArgs),
     /// Steady vortex-lattice solution of the rigid configuration (lift, induced drag, moment).
     Aero(aeroplant::cli::aero::AeroArgs),
-    /// The longest wake whose p99.9 step time stays under a fraction of dt on this machine.
+    /// The longest wake whose p99.9 step time stays under a fraction of dt where it runs.
     Calibrate(aeroplant::cli::calibrate::CalibrateArgs),
     /// Serve the plant over iceoryx2 at a fixed step (realtime, lockstep or fast).
     Serve(server::ServeArgs),
     /// Every state and input variable (name, unit, type, offset, causality, limits) and the services.
     Describe(server::DescribeArgs),
-    /// Measure this machine's wake-up lateness with empty ticks.
+    /// Measure the wake-up lateness of the machine it runs on, with empty ticks.
     TimerFloor(server::TimerFloorArgs),
     /// Run the server and the gust-damper controller as two processes; print both reports.
     Demo(server::DemoArgs),

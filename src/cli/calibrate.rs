@@ -6,7 +6,7 @@
 //! The wake extent is what sets the cost of a UVLM step (every wake segment acts on every
 //! collocation point, and with a free wake on every wake point); the opening parameter θ is kept
 //! at the configured value, because larger θ trades the treecode's tested accuracy (0.1% of the
-//! largest velocity at the default, `src/aero/treecode.rs`) for speed, which a calibration
+//! largest velocity at the default, `src/aero/treecode/`) for speed, which a calibration
 //! should not do behind the user's back. Near and far (coarse) rows shrink by the same factor,
 //! so the near wake keeps its share of the length. It measures the machine it runs on, as loaded
 //! at the time: a shared or loaded machine calibrates shorter, which is the point.

@@ -137,17 +137,17 @@ pub struct RawAero {
     /// instead of the direct sum. Default: true for free wakes, false for frozen ones.
     pub treecode: Option<bool>,
     /// Opening parameter θ of the treecode, in (0, 1] (default
-    /// [`crate::aero::treecode::DEFAULT_THETA`] = 0.25, the accuracy-tested value).
+    /// [`DEFAULT_TREECODE_THETA`] = 0.25, the accuracy-tested value).
     pub treecode_theta: Option<f64>,
     /// Per-cell error tolerance of the treecode's error-controlled acceptance, relative to the
     /// largest velocity of the previous evaluation, >= 0 (0 = off: `b < θ d` alone; default
-    /// [`crate::aero::treecode::DEFAULT_TOLERANCE`]).
+    /// [`DEFAULT_TREECODE_TOLERANCE`]).
     pub treecode_tolerance: Option<f64>,
     /// Widest opening the error-controlled acceptance may use, in [θ, 0.9] (default
-    /// [`crate::aero::treecode::DEFAULT_THETA_MAX`]).
+    /// [`DEFAULT_TREECODE_THETA_MAX`]).
     pub treecode_theta_max: Option<f64>,
     /// Segments (and targets) per treecode leaf, >= 1 (default
-    /// [`crate::aero::treecode::DEFAULT_LEAF_SIZE`] = 32).
+    /// [`DEFAULT_TREECODE_LEAF_SIZE`] = 32).
     pub treecode_leaf_size: Option<usize>,
     /// Fewest field segments (bound + wake) for which the treecode is used; below it the direct
     /// sum, exact and cheap at that size (default [`DEFAULT_TREECODE_MIN_SEGMENTS`]).
@@ -233,6 +233,24 @@ pub struct AeroConfig {
     /// Reuse LU factors across geometry changes (iterative refinement).
     pub reuse_factors: bool,
 }
+
+/// Default leaf size (segments or targets per leaf): the balance between the walk (more, smaller
+/// leaves visit more cells) and the direct sums (larger leaves sum more pairs directly), chosen
+/// among 16 to 96 at equal accuracy on the wake sheet at the default θ.
+pub const DEFAULT_TREECODE_LEAF_SIZE: usize = 32;
+
+/// Default opening parameter θ: keeps the wake-sheet velocity error below 0.1 % of the largest
+/// velocity with a margin (`tests/treecode_accuracy.rs` asserts it and prints the errors against
+/// θ; [`crate::aero::treecode`] module docs, "Accuracy and defaults").
+pub const DEFAULT_TREECODE_THETA: f64 = 0.25;
+
+/// Default per-cell tolerance of the treecode's error-controlled acceptance
+/// ([`crate::aero::treecode::Treecode::set_error_tolerance`]).
+pub const DEFAULT_TREECODE_TOLERANCE: f64 = 5e-4;
+
+/// Default widest opening of the treecode's error-controlled acceptance
+/// ([`crate::aero::treecode::Treecode::set_error_tolerance`]).
+pub const DEFAULT_TREECODE_THETA_MAX: f64 = 0.6;
 
 /// Default of `wake_rows`.
 pub const DEFAULT_WAKE_ROWS: usize = 40;
@@ -577,18 +595,14 @@ struct TreecodeKeys {
 /// `treecode_theta`, `treecode_tolerance`, `treecode_theta_max`, `treecode_leaf_size` and
 /// `treecode_topology_steps`.
 fn validate_treecode(raw: &RawAero, path: &str, v: &mut Violations) -> TreecodeKeys {
-    let treecode_theta = raw
-        .treecode_theta
-        .unwrap_or(crate::aero::treecode::DEFAULT_THETA);
+    let treecode_theta = raw.treecode_theta.unwrap_or(DEFAULT_TREECODE_THETA);
     if !(treecode_theta > 0.0 && treecode_theta <= 1.0) {
         v.push(
             format!("{path}.treecode_theta"),
             format!("must be an opening parameter in (0, 1] (got {treecode_theta})"),
         );
     }
-    let treecode_tolerance = raw
-        .treecode_tolerance
-        .unwrap_or(crate::aero::treecode::DEFAULT_TOLERANCE);
+    let treecode_tolerance = raw.treecode_tolerance.unwrap_or(DEFAULT_TREECODE_TOLERANCE);
     if !(treecode_tolerance.is_finite()
         && (0.0..=MAX_TREECODE_TOLERANCE).contains(&treecode_tolerance))
     {
@@ -601,7 +615,7 @@ fn validate_treecode(raw: &RawAero, path: &str, v: &mut Violations) -> TreecodeK
     }
     let treecode_theta_max = raw
         .treecode_theta_max
-        .unwrap_or(crate::aero::treecode::DEFAULT_THETA_MAX.max(treecode_theta));
+        .unwrap_or(DEFAULT_TREECODE_THETA_MAX.max(treecode_theta));
     if !(treecode_theta_max >= treecode_theta && treecode_theta_max <= 0.9) {
         v.push(
             format!("{path}.treecode_theta_max"),
@@ -610,9 +624,7 @@ fn validate_treecode(raw: &RawAero, path: &str, v: &mut Violations) -> TreecodeK
             ),
         );
     }
-    let treecode_leaf_size = raw
-        .treecode_leaf_size
-        .unwrap_or(crate::aero::treecode::DEFAULT_LEAF_SIZE);
+    let treecode_leaf_size = raw.treecode_leaf_size.unwrap_or(DEFAULT_TREECODE_LEAF_SIZE);
     v.count_in(
         &format!("{path}.treecode_leaf_size"),
         treecode_leaf_size,
@@ -701,14 +713,8 @@ mod tests {
         assert_eq!(ok.treecode_theta, 0.25);
         assert_eq!(ok.treecode_leaf_size, 32);
         assert_eq!(ok.treecode_min_segments, DEFAULT_TREECODE_MIN_SEGMENTS);
-        assert_eq!(
-            ok.treecode_tolerance,
-            crate::aero::treecode::DEFAULT_TOLERANCE
-        );
-        assert_eq!(
-            ok.treecode_theta_max,
-            crate::aero::treecode::DEFAULT_THETA_MAX
-        );
+        assert_eq!(ok.treecode_tolerance, DEFAULT_TREECODE_TOLERANCE);
+        assert_eq!(ok.treecode_theta_max, DEFAULT_TREECODE_THETA_MAX);
         assert_eq!(ok.threads, 1);
         let err = parse(&format!(
             "threads = 3\ntreecode_theta = 0.0\ntreecode_leaf_size = 0\n\

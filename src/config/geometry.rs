@@ -1,15 +1,49 @@
-//! Reference-line geometry of members (straight segments, circular arc, list of points) and the
-//! section mass matrix built from convenience properties.
+//! Reference-line geometry of members (straight segments, circular arc, list of points): their
+//! TOML form and their discretisation; and the section mass matrix built from convenience
+//! properties.
 //!
 //! Both are part of validation: the node positions of a member are what the zero-length, join and
 //! connectivity checks look at, and the section mass matrix is what the positive-definiteness
 //! check looks at. The beam model (`crate::structure`) is built from their results and uses
 //! [`section_mass_matrix`] for its nodal rigid bodies, so the formula is written once, here.
 
-use super::structure::{RawArc, RawMember};
 use super::Violations;
 use crate::rotation::{exp_crv, skew};
 use nalgebra::{Matrix3, Matrix6, Vector3};
+use serde::Deserialize;
+
+/// `[[structure.members]]`.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawMember {
+    pub name: String,
+    /// Name of the member's section.
+    pub section: String,
+    /// Name of the node at the member's start (shared names join members).
+    pub start_node: String,
+    /// Name of the node at the member's end.
+    pub end_node: String,
+    /// Number of elements (required with `straight_m` and `arc`; with `points_m` it is implied).
+    pub elements: Option<usize>,
+    /// Vector (a components) whose part normal to the reference line is the section's local y.
+    pub section_y_axis: [f64; 3],
+    /// Reference line as straight segments through these vertices (a components), m.
+    pub straight_m: Option<Vec<[f64; 3]>>,
+    /// Reference line as a circular arc.
+    pub arc: Option<RawArc>,
+    /// Reference line given node by node (a components), m.
+    pub points_m: Option<Vec<[f64; 3]>>,
+}
+
+/// A circular arc: `start_m` swept by `angle_deg` about `axis` through `centre_m` (right-hand rule).
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawArc {
+    pub start_m: [f64; 3],
+    pub centre_m: [f64; 3],
+    pub axis: [f64; 3],
+    pub angle_deg: f64,
+}
 
 /// Section mass matrix per unit length about the reference line, Eq. (2) of the paper:
 /// `[[m I, −m ξ̃], [m ξ̃, J_ref]]`, with `ξ` the mass-axis offset and `J_ref` the inertia about the

@@ -7,6 +7,7 @@
 //! by an earlier member reused (that is how members are joined).
 
 use super::geometry;
+pub use super::geometry::{RawArc, RawMember};
 use super::Violations;
 use nalgebra::{Matrix3, Matrix6, Vector3};
 use serde::Deserialize;
@@ -63,39 +64,6 @@ pub struct RawSection {
     pub inertia_edge_kg_m: Option<f64>,
     /// Offset (y, z) of the mass axis from the reference line in section axes, m.
     pub mass_axis_offset_m: Option<[f64; 2]>,
-}
-
-/// `[[structure.members]]`.
-#[derive(Debug, Clone, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct RawMember {
-    pub name: String,
-    /// Name of the member's section.
-    pub section: String,
-    /// Name of the node at the member's start (shared names join members).
-    pub start_node: String,
-    /// Name of the node at the member's end.
-    pub end_node: String,
-    /// Number of elements (required with `straight_m` and `arc`; with `points_m` it is implied).
-    pub elements: Option<usize>,
-    /// Vector (a components) whose part normal to the reference line is the section's local y.
-    pub section_y_axis: [f64; 3],
-    /// Reference line as straight segments through these vertices (a components), m.
-    pub straight_m: Option<Vec<[f64; 3]>>,
-    /// Reference line as a circular arc.
-    pub arc: Option<RawArc>,
-    /// Reference line given node by node (a components), m.
-    pub points_m: Option<Vec<[f64; 3]>>,
-}
-
-/// A circular arc: `start_m` swept by `angle_deg` about `axis` through `centre_m` (right-hand rule).
-#[derive(Debug, Clone, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct RawArc {
-    pub start_m: [f64; 3],
-    pub centre_m: [f64; 3],
-    pub axis: [f64; 3],
-    pub angle_deg: f64,
 }
 
 /// `[[structure.lumped_masses]]`.

@@ -735,9 +735,8 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
     fn step_and_publish(&mut self, tick: &mut Tick) -> bool {
         let s = self.s;
         let n = tick.n;
-        // The clock is read around the step; the step's own time is recorded from the tick's
-        // start, and its end starts the publish time.
-        let _t_plant = self.clock.now_ns();
+        // The step's own time is recorded from the tick's start; its end starts the publish
+        // time.
         let par = match self.team.as_deref_mut() {
             Some(t) => Par::team(t),
             None => Par::seq(),

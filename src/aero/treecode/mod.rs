@@ -137,6 +137,12 @@ mod synthetic;
 mod targets;
 
 use crate::aero::simd::VelocitySlicesMut;
+/// The treecode's numerical defaults, documented with the `[aero]` keys that set them.
+pub use crate::config::aero::{
+    DEFAULT_TREECODE_LEAF_SIZE as DEFAULT_LEAF_SIZE, DEFAULT_TREECODE_THETA as DEFAULT_THETA,
+    DEFAULT_TREECODE_THETA_MAX as DEFAULT_THETA_MAX,
+    DEFAULT_TREECODE_TOLERANCE as DEFAULT_TOLERANCE,
+};
 use build::SourceTree;
 use evaluate::ErrorControl;
 pub use packing::{
@@ -147,16 +153,6 @@ pub use shared::{Share, SHARED_CHUNKS};
 pub use synthetic::SyntheticWake;
 use targets::TargetTree;
 
-/// Default leaf size (segments or targets per leaf): the balance between the walk (more, smaller
-/// leaves visit more cells) and the direct sums (larger leaves sum more pairs directly), chosen
-/// among 16 to 96 at equal accuracy on the wake sheet at the default θ.
-pub const DEFAULT_LEAF_SIZE: usize = 32;
-
-/// Default opening parameter θ: keeps the wake-sheet velocity error below 0.1 % of the largest
-/// velocity with a margin (`tests/treecode_accuracy.rs` asserts it and prints the errors against
-/// θ; module docs, "Accuracy and defaults").
-pub const DEFAULT_THETA: f64 = 0.25;
-
 /// Default opening parameter of the mixed-precision near field: a source leaf that fails the
 /// θ test but has `b < θ_f32 d` is summed directly in f32 with f64 accumulation
 /// ([`crate::aero::simd::add_velocities_f32`]). At `θ_f32 = 0.5` every target is at least `b`
@@ -166,12 +162,6 @@ pub const DEFAULT_THETA: f64 = 0.25;
 /// longer bounded, so the default stays at the provable 0.5; well-cored leaves go to f32
 /// whatever `θ_f32` by the core rule of [`F32_CORE_RATIO_MAX`], as long as `θ_f32` is positive.
 pub const DEFAULT_F32_THETA: f64 = 0.5;
-
-/// Default per-cell tolerance of the error-controlled acceptance ([`Treecode::set_error_tolerance`]).
-pub const DEFAULT_TOLERANCE: f64 = 5e-4;
-
-/// Default widest opening of the error-controlled acceptance ([`Treecode::set_error_tolerance`]).
-pub const DEFAULT_THETA_MAX: f64 = 0.6;
 
 /// Largest `(l / rc)²` (segment length over its offset-core radius, squared) of every segment of
 /// a source leaf for the leaf to be summed in f32 at any distance, adjacent and overlapping leaves
