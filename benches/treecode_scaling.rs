@@ -11,12 +11,11 @@
 //! over all treecode sizes; for N log N over 1e3–1e5 that slope is about 1.1 (d ln(N ln N) /
 //! d ln N = 1 + 1/ln N), for N² it would be 2.
 
-use aeroplant::aero::simd::{add_velocities, PointSlices, VelocitySlicesMut};
+use aeroplant::aero::simd::{add_velocities, VelocitySlicesMut};
 use aeroplant::aero::treecode::{
-    SyntheticWake, Treecode, TreecodeError, TreecodeStats, DEFAULT_F32_THETA, DEFAULT_LEAF_SIZE,
-    DEFAULT_THETA,
+    SyntheticWake, Treecode, TreecodeStats, DEFAULT_F32_THETA, DEFAULT_LEAF_SIZE, DEFAULT_THETA,
 };
-use aeroplant::parallel::{End, Par, Scoped};
+use aeroplant::parallel::{Par, Scoped};
 use std::time::Instant;
 
 const CORE_M: f64 = 0.025;
@@ -92,30 +91,17 @@ fn tree_time_stats(
     let mut stats = TreecodeStats::default();
     let t = best_of(reps, || {
         tc.build(&segs.as_slices()).expect("build");
-        stats = velocities_threaded(tc, &wake.corners(), theta, CORE_M, &mut out.view(), threads)
+        stats = tc
+            .velocities_par(
+                &wake.corners(),
+                theta,
+                CORE_M,
+                &mut out.view(),
+                Par::team(&mut Scoped::new(threads)),
+            )
             .expect("velocities");
     });
     (t, stats)
-}
-
-/// [`Treecode::velocities`] on `n_threads` threads: the calling thread and `n_threads − 1`
-/// scoped threads claim the chunks of [`Treecode::evaluate_shared`] (the treecode starts no
-/// threads of its own). Spawning allocates, so the plant's step keeps persistent workers.
-fn velocities_threaded(
-    tc: &mut Treecode,
-    targets: &PointSlices<'_>,
-    theta: f64,
-    core_radius_m: f64,
-    out: &mut VelocitySlicesMut<'_>,
-    n_threads: usize,
-) -> Result<TreecodeStats, TreecodeError> {
-    tc.prepare_targets(targets, out.len())?;
-    let mut team = Scoped::new(n_threads);
-    let mut par = Par::team(&mut team);
-    let mut share = |job: &(dyn Fn(End) + Sync)| par.share(job);
-    let stats = tc.evaluate_shared(theta, core_radius_m, &mut share)?;
-    tc.finish(out);
-    Ok(stats)
 }
 
 /// Least-squares slope of y against x.

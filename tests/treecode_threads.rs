@@ -2,10 +2,8 @@
 //! target's sum is done by one thread in an order fixed by the trees, so the velocities must be
 //! bit-for-bit the same for 1, 2, 3 and 5 threads and through the caller-threaded API.
 
-use aeroplant::aero::simd::{PointSlices, VelocitySlicesMut};
-use aeroplant::aero::treecode::{
-    SyntheticWake, Treecode, TreecodeError, TreecodeStats, DEFAULT_LEAF_SIZE, DEFAULT_THETA,
-};
+use aeroplant::aero::simd::VelocitySlicesMut;
+use aeroplant::aero::treecode::{SyntheticWake, Treecode, DEFAULT_LEAF_SIZE, DEFAULT_THETA};
 use aeroplant::parallel::{End, Par, Scoped};
 
 fn run(tc: &mut Treecode, wake: &SyntheticWake, threads: usize) -> [Vec<f64>; 3] {
@@ -16,29 +14,15 @@ fn run(tc: &mut Treecode, wake: &SyntheticWake, threads: usize) -> [Vec<f64>; 3]
         v: &mut v,
         w: &mut w,
     };
-    velocities_threaded(tc, &wake.corners(), DEFAULT_THETA, 0.025, &mut out, threads)
-        .expect("velocities");
+    tc.velocities_par(
+        &wake.corners(),
+        DEFAULT_THETA,
+        0.025,
+        &mut out,
+        Par::team(&mut Scoped::new(threads)),
+    )
+    .expect("velocities");
     [u, v, w]
-}
-
-/// [`Treecode::velocities`] on `n_threads` threads: the calling thread and `n_threads − 1`
-/// scoped threads ([`Scoped`]) claim the chunks of [`Treecode::evaluate_shared`] (the treecode starts no
-/// threads of its own).
-fn velocities_threaded(
-    tc: &mut Treecode,
-    targets: &PointSlices<'_>,
-    theta: f64,
-    core_radius_m: f64,
-    out: &mut VelocitySlicesMut<'_>,
-    n_threads: usize,
-) -> Result<TreecodeStats, TreecodeError> {
-    tc.prepare_targets(targets, out.len())?;
-    let mut team = Scoped::new(n_threads);
-    let mut par = Par::team(&mut team);
-    let mut share = |job: &(dyn Fn(End) + Sync)| par.share(job);
-    let stats = tc.evaluate_shared(theta, core_radius_m, &mut share)?;
-    tc.finish(out);
-    Ok(stats)
 }
 
 /// The evaluated velocities of `n` targets ([`Treecode::finish`]) as bits.

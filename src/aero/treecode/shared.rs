@@ -5,7 +5,7 @@ use super::evaluate::{check_knobs, evaluate_range, Knobs};
 use super::targets::TargetTree;
 use super::{Treecode, TreecodeError, TreecodeStats};
 use crate::aero::simd::{PointSlices, VelocitySlicesMut};
-use crate::parallel::{Claims, End};
+use crate::parallel::{Claims, End, Par};
 
 /// Runs one closure on every thread the caller has, telling each the [`End`] of the work it
 /// claims from (the calling thread [`End::Front`]), and returns when each has finished with it;
@@ -31,9 +31,21 @@ impl Treecode {
         core_radius_m: f64,
         out: &mut VelocitySlicesMut<'_>,
     ) -> Result<TreecodeStats, TreecodeError> {
+        self.velocities_par(targets, theta, core_radius_m, out, Par::seq())
+    }
+
+    /// [`Treecode::velocities`] on the threads of `par`, which claim the chunks of
+    /// [`Treecode::evaluate_shared`]; bit-identical to the one-thread result.
+    pub fn velocities_par(
+        &mut self,
+        targets: &PointSlices<'_>,
+        theta: f64,
+        core_radius_m: f64,
+        out: &mut VelocitySlicesMut<'_>,
+        mut par: Par<'_>,
+    ) -> Result<TreecodeStats, TreecodeError> {
         self.prepare_targets(targets, out.len())?;
-        let mut one_thread = |job: &(dyn Fn(End) + Sync)| job(End::Front);
-        let stats = self.evaluate_shared(theta, core_radius_m, &mut one_thread)?;
+        let stats = self.evaluate_shared(theta, core_radius_m, &mut |job| par.share(job))?;
         self.finish(out);
         Ok(stats)
     }
