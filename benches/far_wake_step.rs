@@ -10,8 +10,7 @@
 use aeroplant::config;
 use aeroplant::coupling::plant::CoupledPlant;
 use aeroplant::parallel::{team_for, Par};
-use aeroplant::plant_io::StepContext;
-use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs};
+use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs, StepContext};
 use aeroplant::timing::{MonotonicClock, Percentiles};
 use std::path::Path;
 use std::time::Instant;

@@ -26,8 +26,7 @@
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
 use aeroplant::parallel::{team_for, Par};
-use aeroplant::plant_io::StepContext;
-use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
+use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs, StepContext};
 use aeroplant::timing::{MonotonicClock, Percentiles};
 use std::path::Path;
 use std::time::Instant;

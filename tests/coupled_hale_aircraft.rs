@@ -7,8 +7,7 @@
 use aeroplant::config::{self, Config};
 use aeroplant::coupling::analysis;
 use aeroplant::coupling::plant::CoupledPlant;
-use aeroplant::plant_io::StepContext;
-use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs};
+use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs, StepContext};
 use std::path::Path;
 
 fn hale(overrides: &[String]) -> Config {

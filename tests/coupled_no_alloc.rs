@@ -4,8 +4,7 @@
 //! meanwhile.
 
 use aeroplant::config;
-use aeroplant::plant_io::StepContext;
-use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
+use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs, StepContext};
 use std::path::Path;
 
 #[path = "common/counting_alloc.rs"]

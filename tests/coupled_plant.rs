@@ -5,8 +5,7 @@
 
 use aeroplant::config::{self, Config};
 use aeroplant::coupling::plant::CoupledPlant;
-use aeroplant::plant_io::StepContext;
-use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
+use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs, StepContext};
 use std::path::Path;
 
 /// Patil's wing on a small lattice, with a plunge, so every part of the step works.

@@ -10,8 +10,7 @@
 
 use aeroplant::config;
 use aeroplant::coupling::plant::CoupledPlant;
-use aeroplant::plant_io::StepContext;
-use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
+use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs, StepContext};
 use std::path::Path;
 
 fn plant(reuse: bool) -> CoupledPlant {

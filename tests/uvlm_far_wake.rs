@@ -13,7 +13,6 @@ mod common_uvlm;
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config::Config;
 use aeroplant::parallel::Par;
-use aeroplant::plant_io::StepContext;
 use common_uvlm::*;
 use nalgebra::Vector3;
 use std::f64::consts::PI;
@@ -508,7 +507,7 @@ fn coarse_far_wake_rolls_up_with_the_full_wake() {
 /// Lift coefficients (wing, tail) of `config/hale-aircraft-free-wake.toml` with `overrides`
 /// over the second of two plunge periods (5 rad/s), one sample per step.
 fn hale_free_wake_cl(overrides: &[&str]) -> Vec<(f64, f64)> {
-    use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs};
+    use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs, StepContext};
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/config/hale-aircraft-free-wake.toml"

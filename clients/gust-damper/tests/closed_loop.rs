@@ -4,8 +4,7 @@
 #[path = "../../../tests/ipc_support/mod.rs"]
 mod ipc_support;
 
-use aeroplant::plant_io::StepContext;
-use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs};
+use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs, StepContext};
 use ipc_support::procs::{wait, Scope};
 use ipc_support::BendingPlant;
 
