@@ -97,6 +97,7 @@ fn run(elements_per_half: usize) {
 }
 
 fn main() {
+    println!("{}", aeroplant::timing::CpuInfo::read());
     run(10);
     run(20);
 }

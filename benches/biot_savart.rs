@@ -4,15 +4,16 @@
 //! Run: `cargo bench --bench biot_savart`. One thread; 4,096 segments × 4,099 targets per
 //! evaluation, best of 7 repetitions. The flop count per pair is
 //! `aeroplant::aero::simd::FLOPS_PER_PAIR` (45: FMA = 2, sqrt and division = 1 each; see its
-//! doc comment). The peak is read from /proc/cpuinfo (model, nominal MHz, SIMD flags) under the
-//! stated assumption of two FMA ports per core, the figure for Intel server cores since
-//! Skylake-SP; the nominal clock is used, not the turbo clock, so the fraction is an upper bound.
+//! doc comment). The peak is `aeroplant::timing::CpuInfo`'s: /proc/cpuinfo's model, nominal MHz
+//! and SIMD flags, pulp's dispatched width and two FMA ports per core; the nominal clock is used,
+//! not the turbo clock, so the fraction is an upper bound.
 
 use aeroplant::aero::simd::{
     add_velocities, add_velocities_f32, add_velocities_scalar, PointSlices, VelocitySlicesMut,
     FLOPS_PER_PAIR,
 };
 use aeroplant::aero::treecode::SegmentBuffer;
+use aeroplant::timing::cpu::{CpuInfo, FMA_PORTS};
 use std::time::Instant;
 
 struct Rng(u64);
@@ -23,26 +24,6 @@ impl Rng {
         self.0 ^= self.0 << 17;
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
-}
-
-fn cpu_info() -> (String, f64, bool, bool, bool) {
-    let text = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
-    let field = |name: &str| {
-        text.lines()
-            .find(|l| l.starts_with(name))
-            .and_then(|l| l.split(':').nth(1))
-            .map(|s| s.trim().to_string())
-            .unwrap_or_default()
-    };
-    let flags = field("flags");
-    let has = |f: &str| flags.split_whitespace().any(|x| x == f);
-    (
-        field("model name"),
-        field("cpu MHz").parse().unwrap_or(0.0),
-        has("avx2"),
-        has("fma"),
-        has("avx512f"),
-    )
 }
 
 fn best_of<F: FnMut()>(reps: usize, mut f: F) -> f64 {
@@ -56,7 +37,7 @@ fn best_of<F: FnMut()>(reps: usize, mut f: F) -> f64 {
 }
 
 fn main() {
-    let (model, mhz, avx2, fma, avx512) = cpu_info();
+    let cpu = CpuInfo::read();
     let n_s = 4096;
     let n_t = 4099;
     let mut rng = Rng(0x1234_5678_9ABC_DEF1);
@@ -94,30 +75,15 @@ fn main() {
     let t_simd = best_of(7, || run(1));
     let t_f32 = best_of(7, || run(2));
 
-    // The width pulp's runtime dispatch picked (the crate enables pulp's x86-v4 level, so an
-    // AVX-512 machine runs 8 f64 lanes).
-    struct Lanes;
-    impl pulp::WithSimd for Lanes {
-        type Output = usize;
-        fn with_simd<S: pulp::Simd>(self, _simd: S) -> usize {
-            core::mem::size_of::<S::f64s>() / 8
-        }
-    }
-    let lanes_used = arch.dispatch(Lanes) as f64;
-    let ghz = mhz / 1000.0;
-    let peak_used = ghz * 2.0 * lanes_used * 2.0;
-    let peak_512 = if avx512 {
-        ghz * 2.0 * 8.0 * 2.0
+    let peak_used = cpu.peak_fp64_gflops();
+    let peak_512 = if cpu.avx512f {
+        peak_used * 8.0 / cpu.f64_lanes as f64
     } else {
         peak_used
     };
-    println!("CPU: {model}, {mhz:.0} MHz nominal; avx2 {avx2}, fma {fma}, avx512f {avx512}");
+    println!("{cpu}");
     println!(
-        "pulp dispatch: {} f64 lanes (avx2 {avx2}, fma {fma})",
-        lanes_used
-    );
-    println!(
-        "peak FP64 per core (2 FMA ports x lanes x 2 flops x nominal clock): {peak_used:.1} GFLOP/s at the dispatched width, {peak_512:.1} GFLOP/s with AVX-512"
+        "peak FP64 per core ({FMA_PORTS} FMA ports x lanes x 2 flops x nominal clock): {peak_used:.1} GFLOP/s at the dispatched width, {peak_512:.1} GFLOP/s with AVX-512"
     );
     println!("{n_s} segments x {n_t} targets, one thread, best of repetitions:");
     println!("| kernel | time ms | segment evaluations / s | GFLOP/s ({FLOPS_PER_PAIR} flop/pair) | of dispatched peak | of AVX-512 peak |");

@@ -16,6 +16,7 @@ use std::path::Path;
 use std::time::Instant;
 
 fn main() {
+    println!("{}", aeroplant::timing::CpuInfo::read());
     let steps = std::env::var("FAR_WAKE_STEPS")
         .ok()
         .and_then(|s| s.parse().ok())

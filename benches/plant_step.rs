@@ -315,6 +315,7 @@ impl Drop for Hog {
 
 fn main() {
     // `cargo bench` passes `--bench`; nothing else is read from the command line.
+    println!("{}", aeroplant::timing::CpuInfo::read());
     let steps = steps_env(2000);
     println!("plant_step: fast mode, compute time per step (Instant around step), {steps} timed steps per coupled case");
     let overrides = |var: &str| -> Vec<String> {

@@ -118,6 +118,7 @@ fn slope(points: &[(f64, f64)]) -> f64 {
 }
 
 fn main() {
+    println!("{}", aeroplant::timing::CpuInfo::read());
     let arch = pulp::Arch::new();
     println!(
         "theta {DEFAULT_THETA}, leaf {DEFAULT_LEAF_SIZE}, f32 near-field theta {DEFAULT_F32_THETA}, core {CORE_M} m"

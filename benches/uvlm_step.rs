@@ -7,13 +7,15 @@
 //! process CPU time per step of the best run (from `/proc/self/stat`, 10 ms ticks over a run),
 //! which is what to read on a machine shared with other jobs: wall time then includes waiting
 //! for a core.
-//! The SHARPy column holds SHARPy 2.4's step times for the same cases (2 threads), the reference
-//! the speed-up is computed against.
+//! SHARPy 2.4's step times for the same cases were measured on two machines ([`SHARPY`]); each is
+//! printed with the CPU it came from, and a speed-up is computed only against the reference from
+//! the same kind of CPU as the one running the bench (its model name starts the same way).
+//! Elsewhere the ratio is left out: run SHARPy on the machine at hand to make one.
 
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
 use aeroplant::parallel::Par;
-use aeroplant::timing::Percentiles;
+use aeroplant::timing::{CpuInfo, Percentiles};
 use std::time::Instant;
 
 /// User + system CPU time of this process, s (Linux; 0 elsewhere).
@@ -30,12 +32,61 @@ fn cpu_time_s() -> f64 {
     (ticks(11) + ticks(12)) / 100.0
 }
 
+/// A set of SHARPy step times, ms, for 40, 80 and 160 wake rows, with where they were measured.
+struct SharpyReference {
+    /// The CPU they were measured on, as its model name begins.
+    cpu_model_prefix: &'static str,
+    machine: &'static str,
+    threads: usize,
+    frozen_ms: Option<[f64; 3]>,
+    free_ms: Option<[f64; 3]>,
+}
+
+/// SHARPy 2.4 on the same cases, with the machine each figure came from.
+const SHARPY: [SharpyReference; 2] = [
+    SharpyReference {
+        cpu_model_prefix: "Intel",
+        machine: "Intel Sapphire Rapids VM (AVX-512)",
+        threads: 2,
+        frozen_ms: Some([27.0, 40.0, 65.0]),
+        free_ms: Some([50.0, 122.0, 386.0]),
+    },
+    SharpyReference {
+        cpu_model_prefix: "AMD EPYC",
+        machine: "AMD EPYC VM at 2.45 GHz (AVX2)",
+        threads: 1,
+        frozen_ms: Some([60.7, 93.9, 163.3]),
+        free_ms: None,
+    },
+];
+
 fn main() {
+    let cpu = CpuInfo::read();
+    println!("{cpu}");
+    for r in &SHARPY {
+        println!(
+            "SHARPy reference: {} ({} thread{}): frozen {:?} ms, free {:?} ms",
+            r.machine,
+            r.threads,
+            if r.threads == 1 { "" } else { "s" },
+            r.frozen_ms,
+            r.free_ms
+        );
+    }
+    let same_cpu = SHARPY
+        .iter()
+        .find(|r| cpu.model.starts_with(r.cpu_model_prefix));
+    match same_cpu {
+        Some(r) => println!("speed-ups against the {} reference", r.machine),
+        None => println!("no SHARPy reference from this kind of CPU: no speed-up is computed"),
+    }
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/rect-wing-ar8.toml");
-    let sharpy_frozen = [27.0, 40.0, 65.0];
-    let sharpy_free = [50.0, 122.0, 386.0];
-    println!("case               wall best-of-3   p50      p99      max    CPU/step   SHARPy(2 thr)  speed-up (CPU)");
-    for (convection, sharpy) in [("frozen", sharpy_frozen), ("free", sharpy_free)] {
+    println!("case               wall best-of-3   p50      p99      max    CPU/step   SHARPy same CPU  speed-up (CPU)");
+    for convection in ["frozen", "free"] {
+        let sharpy = same_cpu.and_then(|r| match convection {
+            "frozen" => r.frozen_ms,
+            _ => r.free_ms,
+        });
         for (c, rows) in [40usize, 80, 160].into_iter().enumerate() {
             let overrides = vec![
                 format!("aero.wake_rows={rows}"),
@@ -66,13 +117,16 @@ fn main() {
                 best_cpu = best_cpu.min((cpu_time_s() - c_run) * 1e3 / 100.0);
             }
             let p = Percentiles::of_samples(&mut all);
+            let (reference, ratio) = match sharpy {
+                Some(ms) => (
+                    format!("{:6.1} ms", ms[c]),
+                    format!("{:6.1}x", ms[c] / best_cpu),
+                ),
+                None => ("     –   ".to_string(), "    –".to_string()),
+            };
             println!(
-                "{convection:6} {rows:3} rows   {best:8.3} ms  {:7.3}  {:7.3}  {:7.3}  {best_cpu:7.2} ms   {:6.1} ms     {:6.1}x",
-                p.p50,
-                p.p99,
-                p.max,
-                sharpy[c],
-                sharpy[c] / best_cpu
+                "{convection:6} {rows:3} rows   {best:8.3} ms  {:7.3}  {:7.3}  {:7.3}  {best_cpu:7.2} ms   {reference}        {ratio}",
+                p.p50, p.p99, p.max,
             );
         }
     }

@@ -13,6 +13,7 @@
 //!   never from the step thread.
 
 pub mod clock;
+pub mod cpu;
 pub mod env;
 pub mod floor;
 pub mod histograms;
@@ -20,6 +21,7 @@ pub mod speed;
 pub mod writer;
 
 pub use clock::{Clock, MockClock, MonotonicClock, WaitTrace};
+pub use cpu::CpuInfo;
 pub use env::Environment;
 pub use floor::{timer_floor, ConcurrentFloor, ConcurrentFloorReport, FloorReport};
 pub use histograms::{Percentiles, Recorders};
