@@ -790,7 +790,8 @@ impl Uvlm {
         Ok(())
     }
 
-    /// Drops the wake and the circulation: the next step is an impulsive start from rest.
+    /// Drops the wake, the circulation and the loads they made: the next step is an impulsive
+    /// start from rest.
     pub fn reset(&mut self) {
         self.gamma.fill(0.0);
         self.gamma_prev.fill(0.0);
@@ -799,6 +800,8 @@ impl Uvlm {
         for s in &mut self.surfaces {
             s.wake.rows = 0;
             s.wake.attach(&s.rings.corner, s.m, s.n);
+            s.forces.fill(Vector3::zeros());
+            s.loads = SurfaceLoads::default();
         }
     }
 

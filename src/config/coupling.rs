@@ -113,8 +113,11 @@ pub struct RawSimulate {
     /// Number of steps of `aeroplant simulate` when `--steps` is not given. Default 500.
     pub steps: Option<u64>,
     /// Start from the static aeroelastic equilibrium (true) or from the undeformed state with a
-    /// steady wake (false). Default true.
+    /// steady wake (false). Default true. `start` says the same and more.
     pub start_from_static: Option<bool>,
+    /// How the run starts: `static`, `steady` or `impulsive` (see [`Start`]). Default `static`,
+    /// or what `start_from_static` says.
+    pub start: Option<String>,
     /// A gust for the run (none by default).
     pub gust: Option<RawGust>,
 }
@@ -132,6 +135,30 @@ pub struct RawGust {
     /// Inertial x of the gust front at t = 0, m (one-minus-cosine; the free stream carries it
     /// towards +x). Default: 5 m ahead of the body origin.
     pub front_x_m: Option<f64>,
+}
+
+/// How the plant's initial state (step 0) is made, `coupling.simulate.start`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Start {
+    /// The static aeroelastic equilibrium at α0 with its steady wake (`start_from_static = true`).
+    Static,
+    /// The structure as built (undeformed) under the steady wake at α0 (`start_from_static =
+    /// false`).
+    Steady,
+    /// The structure as built, no wake and no circulation: the first step sets the wing moving
+    /// from rest at full speed (the sudden start of Wagner's problem).
+    Impulsive,
+}
+
+impl Start {
+    /// The key's spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Start::Static => "static",
+            Start::Steady => "steady",
+            Start::Impulsive => "impulsive",
+        }
+    }
 }
 
 /// Time step choice.
@@ -204,7 +231,8 @@ pub struct CouplingConfig {
     pub trim: Option<Trim>,
     pub flutter: Option<Flutter>,
     pub simulate_steps: u64,
-    pub start_from_static: bool,
+    /// How the initial state is made (`coupling.simulate.start`, `start_from_static`).
+    pub start: Start,
     /// The gust `aeroplant simulate` flies through.
     pub simulate_gust: crate::plant_io::GustCommand,
 }
@@ -223,7 +251,7 @@ impl Default for CouplingConfig {
             trim: None,
             flutter: None,
             simulate_steps: 500,
-            start_from_static: true,
+            start: Start::Static,
             simulate_gust: crate::plant_io::GustCommand::default(),
         }
     }
@@ -317,7 +345,7 @@ pub fn validate_with_airspeed(
         .as_ref()
         .map(|f| validate_flutter(f, &format!("{path}.flutter"), v));
 
-    let (simulate_steps, start_from_static, simulate_gust) =
+    let (simulate_steps, start, simulate_gust) =
         validate_simulate(raw.simulate.as_ref(), &d, path, v);
 
     (v.len() == n).then_some(CouplingConfig {
@@ -332,7 +360,7 @@ pub fn validate_with_airspeed(
         trim,
         flutter,
         simulate_steps,
-        start_from_static,
+        start,
         simulate_gust,
     })
 }
@@ -420,32 +448,67 @@ fn validate_flutter(f: &RawFlutter, p: &str, v: &mut Violations) -> Flutter {
     }
 }
 
-/// `[coupling.simulate]` (its gust first, then its own keys): the number of steps, whether to
-/// start from the static equilibrium and the gust, the defaults `d` where absent.
+/// `[coupling.simulate]` (its gust first, then its own keys): the number of steps, how the run
+/// starts and the gust, the defaults `d` where absent. `start` and `start_from_static` may both
+/// be given only when they agree.
 fn validate_simulate(
     raw: Option<&RawSimulate>,
     d: &CouplingConfig,
     path: &str,
     v: &mut Violations,
-) -> (u64, bool, crate::plant_io::GustCommand) {
+) -> (u64, Start, crate::plant_io::GustCommand) {
     let simulate_gust = match raw.and_then(|s| s.gust.as_ref()) {
         None => crate::plant_io::GustCommand::default(),
         Some(g) => validate_gust(g, &format!("{path}.simulate.gust"), v),
     };
-    let (simulate_steps, start_from_static) = match raw {
-        None => (d.simulate_steps, d.start_from_static),
-        Some(s) => {
-            let steps = s.steps.unwrap_or(d.simulate_steps);
-            if steps == 0 {
-                v.push(
-                    format!("{path}.simulate.steps"),
-                    "must be at least 1 (got 0)",
-                );
+    let Some(s) = raw else {
+        return (d.simulate_steps, d.start, simulate_gust);
+    };
+    let steps = s.steps.unwrap_or(d.simulate_steps);
+    if steps == 0 {
+        v.push(
+            format!("{path}.simulate.steps"),
+            "must be at least 1 (got 0)",
+        );
+    }
+    let from_flag = s.start_from_static.map(|b| match b {
+        true => Start::Static,
+        false => Start::Steady,
+    });
+    let start = match s.start.as_deref() {
+        None => from_flag.unwrap_or(d.start),
+        Some(text) => {
+            let named = match text {
+                "static" => Some(Start::Static),
+                "steady" => Some(Start::Steady),
+                "impulsive" => Some(Start::Impulsive),
+                other => {
+                    v.push(
+                        format!("{path}.simulate.start"),
+                        format!("must be `static`, `steady` or `impulsive` (got `{other}`)"),
+                    );
+                    None
+                }
+            };
+            match (named, from_flag, s.start_from_static) {
+                (Some(n), Some(f), Some(b)) if n != f => {
+                    v.push(
+                        format!("{path}.simulate.start"),
+                        format!(
+                            "is `{}` but {path}.simulate.start_from_static = {b} means `{}`: \
+                             give one of the two",
+                            n.as_str(),
+                            f.as_str()
+                        ),
+                    );
+                    n
+                }
+                (Some(n), _, _) => n,
+                (None, _, _) => d.start,
             }
-            (steps, s.start_from_static.unwrap_or(d.start_from_static))
         }
     };
-    (simulate_steps, start_from_static, simulate_gust)
+    (steps, start, simulate_gust)
 }
 
 fn validate_gust(g: &RawGust, p: &str, v: &mut Violations) -> crate::plant_io::GustCommand {

@@ -34,7 +34,7 @@
 use super::mapping::{AnchorSet, MappedElement, NodalKinematics};
 use super::motion::{body_kinematics, command_at, BodyKinematics};
 use crate::aero::{FlowState, Uvlm};
-use crate::config::coupling::{Attach as AttachConfig, CouplingConfig, TimeStep};
+use crate::config::coupling::{Attach as AttachConfig, CouplingConfig, Start, TimeStep};
 use crate::config::flight::Flight;
 use crate::config::structure::StructureConfig;
 use crate::config::Config;
@@ -215,6 +215,16 @@ impl CoupledPlant {
             )));
         }
         let coupling = config.coupling.clone();
+        // The horseshoe legs carry the last wake row's circulation to infinity: the starting
+        // vortex of a sudden start would never be left behind the wing, and the lift would start
+        // near its steady value.
+        if coupling.start == Start::Impulsive && aero.wake_horseshoe {
+            return Err(cfg_err(
+                "coupling.simulate.start = \"impulsive\" needs aero.wake_horseshoe = false (got \
+                 true): the horseshoe legs would carry the starting vortex to infinity"
+                    .into(),
+            ));
+        }
         let dt_s = time_step_s(&coupling, &flight, &uvlm);
 
         let mut structure = match &config.structure {
@@ -505,27 +515,40 @@ impl CoupledPlant {
         Ok(())
     }
 
-    /// Brings the plant to its initial state: the static aeroelastic equilibrium at α0 (or,
-    /// with `start_from_static = false`, the undeformed structure under a steady wake) and
-    /// step 0.
+    /// Brings the plant to its initial state and step 0, as `coupling.simulate.start` says
+    /// ([`Start`]): the static aeroelastic equilibrium at α0; the undeformed structure under a
+    /// steady wake; or, impulsive, the undeformed structure with no wake, no circulation and no
+    /// aerodynamic load, so that the first step starts the wing from rest at full speed.
     pub fn initialise(&mut self) -> Result<StaticOutcome, PlantError> {
         self.step_index = 0;
-        let outcome = if self.coupling.start_from_static {
-            self.solve_static()?
-        } else {
-            let kin = self.steady_kinematics();
-            self.place_lattices()
-                .map_err(|source| PlantError::Step { step: 0, source })?;
-            self.uvlm
-                .solve_steady(&flow_state(&kin, 0.0, Default::default()), self.dt_s)?;
-            self.gather_loads();
-            if let Some(st) = self.structure.as_mut() {
-                copy_loads(&mut st.loads, &st.loads_new);
+        let at_rest = StaticOutcome {
+            iterations: 0,
+            structural_iterations: 0,
+            change: 0.0,
+        };
+        let outcome = match self.coupling.start {
+            Start::Static => self.solve_static()?,
+            Start::Steady => {
+                let kin = self.steady_kinematics();
+                self.place_lattices()
+                    .map_err(|source| PlantError::Step { step: 0, source })?;
+                self.uvlm
+                    .solve_steady(&flow_state(&kin, 0.0, Default::default()), self.dt_s)?;
+                self.gather_loads();
+                if let Some(st) = self.structure.as_mut() {
+                    copy_loads(&mut st.loads, &st.loads_new);
+                }
+                at_rest
             }
-            StaticOutcome {
-                iterations: 0,
-                structural_iterations: 0,
-                change: 0.0,
+            Start::Impulsive => {
+                self.place_lattices()
+                    .map_err(|source| PlantError::Step { step: 0, source })?;
+                self.uvlm.reset();
+                if let Some(st) = self.structure.as_mut() {
+                    st.loads.clear();
+                    st.loads_new.clear();
+                }
+                at_rest
             }
         };
         if let Some(st) = self.structure.as_mut() {
