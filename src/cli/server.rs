@@ -4,7 +4,7 @@
 
 use crate::config::server::ServeMode;
 use crate::config::Config;
-use crate::ipc::describe::describe;
+use crate::ipc::describe::describe_with_config;
 use crate::server::report::table_line;
 use crate::server::{serve_with_plant, ServeOptions};
 use crate::timing::{timer_floor, Environment, MonotonicClock};
@@ -176,8 +176,11 @@ pub fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
 
 /// `aeroplant describe`.
 pub fn run_describe(args: &DescribeArgs) -> anyhow::Result<()> {
-    let plant = match load_config(&args.config, &args.overrides)
-        .and_then(|c| Ok(crate::coupling::build_plant(&c)?))
+    let config = load_config(&args.config, &args.overrides);
+    let plant = match config
+        .as_ref()
+        .map_err(|e| anyhow::anyhow!("{e:#}"))
+        .and_then(|c| Ok(crate::coupling::build_plant(c)?))
     {
         Ok(p) => Some(p),
         Err(e) => {
@@ -185,7 +188,11 @@ pub fn run_describe(args: &DescribeArgs) -> anyhow::Result<()> {
             None
         }
     };
-    let d = describe(&args.instance, plant.as_ref().map(|p| p.description()));
+    let d = describe_with_config(
+        &args.instance,
+        plant.as_ref().map(|p| p.description()),
+        config.as_ref().ok(),
+    );
     if args.json {
         println!("{}", serde_json::to_string_pretty(&d)?);
         return Ok(());
@@ -209,8 +216,19 @@ pub fn run_describe(args: &DescribeArgs) -> anyhow::Result<()> {
                 "{:<34} {:>6} {:>5} {:>6} {:<9} {:<7} {lim}",
                 v.name, v.offset, v.ty, v.count, v.causality, v.unit
             );
+            // Elements with limits of their own: one line each, with the limit the server
+            // enforces on it.
+            for (k, name) in v.elements.iter().enumerate() {
+                if let (Some(a), Some(b)) = (v.element_min.get(k), v.element_max.get(k)) {
+                    println!("  [{k}] {name:<28} {:>38} [{a}, {b}]", "");
+                }
+            }
         }
     }
+    println!("\n{}", d.services.open_rule);
+    println!("{}", d.services.notify_rule);
+    println!("{}", d.controllers.rule);
+    println!("lockstep: {}", d.lockstep.answer_rule);
     Ok(())
 }
 

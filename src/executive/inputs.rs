@@ -13,6 +13,19 @@ use crate::plant_io::{
 };
 use serde::Serialize;
 
+/// Which inputs answer a state in lockstep: the ONE statement of the rule, published by
+/// `aeroplant describe --json` (`lockstep.answer_rule`) and kept true to [`ControllerTable::offer`]
+/// and the executive's waits.
+pub const ANSWER_RULE: &str = "A controller registers with its first accepted input (one that \
+passes every check); until then none of its inputs answers anything, so a rejected answer to the \
+initial state (step 0) does not count. Before step 1 the server waits for \
+server.controllers.lockstep_expected controllers to register. After that, step n starts when every \
+registered controller has answered step n - 1: an input answers every step up to its \
+step_answered when it is accepted, or when it is rejected for its values (non-finite, out of \
+limits, unknown channel), in which case the plant goes on with that controller's previous values. \
+An input with a wrong layout_version never answers, nor one refused because the controller table \
+is full.";
+
 /// Why an input was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub enum Rejection {

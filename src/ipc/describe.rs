@@ -5,7 +5,13 @@
 //! cannot drift from the Rust layout; a mirror in another language is checked against it.
 
 use super::messages::*;
-use super::services::ServiceNames;
+use super::services::{
+    PubSubSettings, ServiceNames, EVENT_MAX_NODES, EVENT_MAX_PORTS, INPUT_SETTINGS, SAFE_OVERFLOW,
+    STATE_SETTINGS, TELEMETRY_SETTINGS,
+};
+use crate::config::server::MAX_CONTROLLERS;
+use crate::config::Config;
+use crate::executive::inputs::ANSWER_RULE;
 use crate::plant_io::PlantDescription;
 use serde::Serialize;
 use std::mem::{offset_of, size_of};
@@ -24,12 +30,19 @@ pub struct Variable {
     pub count: usize,
     pub causality: &'static str,
     pub description: &'static str,
-    /// Lower limit, if any (from the plant description).
+    /// Lower limit, if any (from the plant description). For an array whose elements have
+    /// limits of their own (`element_min`), the range every element accepts.
     pub min: Option<f64>,
     pub max: Option<f64>,
     /// Names of the elements, where they have names (control surfaces, lifting surfaces).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub elements: Vec<String>,
+    /// Each named element's own lower limit, in the order of `elements`: what the server
+    /// enforces on that element.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub element_min: Vec<f64>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub element_max: Vec<f64>,
 }
 
 /// One message's layout.
@@ -55,6 +68,66 @@ pub struct ModelDescription {
     pub dt_s: Option<f64>,
     pub state_flags: Vec<(&'static str, u32)>,
     pub input_channels: Vec<(&'static str, u32)>,
+    /// The lifting surface behind each index of the per-surface state arrays (`cl`, `cd`, `cm`,
+    /// `lift_n`, `wake_rows`, `tip_displacement_m`); empty when no plant could be built.
+    pub surfaces: Vec<SurfaceEntry>,
+    /// The control surface behind each index of `control_deflection_rad` and
+    /// `applied_control_rad`, with the limits the server enforces on it; empty when no plant
+    /// could be built.
+    pub controls: Vec<ControlEntry>,
+    pub controllers: ControllersDescription,
+    pub lockstep: LockstepDescription,
+}
+
+/// One lifting surface.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct SurfaceEntry {
+    pub index: usize,
+    pub name: String,
+}
+
+/// One control surface and its limits.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ControlEntry {
+    /// Its index in `control_deflection_rad` (and its bit, `1 << index`, in `channels`).
+    pub index: usize,
+    pub name: String,
+    /// The lifting surface it is part of (None when only the plant, not its configuration,
+    /// is known).
+    pub surface: Option<String>,
+    /// Its bit in the input's `channels`.
+    pub channel_bit: u32,
+    pub unit: &'static str,
+    /// Smallest and largest accepted deflection, rad (trailing edge down positive); an input
+    /// outside is rejected as out of limits.
+    pub min: f64,
+    pub max: f64,
+    /// The same in degrees, as the configuration gives them.
+    pub min_deg: f64,
+    pub max_deg: f64,
+}
+
+/// Who may send inputs.
+#[derive(Debug, Clone, Serialize)]
+pub struct ControllersDescription {
+    /// Range of `controller_id` (any u32).
+    pub id_min: u32,
+    pub id_max: u32,
+    /// Most distinct `controller_id`s the server keeps in one run; an input with a further id is
+    /// rejected (table full).
+    pub max_controllers: usize,
+    pub rule: &'static str,
+}
+
+/// How lockstep pairs inputs with states.
+#[derive(Debug, Clone, Serialize)]
+pub struct LockstepDescription {
+    /// Which inputs answer a state ([`crate::executive::inputs::ANSWER_RULE`]).
+    pub answer_rule: &'static str,
+    /// `server.controllers.lockstep_expected` and `lockstep_timeout_s` of the configuration
+    /// (None when none was loaded).
+    pub expected_controllers: Option<usize>,
+    pub timeout_s: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -65,7 +138,70 @@ pub struct ServicesDescription {
     pub state_event_id: usize,
     pub input_event_id: usize,
     pub telemetry_event_id: usize,
+    /// The event services: each has the name of its data service (iceoryx2 keeps messaging
+    /// patterns apart).
+    pub events: EventNames,
+    /// Every service's settings, from the one definition in `src/ipc/services.rs`.
+    pub settings: ServiceSettings,
+    /// How a controller opens the services.
+    pub open_rule: &'static str,
+    /// What a controller notifies, and when.
+    pub notify_rule: &'static str,
 }
+
+#[derive(Debug, Clone, Serialize)]
+pub struct EventNames {
+    pub state: String,
+    pub input: String,
+    pub telemetry: String,
+}
+
+/// One publish-subscribe service's settings.
+#[derive(Debug, Clone, Serialize)]
+pub struct PubSubEntry {
+    #[serde(flatten)]
+    pub settings: PubSubSettings,
+    /// A full subscriber buffer overwrites its oldest sample (the publisher never waits).
+    pub safe_overflow: bool,
+}
+
+/// The event services' settings (the same for the three).
+#[derive(Debug, Clone, Serialize)]
+pub struct EventSettings {
+    pub max_notifiers: usize,
+    pub max_listeners: usize,
+    pub max_nodes: usize,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct ServiceSettings {
+    pub state: PubSubEntry,
+    pub input: PubSubEntry,
+    pub telemetry: PubSubEntry,
+    pub event: EventSettings,
+}
+
+/// How a controller opens the services (`services.open_rule`).
+pub const OPEN_RULE: &str = "Open the services (iceoryx2 open, not create): the server creates \
+them with services.settings when it starts, so start it first and retry the open until it \
+succeeds. A controller that creates a service (open_or_create) must give every one of those \
+settings; one created with iceoryx2's defaults cannot take the server. Each payload's type name \
+(state/input/telemetry type_name) and size and alignment must match, and every process must use \
+the same iceoryx2 configuration (config/iceoryx2.toml under the working directory, else the \
+user's or the system's, else iceoryx2's defaults).";
+
+/// What a controller notifies (`services.notify_rule`).
+pub const NOTIFY_RULE: &str = "After publishing each input, notify input_event_id on the input \
+event service: in lockstep the server sleeps on that event between its polls of the input \
+service, so an input sent without it waits for the next poll and every step is slower. The server notifies state_event_id on the state event service after each \
+state and telemetry_event_id on the telemetry event service after each telemetry sample, so a \
+controller can block on a WaitSet instead of polling.";
+
+/// Who may send inputs (`controllers.rule`).
+pub const CONTROLLERS_RULE: &str = "Each controller sets its own controller_id (any u32) in every \
+input; the server keeps each id's newest accepted input and, where two controllers command the \
+same channel, takes the lower id's. A run keeps at most max_controllers distinct ids (an input \
+with a further id is rejected, table full).";
 
 type Str = &'static str;
 /// One row of a message table: (name, unit, type, offset, count, description).
@@ -94,6 +230,8 @@ fn vars(prefix: &str, base: usize, causality: &'static str, rows: &[Row]) -> Vec
             min: None,
             max: None,
             elements: Vec::new(),
+            element_min: Vec::new(),
+            element_max: Vec::new(),
         })
         .collect()
 }
@@ -183,6 +321,8 @@ fn input_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
     if let Some(d) = d {
         let ctl = &mut v[6];
         ctl.elements = d.controls.iter().map(|c| c.name.clone()).collect();
+        ctl.element_min = d.controls.iter().map(|c| c.min_rad).collect();
+        ctl.element_max = d.controls.iter().map(|c| c.max_rad).collect();
         ctl.min = d.controls.iter().map(|c| c.min_rad).reduce(f64::max);
         ctl.max = d.controls.iter().map(|c| c.max_rad).reduce(f64::min);
         v[7].min = Some(-d.max_gust_m_s);
@@ -232,7 +372,28 @@ fn telemetry_vars() -> Vec<Variable> {
 
 /// Builds the description of one instance, with limits from the plant when there is one.
 pub fn describe(instance: &str, plant: Option<&PlantDescription>) -> ModelDescription {
+    describe_with_config(instance, plant, None)
+}
+
+/// [`describe`], with what only the configuration knows: the lifting surface of each control and
+/// the lockstep settings.
+pub fn describe_with_config(
+    instance: &str,
+    plant: Option<&PlantDescription>,
+    config: Option<&Config>,
+) -> ModelDescription {
     let names = ServiceNames::new(instance);
+    let surface_of = |control: &str| -> Option<String> {
+        let aero = config?.aero.as_ref()?;
+        aero.surfaces
+            .iter()
+            .find(|s| s.controls.iter().any(|c| c.name == control))
+            .map(|s| s.name.clone())
+    };
+    let pubsub = |settings: PubSubSettings| PubSubEntry {
+        settings,
+        safe_overflow: SAFE_OVERFLOW,
+    };
     ModelDescription {
         layout_version: LAYOUT_VERSION,
         instance: instance.to_string(),
@@ -243,6 +404,23 @@ pub fn describe(instance: &str, plant: Option<&PlantDescription>) -> ModelDescri
             state_event_id: super::services::STATE_EVENT,
             input_event_id: super::services::INPUT_EVENT,
             telemetry_event_id: super::services::TELEMETRY_EVENT,
+            events: EventNames {
+                state: names.state.clone(),
+                input: names.input.clone(),
+                telemetry: names.telemetry.clone(),
+            },
+            settings: ServiceSettings {
+                state: pubsub(STATE_SETTINGS),
+                input: pubsub(INPUT_SETTINGS),
+                telemetry: pubsub(TELEMETRY_SETTINGS),
+                event: EventSettings {
+                    max_notifiers: EVENT_MAX_PORTS,
+                    max_listeners: EVENT_MAX_PORTS,
+                    max_nodes: EVENT_MAX_NODES,
+                },
+            },
+            open_rule: OPEN_RULE,
+            notify_rule: NOTIFY_RULE,
         },
         state: MessageDescription {
             type_name: STATE_TYPE_NAME,
@@ -280,6 +458,48 @@ pub fn describe(instance: &str, plant: Option<&PlantDescription>) -> ModelDescri
             ("gust", channels::GUST),
             ("motion", channels::MOTION),
         ],
+        surfaces: plant
+            .map(|p| {
+                p.surfaces
+                    .iter()
+                    .enumerate()
+                    .map(|(index, name)| SurfaceEntry {
+                        index,
+                        name: name.clone(),
+                    })
+                    .collect()
+            })
+            .unwrap_or_default(),
+        controls: plant
+            .map(|p| {
+                p.controls
+                    .iter()
+                    .enumerate()
+                    .map(|(index, c)| ControlEntry {
+                        index,
+                        name: c.name.clone(),
+                        surface: surface_of(&c.name),
+                        channel_bit: 1 << index,
+                        unit: "rad",
+                        min: c.min_rad,
+                        max: c.max_rad,
+                        min_deg: c.min_rad.to_degrees(),
+                        max_deg: c.max_rad.to_degrees(),
+                    })
+                    .collect()
+            })
+            .unwrap_or_default(),
+        controllers: ControllersDescription {
+            id_min: 0,
+            id_max: u32::MAX,
+            max_controllers: MAX_CONTROLLERS,
+            rule: CONTROLLERS_RULE,
+        },
+        lockstep: LockstepDescription {
+            answer_rule: ANSWER_RULE,
+            expected_controllers: config.map(|c| c.server.controllers.lockstep_expected),
+            timeout_s: config.map(|c| c.server.controllers.lockstep_timeout_s),
+        },
     }
 }
 

@@ -33,8 +33,8 @@ pub const INPUT_EVENT: usize = 2;
 /// Event id the server notifies after publishing telemetry.
 pub const TELEMETRY_EVENT: usize = 3;
 
-/// Settings of one publish-subscribe service.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Settings of one publish-subscribe service (serialised as they are into `describe --json`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
 pub struct PubSubSettings {
     pub history_size: usize,
     pub subscriber_max_buffer_size: usize,
@@ -43,6 +43,9 @@ pub struct PubSubSettings {
     pub max_subscribers: usize,
     pub max_nodes: usize,
 }
+
+/// Every publish-subscribe service overwrites its oldest sample in a full subscriber buffer.
+pub const SAFE_OVERFLOW: bool = true;
 
 /// The state service's settings.
 pub const STATE_SETTINGS: PubSubSettings = PubSubSettings {
@@ -185,7 +188,7 @@ pub fn open_pubsub<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
 ) -> Result<ps_factory::PortFactory<ipc::Service, T, ()>, IpcError> {
     node.service_builder(&service_name(name)?)
         .publish_subscribe::<T>()
-        .enable_safe_overflow(true)
+        .enable_safe_overflow(SAFE_OVERFLOW)
         .history_size(s.history_size)
         .subscriber_max_buffer_size(s.subscriber_max_buffer_size)
         .subscriber_max_borrowed_samples(s.subscriber_max_borrowed_samples)
