@@ -220,7 +220,7 @@ pub fn run_describe(args: &DescribeArgs) -> anyhow::Result<()> {
             // enforces on it.
             for (k, name) in v.elements.iter().enumerate() {
                 if let (Some(a), Some(b)) = (v.element_min.get(k), v.element_max.get(k)) {
-                    println!("  [{k}] {name:<28} {:>38} [{a}, {b}]", "");
+                    println!("  [{k}] {name:<28} {:>37} [{a}, {b}]", "");
                 }
             }
         }
