@@ -4,6 +4,10 @@
 //! Newest value wins per controller: every accepted input replaces that controller's values for
 //! the channels it commands. Two controllers commanding the same channel is resolved by the
 //! lower controller id (slots are kept sorted by id, so the merge order is deterministic).
+//!
+//! Which inputs answer a lockstep step is [`ANSWER_RULE`]: the same for the initial state and
+//! every step, so that a controller whose inputs are all rejected never hangs the run, and its
+//! rejections are counted per reason (here, in the telemetry and in the report).
 
 use crate::config::server::{SilentPolicy, MAX_CONTROLLERS};
 use crate::ipc::messages::channels;
@@ -13,14 +17,130 @@ use crate::plant_io::{
 };
 use serde::Serialize;
 
+/// Which inputs count as a lockstep answer (shown by `describe` and in docs/server.md).
+pub const ANSWER_RULE: &str = "an input answers the step named in its step_answered when that \
+step has been published (0 = the initial state) and its controller_id has a slot in the \
+controller table, whether its values are accepted or rejected; a rejected input keeps the \
+controller's previous values, is counted per controller and per reason (layout_version, \
+unknown_channel, non_finite, out_of_limits, table_full) in the telemetry and the report, and \
+flags the next state rejected_input; an input that finds the table full answers nothing";
+
 /// Why an input was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Rejection {
     LayoutVersion,
     UnknownChannel,
     NonFinite,
     OutOfLimits,
     TableFull,
+}
+
+pub use crate::ipc::messages::REJECTION_REASONS;
+
+impl Rejection {
+    /// Every reason, in the order of the per-reason counter arrays.
+    pub const ALL: [Rejection; REJECTION_REASONS] = [
+        Rejection::LayoutVersion,
+        Rejection::UnknownChannel,
+        Rejection::NonFinite,
+        Rejection::OutOfLimits,
+        Rejection::TableFull,
+    ];
+
+    /// This reason's index in the per-reason counter arrays.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// The reason's key in the report and the telemetry description.
+    pub fn as_str(self) -> &'static str {
+        crate::ipc::messages::REJECTION_REASON_NAMES[self.index()]
+    }
+
+    /// Its code in the telemetry's `last_rejection_reason` (0 = none).
+    pub fn code(self) -> u32 {
+        self as u32 + 1
+    }
+}
+
+/// Rejected inputs counted per reason (indexed by [`Rejection::index`]); serialized as an
+/// object keyed by [`Rejection::as_str`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RejectionCounts(pub [u64; REJECTION_REASONS]);
+
+impl RejectionCounts {
+    pub fn add(&mut self, r: Rejection) {
+        self.0[r.index()] += 1;
+    }
+    pub fn get(&self, r: Rejection) -> u64 {
+        self.0[r.index()]
+    }
+    pub fn total(&self) -> u64 {
+        self.0.iter().sum()
+    }
+}
+
+impl Serialize for RejectionCounts {
+    fn serialize<S: serde::Serializer>(&self, ser: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut m = ser.serialize_map(Some(REJECTION_REASONS))?;
+        for r in Rejection::ALL {
+            m.serialize_entry(r.as_str(), &self.get(r))?;
+        }
+        m.end()
+    }
+}
+
+/// "82 layout_version (last: layout version 3, expected 2), 1 non_finite", or "none".
+impl std::fmt::Display for RejectionCounts {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.total() == 0 {
+            return write!(f, "none");
+        }
+        let mut first = true;
+        for r in Rejection::ALL {
+            let n = self.get(r);
+            if n > 0 {
+                write!(f, "{}{n} {}", if first { "" } else { ", " }, r.as_str())?;
+                first = false;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What one controller's inputs were, for a lockstep timeout's message: `Copy`, so that the
+/// error raised in the loop allocates nothing.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Arrivals {
+    pub accepted: u64,
+    pub rejected: RejectionCounts,
+    /// The `layout_version` of the last input rejected for it (0: none).
+    pub last_bad_layout: u32,
+}
+
+impl std::fmt::Display for Arrivals {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} input(s) accepted, {} rejected",
+            self.accepted,
+            self.rejected.total()
+        )?;
+        if self.rejected.total() > 0 {
+            write!(f, " ({}", self.rejected)?;
+            if self.rejected.get(Rejection::LayoutVersion) > 0 {
+                write!(
+                    f,
+                    "; last had layout version {}, expected {LAYOUT_VERSION}",
+                    self.last_bad_layout
+                )?;
+            }
+            write!(f, ")")?;
+        }
+        Ok(())
+    }
 }
 
 /// Input limits, from the plant description.
@@ -109,11 +229,26 @@ pub struct Slot {
     /// The last accepted input (its values stay when a later input is rejected).
     pub last: InputMsg,
     pub last_answered: u64,
+    /// Whether any input answered a step ([`ANSWER_RULE`]): lockstep waits for this controller.
+    pub answered: bool,
     pub last_accept_ns: u64,
     pub accepted: u64,
     pub rejected: u64,
+    pub rejected_by_reason: RejectionCounts,
+    /// The `layout_version` of the last input rejected for it.
+    pub last_bad_layout: u32,
     pub silent: bool,
     pub silent_events: u64,
+}
+
+impl Slot {
+    pub fn arrivals(&self) -> Arrivals {
+        Arrivals {
+            accepted: self.accepted,
+            rejected: self.rejected_by_reason,
+            last_bad_layout: self.last_bad_layout,
+        }
+    }
 }
 
 /// Per-controller figures for the report.
@@ -122,6 +257,9 @@ pub struct ControllerReport {
     pub id: u32,
     pub accepted: u64,
     pub rejected: u64,
+    /// `rejected` per reason (`layout_version`, `unknown_channel`, `non_finite`,
+    /// `out_of_limits`; `table_full` is counted in the run's counters only).
+    pub rejected_by_reason: RejectionCounts,
     pub last_answered: u64,
     pub silent: bool,
     pub silent_events: u64,
@@ -133,10 +271,12 @@ pub struct ControllerTable {
     slots: [Slot; MAX_CONTROLLERS],
     len: usize,
     pub rejected_total: u64,
+    pub rejected_by_reason: RejectionCounts,
     pub accepted_total: u64,
     /// Rejected since the last state was published (flags it).
     pub rejected_since_publish: bool,
-    pub last_rejection: Option<(u32, Rejection)>,
+    /// The last rejection: controller id, reason and the input's layout version.
+    pub last_rejection: Option<(u32, Rejection, u32)>,
 }
 
 impl Default for ControllerTable {
@@ -145,6 +285,7 @@ impl Default for ControllerTable {
             slots: [Slot::default(); MAX_CONTROLLERS],
             len: 0,
             rejected_total: 0,
+            rejected_by_reason: RejectionCounts::default(),
             accepted_total: 0,
             rejected_since_publish: false,
             last_rejection: None,
@@ -177,21 +318,25 @@ impl ControllerTable {
     }
 
     /// Takes one arrived input: validates it and, if accepted, makes it that controller's newest.
-    /// Returns whether it was accepted.
-    pub fn offer(&mut self, i: &InputMsg, limits: &Limits, now_ns: u64) -> bool {
+    /// `published` is the last step whose state was published: the input answers its
+    /// `step_answered` if that is no later ([`ANSWER_RULE`]). Returns whether it was accepted.
+    pub fn offer(&mut self, i: &InputMsg, limits: &Limits, now_ns: u64, published: u64) -> bool {
         let verdict = limits.check(i);
         let slot = match self.find_or_insert(i.controller_id) {
             Some(k) => k,
             None => {
-                self.reject(i.controller_id, Rejection::TableFull);
+                self.reject(i, Rejection::TableFull);
                 return false;
             }
         };
+        let s = &mut self.slots[slot];
+        if i.step_answered <= published {
+            s.last_answered = s.last_answered.max(i.step_answered);
+            s.answered = true;
+        }
         match verdict {
             Ok(()) => {
-                let s = &mut self.slots[slot];
                 s.last = *i;
-                s.last_answered = s.last_answered.max(i.step_answered);
                 s.last_accept_ns = now_ns;
                 s.accepted += 1;
                 s.silent = false;
@@ -199,24 +344,31 @@ impl ControllerTable {
                 true
             }
             Err(r) => {
-                let s = &mut self.slots[slot];
                 s.rejected += 1;
-                // A registered controller did answer, with values the plant cannot take: the
-                // step counts as answered (lockstep goes on with its previous values). A
-                // controller whose only inputs were rejected has not registered.
-                if s.accepted > 0 && r != Rejection::LayoutVersion {
-                    s.last_answered = s.last_answered.max(i.step_answered);
+                s.rejected_by_reason.add(r);
+                if r == Rejection::LayoutVersion {
+                    s.last_bad_layout = i.layout_version;
                 }
-                self.reject(i.controller_id, r);
+                self.reject(i, r);
                 false
             }
         }
     }
 
-    fn reject(&mut self, id: u32, r: Rejection) {
+    fn reject(&mut self, i: &InputMsg, r: Rejection) {
         self.rejected_total += 1;
+        self.rejected_by_reason.add(r);
         self.rejected_since_publish = true;
-        self.last_rejection = Some((id, r));
+        self.last_rejection = Some((i.controller_id, r, i.layout_version));
+    }
+
+    /// Controllers that answered a step ([`ANSWER_RULE`]): lockstep waits for each of them.
+    pub fn answering(&self) -> impl Iterator<Item = &Slot> {
+        self.slots().iter().filter(|s| s.answered)
+    }
+
+    pub fn answering_count(&self) -> usize {
+        self.answering().count()
     }
 
     /// Registered controllers: those with at least one accepted input.
@@ -254,11 +406,23 @@ impl ControllerTable {
         self.registered().any(|s| s.silent)
     }
 
-    /// The first registered controller that has not answered `step`.
-    pub fn first_behind(&self, step: u64) -> Option<(u32, u64)> {
-        self.registered()
-            .find(|s| s.last_answered < step)
-            .map(|s| (s.id, s.last_answered))
+    /// The first answering controller that has not answered `step`.
+    pub fn first_behind(&self, step: u64) -> Option<&Slot> {
+        self.answering().find(|s| s.last_answered < step)
+    }
+
+    /// What arrived from every slot together (accepted and rejected inputs), and the table's
+    /// own `table_full` rejections.
+    pub fn arrivals(&self) -> Arrivals {
+        let last_bad_layout = match self.last_rejection {
+            Some((_, Rejection::LayoutVersion, v)) => v,
+            _ => 0,
+        };
+        Arrivals {
+            accepted: self.accepted_total,
+            rejected: self.rejected_by_reason,
+            last_bad_layout,
+        }
     }
 
     /// Merges every controller's newest values into the plant inputs. A silent controller
@@ -310,6 +474,7 @@ impl ControllerTable {
                 id: s.id,
                 accepted: s.accepted,
                 rejected: s.rejected,
+                rejected_by_reason: s.rejected_by_reason,
                 last_answered: s.last_answered,
                 silent: s.silent,
                 silent_events: s.silent_events,
@@ -361,15 +526,15 @@ mod tests {
     fn bad_inputs_keep_previous_value() {
         let l = limits();
         let mut t = ControllerTable::default();
-        assert!(t.offer(&input(7, 0.1), &l, 0));
-        assert!(!t.offer(&input(7, f64::NAN), &l, 1));
-        assert!(!t.offer(&input(7, 0.31), &l, 2));
+        assert!(t.offer(&input(7, 0.1), &l, 0, 0));
+        assert!(!t.offer(&input(7, f64::NAN), &l, 1, 0));
+        assert!(!t.offer(&input(7, 0.31), &l, 2, 0));
         let mut wrong = input(7, 0.0);
         wrong.layout_version = 99;
-        assert!(!t.offer(&wrong, &l, 3));
+        assert!(!t.offer(&wrong, &l, 3, 0));
         let mut bad_channel = input(7, 0.0);
         bad_channel.channels = 1 << 5;
-        assert!(!t.offer(&bad_channel, &l, 4));
+        assert!(!t.offer(&bad_channel, &l, 4, 0));
         assert_eq!(t.rejected_total, 4);
         let mut out = PlantInputs::default();
         t.merge(SilentPolicy::Hold, &mut out);
@@ -381,8 +546,8 @@ mod tests {
     fn merge_order_and_silence() {
         let l = limits();
         let mut t = ControllerTable::default();
-        t.offer(&input(9, 0.2), &l, 0);
-        t.offer(&input(3, -0.1), &l, 0);
+        t.offer(&input(9, 0.2), &l, 0, 0);
+        t.offer(&input(3, -0.1), &l, 0, 0);
         let mut out = PlantInputs::default();
         t.merge(SilentPolicy::Hold, &mut out);
         assert_eq!(out.control_deflection_rad[0], -0.1);
@@ -392,7 +557,58 @@ mod tests {
         t.merge(SilentPolicy::Hold, &mut out);
         assert_eq!(out.control_deflection_rad[0], -0.1);
         // A new input brings it back.
-        t.offer(&input(3, 0.05), &l, 2_000);
+        t.offer(&input(3, 0.05), &l, 2_000, 0);
         assert_eq!(t.connected_count(), 1);
+    }
+
+    /// [`ANSWER_RULE`]: a rejected input answers its step like an accepted one, from the first
+    /// input on (the initial state too), and is counted per controller and per reason; an
+    /// input naming a step not yet published answers nothing.
+    #[test]
+    fn rejected_inputs_answer_their_step_and_are_counted_per_reason() {
+        let l = limits();
+        let mut t = ControllerTable::default();
+        let mut wrong = input(7, 0.0);
+        wrong.layout_version = LAYOUT_VERSION + 2;
+        assert!(!t.offer(&wrong, &l, 0, 0));
+        assert_eq!(t.answering_count(), 1);
+        assert_eq!(t.registered_count(), 0);
+        wrong.step_answered = 1;
+        assert!(!t.offer(&wrong, &l, 1, 1));
+        assert!(t.first_behind(1).is_none());
+        let mut nan = input(7, f64::NAN);
+        nan.step_answered = 1;
+        assert!(!t.offer(&nan, &l, 2, 1));
+        let mut early = input(7, 0.1);
+        early.step_answered = 5;
+        assert!(t.offer(&early, &l, 3, 2));
+        assert_eq!(t.first_behind(3).map(|s| s.last_answered), Some(1));
+        let s = t.slots()[0];
+        assert_eq!(s.rejected_by_reason.get(Rejection::LayoutVersion), 2);
+        assert_eq!(s.rejected_by_reason.get(Rejection::NonFinite), 1);
+        assert_eq!(s.last_bad_layout, LAYOUT_VERSION + 2);
+        let text = s.arrivals().to_string();
+        assert!(text.contains("2 layout_version, 1 non_finite"), "{text}");
+        assert!(
+            text.contains(&format!(
+                "layout version {}, expected {LAYOUT_VERSION}",
+                LAYOUT_VERSION + 2
+            )),
+            "{text}"
+        );
+        assert_eq!(t.rejected_by_reason.total(), t.rejected_total);
+    }
+
+    /// A full table rejects the newcomer as `table_full`; it answers nothing.
+    #[test]
+    fn full_table_rejects_and_answers_nothing() {
+        let l = limits();
+        let mut t = ControllerTable::default();
+        for id in 0..MAX_CONTROLLERS as u32 {
+            assert!(t.offer(&input(id, 0.0), &l, 0, 0));
+        }
+        assert!(!t.offer(&input(999, 0.0), &l, 0, 0));
+        assert_eq!(t.answering_count(), MAX_CONTROLLERS);
+        assert_eq!(t.rejected_by_reason.get(Rejection::TableFull), 1);
     }
 }

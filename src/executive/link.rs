@@ -39,6 +39,12 @@ pub trait Link {
     fn wait_for_input(&mut self, timeout_ns: u64) -> WaitOutcome;
     /// Lets late subscribers connect (and get the history) without a send.
     fn update_connections(&mut self);
+    /// Called while the executive waits in lockstep: lets new state subscribers connect, so
+    /// that they get the pending state (the history), and wakes them with the state event.
+    /// Returns whether a new subscriber was found. Must not allocate.
+    fn rejoin(&mut self) -> bool {
+        false
+    }
 }
 
 /// An in-process link: inputs are queued by the test, states are kept.

@@ -18,9 +18,19 @@
 //! ## Modes
 //! - `realtime`: wall-clock paced; inputs that arrived by a tick apply to it.
 //! - `lockstep`: before step 1 the executive waits for `lockstep_expected` controllers to answer
-//!   the initial state; step n then starts only when every registered controller has answered
-//!   step n-1, or fails after `lockstep_timeout_s` naming the controller and its last answered
-//!   step. Given deterministic controllers the state stream is bit-for-bit reproducible.
+//!   the initial state; step n then starts only when every answering controller has answered
+//!   step n-1, or fails after `lockstep_timeout_s` naming the controller, its last answered
+//!   step and what its inputs were (accepted, rejected per reason). Which inputs answer is
+//!   [`inputs::ANSWER_RULE`], the same for the initial state and every step. While it waits it
+//!   lets new state subscribers connect and wakes them ([`Link::rejoin`]), so that a controller
+//!   restarted with the same id gets the pending state and the run goes on. Given
+//!   deterministic controllers the state stream is bit-for-bit reproducible.
+//!
+//! ## Heartbeat
+//! A telemetry message goes out at least every [`HEARTBEAT_INTERVAL_NS`] (realtime: at least
+//! once a period, whichever is longer), after a step or while waiting in lockstep; its
+//! `heartbeat` counter moves with each, so that a controller sees the server gone when it
+//! stands still.
 //! - `fast`: no waiting at all.
 //!
 //! ## Overruns (realtime only)
@@ -50,13 +60,15 @@
 pub mod inputs;
 pub mod link;
 
-pub use inputs::{ControllerReport, ControllerTable, Limits, Rejection};
+pub use inputs::{
+    Arrivals, ControllerReport, ControllerTable, Limits, Rejection, RejectionCounts, ANSWER_RULE,
+};
 pub use link::{Link, LinkError, MemoryLink, WaitOutcome};
 
 use crate::config::server::{
     MissedTickPolicy, OverrunConfig, ServeMode, ServerConfig, SilentPolicy,
 };
-use crate::ipc::messages::flags;
+use crate::ipc::messages::{flags, HEARTBEAT_INTERVAL_NS, TELEMETRY_CONTROLLERS};
 use crate::ipc::{StateMsg, TelemetryMsg, LAYOUT_VERSION};
 use crate::parallel::{Par, StepThreads};
 use crate::plant_io::{
@@ -76,18 +88,22 @@ use std::sync::Arc;
 /// Errors of the executive. Those raised inside the loop carry only `Copy` data.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ExecutiveError {
-    #[error("lockstep: controller {controller_id} did not answer step {waited_for} within {timeout_s} s (last answered step {last_answered})")]
+    #[error("lockstep: controller {controller_id} did not answer step {waited_for} within {timeout_s} s (last answered step {last_answered}; its inputs: {arrivals})")]
     LockstepTimeout {
         controller_id: u32,
         last_answered: u64,
         waited_for: u64,
         timeout_s: f64,
+        /// What this controller's inputs were over the run.
+        arrivals: Arrivals,
     },
-    #[error("lockstep: {registered} of {expected} expected controller(s) answered the initial state within {timeout_s} s")]
+    #[error("lockstep: {registered} of {expected} expected controller(s) answered the initial state within {timeout_s} s (inputs from every controller: {arrivals})")]
     LockstepStart {
         expected: usize,
+        /// Controllers whose inputs answered the initial state (accepted or rejected).
         registered: usize,
         timeout_s: f64,
+        arrivals: Arrivals,
     },
     #[error("controller {controller_id} went silent (last answered step {last_answered}) and the silent policy is `stop`")]
     ControllerSilent {
@@ -222,6 +238,14 @@ pub struct Counters {
     pub caught_up_ticks: u64,
     pub inputs_accepted: u64,
     pub inputs_rejected: u64,
+    /// `inputs_rejected` per reason (`layout_version`, `unknown_channel`, `non_finite`,
+    /// `out_of_limits`, `table_full`).
+    pub inputs_rejected_by_reason: RejectionCounts,
+    /// Times a new state subscriber connected while the executive waited in lockstep and was
+    /// woken for the pending state ([`Link::rejoin`]).
+    pub rejoins: u64,
+    /// Telemetry messages published (the heartbeat).
+    pub heartbeats: u64,
     pub controller_timeouts: u64,
     pub silent_events: u64,
     pub status_dropped: u64,
@@ -261,6 +285,10 @@ pub struct RunReport {
 }
 
 const RING: usize = 1024;
+
+/// The longest single wait for an input in lockstep: the rejoin check and the heartbeat run
+/// at least this often while the executive waits.
+pub const LOCKSTEP_SLICE_NS: u64 = 10_000_000;
 
 /// Overruns kept in [`RunReport::overrun_log`] (preallocated; later ones are only counted).
 pub const OVERRUN_LOG_CAPACITY: usize = 4096;
@@ -336,6 +364,13 @@ struct Loop<'a, P: Plant + ?Sized, C: Clock, L: Link> {
     inputs: PlantInputs,
     outputs: PlantOutputs,
     state: StateMsg,
+    /// The telemetry: percentiles refreshed once per status interval, counters and heartbeat
+    /// at each publish.
+    tel: TelemetryMsg,
+    /// When the last telemetry went out.
+    last_heartbeat: u64,
+    /// The most time between two telemetry messages.
+    heartbeat_ns: u64,
     /// (step, publish time) of recent states, for the round trip.
     ring: [(u64, u64); RING],
     c: Counters,
@@ -435,6 +470,17 @@ impl<'a, P: Plant + ?Sized, C: Clock, L: Link> Loop<'a, P, C, L> {
             inputs: PlantInputs::default(),
             outputs,
             state,
+            tel: TelemetryMsg {
+                layout_version: LAYOUT_VERSION,
+                floor_lateness_us: s.floor_lateness_us.into(),
+                ..TelemetryMsg::default()
+            },
+            last_heartbeat: 0,
+            heartbeat_ns: if s.mode == ServeMode::Realtime {
+                HEARTBEAT_INTERVAL_NS.max(s.period_ns)
+            } else {
+                HEARTBEAT_INTERVAL_NS
+            },
             ring: [(u64::MAX, 0); RING],
             c: Counters::default(),
             overrun_log: Vec::with_capacity(OVERRUN_LOG_CAPACITY),
@@ -462,9 +508,10 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
         let limits = &self.limits;
         let ring = &self.ring;
         let rec = &mut self.rec;
+        let published = self.step;
         self.link.drain_inputs(&mut |i| {
             let now = clock.now_ns();
-            if table.offer(i, limits, now) {
+            if table.offer(i, limits, now, published) {
                 let (step, t_pub) = ring[(i.step_answered % RING as u64) as usize];
                 if step == i.step_answered && now >= t_pub {
                     // The controller stamps its send time on the shared CLOCK_MONOTONIC; that
@@ -529,15 +576,15 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
         Ok(t)
     }
 
-    /// Lockstep: waits until `ready()` or the timeout; returns whether it became ready.
+    /// Lockstep: waits until `ready()` or the timeout; returns whether it became ready. Every
+    /// slice of the wait (at most [`LOCKSTEP_SLICE_NS`]) lets new state subscribers connect and
+    /// get the pending state ([`Link::rejoin`]) and keeps the heartbeat going.
     fn wait_lockstep(
         &mut self,
         stop: &AtomicBool,
         mut ready: impl FnMut(&ControllerTable) -> bool,
-        republish_ns: u64,
     ) -> Result<bool, LinkError> {
         let t0 = self.clock.now_ns();
-        let mut last_pub = t0;
         loop {
             self.drain()?;
             if ready(&self.table) {
@@ -547,22 +594,64 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
             if now.saturating_sub(t0) >= self.s.lockstep_timeout_ns || stop_requested(stop) {
                 return Ok(false);
             }
-            if republish_ns > 0 && now - last_pub >= republish_ns {
-                // The initial state again, so that late subscribers get it with an event.
-                self.link.update_connections();
-                self.publish()?;
-                last_pub = now;
+            if self.link.rejoin() {
+                self.c.rejoins += 1;
             }
+            self.heartbeat(now);
             let left = self.s.lockstep_timeout_ns - (now - t0);
-            let slice = if republish_ns > 0 {
-                left.min(republish_ns)
-            } else {
-                left.min(10_000_000)
-            };
-            if self.link.wait_for_input(slice) == WaitOutcome::Unsupported {
+            if self.link.wait_for_input(left.min(LOCKSTEP_SLICE_NS)) == WaitOutcome::Unsupported {
                 self.drain()?;
                 return Ok(ready(&self.table));
             }
+        }
+    }
+
+    /// Fills the telemetry's counters (the percentiles are refreshed by the status interval)
+    /// and publishes it: the heartbeat.
+    fn publish_telemetry(&mut self, now: u64) {
+        let s = self.s;
+        let n = self.step;
+        let t = &mut self.tel;
+        let wall = now.saturating_sub(self.t_start) as f64 * 1e-9;
+        let sim = n as f64 * s.dt_s;
+        t.layout_version = LAYOUT_VERSION;
+        t.controllers_connected = self.table.connected_count();
+        t.step = n;
+        t.sim_time_s = sim;
+        t.achieved_rtf = if wall > 0.0 && n > 0 { sim / wall } else { 0.0 };
+        t.overruns = self.c.overruns;
+        t.compute_overruns = self.c.compute_overruns;
+        t.late_start_overruns = self.c.late_start_overruns;
+        t.skipped_ticks = self.c.skipped_ticks;
+        t.inputs_rejected = self.table.rejected_total;
+        t.heartbeat += 1;
+        t.publish_time_ns = now;
+        t.heartbeat_interval_ns = self.heartbeat_ns;
+        t.rejected_by_reason = self.table.rejected_by_reason.0;
+        let slots = self.table.slots();
+        t.controller_count = slots.len().min(TELEMETRY_CONTROLLERS) as u32;
+        for (k, sl) in slots.iter().take(TELEMETRY_CONTROLLERS).enumerate() {
+            t.controller_id[k] = sl.id;
+            t.controller_accepted[k] = sl.accepted;
+            t.controller_rejected[k] = sl.rejected_by_reason.0;
+        }
+        match self.table.last_rejection {
+            Some((id, r, v)) => {
+                t.last_rejection_controller_id = id;
+                t.last_rejection_reason = r.code();
+                t.last_rejection_layout_version = v;
+            }
+            None => t.last_rejection_reason = 0,
+        }
+        self.link.publish_telemetry(&self.tel);
+        self.c.heartbeats += 1;
+        self.last_heartbeat = now;
+    }
+
+    /// Publishes the telemetry if the heartbeat is due.
+    fn heartbeat(&mut self, now: u64) {
+        if now.saturating_sub(self.last_heartbeat) >= self.heartbeat_ns {
+            self.publish_telemetry(now);
         }
     }
 
@@ -582,19 +671,21 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
         if let Err(e) = self.publish() {
             self.error = Some(ExecutiveError::Link { step: 0, error: e });
         }
+        self.publish_telemetry(self.clock.now_ns());
         if self.error.is_some() || s.mode != ServeMode::Lockstep || s.lockstep_expected == 0 {
             return;
         }
         let expected = s.lockstep_expected;
-        match self.wait_lockstep(stop, |t| t.registered_count() >= expected, 50_000_000) {
+        match self.wait_lockstep(stop, |t| t.answering_count() >= expected) {
             Ok(true) => {}
             Ok(false) if stop_requested(stop) => self.stop_reason = "signal",
             Ok(false) => {
                 self.c.controller_timeouts += 1;
                 self.error = Some(ExecutiveError::LockstepStart {
                     expected,
-                    registered: self.table.registered_count(),
+                    registered: self.table.answering_count(),
                     timeout_s: s.lockstep_timeout_ns as f64 * 1e-9,
+                    arrivals: self.table.arrivals(),
                 });
             }
             Err(e) => self.error = Some(ExecutiveError::Link { step: 0, error: e }),
@@ -641,7 +732,7 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
                 self.set_busy(true);
             }
             ServeMode::Lockstep => {
-                match self.wait_lockstep(stop, |t| t.first_behind(n - 1).is_none(), 0) {
+                match self.wait_lockstep(stop, |t| t.first_behind(n - 1).is_none()) {
                     Ok(true) => {}
                     Ok(false) if stop_requested(stop) => {
                         self.stop_reason = "signal";
@@ -649,13 +740,14 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
                     }
                     Ok(false) => {
                         self.c.controller_timeouts += 1;
-                        let (id, last) = self.table.first_behind(n - 1).unwrap_or((0, 0));
+                        let behind = self.table.first_behind(n - 1).copied().unwrap_or_default();
                         self.final_flags |= flags::CONTROLLER_TIMEOUT;
                         self.error = Some(ExecutiveError::LockstepTimeout {
-                            controller_id: id,
-                            last_answered: last,
+                            controller_id: behind.id,
+                            last_answered: behind.last_answered,
                             waited_for: n - 1,
                             timeout_s: s.lockstep_timeout_ns as f64 * 1e-9,
+                            arrivals: behind.arrivals(),
                         });
                     }
                     Err(e) => self.error = Some(ExecutiveError::Link { step: n, error: e }),
@@ -905,34 +997,24 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
         }
     }
 
-    /// Once per status interval: telemetry, the status line and the interval histograms.
+    /// Once per status interval: the telemetry with fresh percentiles, the status line and the
+    /// interval histograms; otherwise the heartbeat when it is due.
     fn report_status(&mut self, tick: &Tick) {
         let s = self.s;
         let (n, end) = (tick.n, tick.end);
         if end.saturating_sub(self.last_status) < s.status_interval_ns {
+            self.heartbeat(end);
             return;
         }
         let wall = (end - self.t_start) as f64 * 1e-9;
         let sim = n as f64 * s.dt_s;
         let rtf = if wall > 0.0 { sim / wall } else { 0.0 };
         let step_p = self.rec.percentiles(Metric::Step);
-        let tel = TelemetryMsg {
-            layout_version: LAYOUT_VERSION,
-            controllers_connected: self.table.connected_count(),
-            step: n,
-            sim_time_s: sim,
-            achieved_rtf: rtf,
-            overruns: self.c.overruns,
-            compute_overruns: self.c.compute_overruns,
-            late_start_overruns: self.c.late_start_overruns,
-            skipped_ticks: self.c.skipped_ticks,
-            inputs_rejected: self.table.rejected_total,
-            step_us: step_p.into(),
-            lateness_us: self.rec.percentiles(Metric::Lateness).into(),
-            round_trip_us: self.rec.percentiles(Metric::RoundTrip).into(),
-            floor_lateness_us: s.floor_lateness_us.into(),
-        };
-        self.link.publish_telemetry(&tel);
+        self.tel.step_us = step_p.into();
+        self.tel.lateness_us = self.rec.percentiles(Metric::Lateness).into();
+        self.tel.round_trip_us = self.rec.percentiles(Metric::RoundTrip).into();
+        self.tel.floor_lateness_us = s.floor_lateness_us.into();
+        self.publish_telemetry(end);
         if let Some(w) = self.writer.as_deref_mut() {
             w.status(StatusLine {
                 sim_time_s: sim,
@@ -978,6 +1060,7 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
         self.c.worker_takeovers = worker_takeovers(&self.team).saturating_sub(takeovers_start);
         self.c.inputs_accepted = self.table.accepted_total;
         self.c.inputs_rejected = self.table.rejected_total;
+        self.c.inputs_rejected_by_reason = self.table.rejected_by_reason;
         if let Some(w) = self.writer.as_deref() {
             self.c.status_dropped = w.dropped();
         }

@@ -227,6 +227,31 @@ fn telemetry_vars() -> Vec<Variable> {
     ] {
         v.extend(vars(&format!("{name}."), off, o, &percentiles));
     }
+    let (r, c) = (REJECTION_REASONS, TELEMETRY_CONTROLLERS);
+    let tail = rows! {
+        TelemetryMsg,
+        (heartbeat, "1", "u64", 1, "telemetry messages of this run; moves at least every heartbeat_interval_ns while the server runs"),
+        (publish_time_ns, "ns", "u64", 1, "publish time, CLOCK_MONOTONIC"),
+        (heartbeat_interval_ns, "ns", "u64", 1, "most time between two telemetry messages while the server runs"),
+        (rejected_by_reason, "1", "u64", r, "inputs rejected per reason"),
+        (controller_count, "1", "u32", 1, "controller slots in use (valid entries of the controller_ arrays)"),
+        (last_rejection_controller_id, "1", "u32", 1, "controller id of the last rejected input"),
+        (last_rejection_reason, "1", "u32", 1, "reason of the last rejected input: index in rejected_by_reason + 1, 0 = none"),
+        (last_rejection_layout_version, "1", "u32", 1, "layout_version of the last rejected input"),
+        (controller_id, "1", "u32", c, "controller id of each slot, increasing"),
+        (controller_accepted, "1", "u64", c, "accepted inputs per slot"),
+        (controller_rejected, "1", "u64", c * r, "rejected inputs per slot and reason [slot][reason]"),
+    };
+    let mut tail = vars("", 0, o, &tail);
+    for x in tail.iter_mut() {
+        if x.name == "rejected_by_reason" {
+            x.elements = REJECTION_REASON_NAMES
+                .iter()
+                .map(|n| n.to_string())
+                .collect();
+        }
+    }
+    v.extend(tail);
     v
 }
 

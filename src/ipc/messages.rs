@@ -11,12 +11,35 @@ use crate::plant_io::{MAX_BEAM_NODES, MAX_CONTROLS, MAX_SURFACES};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message below.
-pub const LAYOUT_VERSION: u32 = 1;
+pub const LAYOUT_VERSION: u32 = 2;
 
 /// Type names iceoryx2 matches; a Python mirror's `type_name()` returns the same strings.
-pub const STATE_TYPE_NAME: &str = "aeroplant::State::v1";
-pub const INPUT_TYPE_NAME: &str = "aeroplant::Input::v1";
-pub const TELEMETRY_TYPE_NAME: &str = "aeroplant::Telemetry::v1";
+pub const STATE_TYPE_NAME: &str = "aeroplant::State::v2";
+pub const INPUT_TYPE_NAME: &str = "aeroplant::Input::v2";
+pub const TELEMETRY_TYPE_NAME: &str = "aeroplant::Telemetry::v2";
+
+/// Controller slots reported in the telemetry (the server's controller table).
+pub const TELEMETRY_CONTROLLERS: usize = crate::config::server::MAX_CONTROLLERS;
+
+/// Why an input is rejected, in the order of every per-reason counter array
+/// (`TelemetryMsg::rejected_by_reason`, `controller_rejected`); `last_rejection_reason` holds
+/// the index + 1 (0 = none).
+pub const REJECTION_REASON_NAMES: [&str; REJECTION_REASONS] = [
+    "layout_version",
+    "unknown_channel",
+    "non_finite",
+    "out_of_limits",
+    "table_full",
+];
+/// Number of rejection reasons.
+pub const REJECTION_REASONS: usize = 5;
+
+/// The server publishes a telemetry message at least this often, also while it waits in
+/// lockstep (realtime: at least once a period, whichever is longer): a controller that sees
+/// `heartbeat` stand still for [`HEARTBEAT_MISSES`] intervals may take the server as gone.
+pub const HEARTBEAT_INTERVAL_NS: u64 = 100_000_000;
+/// Intervals without a new heartbeat after which a controller takes the server as gone.
+pub const HEARTBEAT_MISSES: u64 = 4;
 
 /// State flags (`StateHeader::flags`).
 pub mod flags {
@@ -78,7 +101,7 @@ pub struct StateHeader {
 /// The plant's state after one step, published to every controller.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("aeroplant::State::v1")]
+#[type_name("aeroplant::State::v2")]
 pub struct StateMsg {
     pub header: StateHeader,
     /// Body-frame origin position in G, m.
@@ -138,7 +161,7 @@ impl Default for StateMsg {
 /// A controller's answer to one state.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("aeroplant::Input::v1")]
+#[type_name("aeroplant::Input::v2")]
 pub struct InputMsg {
     /// [`LAYOUT_VERSION`]; any other value is rejected.
     pub layout_version: u32,
@@ -196,7 +219,7 @@ impl From<crate::timing::Percentiles> for PercentilesMsg {
 /// Timing summary, published once per status interval.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("aeroplant::Telemetry::v1")]
+#[type_name("aeroplant::Telemetry::v2")]
 pub struct TelemetryMsg {
     pub layout_version: u32,
     pub controllers_connected: u32,
@@ -212,6 +235,29 @@ pub struct TelemetryMsg {
     pub lateness_us: PercentilesMsg,
     pub round_trip_us: PercentilesMsg,
     pub floor_lateness_us: PercentilesMsg,
+    /// Counts the telemetry messages of this run (the heartbeat: it moves at least every
+    /// `heartbeat_interval_ns` while the server runs).
+    pub heartbeat: u64,
+    /// When this message was published, ns on CLOCK_MONOTONIC.
+    pub publish_time_ns: u64,
+    /// The most time between two telemetry messages while the server runs, ns.
+    pub heartbeat_interval_ns: u64,
+    /// Rejected inputs per reason ([`REJECTION_REASON_NAMES`]).
+    pub rejected_by_reason: [u64; REJECTION_REASONS],
+    /// Controller slots in use (the first `controller_count` of the arrays below are valid).
+    pub controller_count: u32,
+    /// Controller id of the last rejected input.
+    pub last_rejection_controller_id: u32,
+    /// Reason of the last rejected input: index in [`REJECTION_REASON_NAMES`] + 1 (0 = none).
+    pub last_rejection_reason: u32,
+    /// `layout_version` of the last rejected input.
+    pub last_rejection_layout_version: u32,
+    /// Controller id of each slot, in increasing order.
+    pub controller_id: [u32; TELEMETRY_CONTROLLERS],
+    /// Accepted inputs per slot.
+    pub controller_accepted: [u64; TELEMETRY_CONTROLLERS],
+    /// Rejected inputs per slot and reason ([slot][reason]).
+    pub controller_rejected: [[u64; REJECTION_REASONS]; TELEMETRY_CONTROLLERS],
 }
 
 #[cfg(test)]
@@ -244,5 +290,13 @@ mod tests {
             + 4 * MAX_SURFACES
             + 2 * 24 * MAX_BEAM_NODES;
         assert_eq!(std::mem::size_of::<StateMsg>(), state);
+        let telemetry = 4
+            + 4
+            + 8 * 8
+            + 4 * 48
+            + 8 * (3 + REJECTION_REASONS)
+            + 4 * 4
+            + TELEMETRY_CONTROLLERS * (4 + 8 + 8 * REJECTION_REASONS);
+        assert_eq!(std::mem::size_of::<TelemetryMsg>(), telemetry);
     }
 }

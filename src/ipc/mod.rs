@@ -10,7 +10,7 @@ pub mod messages;
 pub mod services;
 
 pub use messages::{InputMsg, StateMsg, TelemetryMsg, LAYOUT_VERSION};
-pub use services::{ControllerPorts, IpcOptions, PortFailure, ServerPorts, ServiceNames};
+pub use services::{ControllerPorts, IpcOptions, Liveness, PortFailure, ServerPorts, ServiceNames};
 
 /// Errors of the IPC area.
 #[derive(Debug, thiserror::Error)]

@@ -11,10 +11,18 @@
 //! Each has an event service of the same name (16 notifiers, 16 listeners): the server notifies
 //! [`STATE_EVENT`] after each state, a controller notifies [`INPUT_EVENT`] after each input.
 //!
+//! A controller opens the telemetry too: its `heartbeat` moves at least every
+//! `heartbeat_interval_ns` while the server runs, also while it waits in lockstep, so that
+//! [`ControllerPorts::server_liveness`] sees a server that died (SIGKILL, crash) within
+//! [`HEARTBEAT_MISSES`] intervals.
+//!
 //! Safe overflow means the newest sample replaces the oldest in a full buffer, so a slow
 //! subscriber never makes a publisher wait (no backpressure on the step path).
 
-use super::messages::{InputMsg, StateMsg, TelemetryMsg, INPUT_TYPE_NAME, LAYOUT_VERSION};
+use super::messages::{
+    InputMsg, StateMsg, TelemetryMsg, HEARTBEAT_INTERVAL_NS, HEARTBEAT_MISSES, INPUT_TYPE_NAME,
+    LAYOUT_VERSION,
+};
 use super::IpcError;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -230,7 +238,13 @@ type ServerFactories = (
     Events,
     Events,
 );
-type ControllerFactories = (PubSub<StateMsg>, PubSub<InputMsg>, Events, Events);
+type ControllerFactories = (
+    PubSub<StateMsg>,
+    PubSub<InputMsg>,
+    PubSub<TelemetryMsg>,
+    Events,
+    Events,
+);
 
 /// The server's ports: publishes states and telemetry, receives inputs.
 pub struct ServerPorts {
@@ -242,6 +256,12 @@ pub struct ServerPorts {
     telemetry_notifier: Notifier<ipc::Service>,
     input_sub: Subscriber<ipc::Service, InputMsg, ()>,
     input_listener: Listener<ipc::Service>,
+    /// The state subscribers seen by the last [`Self::rejoin_subscribers`] (iceoryx2 ids).
+    known_subscribers: [u128; STATE_SETTINGS.max_subscribers],
+    known_len: usize,
+    /// Further rejoin checks that notify the state event after a new subscriber was seen (its
+    /// listener may be created just after its subscriber).
+    wake_rounds: u32,
     // Keep the factories alive as long as the ports.
     _factories: ServerFactories,
 }
@@ -300,6 +320,9 @@ impl ServerPorts {
             telemetry_notifier,
             input_sub,
             input_listener,
+            known_subscribers: [0; STATE_SETTINGS.max_subscribers],
+            known_len: 0,
+            wake_rounds: 0,
             _factories: (state, input, telemetry, state_ev, input_ev, telemetry_ev),
         })
     }
@@ -369,13 +392,55 @@ impl ServerPorts {
     }
 
     /// Lets late subscribers of the state and telemetry connect (and get the history) without
-    /// a send.
+    /// a send; remembers the state subscribers it connected.
     #[inline]
-    pub fn refresh_connections(&self) {
+    pub fn refresh_connections(&mut self) {
+        self.list_new_subscribers();
         let _ = self.state_pub.update_connections();
         let _ = self.telemetry_pub.update_connections();
     }
+
+    /// Updates the list of known state subscribers; returns whether one was not known.
+    fn list_new_subscribers(&mut self) -> bool {
+        let mut ids = [0u128; STATE_SETTINGS.max_subscribers];
+        let mut len = 0;
+        let mut new = false;
+        let known = &self.known_subscribers[..self.known_len];
+        self._factories.0.dynamic_config().list_subscribers(|d| {
+            let id = d.subscriber_id.value();
+            if len < ids.len() {
+                ids[len] = id;
+                len += 1;
+            }
+            new |= !known.contains(&id);
+            CallbackProgression::Continue
+        });
+        self.known_subscribers = ids;
+        self.known_len = len;
+        new
+    }
+
+    /// A controller that (re)connects while the server waits in lockstep gets the pending
+    /// state: new state subscribers are connected (iceoryx2 hands them the history, the last
+    /// state) and woken with the state event, for a few checks after each new one. Returns
+    /// whether a new subscriber was seen. Allocates nothing.
+    pub fn rejoin_subscribers(&mut self) -> bool {
+        let new = self.list_new_subscribers();
+        if new {
+            self.wake_rounds = REJOIN_WAKE_ROUNDS;
+        }
+        if self.wake_rounds > 0 {
+            self.wake_rounds -= 1;
+            let _ = self.state_pub.update_connections();
+            let _ = self.telemetry_pub.update_connections();
+            let _ = self.state_notifier.notify();
+        }
+        new
+    }
 }
+
+/// Rejoin checks after a new state subscriber that notify the state event again.
+const REJOIN_WAKE_ROUNDS: u32 = 5;
 
 /// A controller's ports: receives states, sends inputs, blocks on the state event.
 pub struct ControllerPorts {
@@ -386,7 +451,30 @@ pub struct ControllerPorts {
     pub state_listener: Listener<ipc::Service>,
     input_pub: Publisher<ipc::Service, InputMsg, ()>,
     input_notifier: Notifier<ipc::Service>,
+    telemetry_sub: Subscriber<ipc::Service, TelemetryMsg, ()>,
+    watch: std::cell::Cell<HeartbeatWatch>,
     _factories: ControllerFactories,
+}
+
+/// What a controller knows of the server's life ([`ControllerPorts::server_liveness`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Liveness {
+    /// The heartbeat moved within the allowed time.
+    Alive,
+    /// No heartbeat seen yet (the server has not started its loop, or never ran).
+    NotSeen,
+    /// The heartbeat stood still for `silent_s` seconds, longer than
+    /// [`HEARTBEAT_MISSES`] × its interval: the server is gone.
+    Gone { silent_s: f64 },
+}
+
+/// The last heartbeat a controller saw and when (its own CLOCK_MONOTONIC).
+#[derive(Debug, Clone, Copy, Default)]
+struct HeartbeatWatch {
+    seen: bool,
+    heartbeat: u64,
+    interval_ns: u64,
+    changed_ns: u64,
 }
 
 impl ControllerPorts {
@@ -397,8 +485,15 @@ impl ControllerPorts {
         let node = create_node(opts, &format!("aeroplant-controller-{controller_id}"))?;
         let state = open_pubsub::<StateMsg>(&node, &names.state, &STATE_SETTINGS)?;
         let input = open_pubsub::<InputMsg>(&node, &names.input, &INPUT_SETTINGS)?;
+        let telemetry = open_pubsub::<TelemetryMsg>(&node, &names.telemetry, &TELEMETRY_SETTINGS)?;
         let state_ev = open_event(&node, &names.state)?;
         let input_ev = open_event(&node, &names.input)?;
+        let telemetry_sub = telemetry
+            .subscriber_builder()
+            .buffer_size(1)
+            .history_request(1)
+            .create()
+            .map_err(|e| port_err(&names.telemetry, e))?;
         let state_sub = state
             .subscriber_builder()
             .buffer_size(1)
@@ -427,8 +522,60 @@ impl ControllerPorts {
             state_listener,
             input_pub,
             input_notifier,
-            _factories: (state, input, state_ev, input_ev),
+            telemetry_sub,
+            watch: std::cell::Cell::new(HeartbeatWatch::default()),
+            _factories: (state, input, telemetry, state_ev, input_ev),
         })
+    }
+
+    /// The newest telemetry that arrived, if any; it also feeds [`Self::server_liveness`].
+    pub fn latest_telemetry(&self) -> Result<Option<TelemetryMsg>, IpcError> {
+        let mut last = None;
+        loop {
+            match self.telemetry_sub.receive() {
+                Ok(Some(t)) => last = Some(*t),
+                Ok(None) => break,
+                Err(e) => return Err(port_err(&self.names.telemetry, e)),
+            }
+        }
+        if let Some(t) = &last {
+            let mut w = self.watch.get();
+            if !w.seen || t.heartbeat != w.heartbeat {
+                w = HeartbeatWatch {
+                    seen: true,
+                    heartbeat: t.heartbeat,
+                    interval_ns: t.heartbeat_interval_ns,
+                    changed_ns: crate::timing::clock::monotonic_now_ns(),
+                };
+                self.watch.set(w);
+            }
+        }
+        Ok(last)
+    }
+
+    /// Whether the server is alive, from the telemetry's heartbeat: gone once it has stood
+    /// still for [`HEARTBEAT_MISSES`] × `heartbeat_interval_ns` (0.4 s with the server's
+    /// defaults). Reads the telemetry; call it whenever a wait for a state times out (every
+    /// 100 ms, say), so that a server that died is seen within a second.
+    pub fn server_liveness(&self) -> Result<Liveness, IpcError> {
+        self.latest_telemetry()?;
+        let w = self.watch.get();
+        if !w.seen {
+            return Ok(Liveness::NotSeen);
+        }
+        let interval = if w.interval_ns > 0 {
+            w.interval_ns
+        } else {
+            HEARTBEAT_INTERVAL_NS
+        };
+        let silent = crate::timing::clock::monotonic_now_ns().saturating_sub(w.changed_ns);
+        if silent > HEARTBEAT_MISSES * interval {
+            Ok(Liveness::Gone {
+                silent_s: silent as f64 * 1e-9,
+            })
+        } else {
+            Ok(Liveness::Alive)
+        }
     }
 
     /// The newest state that arrived, if any (older ones in the buffer are skipped).

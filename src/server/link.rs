@@ -30,4 +30,7 @@ impl Link for ServerPorts {
     fn update_connections(&mut self) {
         self.refresh_connections();
     }
+    fn rejoin(&mut self) -> bool {
+        self.rejoin_subscribers()
+    }
 }
