@@ -336,3 +336,166 @@ fn sigterm_shuts_down_cleanly() {
     assert_eq!(r["stop_reason"], "signal");
     assert!(r["steps"].as_u64().unwrap() < 12_000, "{}", r["steps"]);
 }
+
+fn wait_for_file(scope: &Scope, name: &str, secs: f64) {
+    let t0 = std::time::Instant::now();
+    while !scope.dir.join(name).exists() {
+        assert!(
+            t0.elapsed().as_secs_f64() < secs,
+            "{name} did not appear within {secs} s"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// Lockstep, a controller whose every input carries a wrong layout version (issue 18, bug 4):
+/// by the answer rule its rejected inputs answer their steps, so the run does not hang; every
+/// rejection is counted under `layout_version`, for the run and for controller 7, and each
+/// state reaches the controller once (no re-sent initial state).
+#[test]
+fn lockstep_wrong_layout_inputs_answer_and_are_counted() {
+    let sc = Scope::new("ls-layout");
+    let server = sc.spawn(
+        "server",
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            "mode = \"lockstep\"\nduration_s = 0.5\n[server.controllers]\nlockstep_timeout_s = 20.0"
+                .into(),
+        )],
+    );
+    let bad = aeroplant::ipc::LAYOUT_VERSION + 1;
+    let ctl = sc.spawn(
+        "controller",
+        &[
+            ("AEROPLANT_TEST_CONTROLLER_ID", "7".into()),
+            ("AEROPLANT_TEST_LAYOUT", bad.to_string()),
+        ],
+    );
+    let s = wait(server, 60.0, "server");
+    let c = wait(ctl, 60.0, "controller");
+    assert_eq!(s.code, Some(0), "{}", s.stderr);
+    assert_eq!(c.code, Some(0), "{}", c.stderr);
+    let r = report(&sc, "server.json");
+    assert_eq!(r["steps"], 50);
+    // Answers to states 0..=49 were drained before steps 1..=50.
+    assert_eq!(r["counters"]["inputs_rejected"], 50, "{r}");
+    assert_eq!(
+        r["counters"]["inputs_rejected_by_reason"]["layout_version"], 50,
+        "{r}"
+    );
+    assert_eq!(r["counters"]["inputs_accepted"], 0);
+    assert_eq!(r["controllers"][0]["id"], 7);
+    assert_eq!(
+        r["controllers"][0]["rejected_by_reason"]["layout_version"], 50,
+        "{r}"
+    );
+    assert_eq!(
+        r["controllers"][0]["rejected_by_reason"]["non_finite"], 0,
+        "{r}"
+    );
+    assert_eq!(value(&c.stdout, "duplicates").as_deref(), Some("0"));
+    let answered: u64 = value(&c.stdout, "answered").unwrap().parse().unwrap();
+    assert!((50..=51).contains(&answered), "{}", c.stdout);
+}
+
+/// Lockstep, a wrong-layout controller that stops answering after 24 inputs: the timeout names
+/// the step it waited for and what the controller's inputs were, and why they were rejected.
+#[test]
+fn lockstep_timeout_names_the_rejections() {
+    let sc = Scope::new("ls-layout-to");
+    let server = sc.spawn(
+        "server",
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            "mode = \"lockstep\"\nduration_s = 1.0\n[server.controllers]\nlockstep_timeout_s = 1.0"
+                .into(),
+        )],
+    );
+    let l = aeroplant::ipc::LAYOUT_VERSION;
+    let ctl = sc.spawn(
+        "controller",
+        &[
+            ("AEROPLANT_TEST_CONTROLLER_ID", "7".into()),
+            ("AEROPLANT_TEST_LAYOUT", (l + 1).to_string()),
+            ("AEROPLANT_TEST_EXIT_AFTER", "24".into()),
+        ],
+    );
+    let s = wait(server, 60.0, "server");
+    let c = wait(ctl, 60.0, "controller");
+    assert_eq!(c.code, Some(0), "{}", c.stderr);
+    assert_eq!(s.code, Some(2), "{}", s.stderr);
+    for part in [
+        "controller 7 did not answer step 24".to_string(),
+        "last answered step 23".into(),
+        "0 input(s) accepted, 24 rejected (24 layout_version".into(),
+        format!("layout version {}, expected {l}", l + 1),
+    ] {
+        assert!(s.stderr.contains(&part), "{part:?} not in {}", s.stderr);
+    }
+}
+
+/// Lockstep, a controller SIGKILLed while the server waits for its answer and restarted with
+/// the same id (issue 18, bug 5): the restarted one gets the pending state and the run goes
+/// on to its end.
+#[test]
+fn lockstep_restarted_controller_picks_up_the_run() {
+    let sc = Scope::new("ls-restart");
+    let server = sc.spawn(
+        "server",
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            "mode = \"lockstep\"\nduration_s = 2.0\n[server.controllers]\nlockstep_timeout_s = 30.0"
+                .into(),
+        )],
+    );
+    let first = sc.spawn(
+        "controller",
+        &[
+            ("AEROPLANT_TEST_CONTROLLER_ID", "5".into()),
+            ("AEROPLANT_TEST_HANG_AT", "50".into()),
+        ],
+    );
+    wait_for_file(&sc, "hung-5", 30.0);
+    kill9(first);
+    let second = sc.spawn(
+        "controller",
+        &[
+            ("AEROPLANT_TEST_CONTROLLER_ID", "5".into()),
+            ("AEROPLANT_TEST_RUN_S", "40".into()),
+        ],
+    );
+    let s = wait(server, 60.0, "server");
+    let c = wait(second, 60.0, "restarted controller");
+    assert_eq!(s.code, Some(0), "{}", s.stderr);
+    assert_eq!(c.code, Some(0), "{}", c.stderr);
+    let r = report(&sc, "server.json");
+    assert_eq!(r["steps"], 200);
+    assert!(r["counters"]["rejoins"].as_u64().unwrap() >= 1, "{r}");
+    let answered: u64 = value(&c.stdout, "answered").unwrap().parse().unwrap();
+    assert!(answered >= 150, "{}", c.stdout);
+}
+
+/// A controller learns that the server died from the telemetry's heartbeat: it stays alive
+/// while the server waits in lockstep for a second controller that never comes (no state for
+/// seconds), and after the server is SIGKILLed the controller sees it gone with the heartbeat
+/// still for less than a second.
+#[test]
+fn killed_server_noticed_by_heartbeat_within_a_second() {
+    let sc = Scope::new("heartbeat");
+    let server = sc.spawn(
+        "server",
+        &[(
+            "AEROPLANT_TEST_SERVER_TOML",
+            "mode = \"lockstep\"\nduration_s = 10.0\n[server.controllers]\nlockstep_expected = 2\nlockstep_timeout_s = 60.0"
+                .into(),
+        )],
+    );
+    let ctl = sc.spawn("watch", &[]);
+    wait_for_file(&sc, "alive", 30.0);
+    kill9(server);
+    let c = wait(ctl, 30.0, "watching controller");
+    assert_eq!(c.code, Some(0), "{}{}", c.stdout, c.stderr);
+    assert_eq!(value(&c.stdout, "alive_marked").as_deref(), Some("1"));
+    let silent: f64 = value(&c.stdout, "gone_silent_s").unwrap().parse().unwrap();
+    assert!(silent < 1.0, "noticed after {silent} s");
+}

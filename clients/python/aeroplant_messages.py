@@ -1,4 +1,4 @@
-"""ctypes mirrors of aeroplant's iceoryx2 messages (layout version 1).
+"""ctypes mirrors of aeroplant's iceoryx2 messages (layout version 2).
 
 Each class's ``type_name()`` returns the Rust ``#[type_name]``, so that iceoryx2 matches the
 Python and Rust services; size, alignment and field offsets must equal the Rust ``#[repr(C)]``
@@ -7,10 +7,19 @@ layout, which ``check_layout.py`` verifies against ``aeroplant describe --json``
 
 import ctypes
 
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2
 MAX_CONTROLS = 8
 MAX_SURFACES = 4
 MAX_BEAM_NODES = 128
+MAX_CONTROLLERS = 16
+
+# Rejection reasons, in the order of Telemetry.rejected_by_reason and controller_rejected;
+# Telemetry.last_rejection_reason is the index + 1 (0 = none).
+REJECTION_REASONS = ["layout_version", "unknown_channel", "non_finite", "out_of_limits", "table_full"]
+
+# The server's heartbeat (Telemetry.heartbeat) moves at least every heartbeat_interval_ns while
+# it runs; a controller takes it as gone after HEARTBEAT_MISSES intervals without a move.
+HEARTBEAT_MISSES = 4
 
 # State flags (StateHeader.flags).
 FLAG_OVERRUN = 1 << 0
@@ -80,7 +89,7 @@ class State(ctypes.Structure):
 
     @staticmethod
     def type_name():
-        return "aeroplant::State::v1"
+        return "aeroplant::State::v2"
 
 
 class Input(ctypes.Structure):
@@ -105,7 +114,7 @@ class Input(ctypes.Structure):
 
     @staticmethod
     def type_name():
-        return "aeroplant::Input::v1"
+        return "aeroplant::Input::v2"
 
 
 class Percentiles(ctypes.Structure):
@@ -135,11 +144,22 @@ class Telemetry(ctypes.Structure):
         ("lateness_us", Percentiles),
         ("round_trip_us", Percentiles),
         ("floor_lateness_us", Percentiles),
+        ("heartbeat", u64),
+        ("publish_time_ns", u64),
+        ("heartbeat_interval_ns", u64),
+        ("rejected_by_reason", u64 * len(REJECTION_REASONS)),
+        ("controller_count", u32),
+        ("last_rejection_controller_id", u32),
+        ("last_rejection_reason", u32),
+        ("last_rejection_layout_version", u32),
+        ("controller_id", u32 * MAX_CONTROLLERS),
+        ("controller_accepted", u64 * MAX_CONTROLLERS),
+        ("controller_rejected", (u64 * len(REJECTION_REASONS)) * MAX_CONTROLLERS),
     ]
 
     @staticmethod
     def type_name():
-        return "aeroplant::Telemetry::v1"
+        return "aeroplant::Telemetry::v2"
 
 
 def flatten(struct, prefix="", base=0):

@@ -354,6 +354,7 @@ pub mod roles {
             "server" => server(),
             "controller" => controller(),
             "wrong-layout" => wrong_layout(),
+            "watch" => watch(),
             other => {
                 eprintln!("unknown role {other}");
                 9
@@ -408,7 +409,10 @@ pub mod roles {
     }
 
     /// Answers every state with δ = −0.5 q on the aileron and a constant 2 m/s gust; optionally a
-    /// NaN at one step; optionally records every state's physics (as bits) to a file.
+    /// NaN at one step; optionally records every state's physics (as bits) to a file. With
+    /// `AEROPLANT_TEST_LAYOUT` its inputs carry that layout version; with `AEROPLANT_TEST_HANG_AT`
+    /// it stops answering after that many answers, writes `hung-<id>` into the test directory and
+    /// sleeps (for the test to SIGKILL it). Prints how many states it saw again (`duplicates`).
     fn controller() -> i32 {
         let id: u32 = env("AEROPLANT_TEST_CONTROLLER_ID")
             .and_then(|v| v.parse().ok())
@@ -418,6 +422,10 @@ pub mod roles {
             .and_then(|v| v.parse().ok())
             .unwrap_or(30.0);
         let exit_after: Option<u64> = env("AEROPLANT_TEST_EXIT_AFTER").and_then(|v| v.parse().ok());
+        let layout: Option<u32> = env("AEROPLANT_TEST_LAYOUT").and_then(|v| v.parse().ok());
+        let hang_at: Option<u64> = env("AEROPLANT_TEST_HANG_AT").and_then(|v| v.parse().ok());
+        let mut duplicates = 0u64;
+        let mut last_step: Option<u64> = None;
         let mut record = env("AEROPLANT_TEST_RECORD").map(|f| {
             std::fs::File::create(std::path::Path::new(&env("AEROPLANT_TEST_DIR").unwrap()).join(f))
                 .unwrap()
@@ -473,6 +481,11 @@ pub mod roles {
             if f & flags::SHUTTING_DOWN != 0 {
                 break;
             }
+            if last_step == Some(s.header.step) {
+                duplicates += 1;
+                continue;
+            }
+            last_step = Some(s.header.step);
             let mut i = InputMsg {
                 step_answered: s.header.step,
                 channels: channels::GUST | 0b01,
@@ -484,7 +497,16 @@ pub mod roles {
             if nan_at == Some(s.header.step) {
                 i.control_deflection_rad[0] = f64::NAN;
             }
-            if ports.send(i).is_err() {
+            let sent = match layout {
+                Some(v) => ports.send_raw(InputMsg {
+                    layout_version: v,
+                    controller_id: id,
+                    send_time_ns: aeroplant::timing::clock::monotonic_now_ns(),
+                    ..i
+                }),
+                None => ports.send(i),
+            };
+            if sent.is_err() {
                 return 5;
             }
             first_answer.get_or_insert(s.header.step);
@@ -492,12 +514,82 @@ pub mod roles {
             if exit_after.is_some_and(|n| answered >= n) {
                 break;
             }
+            if hang_at.is_some_and(|n| answered >= n) {
+                let dir = std::path::PathBuf::from(env("AEROPLANT_TEST_DIR").unwrap());
+                std::fs::write(dir.join(format!("hung-{id}")), format!("{answered}")).unwrap();
+                std::thread::sleep(Duration::from_secs(3600));
+            }
         }
         println!("answered={answered}");
+        println!("duplicates={duplicates}");
         println!("saw_silent={}", saw_silent as u8);
         println!("saw_rejected={}", saw_rejected as u8);
         println!("clean_after_answer={}", clean_after_answer as u8);
         0
+    }
+
+    /// Answers every state (as `controller`, id 9), watching the server's heartbeat
+    /// (`ControllerPorts::server_liveness`) whenever a wait for a state times out. Once the
+    /// heartbeat has been seen alive for `AEROPLANT_TEST_ALIVE_S` (default 1.5 s) with no new
+    /// state, it writes `alive` into the test directory; when the server is gone it prints how
+    /// long the heartbeat had stood still (`gone_silent_s`) and exits 0. Exit 6: never gone.
+    fn watch() -> i32 {
+        use aeroplant::ipc::Liveness;
+        let alive_s: f64 = env("AEROPLANT_TEST_ALIVE_S")
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(1.5);
+        let ports = match ControllerPorts::connect(&opts(), 9) {
+            Ok(p) => p,
+            Err(e) => {
+                eprintln!("{e}");
+                return 3;
+            }
+        };
+        let dir = std::path::PathBuf::from(env("AEROPLANT_TEST_DIR").unwrap());
+        let t0 = Instant::now();
+        let mut last_state = Instant::now();
+        let (mut answered, mut marked) = (0u64, false);
+        while t0.elapsed().as_secs_f64() < 60.0 {
+            match ports.wait_state(Duration::from_millis(100)) {
+                Ok(Some(s)) if s.header.flags & flags::SHUTTING_DOWN == 0 => {
+                    last_state = Instant::now();
+                    let i = InputMsg {
+                        step_answered: s.header.step,
+                        ..Default::default()
+                    };
+                    if ports.send(i).is_err() {
+                        return 5;
+                    }
+                    answered += 1;
+                }
+                Ok(_) => {}
+                Err(e) => {
+                    eprintln!("{e}");
+                    return 4;
+                }
+            }
+            match ports.server_liveness() {
+                Ok(Liveness::Alive) => {
+                    if !marked && last_state.elapsed().as_secs_f64() > alive_s {
+                        std::fs::write(dir.join("alive"), "1").unwrap();
+                        marked = true;
+                    }
+                }
+                Ok(Liveness::NotSeen) => {}
+                Ok(Liveness::Gone { silent_s }) => {
+                    println!("answered={answered}");
+                    println!("alive_marked={}", marked as u8);
+                    println!("gone_silent_s={silent_s}");
+                    return 0;
+                }
+                Err(e) => {
+                    eprintln!("{e}");
+                    return 4;
+                }
+            }
+        }
+        println!("answered={answered}");
+        6
     }
 
     /// The input message as an older build might have had it: same type name, other layout.
