@@ -55,7 +55,35 @@ pub struct ModelDescription {
     pub dt_s: Option<f64>,
     pub state_flags: Vec<(&'static str, u32)>,
     pub input_channels: Vec<(&'static str, u32)>,
+    /// How a controller learns that the server died, and how it rejoins a lockstep run.
+    pub liveness: LivenessDescription,
 }
+
+/// The heartbeat and the rejoin (docs/server.md, "Liveness").
+#[derive(Debug, Clone, Serialize)]
+pub struct LivenessDescription {
+    /// The telemetry goes out at least this often while the server runs (realtime: at least
+    /// once a period, whichever is longer; the telemetry's own `heartbeat_interval_ns` says).
+    pub heartbeat_interval_ns: u64,
+    /// Intervals without a new `heartbeat` after which the server is gone.
+    pub heartbeat_misses: u64,
+    pub heartbeat_rule: &'static str,
+    pub rejoin_rule: &'static str,
+}
+
+/// How a controller sees the server die (`liveness.heartbeat_rule`).
+pub const HEARTBEAT_RULE: &str = "Subscribe to the telemetry service (history 1) and read it \
+whenever a wait for a state times out: its heartbeat counter moves at least every \
+heartbeat_interval_ns (the telemetry's own field) while the server runs, also while it waits in \
+lockstep; when it has not moved for heartbeat_misses intervals the server is gone (killed or \
+crashed). A server that stops cleanly publishes a last state flagged shutting_down.";
+
+/// How a restarted controller rejoins (`liveness.rejoin_rule`).
+pub const REJOIN_RULE: &str = "A controller restarted with the same controller_id while the \
+server waits for it in lockstep gets the pending state: subscribe to the state service with \
+history 1 (the server lets new subscribers connect, hands them the last state and notifies the \
+state event while it waits) and answer it. With another controller_id the server keeps waiting \
+for the old one until lockstep_timeout_s.";
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ServicesDescription {
@@ -305,6 +333,12 @@ pub fn describe(instance: &str, plant: Option<&PlantDescription>) -> ModelDescri
             ("gust", channels::GUST),
             ("motion", channels::MOTION),
         ],
+        liveness: LivenessDescription {
+            heartbeat_interval_ns: HEARTBEAT_INTERVAL_NS,
+            heartbeat_misses: HEARTBEAT_MISSES,
+            heartbeat_rule: HEARTBEAT_RULE,
+            rejoin_rule: REJOIN_RULE,
+        },
     }
 }
 
