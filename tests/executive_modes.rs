@@ -554,3 +554,86 @@ fn tick_grid_on_origin_and_busy_flag() {
     assert!(!seen_idle_in_step.load(std::sync::atomic::Ordering::Relaxed));
     assert!(!busy.load(std::sync::atomic::Ordering::Relaxed));
 }
+
+/// Lockstep with a controller whose every input carries a wrong layout version (issue 18): by
+/// the answer rule (`executive::ANSWER_RULE`) each rejected input answers its step, the initial
+/// state's included, so the run goes to its end; each state is published once (no re-sent
+/// initial state), every rejection is counted under `layout_version` for the run and the
+/// controller, and the telemetry (the heartbeat) carries the counts.
+#[test]
+fn lockstep_wrong_layout_inputs_answer_and_are_counted() {
+    use aeroplant::executive::Rejection;
+    let mut plant = BendingPlant::new(DT);
+    let clock = MockClock::new(0);
+    let mut link = MemoryLink {
+        responder: Some(Box::new(|s: &StateMsg| {
+            let mut i = input(7, s.header.step);
+            i.layout_version = LAYOUT_VERSION + 1;
+            Some(i)
+        })),
+        ..Default::default()
+    };
+    let r = run_with(
+        &mut plant,
+        &clock,
+        &mut link,
+        "mode = \"lockstep\"\nduration_s = 0.1",
+    );
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert_eq!(r.counters.steps, 10);
+    // The initial state, 10 steps, the final state.
+    assert_eq!(link.published.len(), 12);
+    let by = r.counters.inputs_rejected_by_reason;
+    assert_eq!(by.get(Rejection::LayoutVersion), 10);
+    assert_eq!(by.total(), r.counters.inputs_rejected);
+    assert_eq!(r.controllers[0].id, 7);
+    assert_eq!(
+        r.controllers[0]
+            .rejected_by_reason
+            .get(Rejection::LayoutVersion),
+        10
+    );
+    // Steps 1..=10 follow a rejected answer each.
+    assert!(link.published[1..11]
+        .iter()
+        .all(|s| s.header.flags & flags::REJECTED_INPUT != 0));
+    let t = link.telemetry.last().expect("the final telemetry");
+    assert!(t.heartbeat >= 1);
+    assert_eq!(t.controller_count, 1);
+    assert_eq!(t.controller_id[0], 7);
+    assert_eq!(t.last_rejection_controller_id, 7);
+    assert_eq!(t.last_rejection_reason, Rejection::LayoutVersion.code());
+    assert_eq!(t.last_rejection_layout_version, LAYOUT_VERSION + 1);
+}
+
+/// The heartbeat: with a plant step of 30 ms of mock time in fast mode, a telemetry message goes
+/// out once the heartbeat interval (100 ms) has passed after a step, each with a new
+/// `heartbeat`.
+#[test]
+fn heartbeat_at_least_every_interval() {
+    let clock = shared_clock(0);
+    let mut plant = slow_plant(&clock, 30_000_000);
+    let mut link = MemoryLink::default();
+    let cfg = server_config("mode = \"fast\"\nduration_s = 1.0");
+    let s = RunSettings::new(&cfg, aeroplant::plant_io::Plant::description(&plant), 25.0).unwrap();
+    let stop = AtomicBool::new(false);
+    let r = executive::run(
+        &mut plant,
+        &ArcClock(clock),
+        &mut link,
+        &s,
+        &stop,
+        None,
+        None,
+    )
+    .unwrap();
+    assert_eq!(r.counters.steps, 100);
+    let t = &link.telemetry;
+    // 3 s of mock time, a message at most 130 ms after the one before.
+    assert!(t.len() >= 23, "{}", t.len());
+    for w in t.windows(2) {
+        assert_eq!(w[1].heartbeat, w[0].heartbeat + 1);
+        assert!(w[1].publish_time_ns - w[0].publish_time_ns <= 100_000_000 + 30_000_000);
+    }
+    assert_eq!(r.counters.heartbeats, t.len() as u64);
+}

@@ -30,7 +30,7 @@
 //! A telemetry message goes out at least every [`HEARTBEAT_INTERVAL_NS`] (realtime: at least
 //! once a period, whichever is longer), after a step or while waiting in lockstep; its
 //! `heartbeat` counter moves with each, so that a controller sees the server gone when it
-//! stands still.
+//! stands still. A last one follows the final state, with the run's counts.
 //! - `fast`: no waiting at all.
 //!
 //! ## Overruns (realtime only)
@@ -1164,6 +1164,8 @@ pub fn run<P: Plant + ?Sized, C: Clock, L: Link>(
     lp.set_busy(false);
     let loop_usage = ThreadUsage::now().since(&usage0);
     lp.publish_final();
+    // The run's final counts, for controllers that read the telemetry at the end.
+    lp.publish_telemetry(clock.now_ns());
     Ok(lp.into_report(takeovers_start, loop_usage))
 }
 

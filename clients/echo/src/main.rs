@@ -3,7 +3,7 @@
 //! (state publish time to receive time, both CLOCK_MONOTONIC) as percentiles at exit.
 
 use aeroplant::ipc::messages::flags;
-use aeroplant::ipc::{ControllerPorts, InputMsg, IpcOptions};
+use aeroplant::ipc::{ControllerPorts, InputMsg, IpcOptions, Liveness};
 use aeroplant::timing::clock::monotonic_now_ns;
 use aeroplant::timing::histograms::{fixed_histogram, record_ns};
 use aeroplant::timing::Percentiles;
@@ -101,6 +101,11 @@ fn main() -> anyhow::Result<()> {
                 ..Default::default()
             })?;
             answered += 1;
+        } else if let Liveness::Gone { silent_s } = ports.server_liveness()? {
+            // No new state and the heartbeat stood still: the server died.
+            anyhow::bail!(
+                "aeroplant-echo: the server is gone (heartbeat still for {silent_s:.2} s) after {answered} answers"
+            );
         }
     }
     let p = Percentiles::of(&latency);

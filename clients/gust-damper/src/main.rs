@@ -16,7 +16,7 @@
 //! Blocks on a WaitSet attached to the state event (no spinning).
 
 use aeroplant::ipc::messages::{channels, flags};
-use aeroplant::ipc::{ControllerPorts, InputMsg, IpcOptions, StateMsg};
+use aeroplant::ipc::{ControllerPorts, InputMsg, IpcOptions, Liveness, StateMsg};
 use clap::Parser;
 use iceoryx2::prelude::*;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -192,6 +192,7 @@ fn main() -> anyhow::Result<()> {
         (0u64, 0u64, None::<u64>, 0.0);
     let mut finished = false;
     let mut server_stopped = false;
+    let mut server_gone = None::<f64>;
     while !stop.load(Ordering::SeqCst) && t0.elapsed().as_secs_f64() < a.timeout_s {
         waitset.wait_and_process_once_with_timeout(
             |_| {
@@ -201,6 +202,11 @@ fn main() -> anyhow::Result<()> {
             Duration::from_millis(100),
         )?;
         let Some(s) = ports.latest_state()? else {
+            // No new state: a server that died shows in its heartbeat (within a second).
+            if let Liveness::Gone { silent_s } = ports.server_liveness()? {
+                server_gone = Some(silent_s);
+                break;
+            }
             continue;
         };
         if s.header.flags & flags::SHUTTING_DOWN != 0 {
@@ -250,6 +256,7 @@ fn main() -> anyhow::Result<()> {
         "peak_reduction_percent": reduction,
         "largest_command_rad": d.max_command_rad,
         "inputs_rejected_by_server": rejected_seen,
+        "server_gone_after_s": server_gone,
     });
     println!(
         "gust damper: tip deflection peak open loop {:.4} m, closed loop {:.4} m ({:.1} % lower), largest command {:.3} rad",
@@ -257,6 +264,9 @@ fn main() -> anyhow::Result<()> {
     );
     if let Some(p) = &a.report_json {
         std::fs::write(p, serde_json::to_string_pretty(&report)?)?;
+    }
+    if let Some(silent_s) = server_gone {
+        anyhow::bail!("the server is gone: its heartbeat stood still for {silent_s:.2} s");
     }
     anyhow::ensure!(
         finished,

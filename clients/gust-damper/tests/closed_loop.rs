@@ -93,3 +93,47 @@ fn damper_lowers_the_tip_peak_against_open_loop() {
     assert!(closed < 0.9 * open, "closed {closed} open {open}");
     assert_eq!(r["inputs_rejected_by_server"], 0);
 }
+
+/// The damper sees a SIGKILLed server gone from the telemetry's heartbeat (shared
+/// `ControllerPorts::server_liveness`), while the server waited in lockstep for a second
+/// controller, and exits with an error saying so, the heartbeat still for less than a second.
+#[test]
+fn damper_notices_a_killed_server() {
+    let sc = Scope::new("damper-kill");
+    let server = sc.spawn(
+        "server",
+        &[
+            (
+                "AEROPLANT_TEST_SERVER_TOML",
+                "mode = \"lockstep\"\nduration_s = 18.0\n[server.controllers]\nlockstep_expected = 2\nlockstep_timeout_s = 60.0"
+                    .into(),
+            ),
+            ("AEROPLANT_TEST_FLIGHT_V", "25".into()),
+        ],
+    );
+    let damper = std::process::Command::new(env!("CARGO_BIN_EXE_aeroplant-gust-damper"))
+        .args([
+            "--instance",
+            &sc.instance,
+            "--ipc-prefix",
+            &sc.prefix,
+            "--timeout-s",
+            "60",
+        ])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Long enough for the server to start and the damper to see its heartbeat.
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    ipc_support::procs::kill9(server);
+    let d = wait(damper, 60.0, "gust damper");
+    assert_ne!(d.code, Some(0), "{}\n{}", d.stdout, d.stderr);
+    let text = d
+        .stderr
+        .split("heartbeat stood still for ")
+        .nth(1)
+        .unwrap_or_else(|| panic!("{}", d.stderr));
+    let silent: f64 = text.split(' ').next().unwrap().parse().unwrap();
+    assert!(silent < 1.0, "noticed after {silent} s");
+}
