@@ -77,6 +77,8 @@ pub struct ModelDescription {
     pub controls: Vec<ControlEntry>,
     pub controllers: ControllersDescription,
     pub lockstep: LockstepDescription,
+    /// How a controller learns that the server died, and how it rejoins a lockstep run.
+    pub liveness: LivenessDescription,
 }
 
 /// One lifting surface.
@@ -129,6 +131,32 @@ pub struct LockstepDescription {
     pub expected_controllers: Option<usize>,
     pub timeout_s: Option<f64>,
 }
+
+/// The heartbeat and the rejoin (docs/server.md, "Liveness").
+#[derive(Debug, Clone, Serialize)]
+pub struct LivenessDescription {
+    /// The telemetry goes out at least this often while the server runs (realtime: at least
+    /// once a period, whichever is longer; the telemetry's own `heartbeat_interval_ns` says).
+    pub heartbeat_interval_ns: u64,
+    /// Intervals without a new `heartbeat` after which the server is gone.
+    pub heartbeat_misses: u64,
+    pub heartbeat_rule: &'static str,
+    pub rejoin_rule: &'static str,
+}
+
+/// How a controller sees the server die (`liveness.heartbeat_rule`).
+pub const HEARTBEAT_RULE: &str = "Subscribe to the telemetry service (history 1) and read it \
+whenever a wait for a state times out: its heartbeat counter moves at least every \
+heartbeat_interval_ns (the telemetry's own field) while the server runs, also while it waits in \
+lockstep; when it has not moved for heartbeat_misses intervals the server is gone (killed or \
+crashed). A server that stops cleanly publishes a last state flagged shutting_down.";
+
+/// How a restarted controller rejoins (`liveness.rejoin_rule`).
+pub const REJOIN_RULE: &str = "A controller restarted with the same controller_id while the \
+server waits for it in lockstep gets the pending state: subscribe to the state service with \
+history 1 (the server lets new subscribers connect, hands them the last state and notifies the \
+state event while it waits) and answer it. With another controller_id the server keeps waiting \
+for the old one until lockstep_timeout_s.";
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ServicesDescription {
@@ -367,6 +395,31 @@ fn telemetry_vars() -> Vec<Variable> {
     ] {
         v.extend(vars(&format!("{name}."), off, o, &percentiles));
     }
+    let (r, c) = (REJECTION_REASONS, TELEMETRY_CONTROLLERS);
+    let tail = rows! {
+        TelemetryMsg,
+        (heartbeat, "1", "u64", 1, "telemetry messages of this run; moves at least every heartbeat_interval_ns while the server runs"),
+        (publish_time_ns, "ns", "u64", 1, "publish time, CLOCK_MONOTONIC"),
+        (heartbeat_interval_ns, "ns", "u64", 1, "most time between two telemetry messages while the server runs"),
+        (rejected_by_reason, "1", "u64", r, "inputs rejected per reason"),
+        (controller_count, "1", "u32", 1, "controller slots in use (valid entries of the controller_ arrays)"),
+        (last_rejection_controller_id, "1", "u32", 1, "controller id of the last rejected input"),
+        (last_rejection_reason, "1", "u32", 1, "reason of the last rejected input: index in rejected_by_reason + 1, 0 = none"),
+        (last_rejection_layout_version, "1", "u32", 1, "layout_version of the last rejected input"),
+        (controller_id, "1", "u32", c, "controller id of each slot, increasing"),
+        (controller_accepted, "1", "u64", c, "accepted inputs per slot"),
+        (controller_rejected, "1", "u64", c * r, "rejected inputs per slot and reason [slot][reason]"),
+    };
+    let mut tail = vars("", 0, o, &tail);
+    for x in tail.iter_mut() {
+        if x.name == "rejected_by_reason" {
+            x.elements = REJECTION_REASON_NAMES
+                .iter()
+                .map(|n| n.to_string())
+                .collect();
+        }
+    }
+    v.extend(tail);
     v
 }
 
@@ -499,6 +552,12 @@ pub fn describe_with_config(
             answer_rule: ANSWER_RULE,
             expected_controllers: config.map(|c| c.server.controllers.lockstep_expected),
             timeout_s: config.map(|c| c.server.controllers.lockstep_timeout_s),
+        },
+        liveness: LivenessDescription {
+            heartbeat_interval_ns: HEARTBEAT_INTERVAL_NS,
+            heartbeat_misses: HEARTBEAT_MISSES,
+            heartbeat_rule: HEARTBEAT_RULE,
+            rejoin_rule: REJOIN_RULE,
         },
     }
 }
