@@ -4,11 +4,15 @@
 //! UDP over loopback, and a Unix datagram socket.
 //!
 //! `cargo bench --bench ipc_latency` (optional env: AEROPLANT_BENCH_ROUNDS, default 20000).
+//! `cargo bench --bench ipc_latency -- --plot FILE` also draws the four round-trip percentile
+//! distributions on one nines chart into FILE (.svg or .png, `aeroplant::plot`).
 //! The peer is this binary re-run with AEROPLANT_BENCH_PEER set.
 
+use aeroplant::plot::nines::{Curve, NinesFigure};
 use aeroplant::timing::clock::monotonic_now_ns;
 use aeroplant::timing::histograms::{fixed_histogram, record_ns};
 use aeroplant::timing::Percentiles;
+use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
@@ -184,8 +188,8 @@ fn spawn_peer(kind: Kind, prefix: &str, dir: &Path, port: u16) -> Child {
         .unwrap()
 }
 
-/// Measures `rounds` round trips; returns the percentiles (µs) and the number of lost rounds.
-fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &Path, port: u16) -> (Percentiles, u64) {
+/// Measures `rounds` round trips; returns the histogram (ns) and the number of lost rounds.
+fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &Path, port: u16) -> (Histogram<u64>, u64) {
     let mut h = fixed_histogram(10_000_000_000).unwrap();
     let warm = 1000;
     let mut lost = 0;
@@ -321,7 +325,20 @@ fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &Path, port: u16) -> (Per
     }
     let _ = child.kill();
     let _ = child.wait();
-    (Percentiles::of(&h), lost)
+    (h, lost)
+}
+
+/// The FILE of `--plot FILE` (cargo passes `--bench` too, which is ignored).
+fn plot_path() -> Option<PathBuf> {
+    let args: Vec<String> = std::env::args().collect();
+    let i = args.iter().position(|a| a == "--plot")?;
+    match args.get(i + 1) {
+        Some(p) => Some(PathBuf::from(p)),
+        None => {
+            eprintln!("ipc_latency: --plot needs a FILE (.svg or .png)");
+            std::process::exit(2);
+        }
+    }
 }
 
 fn main() {
@@ -348,11 +365,18 @@ fn main() {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let port = 20_000 + (pid % 20_000) as u16 * 2 % 40_000;
+    let plot = plot_path();
+    if let Some(p) = &plot {
+        // Fail before measuring, not after.
+        if let Err(e) = aeroplant::plot::Format::of(p) {
+            eprintln!("ipc_latency: {e}");
+            std::process::exit(2);
+        }
+    }
+    let mut curves = Vec::new();
+    let environment = aeroplant::timing::Environment::capture(Vec::new()).summary();
     println!("ipc_latency: {rounds} round trips per transport after 1000 warm-up, {PAYLOAD}-byte payload, two processes, no pinning");
-    println!(
-        "{}",
-        aeroplant::timing::Environment::capture(Vec::new()).summary()
-    );
+    println!("{environment}");
     println!(
         "{:<20} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>6}   (round trip, µs)",
         "transport", "p50", "p90", "p99", "p99.9", "max", "count", "lost"
@@ -362,7 +386,12 @@ fn main() {
         .enumerate()
     {
         let prefix = format!("apb{pid}x{i}_");
-        let (p, lost) = measure(kind, rounds, &prefix, &dir, port);
+        let (h, lost) = measure(kind, rounds, &prefix, &dir, port);
+        let p = Percentiles::of(&h);
+        curves.push(Curve::from_histogram_ns(
+            &format!("{} (p50 {:.1} µs, p99 {:.1} µs)", kind.name(), p.p50, p.p99),
+            &h,
+        ));
         println!(
             "{:<20} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>8} {:>6}",
             kind.name(),
@@ -383,4 +412,22 @@ fn main() {
         }
     }
     let _ = std::fs::remove_dir_all(&dir);
+    if let Some(path) = plot {
+        let fig = NinesFigure {
+            caption: vec![
+                format!("ipc_latency: round trip between two processes, {PAYLOAD}-byte payload, {rounds} rounds per transport"),
+                environment,
+            ],
+            title: "round trip".into(),
+            curves,
+            levels: Vec::new(),
+        };
+        match aeroplant::plot::save(&fig, &path) {
+            Ok(()) => println!("plot: {}", path.display()),
+            Err(e) => {
+                eprintln!("ipc_latency: {e}");
+                std::process::exit(1);
+            }
+        }
+    }
 }

@@ -39,6 +39,11 @@ enum Command {
     TimerFloor(server::TimerFloorArgs),
     /// Run the server and the gust-damper controller as two processes; print both reports.
     Demo(server::DemoArgs),
+    /// Pictures (SVG or PNG): a serve report's latency distributions, a simulate CSV's time
+    /// histories, a flutter sweep.
+    Plot(aeroplant::cli::plot::PlotArgs),
+    /// A live terminal view of a running server (subscribes only; q or Ctrl-C quits).
+    Monitor(aeroplant::cli::monitor::MonitorArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -69,5 +74,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Describe(a) => server::run_describe(&a),
         Command::TimerFloor(a) => server::run_timer_floor(&a),
         Command::Demo(a) => server::run_demo(&a),
+        Command::Plot(a) => aeroplant::cli::plot::run(&a),
+        Command::Monitor(a) => aeroplant::cli::monitor::run(&a),
     }
 }

@@ -7,6 +7,8 @@ pub mod aero;
 pub mod beam;
 pub mod calibrate;
 pub mod coupled;
+pub mod monitor;
+pub mod plot;
 pub mod server;
 
 /// Options every subcommand that reads a config takes.

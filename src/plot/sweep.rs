@@ -1,0 +1,261 @@
+//! Quantities against airspeed, one panel each on a shared speed axis: the flutter sweep's growth
+//! rate and frequency ([`flutter_figure`]), and the shape a linear model's V–g and V–f plots take
+//! (series of points per mode, a marked onset) when `aeroplant plot stability` is added.
+
+use super::{caption_height, draw_caption, draw_err, Figure, PlotError, PALETTE};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use serde_json::Value;
+use std::path::Path;
+
+/// One line of points against speed (a mode, or the sweep's one measured response).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpeedSeries {
+    pub label: String,
+    /// `(speed m/s, value)`.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A marked point (the flutter onset) with its label.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Marker {
+    pub label: String,
+    pub speed_m_s: f64,
+    pub value: f64,
+}
+
+/// One panel: a y quantity against speed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpeedPanel {
+    pub y_desc: String,
+    pub series: Vec<SpeedSeries>,
+    pub marker: Option<Marker>,
+    /// Draw y = 0 (the stability boundary of a growth rate or damping).
+    pub zero_line: bool,
+}
+
+/// Panels stacked on one speed axis, with a caption.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SpeedFigure {
+    pub caption: Vec<String>,
+    pub panels: Vec<SpeedPanel>,
+}
+
+const PANEL_H: u32 = 320;
+
+impl Figure for SpeedFigure {
+    fn size(&self) -> (u32, u32) {
+        (
+            1000,
+            caption_height(self.caption.len()) + PANEL_H * self.panels.len() as u32 + 40,
+        )
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let (top, body) = root.split_vertically(caption_height(self.caption.len()));
+        draw_caption(&top, &self.caption)?;
+        let all = || {
+            self.panels
+                .iter()
+                .flat_map(|p| p.series.iter().flat_map(|s| s.points.iter()))
+        };
+        let v0 = all().map(|p| p.0).fold(f64::INFINITY, f64::min);
+        let v1 = all().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
+        let (v0, v1) = if v0.is_finite() && v1 > v0 {
+            let pad = 0.04 * (v1 - v0);
+            (v0 - pad, v1 + pad)
+        } else if v0.is_finite() {
+            (v0 - 1.0, v0 + 1.0)
+        } else {
+            (0.0, 1.0)
+        };
+        let n = self.panels.len();
+        let mut rest = body;
+        for (k, panel) in self.panels.iter().enumerate() {
+            let last = k + 1 == n;
+            let (area, below) = if last {
+                (rest.clone(), rest.clone())
+            } else {
+                rest.split_vertically(PANEL_H)
+            };
+            rest = below;
+            let ys = panel
+                .series
+                .iter()
+                .flat_map(|s| s.points.iter().map(|p| p.1))
+                .chain(panel.marker.iter().map(|m| m.value))
+                .chain(panel.zero_line.then_some(0.0));
+            let (lo, hi) = ys.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), y| {
+                (a.min(y), b.max(y))
+            });
+            let (lo, hi) = if lo.is_finite() && hi > lo {
+                let pad = 0.08 * (hi - lo);
+                (lo - pad, hi + pad)
+            } else if lo.is_finite() {
+                (lo - 1.0, lo + 1.0)
+            } else {
+                (-1.0, 1.0)
+            };
+            let mut chart = ChartBuilder::on(&area)
+                .margin_left(8)
+                .margin_right(16)
+                .margin_top(8)
+                .x_label_area_size(if last { 36 } else { 0 })
+                .y_label_area_size(80)
+                .build_cartesian_2d(v0..v1, lo..hi)
+                .map_err(draw_err)?;
+            let mut mesh = chart.configure_mesh();
+            mesh.y_desc(panel.y_desc.as_str())
+                .label_style(("sans-serif", 12))
+                .light_line_style(RGBColor(235, 235, 235));
+            if last {
+                mesh.x_desc("airspeed (m/s)");
+            }
+            mesh.draw().map_err(draw_err)?;
+            if panel.zero_line {
+                chart
+                    .draw_series(LineSeries::new(
+                        [(v0, 0.0), (v1, 0.0)],
+                        BLACK.stroke_width(1),
+                    ))
+                    .map_err(draw_err)?;
+            }
+            for (i, s) in panel.series.iter().enumerate() {
+                let color = PALETTE[i % PALETTE.len()];
+                chart
+                    .draw_series(LineSeries::new(s.points.clone(), color.stroke_width(2)))
+                    .map_err(draw_err)?
+                    .label(s.label.clone())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                    });
+                chart
+                    .draw_series(s.points.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                    .map_err(draw_err)?;
+            }
+            if let Some(m) = &panel.marker {
+                let red = RGBColor(200, 0, 0);
+                chart
+                    .draw_series(DashedLineSeries::new(
+                        [(m.speed_m_s, lo), (m.speed_m_s, hi)],
+                        5,
+                        4,
+                        red.stroke_width(1),
+                    ))
+                    .map_err(draw_err)?;
+                chart
+                    .draw_series(std::iter::once(Cross::new(
+                        (m.speed_m_s, m.value),
+                        8,
+                        red.stroke_width(3),
+                    )))
+                    .map_err(draw_err)?
+                    .label(m.label.clone())
+                    .legend(move |(x, y)| Cross::new((x + 9, y), 5, red.stroke_width(2)));
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::UpperLeft)
+                .label_font(("sans-serif", 13))
+                .background_style(WHITE.mix(0.85))
+                .border_style(RGBColor(190, 190, 190))
+                .draw()
+                .map_err(draw_err)?;
+        }
+        Ok(())
+    }
+}
+
+/// `aeroplant plot flutter JSON`: from `aeroplant flutter CONFIG --speeds A:B:S --json`, the
+/// growth rate against speed with the interpolated flutter point (where the growth rate crosses
+/// zero), and the frequency against speed with the flutter frequency.
+pub fn flutter_figure(path: &Path) -> Result<SpeedFigure, PlotError> {
+    let text = super::read_text(path)?;
+    let bad = |what: String| PlotError::Malformed {
+        path: path.to_path_buf(),
+        what,
+    };
+    let json: Value = serde_json::from_str(&text).map_err(|e| bad(format!("not JSON: {e}")))?;
+    let sweep = json.get("sweep").and_then(Value::as_array).ok_or_else(|| {
+        bad("no array \"sweep\": not the output of `aeroplant flutter --json`".into())
+    })?;
+    let mut growth = Vec::new();
+    let mut freq = Vec::new();
+    let mut diverged = Vec::new();
+    for (i, p) in sweep.iter().enumerate() {
+        let v = p
+            .get("speed_m_s")
+            .and_then(Value::as_f64)
+            .ok_or_else(|| bad(format!("sweep[{i}] has no number \"speed_m_s\"")))?;
+        if let Some(g) = p.get("growth_rate_1_s").and_then(Value::as_f64) {
+            growth.push((v, g));
+        }
+        if let Some(w) = p.get("frequency_rad_s").and_then(Value::as_f64) {
+            freq.push((v, w));
+        }
+        if p.get("diverged").and_then(Value::as_bool) == Some(true) {
+            diverged.push(v);
+        }
+    }
+    if growth.is_empty() {
+        return Err(bad(
+            "the sweep has no speed with a growth rate to plot".into()
+        ));
+    }
+    let onset_v = json.get("flutter_speed_m_s").and_then(Value::as_f64);
+    let onset_w = json.get("flutter_frequency_rad_s").and_then(Value::as_f64);
+    let mut caption = vec![format!(
+        "aeroplant flutter: {}",
+        path.file_name()
+            .map(|n| n.to_string_lossy().to_string())
+            .unwrap_or_default()
+    )];
+    caption.push(match (onset_v, onset_w) {
+        (Some(v), Some(w)) => format!(
+            "flutter onset (growth rate through zero, interpolated): {v:.2} m/s at {w:.2} rad/s; {} speeds",
+            sweep.len()
+        ),
+        (Some(v), None) => format!("flutter onset {v:.2} m/s; {} speeds", sweep.len()),
+        _ => format!("no flutter onset in the sweep; {} speeds", sweep.len()),
+    });
+    if !diverged.is_empty() {
+        caption.push(format!(
+            "diverged (not drawn) at {}",
+            diverged
+                .iter()
+                .map(|v| format!("{v} m/s"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ));
+    }
+    let growth_panel = SpeedPanel {
+        y_desc: "growth rate (1/s)".into(),
+        series: vec![SpeedSeries {
+            label: "growth rate of the response".into(),
+            points: growth,
+        }],
+        marker: onset_v.map(|v| Marker {
+            label: format!("flutter {v:.2} m/s"),
+            speed_m_s: v,
+            value: 0.0,
+        }),
+        zero_line: true,
+    };
+    let mut panels = vec![growth_panel];
+    if !freq.is_empty() {
+        panels.push(SpeedPanel {
+            y_desc: "frequency (rad/s)".into(),
+            series: vec![SpeedSeries {
+                label: "frequency of the response".into(),
+                points: freq,
+            }],
+            marker: onset_v.zip(onset_w).map(|(v, w)| Marker {
+                label: format!("flutter {w:.2} rad/s"),
+                speed_m_s: v,
+                value: w,
+            }),
+            zero_line: false,
+        });
+    }
+    Ok(SpeedFigure { caption, panels })
+}
