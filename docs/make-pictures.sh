@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerates the pictures under docs/img/ that README.md shows, from short real runs:
-# a fast-mode serve of the built-in default with a report directory, a simulate, a flutter
+# a short realtime serve of the built-in default with a report directory, a simulate, a flutter
 # sweep over few speeds, and the IPC round-trip bench, each drawn by `aeroplant plot` (or the
 # bench's --plot). Run from the repository root: `docs/make-pictures.sh` (builds release first).
 set -euo pipefail
@@ -12,8 +12,8 @@ work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 mkdir -p "$img"
 
-# The server: 5 simulated seconds as fast as the machine steps them.
-"$bin" serve --mode fast --duration-s 5 --quiet --instance pictures --report-dir "$work/report" >/dev/null
+# The server: 5 s in real time (so that the tick lateness and both timer floors are measured).
+"$bin" serve --mode realtime --duration-s 5 --quiet --instance pictures --report-dir "$work/report" >/dev/null
 "$bin" plot report "$work/report" --out "$img/report.png"
 
 # One plunge cycle of the stiffened HALE aircraft.

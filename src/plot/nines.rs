@@ -38,7 +38,6 @@ impl Curve {
     pub fn parse_hgrm(label: &str, text: &str) -> Result<Self, String> {
         let mut points = Vec::new();
         let mut header = false;
-        let mut last_count = 0u64;
         for (i, line) in text.lines().enumerate() {
             let t = line.trim();
             if t.is_empty() || t.starts_with('#') {
@@ -67,11 +66,13 @@ impl Curve {
             if !(0.0..=1.0).contains(&q) {
                 return Err(format!("line {}: percentile {q} is outside 0..=1", i + 1));
             }
-            last_count = count as u64;
             let x = if q < 1.0 {
                 1.0 / (1.0 - q)
             } else {
-                Self::max_x(last_count, points.last().map_or(1.0, |p: &(f64, f64)| p.0))
+                Self::max_x(
+                    count as u64,
+                    points.last().map_or(1.0, |p: &(f64, f64)| p.0),
+                )
             };
             points.push((x, value));
         }
@@ -81,7 +82,6 @@ impl Curve {
                     .into(),
             );
         }
-        let _ = last_count;
         Ok(Self {
             label: label.to_string(),
             points,
@@ -165,7 +165,13 @@ pub fn draw_chart<DB: DrawingBackend>(
         (if y > 0.0 { lo.min(y) } else { lo }, hi.max(y))
     });
     // Log latency axis: the body and the tail (and a deadline far above both) on one scale.
-    let y_lo = if y_lo.is_finite() { y_lo / 1.5 } else { 1.0 };
+    // Down to 0.1 µs at most: below that a latency is the clock's resolution, not a latency
+    // (a tick lateness of 0 is drawn on the axis).
+    let y_lo = if y_lo.is_finite() {
+        (y_lo / 1.5).max(0.1)
+    } else {
+        1.0
+    };
     let y_hi = if y_hi > y_lo {
         y_hi * 1.5
     } else {
@@ -231,9 +237,20 @@ pub fn draw_chart<DB: DrawingBackend>(
             .label(format!("{} {:.1} µs", l.label, l.value_us))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
     }
+    // The legend where the curves are not: they rise to the right, so lower right when they
+    // end high in the chart, upper left when they stay low.
+    let mid = (y_lo * y_hi).sqrt();
+    let ends_high = curves
+        .iter()
+        .filter_map(|(c, _)| c.points.last())
+        .any(|p| p.1 > mid);
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
+        .position(if ends_high {
+            SeriesLabelPosition::LowerRight
+        } else {
+            SeriesLabelPosition::UpperLeft
+        })
         .label_font(("sans-serif", 12))
         .background_style(WHITE.mix(0.85))
         .border_style(RGBColor(190, 190, 190))
