@@ -140,22 +140,42 @@ fn load_config(path: &Option<PathBuf>, overrides: &[String]) -> anyhow::Result<C
     }
 }
 
-/// `aeroplant serve`.
-pub fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
-    let mut config = load_config(&args.config, &args.overrides)?;
+/// The `--set` overrides of a serve run with its flags that stand for config keys appended as
+/// overrides of those keys (`--mode` sets `server.mode`, `--duration-s` `server.duration_s`,
+/// `--instance` `server.instance`), so that a flag is validated exactly like its key and wins
+/// over a `--set` of the same key.
+fn serve_overrides(args: &ServeArgs) -> Vec<String> {
+    let mut all = args.overrides.clone();
     if let Some(m) = args.mode {
-        config.server.mode = m.into();
+        all.push(format!("server.mode=\"{}\"", ServeMode::from(m).as_str()));
     }
     if let Some(d) = args.duration_s {
-        anyhow::ensure!(
-            d.is_finite() && d > 0.0,
-            "--duration-s must be a positive number of seconds (got {d})"
-        );
-        config.server.duration_s = Some(d);
+        all.push(format!("server.duration_s={}", toml_float(d)));
     }
     if let Some(i) = &args.ipc.instance {
-        config.server.instance = i.clone();
+        all.push(format!(
+            "server.instance={}",
+            toml::Value::String(i.clone())
+        ));
     }
+    all
+}
+
+/// `value` as a TOML float (`nan`, `inf`, `-inf` spelt as TOML spells them, so that the key's
+/// own validation names the value).
+fn toml_float(value: f64) -> String {
+    if value.is_nan() {
+        "nan".to_string()
+    } else if value.is_infinite() {
+        if value > 0.0 { "inf" } else { "-inf" }.to_string()
+    } else {
+        format!("{value:?}")
+    }
+}
+
+/// `aeroplant serve`.
+pub fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
+    let config = load_config(&args.config, &serve_overrides(args))?;
     let mut plant = crate::coupling::build_plant(&config)?;
     let summary = serve_with_plant(
         plant.as_mut(),

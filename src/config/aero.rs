@@ -162,6 +162,10 @@ pub struct RawAero {
     /// refinement on them, refactorising only when they no longer contract fast (default true;
     /// see [`crate::aero::non_penetration::Solver`]). False refactorises at every change.
     pub reuse_factors: Option<bool>,
+    /// Most memory the lattice, its wake and their solver may need, MiB (default: the memory
+    /// the machine has available when the configuration is loaded). Validation refuses a
+    /// configuration whose estimate ([`AeroConfig::memory_estimate`]) is larger.
+    pub max_memory_mib: Option<f64>,
 }
 
 /// A validated planform station.
@@ -232,6 +236,155 @@ pub struct AeroConfig {
     pub treecode_topology_steps: u32,
     /// Reuse LU factors across geometry changes (iterative refinement).
     pub reuse_factors: bool,
+    /// `max_memory_mib` as written (`None`: the machine's available memory is the limit).
+    pub max_memory_mib: Option<f64>,
+}
+
+/// What the lattice, its wake and their solver need, estimated from the configuration alone
+/// before anything is allocated ([`AeroConfig::memory_estimate`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MemoryEstimate {
+    /// Bound rings k over every surface (a mirrored surface counts both halves).
+    pub rings: usize,
+    /// The dense k × k matrices, bytes: the influence matrix, its two LU factors and the
+    /// folded steady matrix (4 k² f64) and the bound velocities (3 k² f64).
+    pub dense_bytes: f64,
+    /// Everything that grows linearly: rings, wake points and circulations, vortex segments,
+    /// treecode capacities and the velocity workspaces, bytes (a generous per-item bound).
+    pub linear_bytes: f64,
+}
+
+impl MemoryEstimate {
+    /// Both parts, bytes.
+    pub fn total_bytes(&self) -> f64 {
+        self.dense_bytes + self.linear_bytes
+    }
+}
+
+/// Bytes of one f64.
+const F64_BYTES: f64 = 8.0;
+/// Linear part of [`MemoryEstimate`]: bytes per ring (lattice geometry, loads, circulations,
+/// collocation velocities, the solver's vectors and permutations: some forty f64 and index
+/// words), bounded from above.
+const BYTES_PER_RING: f64 = 512.0;
+/// Bytes per vortex segment (bound and wake): the three segment lists, the clearance table and
+/// two treecodes' sorted copies and cells.
+const BYTES_PER_SEGMENT: f64 = 1024.0;
+/// Bytes per wake point: the wake grid, the velocity workspaces and two treecodes' targets.
+const BYTES_PER_POINT: f64 = 512.0;
+
+impl AeroConfig {
+    /// The memory [`crate::aero::Uvlm::new`] and its solver allocate for this configuration,
+    /// estimated from the panel counts and wake rows: the dense k × k matrices (7 k² f64) and a
+    /// generous per-item bound on everything linear in the rings, segments and wake points.
+    pub fn memory_estimate(&self) -> MemoryEstimate {
+        estimate(
+            self.surfaces
+                .iter()
+                .map(|s| (s.chordwise_panels, s.spanwise_panels, s.mirror)),
+            self.wake_rows + self.far_wake_rows,
+        )
+    }
+}
+
+/// [`AeroConfig::memory_estimate`] from `(chordwise, spanwise, mirror)` per surface and the
+/// wake rows kept (near + far). Computed in f64 so that no count can overflow.
+fn estimate(
+    surfaces: impl Iterator<Item = (usize, usize, bool)>,
+    wake_rows: usize,
+) -> MemoryEstimate {
+    let (mut rings, mut segments, mut points) = (0.0f64, 0.0f64, 0.0f64);
+    let r = wake_rows as f64;
+    for (m, n, mirror) in surfaces {
+        let m = m as f64;
+        let n = if mirror { 2.0 * n as f64 } else { n as f64 };
+        rings += m * n;
+        // Bound segments of the rings, then the wake's (rows + 1) · n spanwise and rows · (n + 1)
+        // streamwise segments.
+        segments += (m + 1.0) * n + m * (n + 1.0) + (r + 1.0) * n + r * (n + 1.0);
+        points += (r + 2.0) * (n + 1.0);
+    }
+    MemoryEstimate {
+        rings: rings as usize,
+        dense_bytes: 7.0 * rings * rings * F64_BYTES,
+        linear_bytes: rings * BYTES_PER_RING
+            + segments * BYTES_PER_SEGMENT
+            + points.max(rings) * BYTES_PER_POINT,
+    }
+}
+
+/// A byte count in the unit that reads best (B, KiB, MiB, GiB, TiB).
+pub fn human_bytes(bytes: f64) -> String {
+    const UNITS: [&str; 5] = ["B", "KiB", "MiB", "GiB", "TiB"];
+    let mut value = bytes;
+    let mut unit = 0;
+    while value >= 1024.0 && unit + 1 < UNITS.len() {
+        value /= 1024.0;
+        unit += 1;
+    }
+    if unit == 0 {
+        format!("{value:.0} {}", UNITS[unit])
+    } else {
+        format!("{value:.1} {}", UNITS[unit])
+    }
+}
+
+/// Where the memory limit of [`check_memory`] comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MemoryLimit {
+    /// `aero.max_memory_mib`, bytes.
+    Configured(f64),
+    /// The machine's available memory (`MemAvailable`, else `MemTotal`, of `/proc/meminfo`),
+    /// bytes.
+    Machine(f64),
+    /// Neither known: no check.
+    Unknown,
+}
+
+/// Refuses an `[aero]` section whose [`MemoryEstimate`] exceeds `limit`, naming the panel keys
+/// of every surface, the wake keys, the estimate and the limit.
+pub fn check_memory(aero: &AeroConfig, limit: MemoryLimit, path: &str, v: &mut Violations) {
+    let (limit_bytes, what) = match limit {
+        MemoryLimit::Configured(b) => (b, format!("{path}.max_memory_mib")),
+        MemoryLimit::Machine(b) => (
+            b,
+            format!("the memory this machine has available; set {path}.max_memory_mib to choose another limit"),
+        ),
+        MemoryLimit::Unknown => return,
+    };
+    let e = aero.memory_estimate();
+    if e.total_bytes() <= limit_bytes {
+        return;
+    }
+    let keys: Vec<String> = aero
+        .surfaces
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            format!(
+                "{path}.surfaces.{k}.chordwise_panels = {}, {path}.surfaces.{k}.spanwise_panels = {}{}",
+                s.chordwise_panels,
+                s.spanwise_panels,
+                if s.mirror { " (mirrored: twice)" } else { "" }
+            )
+        })
+        .collect();
+    v.push(
+        format!("{path}.surfaces"),
+        format!(
+            "need an estimated {} for {} bound rings and their wake ({}; {path}.wake_rows = {}, {path}.far_wake_rows = {}): {} for the dense {} × {} influence matrix, its factors and the bound velocities (7 k² f64) and {} for the rest; the limit is {} ({what}); use fewer panels",
+            human_bytes(e.total_bytes()),
+            e.rings,
+            keys.join("; "),
+            aero.wake_rows,
+            aero.far_wake_rows,
+            human_bytes(e.dense_bytes),
+            e.rings,
+            e.rings,
+            human_bytes(e.linear_bytes),
+            human_bytes(limit_bytes),
+        ),
+    );
 }
 
 /// Default leaf size (segments or targets per leaf): the balance between the walk (more, smaller
@@ -306,6 +459,9 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
     let treecode = validate_treecode(raw, path, v);
     let threads = raw.threads.unwrap_or(DEFAULT_THREADS);
     v.count_in(&format!("{path}.threads"), threads, 1, 2);
+    if let Some(mib) = raw.max_memory_mib {
+        v.positive(&format!("{path}.max_memory_mib"), mib, "mebibytes");
+    }
     (v.len() == n0).then(|| AeroConfig {
         surfaces,
         wake_rows: wake.rows,
@@ -330,6 +486,7 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
         threads,
         treecode_topology_steps: treecode.topology_steps,
         reuse_factors: raw.reuse_factors.unwrap_or(true),
+        max_memory_mib: raw.max_memory_mib,
     })
 }
 

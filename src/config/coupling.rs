@@ -209,6 +209,28 @@ pub struct CouplingConfig {
     pub simulate_gust: crate::plant_io::GustCommand,
 }
 
+impl CouplingConfig {
+    /// The key the time step comes from, for messages: `coupling.dt_s`,
+    /// `coupling.dt_panel_chords`, or, with neither, the default of one panel chord.
+    pub fn time_step_key(&self) -> &'static str {
+        match self.time_step {
+            Some(TimeStep::Seconds(_)) => "coupling.dt_s",
+            Some(TimeStep::PanelChords(_)) => "coupling.dt_panel_chords",
+            None => "coupling.dt_s (not given)",
+        }
+    }
+    /// How the time step was chosen, in words, for the server's start-up line and report.
+    pub fn time_step_source(&self) -> String {
+        match self.time_step {
+            Some(TimeStep::Seconds(dt)) => format!("coupling.dt_s = {dt} s"),
+            Some(TimeStep::PanelChords(f)) => format!(
+                "coupling.dt_panel_chords = {f}: {f} root panel chord(s) of the first surface / airspeed"
+            ),
+            None => "default: one root panel chord of the first surface / airspeed (neither coupling.dt_s nor coupling.dt_panel_chords given)".to_string(),
+        }
+    }
+}
+
 impl Default for CouplingConfig {
     fn default() -> Self {
         Self {

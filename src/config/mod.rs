@@ -227,6 +227,15 @@ pub fn validate(raw: &RawConfig, origin: &str) -> Result<Config, ConfigError> {
         flight.map(|f| f.airspeed_m_s),
     );
     let server = server::validate(raw.server.as_ref(), "server", &mut v);
+    if let Some(a) = &aero {
+        let limit = match a.max_memory_mib {
+            Some(mib) => aero::MemoryLimit::Configured(mib * 1024.0 * 1024.0),
+            None => machine_memory_bytes().map_or(aero::MemoryLimit::Unknown, |b| {
+                aero::MemoryLimit::Machine(b as f64)
+            }),
+        };
+        aero::check_memory(a, limit, "aero", &mut v);
+    }
     if raw.aero.is_some() && raw.flight.is_none() {
         v.push(
             "flight",
@@ -248,6 +257,21 @@ pub fn validate(raw: &RawConfig, origin: &str) -> Result<Config, ConfigError> {
         server: server.expect("server validated without violations"),
         origin: origin.to_string(),
     })
+}
+
+/// The memory this machine has available for a new lattice, bytes: `MemAvailable` of
+/// `/proc/meminfo`, else its `MemTotal`; `None` where there is no such file. The default limit
+/// of [`aero::check_memory`] (`aero.max_memory_mib` sets another).
+pub fn machine_memory_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let field = |name: &str| {
+        text.lines().find_map(|l| {
+            let rest = l.strip_prefix(name)?.strip_prefix(':')?;
+            let kib: u64 = rest.trim().trim_end_matches("kB").trim().parse().ok()?;
+            Some(kib.saturating_mul(1024))
+        })
+    };
+    field("MemAvailable").or_else(|| field("MemTotal"))
 }
 
 fn parse_error(origin: &str, text: &str, err: &toml::de::Error) -> ConfigError {
@@ -284,16 +308,52 @@ pub fn from_str_with_overrides(
     if overrides.is_empty() {
         return validate(&raw, origin);
     }
-    let mut table: toml::Table = toml::from_str(text).map_err(|e| parse_error(origin, text, &e))?;
+    let base: toml::Table = toml::from_str(text).map_err(|e| parse_error(origin, text, &e))?;
+    let mut table = base.clone();
     for o in overrides {
         apply_override(&mut table, o)?;
     }
-    let raw: RawConfig =
-        RawConfig::deserialize(toml::Value::Table(table)).map_err(|e| ConfigError::Override {
-            key: overrides.join(" "),
-            message: e.message().to_string(),
-        })?;
+    let raw: RawConfig = RawConfig::deserialize(toml::Value::Table(table))
+        .map_err(|e| schema_error(&base, overrides, &e))?;
     validate(&raw, origin)
+}
+
+/// The error of overrides that together break the schema, naming only the ones that break it:
+/// each is applied alone to `base` and kept if that alone fails (the built-in default's own
+/// overrides, applied before a user's, never do). When no single one fails, all are named.
+fn schema_error(base: &toml::Table, overrides: &[String], all: &toml::de::Error) -> ConfigError {
+    let bad: Vec<(String, String)> = overrides
+        .iter()
+        .filter_map(|o| {
+            let mut t = base.clone();
+            apply_override(&mut t, o).ok()?;
+            RawConfig::deserialize(toml::Value::Table(t))
+                .err()
+                .map(|e| (o.clone(), e.message().to_string()))
+        })
+        .collect();
+    if bad.is_empty() {
+        return ConfigError::Override {
+            key: overrides.join(" "),
+            message: all.message().to_string(),
+        };
+    }
+    let message = if bad.len() == 1 {
+        bad[0].1.clone()
+    } else {
+        bad.iter()
+            .map(|(o, m)| format!("`{o}`: {m}"))
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    ConfigError::Override {
+        key: bad
+            .iter()
+            .map(|(o, _)| o.as_str())
+            .collect::<Vec<_>>()
+            .join(" "),
+        message,
+    }
 }
 
 /// Reads, parses, overrides and validates a configuration file.

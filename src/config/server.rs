@@ -161,6 +161,44 @@ impl Default for ServerConfig {
     }
 }
 
+/// Longest step period (`dt / real_time_factor`) the server runs, s. The executive counts its
+/// ticks and deadlines in whole nanoseconds and refuses periods of this length and more: no
+/// real-time plant steps that slowly, and a period that long is a mistyped time step far more
+/// often than a wish to wait for hours between states.
+pub const MAX_PERIOD_S: f64 = 1000.0;
+
+/// Checks what a serve run derives from the time step `dt_s` (from `dt_key`, see
+/// [`super::coupling::CouplingConfig::time_step_key`]) and `[server]`: the step period lies
+/// from 1 ns up to [`MAX_PERIOD_S`], and `duration_s` is at least one time step.
+pub fn check_run(dt_s: f64, dt_key: &str, server: &ServerConfig, v: &mut Violations) {
+    let rtf = server.real_time_factor;
+    let period_s = dt_s / rtf;
+    let period_ns = (period_s * 1e9).round();
+    if !(1.0..MAX_PERIOD_S * 1e9).contains(&period_ns) {
+        v.push(
+            dt_key,
+            format!(
+                "gives dt = {dt_s} s, which at server.real_time_factor = {rtf} is a step period of {period_s} s; \
+                 the server's step period (dt / real_time_factor) must be at least 1 ns and below {MAX_PERIOD_S} s \
+                 (its deadlines are whole nanoseconds, and no real-time step is that slow): \
+                 use a dt below {} s or a real_time_factor above {}",
+                MAX_PERIOD_S * rtf,
+                dt_s / MAX_PERIOD_S
+            ),
+        );
+    }
+    if let Some(d) = server.duration_s {
+        if dt_s.is_finite() && d < dt_s {
+            v.push(
+                "server.duration_s",
+                format!(
+                    "is {d} s, shorter than one time step (dt = {dt_s} s from {dt_key}): the run would make no step; give at least {dt_s} s (--duration-s sets this key)"
+                ),
+            );
+        }
+    }
+}
+
 fn valid_instance(name: &str) -> bool {
     !name.is_empty()
         && name.len() <= 64

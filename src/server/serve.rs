@@ -4,7 +4,7 @@
 
 use super::report::{print_summary, report_json, write_report_dir, Floors};
 use crate::config::server::{ServeMode, ServerConfig};
-use crate::config::Config;
+use crate::config::{Config, ConfigError, Violations};
 use crate::executive::{self, RunReport, RunSettings};
 use crate::ipc::{IpcOptions, ServerPorts};
 use crate::parallel::{self, StepThreads, WorkerPair};
@@ -58,6 +58,7 @@ pub fn serve_with_plant(
     let helpers = place_helpers(team.as_mut(), &placement);
     let stop = stop_flag();
     let free_stream = config.flight.map(|f| f.airspeed_m_s).unwrap_or(0.0);
+    check_run(plant.description().dt_s, config)?;
     let mut settings = RunSettings::new(sc, plant.description(), free_stream)?;
     set_worker_spin(team.as_ref(), sc, &settings);
     let ipc = IpcOptions {
@@ -69,7 +70,7 @@ pub fn serve_with_plant(
     let mut writer = spawn_report_writer(sc, opts, &settings, &placement)?;
     let mut environment = take_step_thread(sc, &placement, &writer, helpers);
     if opts.print_status {
-        print_start(sc, &settings, &ports, &environment);
+        print_start(config, &settings, &ports, &environment);
     }
     let floor = measure_floor_before(sc, &mut settings)?;
     calibrate_speed(sc, &mut settings, &mut environment);
@@ -89,7 +90,8 @@ pub fn serve_with_plant(
         before: floor.as_ref(),
         concurrent: concurrent_floor.as_ref(),
     };
-    let json = report_json(&report, floors, &environment);
+    let mut json = report_json(&report, floors, &environment);
+    json["dt_source"] = config.coupling.time_step_source().into();
     if let Some(d) = &opts.report_dir {
         write_report_dir(&mut writer, d, &report, floors, &json)?;
     }
@@ -232,17 +234,39 @@ fn take_step_thread(
     environment
 }
 
-/// The status line printed when serving starts.
+/// Refuses, as a configuration error listing each, a step period the executive cannot keep or a
+/// run too short for one step ([`crate::config::server::check_run`]), before anything starts.
+fn check_run(dt_s: f64, config: &Config) -> Result<(), ConfigError> {
+    let mut v = Violations::new();
+    crate::config::server::check_run(
+        dt_s,
+        config.coupling.time_step_key(),
+        &config.server,
+        &mut v,
+    );
+    if v.is_empty() {
+        Ok(())
+    } else {
+        Err(ConfigError::Invalid {
+            origin: config.origin.clone(),
+            violations: v,
+        })
+    }
+}
+
+/// The status line printed when serving starts; it says how dt was chosen.
 fn print_start(
-    sc: &ServerConfig,
+    config: &Config,
     settings: &RunSettings,
     ports: &ServerPorts,
     environment: &Environment,
 ) {
+    let sc = &config.server;
     eprintln!(
-        "aeroplant serve: {} mode, dt {} s, period {:.1} µs, services {}; {}",
+        "aeroplant serve: {} mode, dt {} s ({}), period {:.1} µs, services {}; {}",
         sc.mode.as_str(),
         settings.dt_s,
+        config.coupling.time_step_source(),
         settings.period_ns as f64 * 1e-3,
         ports.names.state.trim_end_matches("/state"),
         environment.summary()
