@@ -1,8 +1,11 @@
 //! `aeroplant aero CONFIG [--alpha-deg A] [--json]`: steady vortex-lattice solution of the
 //! rigid configuration at its flight condition.
 //!
-//! The steady wake has the configured rows, each one panel chord of the first surface's root
-//! long (dt = chord / (M V)), ended by a horseshoe when `aero.wake_horseshoe = true`.
+//! The steady wake has the configured rows, each as long as the time step of `static` and
+//! `simulate` convects ([`crate::coupling::plant::time_step_s`]: `coupling.dt_s`, or
+//! `coupling.dt_panel_chords` root panel chords of the first surface, by default one), ended by
+//! a horseshoe when `aero.wake_horseshoe = true`. The reference chord sets the moment
+//! coefficient only.
 //! `--json` prints `{"cl":…,"surfaces":[{"name":…,"cl":…,"cd_induced":…,"cm":…}]}`, where the top
 //! `cl` is the total lift over `q S` with `S` the reference area of the first surface.
 
@@ -39,8 +42,7 @@ pub fn run(args: &AeroArgs) -> anyhow::Result<()> {
     };
     let mut uvlm = Uvlm::new(aero, &flight)?;
     let flow = FlowState::at_alpha(&flight, alpha_rad);
-    let (m0, _) = uvlm.grid_shape(0);
-    let dt_s = uvlm.reference_chord_m(0) / m0 as f64 / flight.airspeed_m_s;
+    let dt_s = crate::coupling::plant::time_step_s(&cfg.coupling, &flight, &uvlm);
     uvlm.solve_steady(&flow, dt_s)?;
     let q = 0.5 * flight.air_density_kg_m3 * flight.airspeed_m_s * flight.airspeed_m_s;
     let total_lift: f64 = (0..uvlm.surface_count())

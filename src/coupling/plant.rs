@@ -166,8 +166,9 @@ pub struct CoupledPlant {
 }
 
 /// The dt a configuration asks for: `dt_s`, or `dt_panel_chords · Δc / V∞` with Δc the first
-/// surface's root panel chord; one panel chord when neither is given.
-fn time_step_s(coupling: &CouplingConfig, flight: &Flight, uvlm: &Uvlm) -> f64 {
+/// surface's root panel chord; one panel chord when neither is given. The steady `aero` command
+/// sizes its wake rows with it too, so that it and `static` solve the same steady problem.
+pub fn time_step_s(coupling: &CouplingConfig, flight: &Flight, uvlm: &Uvlm) -> f64 {
     let (m, n) = uvlm.grid_shape(0);
     let grid = uvlm.reference_grid_a(0);
     let cols = n + 1;

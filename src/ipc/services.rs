@@ -177,8 +177,111 @@ fn map_pubsub_error<T: iceoryx2::prelude::ZeroCopySend>(
     }
 }
 
-/// Opens (or creates) a publish-subscribe service with its one shared definition.
+/// Whether an open-or-create failure says the existing service was created with other settings
+/// than ours (fewer ports, a smaller buffer or history, another overflow behaviour).
+fn settings_mismatch(text: &str) -> bool {
+    text.contains("DoesNotSupport") || text.contains("IncompatibleOverflowBehavior")
+}
+
+/// The existing service `name`, opened without requirements, described for an error: each
+/// setting it has beside the one this project needs, and the processes (nodes) that hold it.
+/// `None` when it cannot be opened.
+fn describe_existing<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    name: &str,
+    ours: &PubSubSettings,
+) -> Option<String> {
+    use iceoryx2::node::NodeView;
+    let existing = node
+        .service_builder(&service_name(name).ok()?)
+        .publish_subscribe::<T>()
+        .open()
+        .ok()?;
+    let c = existing.static_config();
+    let rows = [
+        ("history_size", c.history_size(), ours.history_size),
+        (
+            "subscriber_max_buffer_size",
+            c.subscriber_max_buffer_size(),
+            ours.subscriber_max_buffer_size,
+        ),
+        (
+            "subscriber_max_borrowed_samples",
+            c.subscriber_max_borrowed_samples(),
+            ours.subscriber_max_borrowed_samples,
+        ),
+        ("max_publishers", c.max_publishers(), ours.max_publishers),
+        ("max_subscribers", c.max_subscribers(), ours.max_subscribers),
+        ("max_nodes", c.max_nodes(), ours.max_nodes),
+    ];
+    let mut settings: Vec<String> = rows
+        .iter()
+        .map(|(key, has, needs)| {
+            let mark = if has == needs { "" } else { " (differs)" };
+            format!("{key} {has}, needs {needs}{mark}")
+        })
+        .collect();
+    let overflow = c.has_safe_overflow();
+    settings.push(format!(
+        "safe_overflow {overflow}, needs true{}",
+        if overflow { "" } else { " (differs)" }
+    ));
+    let mut holders = Vec::new();
+    let _ = existing.nodes(|state| {
+        let who = match &state {
+            NodeState::Alive(v) => Some(("alive", v.id(), v.details().clone())),
+            NodeState::Dead(v) => Some(("dead", v.id(), v.details().clone())),
+            _ => None,
+        };
+        if let Some((life, id, details)) = who {
+            let pid = id
+                .pid::<ipc::Service>()
+                .map(|p| p.value().to_string())
+                .unwrap_or_else(|_| "?".to_string());
+            let node_name = details
+                .map(|d| d.name().to_string())
+                .unwrap_or_else(|| "unnamed".to_string());
+            holders.push(format!("node `{node_name}` of process {pid} ({life})"));
+        }
+        CallbackProgression::Continue
+    });
+    // Our own node opened it just now to read these settings.
+    let holders = if holders.is_empty() {
+        "no other node".to_string()
+    } else {
+        holders.join(", ")
+    };
+    Some(format!(
+        "the service exists with other settings than the server's: {}; held by {holders}. \
+         The server creates the services with these settings: a controller must `open` them \
+         (iceoryx2's `open`, not `open_or_create` or `create`, after the server has started), \
+         or ask for exactly these settings",
+        settings.join(", ")
+    ))
+}
+
+/// Opens (or creates) a publish-subscribe service with its one shared definition. When the
+/// service exists with other settings (a controller created it first with iceoryx2's defaults),
+/// the error names each setting it has and the one needed, and who holds it.
 pub fn open_pubsub<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
+    node: &Node<ipc::Service>,
+    name: &str,
+    s: &PubSubSettings,
+) -> Result<ps_factory::PortFactory<ipc::Service, T, ()>, IpcError> {
+    let opened = open_pubsub_as_defined::<T>(node, name, s);
+    match opened {
+        Err(IpcError::Service { service, detail }) if settings_mismatch(&detail) => {
+            let detail = match describe_existing::<T>(node, name, s) {
+                Some(d) => format!("{d} ({detail})"),
+                None => detail,
+            };
+            Err(IpcError::Service { service, detail })
+        }
+        other => other,
+    }
+}
+
+fn open_pubsub_as_defined<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
     node: &Node<ipc::Service>,
     name: &str,
     s: &PubSubSettings,

@@ -97,12 +97,17 @@ pub enum BeamError {
     /// The model cannot be built from the configuration.
     #[error("beam model: {0}")]
     Model(String),
-    /// Newton–Raphson did not converge.
+    /// Newton–Raphson did not converge within one load increment.
     #[error(
-        "static solve did not converge at load fraction {load_fraction}: {iterations} iterations, residual norm {residual_norm:e}"
+        "static solve did not converge at load fraction {load_fraction}: {iterations} iterations in this increment (max_iterations = {max_iterations} per increment; {total_iterations} over all increments so far), residual norm {residual_norm:e}"
     )]
     NotConverged {
+        /// Newton corrections of the increment that failed (at most `max_iterations`).
         iterations: usize,
+        /// Newton corrections of every increment up to and including the failed one.
+        total_iterations: usize,
+        /// The per-increment limit, `structure.static_solver.max_iterations`.
+        max_iterations: usize,
         residual_norm: f64,
         load_fraction: f64,
     },

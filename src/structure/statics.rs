@@ -10,8 +10,9 @@
 //! ‖r₀‖₂)` (the external load vector of the increment, or the increment's first residual when the
 //! loads vanish) or when the largest component of the Newton correction is below
 //! `increment_tolerance` (m or rad). At most `max_iterations` corrections per increment; if
-//! they do not converge, the solve returns [`BeamError::NotConverged`] with the iteration count
-//! and the last residual norm and leaves the state as it was on entry.
+//! they do not converge, the solve returns [`BeamError::NotConverged`] with the failed
+//! increment's own iteration count (and the total over the increments so far) and the last
+//! residual norm and leaves the state as it was on entry.
 
 use super::assembly::{apply_correction, assemble, external_load_a, max_abs, norm, LoadCase};
 use super::banded::BandedMatrix;
@@ -126,6 +127,7 @@ impl StaticSolver {
             let factor = step as f64 / steps as f64;
             let mut reference = None;
             let mut converged = false;
+            let mut increment_iterations = 0;
             for iteration in 0..=opts.max_iterations {
                 let scaled_extra_factor = factor;
                 let case = LoadCase {
@@ -204,6 +206,7 @@ impl StaticSolver {
                     &mut state.rotation,
                 );
                 total_iterations += 1;
+                increment_iterations += 1;
                 if largest <= opts.increment_tolerance {
                     converged = true;
                     break;
@@ -211,7 +214,9 @@ impl StaticSolver {
             }
             if !converged {
                 return Err(BeamError::NotConverged {
-                    iterations: total_iterations,
+                    iterations: increment_iterations,
+                    total_iterations,
+                    max_iterations: opts.max_iterations,
                     residual_norm,
                     load_fraction: factor,
                 });
