@@ -142,6 +142,39 @@ fn non_convergence_is_an_error_not_a_panic_or_hang() {
     assert_eq!(state, BeamState::undeformed(&beam));
 }
 
+/// Issue 18, bug 9: a solve that fails in a later load increment reports that increment's own
+/// Newton iterations (at most `max_iterations`, which the docs define per increment), and the
+/// total over the increments apart.
+#[test]
+fn bug9_non_convergence_reports_the_increments_own_iterations() {
+    // Converges in the first increment and fails in the second.
+    let p = 1.3e5;
+    let load = format!(
+        "{}\n[structure.static_solver]\nload_steps = 3\nmax_iterations = 6\n",
+        configs::load("tip", [0.0, 0.0, p], [0.0; 3], true)
+    );
+    let err = solve(&cantilever(10, &load)).expect_err("must not converge");
+    println!("{err}");
+    let BeamError::NotConverged {
+        iterations,
+        total_iterations,
+        max_iterations,
+        load_fraction,
+        ..
+    } = err
+    else {
+        panic!("unexpected error {err}");
+    };
+    assert_eq!(max_iterations, 6);
+    assert!(iterations <= max_iterations, "{err}");
+    assert!(
+        load_fraction > 0.1,
+        "fails after the first increment: {err}"
+    );
+    assert!(total_iterations > iterations, "{err}");
+    assert!(err.to_string().contains("in this increment"), "{err}");
+}
+
 /// A quarter-circle cantilever (radius R, in the xy plane, given as an `arc`) under a small tip
 /// load P normal to its plane: tip deflection P R³ [π/(4 EI) + (3π/4 − 2)/GJ] (Castigliano with
 /// bending moment P R sin θ and torque P R (1 − cos θ); Roark's Formulas, curved beams loaded
