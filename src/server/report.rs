@@ -173,7 +173,7 @@ pub fn print_summary(report: &RunReport, floors: Floors, environment: &Environme
     println!("{}", percentile_table(report, floors));
     let c = &report.counters;
     println!(
-        "steps {}  overruns {} (compute {}, preempted {} of which worker {}, slowed {}, late start {}, in grace {})  skipped ticks {}  overslept ticks {}  worker jobs taken back {}  inputs accepted {} rejected {}  stop: {}",
+        "steps {}  overruns {} (compute {}, preempted {} of which worker {}, slowed {}, late start {}, in grace {})  skipped ticks {}  overslept ticks {}  worker jobs taken back {}  inputs accepted {} rejected {} (by reason: {})  stop: {}",
         c.steps,
         c.overruns,
         c.compute_overruns,
@@ -187,6 +187,7 @@ pub fn print_summary(report: &RunReport, floors: Floors, environment: &Environme
         c.worker_takeovers,
         c.inputs_accepted,
         c.inputs_rejected,
+        c.inputs_rejected_by_reason,
         report.stop_reason
     );
     let u = &report.loop_usage;
