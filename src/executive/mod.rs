@@ -25,13 +25,13 @@
 //!   lets new state subscribers connect and wakes them ([`Link::rejoin`]), so that a controller
 //!   restarted with the same id gets the pending state and the run goes on. Given
 //!   deterministic controllers the state stream is bit-for-bit reproducible.
+//! - `fast`: no waiting at all.
 //!
 //! ## Heartbeat
 //! A telemetry message goes out at least every [`HEARTBEAT_INTERVAL_NS`] (realtime: at least
 //! once a period, whichever is longer), after a step or while waiting in lockstep; its
 //! `heartbeat` counter moves with each, so that a controller sees the server gone when it
 //! stands still. A last one follows the final state, with the run's counts.
-//! - `fast`: no waiting at all.
 //!
 //! ## Overruns (realtime only)
 //! A step overruns when it ends after the next tick was due. It is a *compute* overrun when the
