@@ -182,7 +182,7 @@ impl RunSettings {
     ) -> Result<Self, ExecutiveError> {
         let period_s = desc.dt_s / cfg.real_time_factor;
         let period_ns = (period_s * 1e9).round();
-        if !(1.0..1e12).contains(&period_ns) {
+        if !(1.0..crate::config::server::MAX_PERIOD_S * 1e9).contains(&period_ns) {
             return Err(ExecutiveError::BadPeriod {
                 dt_s: desc.dt_s,
                 rtf: cfg.real_time_factor,
