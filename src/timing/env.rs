@@ -5,6 +5,8 @@ use serde::Serialize;
 /// Kernel, real-time patch, scheduling policy, CPU affinity and memory locking as granted.
 #[derive(Debug, Clone, Serialize, Default)]
 pub struct Environment {
+    /// The CPU: model, nominal clock, SIMD width and FP64 peak ([`crate::timing::CpuInfo`]).
+    pub cpu: String,
     pub kernel_release: String,
     pub kernel_version: String,
     /// PREEMPT_RT kernel (`/sys/kernel/realtime` = 1 or `PREEMPT_RT` in the version string).
@@ -333,6 +335,7 @@ impl Environment {
             .and_then(|l| l.split_whitespace().nth(1).and_then(|v| v.parse().ok()))
             .unwrap_or(0);
         Self {
+            cpu: crate::timing::CpuInfo::read().to_string(),
             kernel_release: read_trim("/proc/sys/kernel/osrelease"),
             kernel_version,
             realtime_patch,
