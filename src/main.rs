@@ -48,6 +48,17 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
+    if !matches!(
+        cli.command,
+        Command::Serve(_) | Command::Demo(_) | Command::Monitor(_)
+    ) {
+        // A command that prints its result ends quietly when its reader goes away
+        // (`aeroplant describe --json | head`), as filters do, instead of panicking on the
+        // broken pipe. The server and its tools keep Rust's default (the signal ignored), so
+        // that a socket closed by a peer is an error they handle, never the end of a run.
+        // SAFETY: installs the default disposition of one signal before any thread starts.
+        unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+    }
     match run(cli) {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {

@@ -197,3 +197,19 @@ fn services_controllers_and_lockstep_are_described() {
     assert_eq!(l["expected_controllers"].as_u64(), Some(1));
     assert!(num(&l["timeout_s"]) > 0.0);
 }
+
+/// `describe --instance` follows the rule of `server.instance` (issue 18, bug 2's flag
+/// counterpart): a name that is not one path component is refused, not described.
+#[test]
+fn describe_refuses_an_instance_that_cannot_name_the_services() {
+    for bad in ["bad/name", "", &"x".repeat(65)] {
+        let out = Command::new(env!("CARGO_BIN_EXE_aeroplant"))
+            .args(["describe", "--json", "--instance", bad])
+            .output()
+            .expect("run aeroplant describe");
+        assert!(!out.status.success(), "--instance {bad:?} was accepted");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--instance"), "{err}");
+        assert!(out.stdout.is_empty(), "described {bad:?}");
+    }
+}

@@ -196,6 +196,13 @@ pub fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
 
 /// `aeroplant describe`.
 pub fn run_describe(args: &DescribeArgs) -> anyhow::Result<()> {
+    // The same rule as `server.instance` and `serve --instance`.
+    if !crate::config::server::valid_instance(&args.instance) {
+        anyhow::bail!(
+            "--instance must be 1 to 64 characters of letters, digits, '_', '-' or '.' (got {:?})",
+            args.instance
+        );
+    }
     let config = load_config(&args.config, &args.overrides);
     let plant = match config
         .as_ref()

@@ -199,7 +199,8 @@ pub fn check_run(dt_s: f64, dt_key: &str, server: &ServerConfig, v: &mut Violati
     }
 }
 
-fn valid_instance(name: &str) -> bool {
+/// Whether `name` can be an instance (one path component of the service names).
+pub fn valid_instance(name: &str) -> bool {
     !name.is_empty()
         && name.len() <= 64
         && name

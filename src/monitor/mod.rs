@@ -15,7 +15,7 @@
 
 pub mod ports;
 
-use crate::ipc::messages::flags;
+use crate::ipc::messages::{flags, REJECTION_REASONS, TELEMETRY_CONTROLLERS};
 use crate::ipc::{InputMsg, StateMsg, TelemetryMsg};
 use ratatui::layout::{Constraint, Layout};
 use ratatui::style::{Color, Modifier, Style};
@@ -131,6 +131,23 @@ impl MonitorState {
         c.last_step_answered = c.last_step_answered.max(i.step_answered);
         c.inputs_seen += 1;
         c.seen_at_step = seen_at_step;
+    }
+
+    /// The controllers the server counts in its telemetry (id, accepted inputs, rejected
+    /// inputs by reason), in its table's order.
+    pub fn counted_controllers(&self) -> Vec<(u32, u64, [u64; REJECTION_REASONS])> {
+        self.telemetry.map_or_else(Vec::new, |t| {
+            let n = (t.controller_count as usize).min(TELEMETRY_CONTROLLERS);
+            (0..n)
+                .map(|k| {
+                    (
+                        t.controller_id[k],
+                        t.controller_accepted[k],
+                        t.controller_rejected[k],
+                    )
+                })
+                .collect()
+        })
     }
 
     /// The step count shown: the newest state's, else the newest telemetry's.
@@ -285,21 +302,57 @@ pub fn render(frame: &mut Frame, st: &MonitorState) {
         .map(|t| t.inputs_rejected)
         .or(st.state.map(|s| s.inputs_rejected_total))
         .unwrap_or(0);
-    let rows: Vec<Row> = if st.controllers.is_empty() {
+    // The server's own counts per controller (telemetry), beside what the inputs showed.
+    let counted = st.counted_controllers();
+    let mut ids: Vec<u32> = st.controllers.keys().copied().collect();
+    ids.extend(counted.iter().map(|c| c.0));
+    ids.sort_unstable();
+    ids.dedup();
+    let rejections = |id: u32| {
+        counted.iter().find(|c| c.0 == id).map_or_else(
+            || "rejected –".to_string(),
+            |(_, accepted, by_reason)| {
+                let names = ["layout", "channel", "non-finite", "limits", "table"];
+                let total: u64 = by_reason.iter().sum();
+                let why: Vec<String> = by_reason
+                    .iter()
+                    .zip(names)
+                    .filter(|(n, _)| **n > 0)
+                    .map(|(n, name)| format!("{name} {n}"))
+                    .collect();
+                if why.is_empty() {
+                    format!("accepted {accepted}, rejected 0")
+                } else {
+                    format!("accepted {accepted}, rejected {total} ({})", why.join(", "))
+                }
+            },
+        )
+    };
+    let rows: Vec<Row> = if ids.is_empty() {
         vec![Row::new(vec![if st.sees_inputs {
             "no controller input seen".to_string()
         } else {
             "input service has no free subscriber slot: controllers not shown".to_string()
         }])]
     } else {
-        st.controllers
-            .iter()
-            .map(|(id, c)| {
+        ids.iter()
+            .map(|&id| {
+                let answered = st.controllers.get(&id).map_or_else(
+                    || ("answered –".to_string(), "".to_string(), "".to_string()),
+                    |c| {
+                        (
+                            format!("answered step {}", c.last_step_answered),
+                            format!("{} behind", now.saturating_sub(c.last_step_answered)),
+                            format!("{} inputs", c.inputs_seen),
+                        )
+                    },
+                );
                 Row::new(vec![
                     format!("controller {id}"),
-                    format!("answered step {}", c.last_step_answered),
-                    format!("{} behind", now.saturating_sub(c.last_step_answered)),
-                    format!("{} inputs", c.inputs_seen),
+                    answered.0,
+                    answered.1,
+                    answered.2,
+                    rejections(id),
                 ])
             })
             .collect()
@@ -308,9 +361,10 @@ pub fn render(frame: &mut Frame, st: &MonitorState) {
         rows,
         [
             Constraint::Length(16),
-            Constraint::Length(24),
-            Constraint::Length(16),
-            Constraint::Min(10),
+            Constraint::Length(22),
+            Constraint::Length(12),
+            Constraint::Length(12),
+            Constraint::Min(20),
         ],
     )
     .block(
