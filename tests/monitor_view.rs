@@ -32,7 +32,7 @@ fn telemetry(step: u64) -> TelemetryMsg {
         max_us: v * 3.0,
         count: step,
     };
-    TelemetryMsg {
+    let mut t = TelemetryMsg {
         layout_version: LAYOUT_VERSION,
         controllers_connected: 1,
         step,
@@ -47,7 +47,14 @@ fn telemetry(step: u64) -> TelemetryMsg {
         lateness_us: p(20.0),
         round_trip_us: p(40.0),
         floor_lateness_us: p(15.0),
-    }
+        ..TelemetryMsg::default()
+    };
+    // The server's own counts of controller 7: every input accepted but one of a wrong layout.
+    t.controller_count = 1;
+    t.controller_id[0] = 7;
+    t.controller_accepted[0] = step - 1;
+    t.controller_rejected[0][0] = 1;
+    t
 }
 
 fn state(step: u64) -> StateMsg {
@@ -86,6 +93,7 @@ fn recorded_sequence_shows_the_step_advancing_and_the_controller() {
     assert!(first.contains("step 100"), "{first}");
     assert!(first.contains("controller 7"), "{first}");
     assert!(first.contains("answered step 99"), "{first}");
+    assert!(first.contains("rejected 1 (layout 1)"), "{first}");
     assert!(first.contains("compute 1"), "overruns by class: {first}");
     assert!(first.contains("deadline (dt) 10000.0"), "{first}");
     for k in 101..=200 {
