@@ -327,7 +327,23 @@ pub fn open_event(
         })
 }
 
-fn port_err(service: &str, e: impl std::fmt::Debug) -> IpcError {
+/// A subscriber to `service` (named `name`) that keeps only the newest sample and is handed
+/// the newest one when it connects (buffer 1, history 1): how controllers and the monitor read
+/// states and telemetry.
+pub fn newest_subscriber<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
+    service: &ps_factory::PortFactory<ipc::Service, T, ()>,
+    name: &str,
+) -> Result<Subscriber<ipc::Service, T, ()>, IpcError> {
+    service
+        .subscriber_builder()
+        .buffer_size(1)
+        .history_request(1)
+        .create()
+        .map_err(|e| port_err(name, e))
+}
+
+/// A port of `service` that could not be made, with iceoryx2's reason.
+pub(crate) fn port_err(service: &str, e: impl std::fmt::Debug) -> IpcError {
     IpcError::Port {
         service: service.to_string(),
         detail: format!("{e:?}"),
@@ -594,18 +610,8 @@ impl ControllerPorts {
         let telemetry = open_pubsub::<TelemetryMsg>(&node, &names.telemetry, &TELEMETRY_SETTINGS)?;
         let state_ev = open_event(&node, &names.state)?;
         let input_ev = open_event(&node, &names.input)?;
-        let telemetry_sub = telemetry
-            .subscriber_builder()
-            .buffer_size(1)
-            .history_request(1)
-            .create()
-            .map_err(|e| port_err(&names.telemetry, e))?;
-        let state_sub = state
-            .subscriber_builder()
-            .buffer_size(1)
-            .history_request(1)
-            .create()
-            .map_err(|e| port_err(&names.state, e))?;
+        let telemetry_sub = newest_subscriber(&telemetry, &names.telemetry)?;
+        let state_sub = newest_subscriber(&state, &names.state)?;
         let state_listener = state_ev
             .listener_builder()
             .create()

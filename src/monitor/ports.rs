@@ -4,7 +4,8 @@
 
 use super::MonitorState;
 use crate::ipc::services::{
-    create_node, open_pubsub, ServiceNames, INPUT_SETTINGS, STATE_SETTINGS, TELEMETRY_SETTINGS,
+    create_node, newest_subscriber, open_pubsub, port_err, ServiceNames, INPUT_SETTINGS,
+    STATE_SETTINGS, TELEMETRY_SETTINGS,
 };
 use crate::ipc::{InputMsg, IpcError, IpcOptions, StateMsg, TelemetryMsg};
 use iceoryx2::port::subscriber::Subscriber;
@@ -24,13 +25,6 @@ pub struct MonitorPorts {
     _node: Node<ipc::Service>,
 }
 
-fn port_err(service: &str, e: impl std::fmt::Debug) -> IpcError {
-    IpcError::Port {
-        service: service.to_string(),
-        detail: format!("{e:?}"),
-    }
-}
-
 impl MonitorPorts {
     /// Subscribes to the instance's telemetry and state (history 1: the newest of each at once
     /// if the server runs) and, if the input service has a subscriber slot left, its inputs.
@@ -40,18 +34,8 @@ impl MonitorPorts {
         let tel = open_pubsub::<TelemetryMsg>(&node, &names.telemetry, &TELEMETRY_SETTINGS)?;
         let state = open_pubsub::<StateMsg>(&node, &names.state, &STATE_SETTINGS)?;
         let input = open_pubsub::<InputMsg>(&node, &names.input, &INPUT_SETTINGS)?;
-        let telemetry = tel
-            .subscriber_builder()
-            .buffer_size(1)
-            .history_request(1)
-            .create()
-            .map_err(|e| port_err(&names.telemetry, e))?;
-        let state_sub = state
-            .subscriber_builder()
-            .buffer_size(1)
-            .history_request(1)
-            .create()
-            .map_err(|e| port_err(&names.state, e))?;
+        let telemetry = newest_subscriber(&tel, &names.telemetry)?;
+        let state_sub = newest_subscriber(&state, &names.state)?;
         // The server holds one of the input service's two subscriber slots; without the other
         // the monitor runs on without the controller list.
         let input_sub = input
