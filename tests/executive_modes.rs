@@ -121,19 +121,26 @@ fn proportional_responder(gain: f64) -> Responder {
 }
 
 fn lockstep_run() -> (RunReport, Vec<StateMsg>) {
+    let (r, link) = lockstep_answered(proportional_responder(0.5), 20.0);
+    (r, link.published)
+}
+
+/// The bending plant served in lockstep for `duration_s` on a mock clock, `responder` answering
+/// every state: the report and the link with every published state and telemetry.
+fn lockstep_answered(responder: Responder, duration_s: f64) -> (RunReport, MemoryLink) {
     let mut plant = BendingPlant::new(DT);
     let clock = MockClock::new(0);
     let mut link = MemoryLink {
-        responder: Some(proportional_responder(0.5)),
+        responder: Some(responder),
         ..Default::default()
     };
     let r = run_with(
         &mut plant,
         &clock,
         &mut link,
-        "mode = \"lockstep\"\nduration_s = 20.0",
+        &format!("mode = \"lockstep\"\nduration_s = {duration_s:?}"),
     );
-    (r, link.published)
+    (r, link)
 }
 
 /// Lockstep closed loop δ = −K q (K = 0.5 rad/m) against a 2 m/s constant gust settles at the
@@ -173,19 +180,9 @@ fn lockstep_closed_loop_is_reproducible() {
 /// last answered step instead of hanging (issue 5, lockstep).
 #[test]
 fn lockstep_timeout_names_the_controller() {
-    let mut plant = BendingPlant::new(DT);
-    let clock = MockClock::new(0);
-    let mut link = MemoryLink {
-        responder: Some(Box::new(|s: &StateMsg| {
-            (s.header.step <= 4).then(|| input(7, s.header.step))
-        })),
-        ..Default::default()
-    };
-    let r = run_with(
-        &mut plant,
-        &clock,
-        &mut link,
-        "mode = \"lockstep\"\nduration_s = 1.0",
+    let (r, link) = lockstep_answered(
+        Box::new(|s: &StateMsg| (s.header.step <= 4).then(|| input(7, s.header.step))),
+        1.0,
     );
     match r.error {
         Some(ExecutiveError::LockstepTimeout {
@@ -448,22 +445,14 @@ fn stop_after_consecutive_overruns_after_grace() {
 /// stays applied (issue 5, "Inputs").
 #[test]
 fn nan_input_rejected_previous_value_kept() {
-    let mut plant = BendingPlant::new(DT);
-    let clock = MockClock::new(0);
-    let mut link = MemoryLink {
-        responder: Some(Box::new(|s: &StateMsg| {
+    let (r, link) = lockstep_answered(
+        Box::new(|s: &StateMsg| {
             let mut i = input(3, s.header.step);
             i.channels = 0b01;
             i.control_deflection_rad[0] = if s.header.step == 5 { f64::NAN } else { 0.1 };
             Some(i)
-        })),
-        ..Default::default()
-    };
-    let r = run_with(
-        &mut plant,
-        &clock,
-        &mut link,
-        "mode = \"lockstep\"\nduration_s = 0.1",
+        }),
+        0.1,
     );
     assert!(r.error.is_none(), "{}", r.stop_reason);
     assert_eq!(r.counters.inputs_rejected, 1);
@@ -563,21 +552,13 @@ fn tick_grid_on_origin_and_busy_flag() {
 #[test]
 fn lockstep_wrong_layout_inputs_answer_and_are_counted() {
     use aeroplant::executive::Rejection;
-    let mut plant = BendingPlant::new(DT);
-    let clock = MockClock::new(0);
-    let mut link = MemoryLink {
-        responder: Some(Box::new(|s: &StateMsg| {
+    let (r, link) = lockstep_answered(
+        Box::new(|s: &StateMsg| {
             let mut i = input(7, s.header.step);
             i.layout_version = LAYOUT_VERSION + 1;
             Some(i)
-        })),
-        ..Default::default()
-    };
-    let r = run_with(
-        &mut plant,
-        &clock,
-        &mut link,
-        "mode = \"lockstep\"\nduration_s = 0.1",
+        }),
+        0.1,
     );
     assert!(r.error.is_none(), "{:?}", r.error);
     assert_eq!(r.counters.steps, 10);
