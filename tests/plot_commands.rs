@@ -47,6 +47,17 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
+/// `aeroplant plot report DIR` that must fail: its stderr.
+fn report_fails(dir: &Path) -> String {
+    fails(&[
+        "plot",
+        "report",
+        s(dir),
+        "--out",
+        s(&scratch().join("x.svg")),
+    ])
+}
+
 /// A short fast-mode serve of the built-in default with its report directory.
 fn report_dir(name: &str) -> PathBuf {
     let dir = scratch().join(name);
@@ -151,25 +162,13 @@ fn report_plots_every_histogram_as_svg_and_png_and_compares_two_runs() {
 #[test]
 fn report_fails_clearly_on_a_missing_or_malformed_directory() {
     let missing = scratch().join("no-such-report");
-    let err = fails(&[
-        "plot",
-        "report",
-        s(&missing),
-        "--out",
-        s(&scratch().join("x.svg")),
-    ]);
+    let err = report_fails(&missing);
     assert!(err.contains("no-such-report"), "{err}");
 
     let bad = scratch().join("bad-report");
     std::fs::create_dir_all(&bad).unwrap();
     std::fs::write(bad.join("report.json"), "{ not json").unwrap();
-    let err = fails(&[
-        "plot",
-        "report",
-        s(&bad),
-        "--out",
-        s(&scratch().join("x.svg")),
-    ]);
+    let err = report_fails(&bad);
     assert!(
         err.contains("report.json") && err.contains("not JSON"),
         "{err}"
@@ -181,13 +180,7 @@ fn report_fails_clearly_on_a_missing_or_malformed_directory() {
         "Value Percentile TotalCount\n12.0 zz 3\n",
     )
     .unwrap();
-    let err = fails(&[
-        "plot",
-        "report",
-        s(&bad),
-        "--out",
-        s(&scratch().join("x.svg")),
-    ]);
+    let err = report_fails(&bad);
     assert!(
         err.contains("step_us.hgrm") && err.contains("line 2"),
         "{err}"
