@@ -95,6 +95,27 @@ fn register_font() {
 }
 
 /// Turns a plotters drawing error into text (its error types are generic over the backend).
+/// `n` panels stacked down `body`, each `panel_h` pixels tall but the last, which takes the
+/// rest (the room for the shared horizontal axis's labels).
+pub(crate) fn stacked_panels<DB: DrawingBackend>(
+    body: DrawingArea<DB, Shift>,
+    n: usize,
+    panel_h: u32,
+) -> Vec<DrawingArea<DB, Shift>> {
+    let mut panels = Vec::with_capacity(n);
+    let mut rest = body;
+    for k in 0..n {
+        if k + 1 == n {
+            panels.push(rest.clone());
+        } else {
+            let (area, below) = rest.split_vertically(panel_h);
+            panels.push(area);
+            rest = below;
+        }
+    }
+    panels
+}
+
 pub(crate) fn draw_err<E: std::fmt::Display>(e: E) -> String {
     e.to_string()
 }

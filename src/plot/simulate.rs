@@ -1,7 +1,7 @@
 //! `aeroplant plot simulate CSV`: time histories of columns of `aeroplant simulate --csv` (a
 //! header row of names, then one row of numbers per step), one panel each on a shared time axis.
 
-use super::{caption_height, draw_caption, draw_err, Figure, PlotError, PALETTE};
+use super::{caption_height, draw_caption, draw_err, stacked_panels, Figure, PlotError, PALETTE};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -192,15 +192,9 @@ impl Figure for SimulateFigure {
         }
         let n = self.columns.len();
         // The last panel is taller by the time axis' labels.
-        let mut rest = body;
-        for (k, (name, j)) in self.columns.iter().enumerate() {
+        let panels = stacked_panels(body, n, PANEL_H);
+        for (k, ((name, j), area)) in self.columns.iter().zip(panels).enumerate() {
             let last = k + 1 == n;
-            let (area, below) = if last {
-                (rest.clone(), rest.clone())
-            } else {
-                rest.split_vertically(PANEL_H)
-            };
-            rest = below;
             let ys: Vec<f64> = self.table.rows.iter().map(|r| r[*j]).collect();
             let lo = ys.iter().copied().fold(f64::INFINITY, f64::min);
             let hi = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);

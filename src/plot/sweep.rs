@@ -2,7 +2,7 @@
 //! rate and frequency ([`flutter_figure`]), and the shape a linear model's V–g and V–f plots take
 //! (series of points per mode, a marked onset) when `aeroplant plot stability` is added.
 
-use super::{caption_height, draw_caption, draw_err, Figure, PlotError, PALETTE};
+use super::{caption_height, draw_caption, draw_err, stacked_panels, Figure, PlotError, PALETTE};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde_json::Value;
@@ -70,15 +70,9 @@ impl Figure for SpeedFigure {
             (0.0, 1.0)
         };
         let n = self.panels.len();
-        let mut rest = body;
-        for (k, panel) in self.panels.iter().enumerate() {
+        let panels = stacked_panels(body, n, PANEL_H);
+        for (k, (panel, area)) in self.panels.iter().zip(panels).enumerate() {
             let last = k + 1 == n;
-            let (area, below) = if last {
-                (rest.clone(), rest.clone())
-            } else {
-                rest.split_vertically(PANEL_H)
-            };
-            rest = below;
             let ys = panel
                 .series
                 .iter()
