@@ -110,6 +110,37 @@ pub fn lattice_segment_count(rows: usize, cols: usize) -> usize {
     (rows + 1) * cols + rows * (cols + 1)
 }
 
+/// Fails when `out` cannot take `needed` segments or the lattice's corners and circulations
+/// do not fit `rows × cols` rings.
+fn check_lattice(
+    corners: &PointSlices<'_>,
+    rows: usize,
+    cols: usize,
+    gamma: &[f64],
+    out: &SegmentBuffer,
+    needed: usize,
+) -> Result<(), TreecodeError> {
+    if needed > out.capacity() {
+        return Err(TreecodeError::CapacityExceeded {
+            kind: CapacityKind::Segments,
+            needed,
+            capacity: out.capacity(),
+        });
+    }
+    if corners.len() != (rows + 1) * (cols + 1) || gamma.len() != rows * cols {
+        return Err(TreecodeError::InconsistentLengths);
+    }
+    Ok(())
+}
+
+/// Corner `(i, j)` of a lattice with `cols` rings a row (`cols + 1` corners).
+fn corner<'a>(corners: &'a PointSlices<'_>, cols: usize) -> impl Fn(usize, usize) -> [f64; 3] + 'a {
+    move |i, j| {
+        let k = i * (cols + 1) + j;
+        [corners.x[k], corners.y[k], corners.z[k]]
+    }
+}
+
 /// Packs a structured lattice of vortex rings into unique segments, each shared edge once with
 /// the difference of its two rings' circulations (Katz & Plotkin §12.3: a ring's edge shared with
 /// its neighbour carries `Γ_k − Γ_neighbour`).
@@ -139,21 +170,15 @@ pub fn append_ring_lattice(
     gamma: &[f64],
     out: &mut SegmentBuffer,
 ) -> Result<(), TreecodeError> {
-    let needed = out.len() + lattice_segment_count(rows, cols);
-    if needed > out.capacity() {
-        return Err(TreecodeError::CapacityExceeded {
-            kind: CapacityKind::Segments,
-            needed,
-            capacity: out.capacity(),
-        });
-    }
-    if corners.len() != (rows + 1) * (cols + 1) || gamma.len() != rows * cols {
-        return Err(TreecodeError::InconsistentLengths);
-    }
-    let p = |i: usize, j: usize| {
-        let k = i * (cols + 1) + j;
-        [corners.x[k], corners.y[k], corners.z[k]]
-    };
+    check_lattice(
+        corners,
+        rows,
+        cols,
+        gamma,
+        out,
+        out.len() + lattice_segment_count(rows, cols),
+    )?;
+    let p = corner(corners, cols);
     let g = |i: isize, j: isize| {
         if i < 0 || j < 0 || i as usize >= rows || j as usize >= cols {
             0.0
@@ -190,21 +215,8 @@ pub fn pack_rings(
     gamma: &[f64],
     out: &mut SegmentBuffer,
 ) -> Result<(), TreecodeError> {
-    let needed = 4 * rows * cols;
-    if needed > out.capacity() {
-        return Err(TreecodeError::CapacityExceeded {
-            kind: CapacityKind::Segments,
-            needed,
-            capacity: out.capacity(),
-        });
-    }
-    if corners.len() != (rows + 1) * (cols + 1) || gamma.len() != rows * cols {
-        return Err(TreecodeError::InconsistentLengths);
-    }
-    let p = |i: usize, j: usize| {
-        let k = i * (cols + 1) + j;
-        [corners.x[k], corners.y[k], corners.z[k]]
-    };
+    check_lattice(corners, rows, cols, gamma, out, 4 * rows * cols)?;
+    let p = corner(corners, cols);
     out.clear();
     for i in 0..rows {
         for j in 0..cols {
