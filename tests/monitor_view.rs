@@ -38,9 +38,12 @@ fn telemetry(step: u64) -> TelemetryMsg {
         step,
         sim_time_s: step as f64 * 0.01,
         achieved_rtf: 1.0,
-        overruns: 3,
+        overruns: 6,
         compute_overruns: 1,
         late_start_overruns: 2,
+        preempted_overruns: 2,
+        worker_preempted_overruns: 1,
+        slowed_overruns: 1,
         skipped_ticks: 0,
         inputs_rejected: 4,
         step_us: p(250.0),
@@ -95,6 +98,10 @@ fn recorded_sequence_shows_the_step_advancing_and_the_controller() {
     assert!(first.contains("answered step 99"), "{first}");
     assert!(first.contains("rejected 1 (layout 1)"), "{first}");
     assert!(first.contains("compute 1"), "overruns by class: {first}");
+    assert!(
+        first.contains("preempted 2 (worker 1), slowed 1"),
+        "overruns by class: {first}"
+    );
     assert!(first.contains("deadline (dt) 10000.0"), "{first}");
     for k in 101..=200 {
         st.on_state(&state(k));

@@ -7,7 +7,7 @@ layout, which ``check_layout.py`` verifies against ``aeroplant describe --json``
 
 import ctypes
 
-LAYOUT_VERSION = 2
+LAYOUT_VERSION = 3
 MAX_CONTROLS = 8
 MAX_SURFACES = 4
 MAX_BEAM_NODES = 128
@@ -89,7 +89,7 @@ class State(ctypes.Structure):
 
     @staticmethod
     def type_name():
-        return "aeroplant::State::v2"
+        return "aeroplant::State::v3"
 
 
 class Input(ctypes.Structure):
@@ -114,7 +114,7 @@ class Input(ctypes.Structure):
 
     @staticmethod
     def type_name():
-        return "aeroplant::Input::v2"
+        return "aeroplant::Input::v3"
 
 
 class Percentiles(ctypes.Structure):
@@ -138,6 +138,10 @@ class Telemetry(ctypes.Structure):
         ("overruns", u64),
         ("compute_overruns", u64),
         ("late_start_overruns", u64),
+        ("preempted_overruns", u64),
+        ("worker_preempted_overruns", u64),
+        ("slowed_overruns", u64),
+        ("grace_overruns", u64),
         ("skipped_ticks", u64),
         ("inputs_rejected", u64),
         ("step_us", Percentiles),
@@ -159,7 +163,7 @@ class Telemetry(ctypes.Structure):
 
     @staticmethod
     def type_name():
-        return "aeroplant::Telemetry::v2"
+        return "aeroplant::Telemetry::v3"
 
 
 def flatten(struct, prefix="", base=0):

@@ -92,7 +92,7 @@ impl Serialize for RejectionCounts {
     }
 }
 
-/// "82 layout_version (last: layout version 3, expected 2), 1 non_finite", or "none".
+/// "82 layout_version (last: layout version 5, expected 3), 1 non_finite", or "none".
 impl std::fmt::Display for RejectionCounts {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         if self.total() == 0 {

@@ -622,6 +622,10 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
         t.overruns = self.c.overruns;
         t.compute_overruns = self.c.compute_overruns;
         t.late_start_overruns = self.c.late_start_overruns;
+        t.preempted_overruns = self.c.preempted_overruns;
+        t.worker_preempted_overruns = self.c.worker_preempted_overruns;
+        t.slowed_overruns = self.c.slowed_overruns;
+        t.grace_overruns = self.c.grace_overruns;
         t.skipped_ticks = self.c.skipped_ticks;
         t.inputs_rejected = self.table.rejected_total;
         t.heartbeat += 1;

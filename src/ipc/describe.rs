@@ -370,6 +370,10 @@ fn telemetry_vars() -> Vec<Variable> {
         (overruns, "1", "u64", 1, "overruns"),
         (compute_overruns, "1", "u64", 1, "overruns caused by a long step"),
         (late_start_overruns, "1", "u64", 1, "overruns caused by a late start"),
+        (preempted_overruns, "1", "u64", 1, "overruns of steps that lost their CPU (wall time over a period, CPU time under)"),
+        (worker_preempted_overruns, "1", "u64", 1, "of preempted_overruns, those charged to the worker thread's lost CPU time"),
+        (slowed_overruns, "1", "u64", 1, "overruns of steps that would have fitted at the CPU's full speed"),
+        (grace_overruns, "1", "u64", 1, "overruns within the start-up grace period (not in overruns)"),
         (skipped_ticks, "1", "u64", 1, "ticks skipped"),
         (inputs_rejected, "1", "u64", 1, "inputs rejected"),
     };

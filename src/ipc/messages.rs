@@ -11,12 +11,12 @@ use crate::plant_io::{MAX_BEAM_NODES, MAX_CONTROLS, MAX_SURFACES};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message below.
-pub const LAYOUT_VERSION: u32 = 2;
+pub const LAYOUT_VERSION: u32 = 3;
 
 /// Type names iceoryx2 matches; a Python mirror's `type_name()` returns the same strings.
-pub const STATE_TYPE_NAME: &str = "aeroplant::State::v2";
-pub const INPUT_TYPE_NAME: &str = "aeroplant::Input::v2";
-pub const TELEMETRY_TYPE_NAME: &str = "aeroplant::Telemetry::v2";
+pub const STATE_TYPE_NAME: &str = "aeroplant::State::v3";
+pub const INPUT_TYPE_NAME: &str = "aeroplant::Input::v3";
+pub const TELEMETRY_TYPE_NAME: &str = "aeroplant::Telemetry::v3";
 
 /// Controller slots reported in the telemetry (the server's controller table).
 pub const TELEMETRY_CONTROLLERS: usize = crate::config::server::MAX_CONTROLLERS;
@@ -101,7 +101,7 @@ pub struct StateHeader {
 /// The plant's state after one step, published to every controller.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("aeroplant::State::v2")]
+#[type_name("aeroplant::State::v3")]
 pub struct StateMsg {
     pub header: StateHeader,
     /// Body-frame origin position in G, m.
@@ -161,7 +161,7 @@ impl Default for StateMsg {
 /// A controller's answer to one state.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("aeroplant::Input::v2")]
+#[type_name("aeroplant::Input::v3")]
 pub struct InputMsg {
     /// [`LAYOUT_VERSION`]; any other value is rejected.
     pub layout_version: u32,
@@ -219,7 +219,7 @@ impl From<crate::timing::Percentiles> for PercentilesMsg {
 /// Timing summary, published once per status interval.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("aeroplant::Telemetry::v2")]
+#[type_name("aeroplant::Telemetry::v3")]
 pub struct TelemetryMsg {
     pub layout_version: u32,
     pub controllers_connected: u32,
@@ -229,6 +229,15 @@ pub struct TelemetryMsg {
     pub overruns: u64,
     pub compute_overruns: u64,
     pub late_start_overruns: u64,
+    /// Overruns of steps that took longer than a period of wall time but not of CPU time, or
+    /// whose worker thread lost its CPU (the machine's; module docs of `executive`).
+    pub preempted_overruns: u64,
+    /// Of `preempted_overruns`, those charged to the plant worker thread's lost CPU time.
+    pub worker_preempted_overruns: u64,
+    /// Overruns of steps that would have fitted at the CPU's full speed (the machine's).
+    pub slowed_overruns: u64,
+    /// Overruns within the start-up grace period (not in `overruns`).
+    pub grace_overruns: u64,
     pub skipped_ticks: u64,
     pub inputs_rejected: u64,
     pub step_us: PercentilesMsg,

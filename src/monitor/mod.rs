@@ -265,10 +265,6 @@ pub fn render(frame: &mut Frame, st: &MonitorState) {
             "round trip p50 {:.1} µs   p99 {:.1} µs   ({} samples)",
             t.round_trip_us.p50_us, t.round_trip_us.p99_us, t.round_trip_us.count
         )));
-        let other = t
-            .overruns
-            .saturating_sub(t.compute_overruns)
-            .saturating_sub(t.late_start_overruns);
         let style = if t.compute_overruns > 0 {
             Style::default().fg(Color::Red).add_modifier(Modifier::BOLD)
         } else {
@@ -276,8 +272,15 @@ pub fn render(frame: &mut Frame, st: &MonitorState) {
         };
         tl.push(Line::styled(
             format!(
-                "overruns {}: compute {}, late start {}, preempted or slowed {}   skipped ticks {}",
-                t.overruns, t.compute_overruns, t.late_start_overruns, other, t.skipped_ticks
+                "overruns {}: compute {}, late start {}, preempted {} (worker {}), slowed {}   in grace {}   skipped ticks {}",
+                t.overruns,
+                t.compute_overruns,
+                t.late_start_overruns,
+                t.preempted_overruns,
+                t.worker_preempted_overruns,
+                t.slowed_overruns,
+                t.grace_overruns,
+                t.skipped_ticks
             ),
             style,
         ));
