@@ -69,6 +69,10 @@ pub struct ServeArgs {
     /// No status line on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Size the wake to fit the step in real time on this machine before serving (sets
+    /// `server.calibrate = true`; realtime mode only).
+    #[arg(long)]
+    pub calibrate: bool,
 }
 
 /// `aeroplant describe`.
@@ -152,6 +156,9 @@ fn serve_overrides(args: &ServeArgs) -> Vec<String> {
     if let Some(d) = args.duration_s {
         all.push(format!("server.duration_s={}", toml_float(d)));
     }
+    if args.calibrate {
+        all.push("server.calibrate=true".to_string());
+    }
     if let Some(i) = &args.ipc.instance {
         all.push(format!(
             "server.instance={}",
@@ -175,7 +182,8 @@ fn toml_float(value: f64) -> String {
 
 /// `aeroplant serve`.
 pub fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
-    let config = load_config(&args.config, &serve_overrides(args))?;
+    let mut config = load_config(&args.config, &serve_overrides(args))?;
+    let calibration = calibrate_at_start(&mut config, args.quiet)?;
     let mut plant = crate::coupling::build_plant(&config)?;
     let summary = serve_with_plant(
         plant.as_mut(),
@@ -186,12 +194,75 @@ pub fn run_serve(args: &ServeArgs) -> anyhow::Result<()> {
             report_json: args.report_json.clone(),
             print_status: !args.quiet,
             print_table: true,
+            calibration: calibration.map(|c| c.json()),
         },
     )?;
     match summary.report.error {
         Some(e) => Err(e.into()),
         None => Ok(()),
     }
+}
+
+/// The start-up calibration of a serve run (`server.calibrate`): in `realtime` mode it sizes
+/// the wake and applies it to `config`, or refuses to start when even the smallest wake cannot
+/// keep up; `lockstep` and `fast` runs keep the configured wake (a lockstep run is reproducible
+/// on every machine only with the same wake, and a fast run has no deadline).
+fn calibrate_at_start(
+    config: &mut Config,
+    quiet: bool,
+) -> anyhow::Result<Option<crate::server::Calibration>> {
+    let sc = &config.server;
+    if !sc.calibrate {
+        return Ok(None);
+    }
+    if sc.mode != ServeMode::Realtime {
+        if !quiet {
+            eprintln!(
+                "calibration skipped in {} mode: the configured wake is served (only realtime runs have a deadline to fit)",
+                sc.mode.as_str()
+            );
+        }
+        return Ok(None);
+    }
+    // The deadline of a step is its period: dt stretched by the real-time factor.
+    let mut opts = crate::server::CalibrationOptions::from_server(sc);
+    opts.fraction /= sc.real_time_factor;
+    if !quiet {
+        eprintln!(
+            "calibrating: {} timed steps per wake extent, the p99.9 must fit in {:.2} x dt",
+            opts.steps, opts.fraction
+        );
+    }
+    let cal = crate::server::calibrate(config, &opts, |c, dt_s| {
+        if !quiet {
+            eprintln!("{}", candidate_line(c, opts.fraction * dt_s * 1e3));
+        }
+    })?;
+    eprintln!("{}", cal.summary_line());
+    anyhow::ensure!(
+        cal.chosen.is_some(),
+        "refusing to start in realtime mode: it would overrun. Use a longer dt, fewer panels, \
+         --mode lockstep or fast, or server.calibrate = false to serve the configured wake anyway"
+    );
+    cal.apply(config);
+    Ok(Some(cal))
+}
+
+/// One calibration candidate for stderr.
+pub(crate) fn candidate_line(c: &crate::server::calibrate::Candidate, limit_ms: f64) -> String {
+    format!(
+        "wake {} full + {} coarse rows{}: step p50 {:.3} ms, p99.9 {:.3} ms, max {:.3} ms ({} {:.3} ms)",
+        c.wake_rows,
+        c.far_wake_rows,
+        c.treecode_tolerance
+            .map(|t| format!(", treecode tolerance {t:e}"))
+            .unwrap_or_default(),
+        c.p50_ms,
+        c.p99_9_ms,
+        c.max_ms,
+        if c.fits { "fits" } else { "over" },
+        limit_ms
+    )
 }
 
 /// `aeroplant describe`.

@@ -92,6 +92,10 @@ pub struct RawServer {
     pub realtime_priority: Option<i32>,
     pub lock_memory: Option<bool>,
     pub cpu_affinity: Option<Vec<usize>>,
+    pub calibrate: Option<bool>,
+    pub calibrate_fraction: Option<f64>,
+    pub calibrate_steps: Option<usize>,
+    pub calibrate_max_treecode_tolerance: Option<f64>,
     pub overrun: Option<RawOverrun>,
     pub controllers: Option<RawControllers>,
 }
@@ -147,9 +151,26 @@ pub struct ServerConfig {
     pub lock_memory: bool,
     /// CPUs to pin the step thread to (empty = leave as is).
     pub cpu_affinity: Vec<usize>,
+    /// Size the wake before serving in `realtime` so that the step fits
+    /// ([`crate::server::calibrate`]); lockstep and fast runs keep the configured wake.
+    pub calibrate: bool,
+    /// Share of dt, in (0, 1], that the calibrated step's p99.9 must stay under.
+    pub calibrate_fraction: f64,
+    /// Timed steps per calibration candidate.
+    pub calibrate_steps: usize,
+    /// Loosest treecode error tolerance (`aero.treecode_tolerance`) the calibration may choose
+    /// (`None`: it keeps the configured one).
+    pub calibrate_max_treecode_tolerance: Option<f64>,
     pub overrun: OverrunConfig,
     pub controllers: ControllersConfig,
 }
+
+/// Default `calibrate_fraction`: half of dt for the step's p99.9 leaves the other half for what
+/// a calibration run of a few hundred steps does not see (a busier machine later, the timer's
+/// and the IPC's share of the period).
+pub const DEFAULT_CALIBRATE_FRACTION: f64 = 0.5;
+/// Default `calibrate_steps`: enough for a p99.9 that is not just the largest of a few samples.
+pub const DEFAULT_CALIBRATE_STEPS: usize = 300;
 
 /// Largest number of controllers the server keeps track of at once (fixed table).
 pub const MAX_CONTROLLERS: usize = 16;
@@ -290,6 +311,32 @@ pub fn validate(raw: Option<&RawServer>, path: &str, v: &mut Violations) -> Opti
         );
     }
 
+    let calibrate_fraction = raw.calibrate_fraction.unwrap_or(DEFAULT_CALIBRATE_FRACTION);
+    if !(calibrate_fraction > 0.0 && calibrate_fraction <= 1.0) {
+        v.push(
+            format!("{path}.calibrate_fraction"),
+            format!(
+                "must be a share of dt above 0 and at most 1 (got {calibrate_fraction}): the calibrated step's p99.9 must fit in it"
+            ),
+        );
+    }
+    let calibrate_steps = raw.calibrate_steps.unwrap_or(DEFAULT_CALIBRATE_STEPS);
+    v.count_in(
+        &format!("{path}.calibrate_steps"),
+        calibrate_steps,
+        10,
+        100_000,
+    );
+    if let Some(t) = raw.calibrate_max_treecode_tolerance {
+        v.in_range(
+            &format!("{path}.calibrate_max_treecode_tolerance"),
+            t,
+            0.0,
+            0.1,
+            "(relative velocity error per cell)",
+        );
+    }
+
     let ro = raw.overrun.clone().unwrap_or_default();
     let max_burst = ro.max_burst.unwrap_or(4);
     v.count_in(
@@ -347,6 +394,10 @@ pub fn validate(raw: Option<&RawServer>, path: &str, v: &mut Violations) -> Opti
         realtime_priority: prio,
         lock_memory: raw.lock_memory.unwrap_or(false),
         cpu_affinity: cpus,
+        calibrate: raw.calibrate.unwrap_or(false),
+        calibrate_fraction,
+        calibrate_steps,
+        calibrate_max_treecode_tolerance: raw.calibrate_max_treecode_tolerance,
         overrun,
         controllers,
     })
@@ -369,19 +420,25 @@ mod tests {
         assert_eq!(c.overrun.policy, MissedTickPolicy::Skip);
         assert_eq!(c.overrun.max_burst, 4);
         assert_eq!(c.controllers.silent_policy, SilentPolicy::Hold);
+        assert!(!c.calibrate);
+        assert_eq!(c.calibrate_fraction, 0.5);
+        assert_eq!(c.calibrate_steps, 300);
+        assert_eq!(c.calibrate_max_treecode_tolerance, None);
     }
 
     /// Every violation is reported at once with its path and value (config/mod.rs contract).
     #[test]
     fn every_violation_reported() {
         let raw: RawServer = toml::from_str(
-            "real_time_factor = -1.0\ninstance = \"a/b\"\nrealtime_priority = 120\nworker_spin_us = -5.0\n[controllers]\nsilent_after_s = nan\n",
+            "real_time_factor = -1.0\ninstance = \"a/b\"\nrealtime_priority = 120\nworker_spin_us = -5.0\ncalibrate_fraction = 0.0\ncalibrate_steps = 3\n[controllers]\nsilent_after_s = nan\n",
         )
         .unwrap();
         let mut v = Violations::new();
         assert!(validate(Some(&raw), "server", &mut v).is_none());
         let text = v.to_string();
-        assert_eq!(v.len(), 5, "{text}");
+        assert_eq!(v.len(), 7, "{text}");
+        assert!(text.contains("server.calibrate_fraction"), "{text}");
+        assert!(text.contains("server.calibrate_steps"), "{text}");
         assert!(text.contains("server.worker_spin_us"), "{text}");
         assert!(text.contains("server.real_time_factor"), "{text}");
         assert!(text.contains("server.instance"), "{text}");

@@ -22,6 +22,8 @@ pub const HALE_AIRCRAFT_TOML: &str = include_str!("../../config/hale-aircraft.to
 ///   thread that lands on the step's CPU delays its wake-ups far beyond the timer floor, so they
 ///   are kept apart (`benches/realtime-check.sh` compares the lateness with the floor measured
 ///   during serving);
+/// - the wake calibrated at start (`server.calibrate = true`): on a machine too slow for the 12
+///   rows the realtime server shortens the wake, says what it gave up, or refuses to start;
 /// - memory locked (`server.lock_memory = true`: no page fault on the step path; skipped, and
 ///   said in the report's `environment.refused`, when the process may not lock without limit).
 pub const DEFAULT_OVERRIDES: &[&str] = &[
@@ -37,6 +39,7 @@ pub const DEFAULT_OVERRIDES: &[&str] = &[
     "server.spin_us=1000",
     "server.cpu_affinity=[1, 0]",
     "server.lock_memory=true",
+    "server.calibrate=true",
 ];
 
 /// The server's built-in default configuration (see [`DEFAULT_OVERRIDES`]).

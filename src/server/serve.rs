@@ -29,6 +29,9 @@ pub struct ServeOptions {
     pub report_json: Option<PathBuf>,
     pub print_status: bool,
     pub print_table: bool,
+    /// The start-up calibration's outcome ([`super::Calibration::json`]), written into the
+    /// report under `calibration`.
+    pub calibration: Option<serde_json::Value>,
 }
 
 /// Everything a serve run produced.
@@ -92,6 +95,9 @@ pub fn serve_with_plant(
     };
     let mut json = report_json(&report, floors, &environment);
     json["dt_source"] = config.coupling.time_step_source().into();
+    if let Some(c) = &opts.calibration {
+        json["calibration"] = c.clone();
+    }
     if let Some(d) = &opts.report_dir {
         write_report_dir(&mut writer, d, &report, floors, &json)?;
     }

@@ -392,6 +392,7 @@ pub mod roles {
                 report_json: Some(dir.join(name)),
                 print_status: false,
                 print_table: false,
+                calibration: None,
             },
         ) {
             Ok(s) => match s.report.error {
