@@ -26,3 +26,23 @@ mkdir -p "$img"
 
 # The IPC transports' round trips.
 AEROPLANT_BENCH_ROUNDS=20000 cargo bench --bench ipc_latency -- --plot "$PWD/$img/ipc_latency.png"
+
+# The live monitor of a running server (the built-in default with aeroplant-echo answering), read
+# off a 110 x 38 terminal after 9 s. It needs tmux, and the workspace's binaries (release).
+if command -v tmux >/dev/null 2>&1; then
+  cargo build --release --workspace
+  bindir="$(dirname "$bin")"
+  "$bin" serve --duration-s 12 --quiet --instance pictures-monitor >/dev/null 2>&1 &
+  server=$!
+  sleep 1
+  "$bindir/aeroplant-echo" --instance pictures-monitor >/dev/null 2>&1 &
+  echo_pid=$!
+  tmux new-session -d -s aeroplant-pictures -x 110 -y 38 "$bin monitor --instance pictures-monitor"
+  sleep 9
+  tmux capture-pane -p -t aeroplant-pictures | sed -e 's/[[:space:]]*$//' -e '/^$/d' > "$img/monitor.txt"
+  tmux send-keys -t aeroplant-pictures q
+  wait "$server" || true
+  kill "$echo_pid" 2>/dev/null || true
+else
+  echo "tmux not found: $img/monitor.txt not regenerated" >&2
+fi
