@@ -29,7 +29,6 @@ fn serve(name: &str, extra: &[&str]) -> (Output, std::path::PathBuf) {
         "config/hale-wing.toml",
         "--duration-s",
         "0.25",
-        "--quiet",
         "--instance",
         name,
         "--ipc-prefix",
@@ -60,6 +59,7 @@ fn realtime_serve_calibrates_and_reports_the_choice() {
     let (out, path) = serve(
         "fits",
         &[
+            "--quiet",
             "--calibrate",
             "--mode",
             "realtime",
@@ -122,37 +122,11 @@ fn realtime_serve_refuses_when_no_wake_fits() {
 /// machines) and say so.
 #[test]
 fn fast_serve_skips_the_calibration() {
-    let dir = std::env::temp_dir().join(format!("aeroplant-cal-{}-skip", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let report_path = dir.join("server.json");
-    let prefix = format!("apcal{}skip_", std::process::id());
-    let mut args: Vec<String> = [
-        "serve",
-        "config/hale-wing.toml",
-        "--duration-s",
-        "0.25",
-        "--instance",
-        "skip",
-        "--ipc-prefix",
-        &prefix,
-        "--mode",
-        "fast",
-        "--calibrate",
-        "--report-json",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    args.push(report_path.display().to_string());
-    args.extend(SMALL.iter().map(|s| s.to_string()));
-    let out = Command::new(env!("CARGO_BIN_EXE_aeroplant"))
-        .args(&args)
-        .output()
-        .unwrap();
+    let (out, path) = serve("skip", &["--mode", "fast", "--calibrate"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
     assert!(err.contains("calibration skipped in fast mode"), "{err}");
-    assert!(report(&report_path).get("calibration").is_none());
+    assert!(report(&path).get("calibration").is_none());
 }
 
 /// A bad calibration key is named with its value and limit, beside every other violation.
