@@ -17,13 +17,8 @@ use crate::plant_io::{
 };
 use serde::Serialize;
 
-/// Which inputs count as a lockstep answer (shown by `describe` and in docs/server.md).
-pub const ANSWER_RULE: &str = "an input answers the step named in its step_answered when that \
-step has been published (0 = the initial state) and its controller_id has a slot in the \
-controller table, whether its values are accepted or rejected; a rejected input keeps the \
-controller's previous values, is counted per controller and per reason (layout_version, \
-unknown_channel, non_finite, out_of_limits, table_full) in the telemetry and the report, and \
-flags the next state rejected_input; an input that finds the table full answers nothing";
+/// Which inputs count as a lockstep answer: part of the protocol, so it lives with the messages.
+pub use crate::ipc::messages::ANSWER_RULE;
 
 /// Why an input was rejected.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

@@ -11,7 +11,6 @@ use super::services::{
 };
 use crate::config::server::MAX_CONTROLLERS;
 use crate::config::Config;
-use crate::executive::inputs::ANSWER_RULE;
 use crate::plant_io::PlantDescription;
 use serde::Serialize;
 use std::mem::{offset_of, size_of};
@@ -124,7 +123,7 @@ pub struct ControllersDescription {
 /// How lockstep pairs inputs with states.
 #[derive(Debug, Clone, Serialize)]
 pub struct LockstepDescription {
-    /// Which inputs answer a state ([`crate::executive::inputs::ANSWER_RULE`]).
+    /// Which inputs answer a state ([`ANSWER_RULE`]).
     pub answer_rule: &'static str,
     /// `server.controllers.lockstep_expected` and `lockstep_timeout_s` of the configuration
     /// (None when none was loaded).

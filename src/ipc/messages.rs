@@ -34,6 +34,14 @@ pub const REJECTION_REASON_NAMES: [&str; REJECTION_REASONS] = [
 /// Number of rejection reasons.
 pub const REJECTION_REASONS: usize = 5;
 
+/// Which inputs count as a lockstep answer (shown by `describe` and in docs/server.md; the executive applies it).
+pub const ANSWER_RULE: &str = "an input answers the step named in its step_answered when that \
+step has been published (0 = the initial state) and its controller_id has a slot in the \
+controller table, whether its values are accepted or rejected; a rejected input keeps the \
+controller's previous values, is counted per controller and per reason (layout_version, \
+unknown_channel, non_finite, out_of_limits, table_full) in the telemetry and the report, and \
+flags the next state rejected_input; an input that finds the table full answers nothing";
+
 /// The server publishes a telemetry message at least this often, also while it waits in
 /// lockstep (realtime: at least once a period, whichever is longer): a controller that sees
 /// `heartbeat` stand still for [`HEARTBEAT_MISSES`] intervals may take the server as gone.
