@@ -309,7 +309,7 @@ mod tests {
         assert_eq!(std::mem::size_of::<StateMsg>(), state);
         let telemetry = 4
             + 4
-            + 8 * 8
+            + 8 * 12
             + 4 * 48
             + 8 * (3 + REJECTION_REASONS)
             + 4 * 4
