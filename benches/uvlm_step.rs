@@ -1,6 +1,10 @@
 //! One UVLM time step of a rectangular wing, chord 1 m, AR 8, 8 x 32 panels, dt = panel chord
 //! / speed, with 40, 80 and 160 wake rows (kept full: the oldest row is dropped every step),
-//! frozen and free wake. Single thread.
+//! frozen and free wake. Single thread. The frozen cases run twice in the same run: with the
+//! cached wake influence (`aero.wake_reuse`, the default; `src/aero/wake_influence.rs`) and with
+//! the direct sum it replaces, and the two are compared (speed-up and the difference of the
+//! circulations, lift and induced drag after the same steps). `UVLM_STEP_CASES=frozen` (or
+//! `free`) runs only those cases.
 //!
 //! Run: `cargo bench --bench uvlm_step`. Reports, per case, the mean step time of the best of
 //! three runs of 100 steps (SHARPy's protocol), the p50 / p99 / max of all 300 steps, and the
@@ -81,8 +85,15 @@ fn main() {
         None => println!("no SHARPy reference from this kind of CPU: no speed-up is computed"),
     }
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/rect-wing-ar8.toml");
-    println!("case               wall best-of-3   p50      p99      max    CPU/step   SHARPy same CPU  speed-up (CPU)");
-    for convection in ["frozen", "free"] {
+    // `UVLM_STEP_CASES=frozen` (or `free`) runs only those cases.
+    let only = std::env::var("UVLM_STEP_CASES").unwrap_or_default();
+    println!("frozen: the cached wake influence (aero.wake_reuse, the default) and, in the same run, the direct sum it replaces (aero.wake_reuse=false)");
+    println!("case                      wall best-of-3   p50      p99      max    CPU/step   SHARPy same CPU  speed-up (CPU)");
+    let mut accuracy = Vec::new();
+    for (convection, reuse) in [("frozen", true), ("frozen", false), ("free", true)] {
+        if !only.is_empty() && !only.contains(convection) {
+            continue;
+        }
         let sharpy = same_cpu.and_then(|r| match convection {
             "frozen" => r.frozen_ms,
             _ => r.free_ms,
@@ -92,6 +103,7 @@ fn main() {
                 format!("aero.wake_rows={rows}"),
                 format!("aero.wake_convection=\"{convection}\""),
                 "aero.wake_horseshoe=false".to_string(),
+                format!("aero.wake_reuse={reuse}"),
             ];
             let cfg = match config::load_with_overrides(std::path::Path::new(path), &overrides) {
                 Ok(c) => c,
@@ -124,9 +136,41 @@ fn main() {
                 ),
                 None => ("     –   ".to_string(), "    –".to_string()),
             };
+            let label = match (convection, reuse) {
+                ("frozen", true) => "frozen",
+                ("frozen", false) => "frozen direct",
+                _ => "free",
+            };
             println!(
-                "{convection:6} {rows:3} rows   {best:8.3} ms  {:7.3}  {:7.3}  {:7.3}  {best_cpu:7.2} ms   {reference}        {ratio}",
+                "{label:13} {rows:3} rows   {best:8.3} ms  {:7.3}  {:7.3}  {:7.3}  {best_cpu:7.2} ms   {reference}        {ratio}",
                 p.p50, p.p99, p.max,
+            );
+            if convection == "frozen" {
+                accuracy.push((rows, reuse, best, uvlm));
+            }
+        }
+    }
+    // Old against new in this run, and the cached path's agreement with the direct sum after
+    // the same 300 steps from the same steady start.
+    if accuracy.iter().any(|a| a.1) && accuracy.iter().any(|a| !a.1) {
+        println!("frozen wake, cached influence against the direct sum (same run, same 300 steps):");
+        println!("rows   direct ms   cached ms   speed-up   |dΓ|/|Γ|max   |dL|/L      |dD|/D");
+        for rows in [40usize, 80, 160] {
+            let find = |reuse: bool| accuracy.iter().find(|a| a.0 == rows && a.1 == reuse);
+            let (Some(new), Some(old)) = (find(true), find(false)) else {
+                continue;
+            };
+            let (ga, gb) = (new.3.circulation(0), old.3.circulation(0));
+            let gmax = gb.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+            let dg = ga.iter().zip(gb).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / gmax;
+            let (la, lb) = (new.3.surface_loads(0), old.3.surface_loads(0));
+            let dl = (la.lift_n - lb.lift_n).abs() / lb.lift_n.abs();
+            let dd = (la.drag_induced_n - lb.drag_induced_n).abs() / lb.drag_induced_n.abs();
+            println!(
+                "{rows:4}   {:9.3}   {:9.3}   {:7.2}x   {dg:11.2e}   {dl:9.2e}   {dd:9.2e}",
+                old.2,
+                new.2,
+                old.2 / new.2
             );
         }
     }

@@ -28,6 +28,7 @@ mod resolve;
 pub mod simd;
 pub mod treecode;
 pub mod wake;
+pub mod wake_influence;
 
 use crate::config::aero::{AeroConfig, CoreModel, SurfaceConfig, WakeConvection};
 use crate::config::flight::Flight;
@@ -301,6 +302,9 @@ pub struct Uvlm {
     accel: wake::WakeAccel,
     /// Threads the configuration asks for ([`Uvlm::threads`]).
     threads: usize,
+    /// The frozen wake's cached influence on the collocation points (`aero.wake_reuse`;
+    /// `None`: off or a free wake).
+    influence: Option<wake_influence::WakeInfluence>,
 }
 
 /// The checks [`Uvlm::new`] makes before it allocates anything: surfaces and wake rows to
@@ -494,6 +498,13 @@ impl Uvlm {
                 ),
             ),
             threads: cfg.threads,
+            influence: wake_influence::configured(cfg).then(|| {
+                wake_influence::WakeInfluence::new(
+                    &shapes,
+                    wake_rows_total,
+                    cfg.wake_reuse_tolerance,
+                )
+            }),
         };
         uvlm.solver.set_reuse(cfg.reuse_factors);
         uvlm.accel.set_topology_steps(cfg.treecode_topology_steps);
@@ -797,6 +808,9 @@ impl Uvlm {
         self.gamma_prev.fill(0.0);
         self.has_solution = false;
         self.accel.forget_speeds();
+        if let Some(inf) = self.influence.as_mut() {
+            inf.forget();
+        }
         for s in &mut self.surfaces {
             s.wake.rows = 0;
             s.wake.attach(&s.rings.corner, s.m, s.n);
@@ -832,6 +846,15 @@ impl Uvlm {
     /// wake at the collocation points); zero without the treecode.
     pub fn treecode_stats(&self) -> (treecode::TreecodeStats, treecode::TreecodeStats) {
         self.accel.treecode_stats()
+    }
+
+    /// Counters of the frozen wake's influence reuse ([`wake_influence`]) since construction;
+    /// `None` when it is off (`aero.wake_reuse = false`, a free wake or a cut-off).
+    pub fn wake_reuse_stats(&self) -> Option<wake_influence::WakeReuseStats> {
+        if !self.uses_wake_reuse() {
+            return None;
+        }
+        self.influence.as_ref().map(|i| i.stats())
     }
 
     pub fn solver_stats(&self) -> non_penetration::SolverStats {

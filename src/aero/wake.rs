@@ -493,6 +493,11 @@ impl Uvlm {
             }
         }
         self.point_velocity[..np].fill([0.0; 3]);
+        if allow_tree && self.uses_wake_reuse() && self.add_wake_velocities_reused() {
+            self.add_leg_velocities(np, par);
+            self.wake_colloc.copy_from_slice(&self.point_velocity[..np]);
+            return;
+        }
         let use_tree = allow_tree && self.uses_treecode();
         let ns = self.wake_segs.len();
         let tree = match self.accel.tree_colloc.as_mut() {

@@ -162,6 +162,15 @@ pub struct RawAero {
     /// refinement on them, refactorising only when they no longer contract fast (default true;
     /// see [`crate::aero::non_penetration::Solver`]). False refactorises at every change.
     pub reuse_factors: Option<bool>,
+    /// Keep a frozen wake's unit influence on the collocation points across steps and apply it
+    /// to the shifted ring circulations instead of summing every wake segment each step
+    /// ([`crate::aero::wake_influence`]). Default true; no effect on a free wake or with a
+    /// far-field cut-off.
+    pub wake_reuse: Option<bool>,
+    /// Relative error a reused block of the frozen wake's influence may reach before it is
+    /// recomputed, >= 0 and at most [`MAX_WAKE_REUSE_TOLERANCE`] (default 0: a block is reused
+    /// only where it is exact, i.e. its ring row and the collocation points did not move).
+    pub wake_reuse_tolerance: Option<f64>,
     /// Most memory the lattice, its wake and their solver may need, MiB (default: the memory
     /// the machine has available when the configuration is loaded). Validation refuses a
     /// configuration whose estimate ([`AeroConfig::memory_estimate`]) is larger.
@@ -236,6 +245,10 @@ pub struct AeroConfig {
     pub treecode_topology_steps: u32,
     /// Reuse LU factors across geometry changes (iterative refinement).
     pub reuse_factors: bool,
+    /// Reuse the frozen wake's influence on the collocation points across steps.
+    pub wake_reuse: bool,
+    /// Relative error bound of a reused influence block (0: exact reuse only).
+    pub wake_reuse_tolerance: f64,
     /// `max_memory_mib` as written (`None`: the machine's available memory is the limit).
     pub max_memory_mib: Option<f64>,
 }
@@ -249,8 +262,10 @@ pub struct MemoryEstimate {
     /// The dense k × k matrices, bytes: the influence matrix, its two LU factors and the
     /// folded steady matrix (4 k² f64) and the bound velocities (3 k² f64).
     pub dense_bytes: f64,
-    /// Everything that grows linearly: rings, wake points and circulations, vortex segments,
-    /// treecode capacities and the velocity workspaces, bytes (a generous per-item bound).
+    /// Everything else: what grows linearly (rings, wake points and circulations, vortex
+    /// segments, treecode capacities and the velocity workspaces, a generous per-item bound)
+    /// and a frozen wake's cached influence (`3 k · rows · n` f64 with `aero.wake_reuse`),
+    /// bytes.
     pub linear_bytes: f64,
 }
 
@@ -278,12 +293,26 @@ impl AeroConfig {
     /// estimated from the panel counts and wake rows: the dense k × k matrices (7 k² f64) and a
     /// generous per-item bound on everything linear in the rings, segments and wake points.
     pub fn memory_estimate(&self) -> MemoryEstimate {
-        estimate(
+        let rows = self.wake_rows + self.far_wake_rows;
+        let mut e = estimate(
             self.surfaces
                 .iter()
                 .map(|s| (s.chordwise_panels, s.spanwise_panels, s.mirror)),
-            self.wake_rows + self.far_wake_rows,
-        )
+            rows,
+        );
+        if crate::aero::wake_influence::configured(self) {
+            // The frozen wake's cached influence: three components per collocation point and
+            // wake ring, plus the far rows' two blocks of steps ahead.
+            let width: f64 = self
+                .surfaces
+                .iter()
+                .map(|s| s.spanwise_panels as f64 * if s.mirror { 2.0 } else { 1.0 })
+                .sum();
+            let k = e.rings as f64;
+            e.linear_bytes += 3.0 * k * rows as f64 * width * F64_BYTES
+                + 2.0 * 3.0 * k * crate::aero::wake_influence::FAR_BLOCK_STEPS as f64 * F64_BYTES;
+        }
+        e
     }
 }
 
@@ -436,6 +465,9 @@ pub const MAX_TREECODE_TOPOLOGY_STEPS: u32 = 10_000;
 /// Largest `treecode_tolerance` accepted (beyond it the strength test accepts every cell
 /// within `treecode_theta_max`, whatever its error).
 pub const MAX_TREECODE_TOLERANCE: f64 = 0.1;
+/// Largest `wake_reuse_tolerance` accepted: beyond it the error estimate of a reused block
+/// (a first-order bound) no longer means much.
+pub const MAX_WAKE_REUSE_TOLERANCE: f64 = 0.1;
 /// Largest treecode leaf accepted.
 pub const MAX_TREECODE_LEAF_SIZE: usize = 4096;
 
@@ -462,6 +494,14 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
     if let Some(mib) = raw.max_memory_mib {
         v.positive(&format!("{path}.max_memory_mib"), mib, "mebibytes");
     }
+    let wake_reuse_tolerance = raw.wake_reuse_tolerance.unwrap_or(0.0);
+    v.in_range(
+        &format!("{path}.wake_reuse_tolerance"),
+        wake_reuse_tolerance,
+        0.0,
+        MAX_WAKE_REUSE_TOLERANCE,
+        "relative error (a fraction)",
+    );
     (v.len() == n0).then(|| AeroConfig {
         surfaces,
         wake_rows: wake.rows,
@@ -486,6 +526,8 @@ pub fn validate(raw: &RawAero, path: &str, v: &mut Violations) -> Option<AeroCon
         threads,
         treecode_topology_steps: treecode.topology_steps,
         reuse_factors: raw.reuse_factors.unwrap_or(true),
+        wake_reuse: raw.wake_reuse.unwrap_or(true),
+        wake_reuse_tolerance,
         max_memory_mib: raw.max_memory_mib,
     })
 }
