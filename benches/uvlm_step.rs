@@ -4,7 +4,11 @@
 //! cached wake influence (`aero.wake_reuse`, the default; `src/aero/wake_influence.rs`) and with
 //! the direct sum it replaces, and the two are compared (speed-up and the difference of the
 //! circulations, lift and induced drag after the same steps). `UVLM_STEP_CASES=frozen` (or
-//! `free`) runs only those cases.
+//! `free`) runs only those cases; `patil` adds Patil's HALE wing coupled (`config/hale-wing.toml`:
+//! 8 x 64 panels, 80 frozen rows, flexible, through a 1 − cos gust) with the direct sum, the
+//! cache at its default tolerance 0 and at `aero.wake_reuse_tolerance` 1e-2 and 3e-2, each
+//! against the direct sum's tip deflection, lift and induced drag (`UVLM_STEP_PATIL_STEPS`, default
+//! 300 timed steps after 20 warm-up steps).
 //!
 //! Run: `cargo bench --bench uvlm_step`. Reports, per case, the mean step time of the best of
 //! three runs of 100 steps (SHARPy's protocol), the p50 / p99 / max of all 300 steps, and the
@@ -19,7 +23,8 @@
 use aeroplant::aero::{FlowState, Uvlm};
 use aeroplant::config;
 use aeroplant::parallel::Par;
-use aeroplant::timing::{CpuInfo, Percentiles};
+use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs, StepContext};
+use aeroplant::timing::{CpuInfo, MonotonicClock, Percentiles};
 use std::time::Instant;
 
 /// User + system CPU time of this process, s (Linux; 0 elsewhere).
@@ -173,5 +178,89 @@ fn main() {
                 old.2 / new.2
             );
         }
+    }
+    if only.contains("patil") {
+        patil();
+    }
+}
+
+/// One coupled run of Patil's wing through a 1 − cos gust: step times (ms) and, per step, the
+/// tip deflection (m, the larger |z| of the two tips), lift and induced drag (N).
+fn patil_run(overrides: &[&str], warm: usize, steps: usize) -> (Vec<f64>, Vec<[f64; 3]>) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/config/hale-wing.toml");
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    let cfg = match config::load_with_overrides(std::path::Path::new(path), &o) {
+        Ok(c) => c,
+        Err(e) => panic!("{e}"),
+    };
+    let mut plant = aeroplant::coupling::build(&cfg).expect("plant");
+    let v = cfg.flight.map(|f| f.airspeed_m_s).unwrap_or(25.0);
+    let inputs = PlantInputs {
+        gust: GustCommand {
+            kind: GustKind::OneMinusCosine,
+            amplitude_m_s: 1.0,
+            length_m: 10.0,
+            front_x_m: -0.2 * v - (warm as f64) * plant.dt_s() * v,
+        },
+        ..PlantInputs::default()
+    };
+    let mut out = PlantOutputs::default();
+    let mut times = Vec::with_capacity(steps);
+    let mut history = Vec::with_capacity(steps);
+    for k in 0..warm + steps {
+        let t0 = Instant::now();
+        let ctx = StepContext::new(Par::seq(), &MonotonicClock);
+        plant.step(&inputs, &mut out, ctx).expect("step");
+        if k >= warm {
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+            let s = &out.surfaces[0];
+            let tip = s.tip_displacement_m[2].abs();
+            history.push([tip, s.lift_n, s.cd_induced]);
+        }
+    }
+    (times, history)
+}
+
+/// Patil's wing coupled on one thread: the direct sum against the cache ([`patil_run`]).
+fn patil() {
+    let steps = std::env::var("UVLM_STEP_PATIL_STEPS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(300usize);
+    let warm = 20;
+    println!("Patil HALE wing (config/hale-wing.toml), coupled, 80 frozen rows, 1 thread, 1-cos gust 1 m/s over 10 m, {steps} steps after {warm}:");
+    let (t_direct, h_direct) = patil_run(&["aero.wake_reuse=false", "aero.threads=1"], warm, steps);
+    let p_direct = Percentiles::of_samples(&mut t_direct.clone());
+    println!("variant                          p50 ms   p99 ms   speed-up p50   tip err/swing   lift err/max   CDi err/max");
+    println!("direct sum                      {:7.3}  {:7.3}          1.00x", p_direct.p50, p_direct.p99);
+    let swing = |i: usize| {
+        let (lo, hi) = h_direct
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), h| (lo.min(h[i]), hi.max(h[i])));
+        (hi - lo).max(1e-30)
+    };
+    let max_abs = |i: usize| h_direct.iter().fold(0.0f64, |m, h| m.max(h[i].abs()));
+    for (label, tol) in [
+        ("cached, tolerance 0 (default)", 0.0),
+        ("cached, tolerance 1e-2", 1e-2),
+        ("cached, tolerance 3e-2", 3e-2),
+    ] {
+        let set = format!("aero.wake_reuse_tolerance={tol}");
+        let (t, h) = patil_run(&["aero.wake_reuse=true", "aero.threads=1", &set], warm, steps);
+        let p = Percentiles::of_samples(&mut t.clone());
+        let err = |i: usize| {
+            h.iter()
+                .zip(&h_direct)
+                .fold(0.0f64, |m, (a, b)| m.max((a[i] - b[i]).abs()))
+        };
+        println!(
+            "{label:30}  {:7.3}  {:7.3}        {:6.2}x   {:13.2e}   {:12.2e}   {:11.2e}",
+            p.p50,
+            p.p99,
+            p_direct.p50 / p.p50,
+            err(0) / swing(0),
+            err(1) / max_abs(1),
+            err(2) / max_abs(2)
+        );
     }
 }

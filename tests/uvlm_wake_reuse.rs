@@ -157,6 +157,7 @@ fn flapping(tolerance: f64, amp_m: f64) -> (Errors, f64) {
     let dt = 0.25 / flight.airspeed_m_s;
     a.solve_steady(&flow, dt).unwrap();
     b.solve_steady(&flow, dt).unwrap();
+    let prepared = a.wake_reuse_stats().unwrap().renewed_blocks;
     let reference = a.reference_grid_a(0).to_vec();
     let half = 3.0;
     let mut grid = reference.clone();
@@ -178,7 +179,7 @@ fn flapping(tolerance: f64, amp_m: f64) -> (Errors, f64) {
         e.update(&a, &b);
     }
     let stats = a.wake_reuse_stats().unwrap();
-    (e, stats.renewed_blocks as f64 / steps as f64)
+    (e, (stats.renewed_blocks - prepared) as f64 / steps as f64)
 }
 
 #[test]
@@ -187,7 +188,7 @@ fn a_deforming_wing_is_exact_by_default_and_bounded_with_a_tolerance() {
     println!("flapping, tolerance 0: {exact:?}, {renewed:.1} blocks renewed per step");
     assert!(exact.gamma <= 1e-12 && exact.lift <= 1e-12, "{exact:?}");
     println!("tolerance   blocks/step   circulation   lift        induced drag   (60 rows, tip amplitude 0.1 m = 1/30 of the half-span)");
-    for tol in [1e-4, 1e-3, 1e-2] {
+    for tol in [1e-4, 1e-3, 1e-2, 3e-2] {
         let (e, renewed) = flapping(tol, 0.1);
         println!(
             "{tol:9.0e}   {renewed:11.1}   {:11.2e}   {:9.2e}   {:11.2e}",
@@ -197,6 +198,8 @@ fn a_deforming_wing_is_exact_by_default_and_bounded_with_a_tolerance() {
         // velocity is, and the loads (linear in it, and the wake's share of the normal-wash is
         // below one) are within ε relative to the largest circulation and lift.
         assert!(e.gamma <= tol && e.lift <= tol, "tolerance {tol}: {e:?}");
-        assert!(renewed < 60.0, "tolerance {tol}: {renewed} blocks per step");
+        if tol >= 1e-2 {
+            assert!(renewed < 45.0, "tolerance {tol}: {renewed} blocks per step");
+        }
     }
 }

@@ -795,6 +795,7 @@ impl Uvlm {
         self.build_wake_segments(false);
         // The steady start stays on the direct sum: it is not on the step path.
         self.evaluate_wake_at_collocation_with(false, Par::seq());
+        self.prepare_wake_reuse();
         self.compute_loads(flow, None, Par::seq())?;
         self.last_flow = Some(*flow);
         self.last_dt_s = dt_s;

@@ -22,7 +22,8 @@
 //! (compared bit for bit), or when any collocation point moved. That is exact wherever the cache
 //! is used. With `aero.wake_reuse_tolerance = ε > 0` a block is also kept while its estimated
 //! relative error stays below `ε`: the block's corners moved by `δ_w`, the collocation points by
-//! `δ_c` (both since the block was computed, largest over points), and the block lies at least
+//! `δ_c` (both since the block was computed, largest over points; each block keeps the
+//! collocation points it was computed with), and the block lies at least
 //! `d` from every collocation point (distance between bounding boxes when computed); a ring's
 //! unit velocity changes relatively by about `3 (δ_w + δ_c) / d` (the `1/d³` decay of its
 //! far field), so the block is kept while `3 (δ_w + δ_c) ≤ ε d`. Near rows (small `d`) are then
@@ -81,9 +82,12 @@ pub(crate) struct WakeInfluence {
     /// Per surface, per ring row: distance from the block to the collocation points when it
     /// was computed, m.
     distance: Vec<Vec<f64>>,
-    /// Per surface, per ring row: a bound on how far the collocation points moved since the
-    /// block was computed, m (the sum of each step's largest displacement).
-    colloc_offset: Vec<Vec<f64>>,
+    /// Per surface: the collocation points each block was computed with, `max_rows × k`
+    /// (kept only with a tolerance).
+    colloc_snap: Vec<Vec<P3>>,
+    /// Per surface, per ring row: whether the collocation points moved since the block was
+    /// computed.
+    colloc_moved: Vec<Vec<bool>>,
     /// Per surface, per ring row: renewals of the block, to tell whether a far part is stale.
     version: Vec<Vec<u64>>,
     /// The collocation points of the last evaluation.
@@ -163,7 +167,11 @@ impl WakeInfluence {
                 .collect(),
             valid: shapes.iter().map(|_| vec![false; max_rows]).collect(),
             distance: shapes.iter().map(|_| vec![0.0; max_rows]).collect(),
-            colloc_offset: shapes.iter().map(|_| vec![0.0; max_rows]).collect(),
+            colloc_snap: shapes
+                .iter()
+                .map(|_| vec![[0.0; 3]; if tolerance > 0.0 { max_rows * k } else { 0 }])
+                .collect(),
+            colloc_moved: shapes.iter().map(|_| vec![false; max_rows]).collect(),
             version: shapes.iter().map(|_| vec![0; max_rows]).collect(),
             colloc_ref: vec![[f64::NAN; 3]; k],
             tolerance,
@@ -323,6 +331,17 @@ fn max_displacement(a: &[Vector3<f64>], b: &[Vector3<f64>]) -> f64 {
         .fold(0.0f64, |acc, (p, q)| acc.max((p - q).norm()))
 }
 
+/// Whether every point of `a` lies within `limit` of the corresponding point of `b` (stops at
+/// the first that does not).
+fn within(a: &[P3], b: &[P3], limit: f64) -> bool {
+    let l2 = limit * limit;
+    limit >= 0.0
+        && a.iter().zip(b).all(|(p, q)| {
+            let d = sub(*p, *q);
+            d[0] * d[0] + d[1] * d[1] + d[2] * d[2] <= l2
+        })
+}
+
 /// Distance between the axis-aligned boxes of two point sets, m (0 when they overlap).
 fn box_distance(lo_a: P3, hi_a: P3, lo_b: P3, hi_b: P3) -> f64 {
     let mut d2 = 0.0;
@@ -358,12 +377,10 @@ impl Uvlm {
             && !self.uses_treecode()
     }
 
-    /// Adds the wakes' velocity (without the horseshoe legs) at every collocation point to
-    /// `self.point_velocity[..k]` from the cached influences, renewing the blocks whose ring row
-    /// moved (or, with a tolerance, moved too far). Returns `false`, having added nothing, when
-    /// the collocation points moved and no tolerance allows reuse: the caller then takes the
-    /// direct sum. Allocation-free.
-    pub(crate) fn add_wake_velocities_reused(&mut self) -> bool {
+    /// Renews the blocks whose ring row moved (or, with a tolerance, moved too far) since they
+    /// were computed. Returns `false`, having renewed nothing, when the collocation points moved
+    /// and no tolerance allows reuse (every block is then marked stale). Allocation-free.
+    fn renew_blocks(&mut self) -> bool {
         let Some(inf) = self.influence.as_mut() else {
             return false;
         };
@@ -371,33 +388,30 @@ impl Uvlm {
         let width = inf.width;
         let stride = inf.max_rows * width;
         let tol = inf.tolerance;
-        // Collocation points: exact reuse needs them unchanged. With a tolerance, their largest
-        // displacement since the last step is added to every block's drift (a bound on how far
-        // they moved since the block was computed, by the triangle inequality).
-        let mut colloc_step = 0.0f64;
+        // Collocation points: exact reuse needs them unchanged. With a tolerance, each block
+        // compares them with the ones it was computed with.
+        let mut colloc_changed = false;
+        let mut colloc_finite = true;
         {
             let mut kg = 0;
             for s in &self.surfaces {
                 for c in &s.rings.colloc {
-                    let r = inf.colloc_ref[kg];
-                    if *c != r {
-                        let d = norm(sub(*c, r));
-                        colloc_step = colloc_step.max(if d.is_finite() { d } else { f64::INFINITY });
+                    if *c != inf.colloc_ref[kg] {
+                        colloc_changed = true;
+                        colloc_finite &= inf.colloc_ref[kg].iter().all(|x| x.is_finite());
                         inf.colloc_ref[kg] = *c;
                     }
                     kg += 1;
                 }
             }
         }
-        if colloc_step > 0.0 {
-            let exact = tol == 0.0 || !colloc_step.is_finite();
-            for (valid, drift) in inf.valid.iter_mut().zip(&mut inf.colloc_offset) {
+        if colloc_changed {
+            let exact = tol == 0.0 || !colloc_finite;
+            for (valid, moved) in inf.valid.iter_mut().zip(&mut inf.colloc_moved) {
                 if exact {
                     valid.fill(false);
                 } else {
-                    for d in drift.iter_mut() {
-                        *d += colloc_step;
-                    }
+                    moved.fill(true);
                 }
             }
             if exact {
@@ -409,24 +423,27 @@ impl Uvlm {
             }
         }
         let (clo, chi) = bounds(self.surfaces.iter().flat_map(|s| s.rings.colloc.iter().copied()));
-        let mut rows_max = 0;
         for (si, s) in self.surfaces.iter().enumerate() {
             let (n, rows) = (s.n, s.wake.rows.min(inf.max_rows));
-            rows_max = rows_max.max(rows);
             let w = n + 1;
             for r in 0..rows {
                 let now = &s.wake.points[r * w..(r + 2) * w];
                 let cached = &inf.corners[si][r * 2 * w..(r + 1) * 2 * w];
-                let drift = inf.colloc_offset[si][r];
+                let exact_here = now == cached && !inf.colloc_moved[si][r];
                 let keep = inf.valid[si][r]
-                    && if now == cached {
-                        drift == 0.0 || 3.0 * drift <= tol * inf.distance[si][r]
-                    } else {
-                        tol > 0.0 && {
-                            let moved = max_displacement(now, cached) + drift;
-                            3.0 * moved <= tol * inf.distance[si][r]
-                        }
-                    };
+                    && (exact_here
+                        || tol > 0.0 && {
+                            // Largest displacement the block may see: `ε d / 3` in all.
+                            let budget = tol * inf.distance[si][r] / 3.0;
+                            let wake_moved = max_displacement(now, cached);
+                            wake_moved <= budget
+                                && (!inf.colloc_moved[si][r]
+                                    || within(
+                                        &inf.colloc_ref,
+                                        &inf.colloc_snap[si][r * k..(r + 1) * k],
+                                        budget - wake_moved,
+                                    ))
+                        });
                 if keep {
                     continue;
                 }
@@ -434,7 +451,10 @@ impl Uvlm {
                 inf.corners[si][r * 2 * w..(r + 1) * 2 * w].copy_from_slice(now);
                 let (lo, hi) = bounds(now.iter().map(|p| [p.x, p.y, p.z]));
                 inf.distance[si][r] = box_distance(lo, hi, clo, chi);
-                inf.colloc_offset[si][r] = 0.0;
+                inf.colloc_moved[si][r] = false;
+                if tol > 0.0 {
+                    inf.colloc_snap[si][r * k..(r + 1) * k].copy_from_slice(&inf.colloc_ref);
+                }
                 inf.valid[si][r] = true;
                 inf.version[si][r] += 1;
                 inf.renewed_blocks += 1;
@@ -471,6 +491,48 @@ impl Uvlm {
                 }
             }
         }
+        true
+    }
+
+    /// Computes every block of the current wake, off the step path (after a steady solution),
+    /// so that the first step does not pay for them.
+    pub(crate) fn prepare_wake_reuse(&mut self) {
+        if !self.uses_wake_reuse() {
+            return;
+        }
+        if let Some(inf) = self.influence.as_mut() {
+            let mut kg = 0;
+            for s in &self.surfaces {
+                inf.colloc_ref[kg..kg + s.rings.colloc.len()].copy_from_slice(&s.rings.colloc);
+                kg += s.rings.colloc.len();
+            }
+            for v in &mut inf.valid {
+                v.fill(false);
+            }
+        }
+        self.renew_blocks();
+    }
+
+    /// Adds the wakes' velocity (without the horseshoe legs) at every collocation point to
+    /// `self.point_velocity[..k]` from the cached influences, renewing the blocks whose ring row
+    /// moved (or, with a tolerance, moved too far). Returns `false`, having added nothing, when
+    /// the collocation points moved and no tolerance allows reuse: the caller then takes the
+    /// direct sum. Allocation-free.
+    pub(crate) fn add_wake_velocities_reused(&mut self) -> bool {
+        if !self.renew_blocks() {
+            return false;
+        }
+        let Some(inf) = self.influence.as_mut() else {
+            return false;
+        };
+        let k = inf.k;
+        let width = inf.width;
+        let rows_max = self
+            .surfaces
+            .iter()
+            .map(|s| s.wake.rows.min(inf.max_rows))
+            .max()
+            .unwrap_or(0);
         if rows_max == 0 {
             return true;
         }
