@@ -6,8 +6,9 @@
 //! circulations, lift and induced drag after the same steps). `UVLM_STEP_CASES=frozen` (or
 //! `free`) runs only those cases; `patil` adds Patil's HALE wing coupled (`config/hale-wing.toml`:
 //! 8 x 64 panels, 80 frozen rows, flexible, through a 1 − cos gust) with the direct sum, the
-//! cache at its default tolerance 0 and at `aero.wake_reuse_tolerance` 1e-2 and 3e-2, each
-//! against the direct sum's tip deflection, lift and induced drag (`UVLM_STEP_PATIL_STEPS`, default
+//! cache at its default tolerance 0 and at `aero.wake_reuse_tolerance` 1e-2 and 3e-2, and the
+//! treecode (`aero.treecode = true`) instead, each against the direct sum's tip deflection, lift
+//! and induced drag (`UVLM_STEP_PATIL_STEPS`, default
 //! 300 timed steps after 20 warm-up steps).
 //!
 //! Run: `cargo bench --bench uvlm_step`. Reports, per case, the mean step time of the best of
@@ -240,13 +241,13 @@ fn patil() {
         (hi - lo).max(1e-30)
     };
     let max_abs = |i: usize| h_direct.iter().fold(0.0f64, |m, h| m.max(h[i].abs()));
-    for (label, tol) in [
-        ("cached, tolerance 0 (default)", 0.0),
-        ("cached, tolerance 1e-2", 1e-2),
-        ("cached, tolerance 3e-2", 3e-2),
+    for (label, set) in [
+        ("cached, tolerance 0 (default)", "aero.wake_reuse_tolerance=0"),
+        ("cached, tolerance 1e-2", "aero.wake_reuse_tolerance=1e-2"),
+        ("cached, tolerance 3e-2", "aero.wake_reuse_tolerance=3e-2"),
+        ("treecode (aero.treecode=true)", "aero.treecode=true"),
     ] {
-        let set = format!("aero.wake_reuse_tolerance={tol}");
-        let (t, h) = patil_run(&["aero.wake_reuse=true", "aero.threads=1", &set], warm, steps);
+        let (t, h) = patil_run(&["aero.wake_reuse=true", "aero.threads=1", set], warm, steps);
         let p = Percentiles::of_samples(&mut t.clone());
         let err = |i: usize| {
             h.iter()

@@ -59,6 +59,9 @@ pub fn configured(cfg: &crate::config::aero::AeroConfig) -> bool {
         && !tree
 }
 
+/// Most ring rows whose blocks are recomputed from one segment set.
+const RUN_ROWS: usize = 8;
+
 /// Steps per block of the far rows' matrix–matrix product.
 pub const FAR_BLOCK_STEPS: usize = 8;
 
@@ -98,7 +101,9 @@ pub(crate) struct WakeInfluence {
     g: Vec<f64>,
     /// `3k` velocities of the product.
     out: Vec<f64>,
-    /// The unit segments of one ring row and their velocities at one point.
+    /// Ring rows of one surface to recompute this step.
+    renew: Vec<bool>,
+    /// The unit segments of a run of ring rows and their velocities at one point.
     segs: Segments,
     vx: Vec<f64>,
     vy: Vec<f64>,
@@ -150,8 +155,9 @@ impl WakeInfluence {
             o += n;
         }
         let n_max = shapes.iter().map(|s| s.1).max().unwrap_or(0);
-        let lanes = (3 * n_max + 1).div_ceil(biot_savart::LANES) * biot_savart::LANES
-            + biot_savart::LANES;
+        let run_segments = (RUN_ROWS + 1) * n_max + RUN_ROWS * (n_max + 1);
+        let lanes =
+            run_segments.div_ceil(biot_savart::LANES) * biot_savart::LANES + biot_savart::LANES;
         let cols = max_rows * width;
         let b = FAR_BLOCK_STEPS;
         let far_cols = max_rows.saturating_sub(2 * b) * width;
@@ -177,7 +183,8 @@ impl WakeInfluence {
             tolerance,
             g: vec![0.0; cols],
             out: vec![0.0; 3 * k],
-            segs: Segments::with_capacity(3 * n_max + 1),
+            segs: Segments::with_capacity(run_segments),
+            renew: vec![false; max_rows],
             vx: vec![0.0; lanes],
             vy: vec![0.0; lanes],
             vz: vec![0.0; lanes],
@@ -415,8 +422,8 @@ impl Uvlm {
                 }
             }
             if exact {
-                // Every block is stale. Rebuilding them costs more than one direct sum (each
-                // ring's four segments against the direct sum's two), so a lattice that moves
+                // Every block is stale. Rebuilding them costs more than one direct sum (unit
+                // velocities stored per segment and gathered per ring), so a lattice that moves
                 // every step (a flexible wing without a tolerance) is left to the direct sum,
                 // and the blocks are rebuilt once the collocation points hold still.
                 return false;
@@ -444,10 +451,10 @@ impl Uvlm {
                                         budget - wake_moved,
                                     ))
                         });
+                inf.renew[r] = !keep;
                 if keep {
                     continue;
                 }
-                // Recompute block (si, r) from the current corners.
                 inf.corners[si][r * 2 * w..(r + 1) * 2 * w].copy_from_slice(now);
                 let (lo, hi) = bounds(now.iter().map(|p| [p.x, p.y, p.z]));
                 inf.distance[si][r] = box_distance(lo, hi, clo, chi);
@@ -458,16 +465,30 @@ impl Uvlm {
                 inf.valid[si][r] = true;
                 inf.version[si][r] += 1;
                 inf.renewed_blocks += 1;
-                fill_ring_row_segments(
+            }
+            // Recompute the renewed blocks in runs of consecutive ring rows, each run's
+            // segments evaluated once (a spanwise segment between two renewed rows serves both).
+            let mut r = 0;
+            while r < rows {
+                if !inf.renew[r] {
+                    r += 1;
+                    continue;
+                }
+                let mut r1 = r + 1;
+                while r1 < rows && r1 - r < RUN_ROWS && inf.renew[r1] {
+                    r1 += 1;
+                }
+                let len = r1 - r;
+                fill_run_segments(
                     &mut inf.segs,
                     self.core,
-                    now,
+                    &s.wake.points[r * w..(r1 + 1) * w],
                     n,
                     r,
                     self.surface_core_m,
                     self.wake_core_m,
                 );
-                let col0 = r * width + inf.col_offset[si];
+                let chord0 = (len + 1) * n;
                 let mut kg = 0;
                 for t in &self.surfaces {
                     for c in &t.rings.colloc {
@@ -480,15 +501,22 @@ impl Uvlm {
                             &mut inf.vz,
                         );
                         for (comp, v) in [&inf.vx, &inf.vy, &inf.vz].into_iter().enumerate() {
-                            let row = &mut inf.u[(comp * k + kg) * stride + col0..][..n];
-                            // Ring j: front j − back j + side j+1 − side j.
-                            for (j, o) in row.iter_mut().enumerate() {
-                                *o = v[j] - v[n + j] + (v[2 * n + j + 1] - v[2 * n + j]);
+                            let out = &mut inf.u[(comp * k + kg) * stride..];
+                            for q in 0..len {
+                                let col0 = (r + q) * width + inf.col_offset[si];
+                                let front = &v[q * n..(q + 1) * n];
+                                let back = &v[(q + 1) * n..(q + 2) * n];
+                                let side = &v[chord0 + q * w..chord0 + (q + 1) * w];
+                                // Ring j: front j − back j + side j+1 − side j.
+                                for (j, o) in out[col0..col0 + n].iter_mut().enumerate() {
+                                    *o = front[j] - back[j] + (side[j + 1] - side[j]);
+                                }
                             }
                         }
                         kg += 1;
                     }
                 }
+                r = r1;
             }
         }
         true
@@ -598,12 +626,12 @@ impl Uvlm {
     }
 }
 
-/// The unit segments of ring row `r` of a wake whose point rows `r` and `r + 1` are `pts`
-/// (`2 (n + 1)` points): the front spanwise segments `0..n`, the back ones `n..2n`, the
-/// chordwise sides `2n..3n+1`, all in the grid's positive directions, with the cores the
-/// direct sum gives them (the front row of ring row 0 lies on the bound trailing edge: surface
-/// core).
-fn fill_ring_row_segments(
+/// The unit segments of the ring rows `r .. r + L` of a wake whose point rows `r ..= r + L` are
+/// `pts` (`(L + 1)(n + 1)` points): the spanwise segments of point row `r + q` at `q n + j`
+/// (`q = 0..=L`), then the chordwise sides of ring row `r + q` at `(L + 1) n + q (n + 1) + c`,
+/// all in the grid's positive directions, with the cores the direct sum gives them (point row 0
+/// lies on the bound trailing edge: surface core).
+fn fill_run_segments(
     segs: &mut Segments,
     core: Core,
     pts: &[Vector3<f64>],
@@ -613,24 +641,26 @@ fn fill_ring_row_segments(
     wake_rc: f64,
 ) {
     let w = n + 1;
+    let len = pts.len() / w - 1;
     let p = |i: usize| -> P3 {
         let q = pts[i];
         [q.x, q.y, q.z]
     };
     segs.clear();
     let mut push = |a: P3, b: P3, rc: f64| {
-        let len = norm(sub(b, a));
-        segs.push(a, b, 1.0, core.parameter(rc, len));
+        let l = norm(sub(b, a));
+        segs.push(a, b, 1.0, core.parameter(rc, l));
     };
-    let front_rc = if r == 0 { surface_rc } else { wake_rc };
-    for j in 0..n {
-        push(p(j), p(j + 1), front_rc);
+    for q in 0..=len {
+        let rc = if r + q == 0 { surface_rc } else { wake_rc };
+        for j in 0..n {
+            push(p(q * w + j), p(q * w + j + 1), rc);
+        }
     }
-    for j in 0..n {
-        push(p(w + j), p(w + j + 1), wake_rc);
-    }
-    for c in 0..w {
-        push(p(c), p(w + c), wake_rc);
+    for q in 0..len {
+        for c in 0..w {
+            push(p(q * w + c), p((q + 1) * w + c), wake_rc);
+        }
     }
     segs.seal();
 }
