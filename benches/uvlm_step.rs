@@ -159,7 +159,9 @@ fn main() {
     // Old against new in this run, and the cached path's agreement with the direct sum after
     // the same 300 steps from the same steady start.
     if accuracy.iter().any(|a| a.1) && accuracy.iter().any(|a| !a.1) {
-        println!("frozen wake, cached influence against the direct sum (same run, same 300 steps):");
+        println!(
+            "frozen wake, cached influence against the direct sum (same run, same 300 steps):"
+        );
         println!("rows   direct ms   cached ms   speed-up   |dΓ|/|Γ|max   |dL|/L      |dD|/D");
         for rows in [40usize, 80, 160] {
             let find = |reuse: bool| accuracy.iter().find(|a| a.0 == rows && a.1 == reuse);
@@ -168,7 +170,11 @@ fn main() {
             };
             let (ga, gb) = (new.3.circulation(0), old.3.circulation(0));
             let gmax = gb.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-            let dg = ga.iter().zip(gb).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / gmax;
+            let dg = ga
+                .iter()
+                .zip(gb)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+                / gmax;
             let (la, lb) = (new.3.surface_loads(0), old.3.surface_loads(0));
             let dl = (la.lift_n - lb.lift_n).abs() / lb.lift_n.abs();
             let dd = (la.drag_induced_n - lb.drag_induced_n).abs() / lb.drag_induced_n.abs();
@@ -233,21 +239,33 @@ fn patil() {
     let (t_direct, h_direct) = patil_run(&["aero.wake_reuse=false", "aero.threads=1"], warm, steps);
     let p_direct = Percentiles::of_samples(&mut t_direct.clone());
     println!("variant                          p50 ms   p99 ms   speed-up p50   tip err/swing   lift err/max   CDi err/max");
-    println!("direct sum                      {:7.3}  {:7.3}          1.00x", p_direct.p50, p_direct.p99);
+    println!(
+        "direct sum                      {:7.3}  {:7.3}          1.00x",
+        p_direct.p50, p_direct.p99
+    );
     let swing = |i: usize| {
         let (lo, hi) = h_direct
             .iter()
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), h| (lo.min(h[i]), hi.max(h[i])));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), h| {
+                (lo.min(h[i]), hi.max(h[i]))
+            });
         (hi - lo).max(1e-30)
     };
     let max_abs = |i: usize| h_direct.iter().fold(0.0f64, |m, h| m.max(h[i].abs()));
     for (label, set) in [
-        ("cached, tolerance 0 (default)", "aero.wake_reuse_tolerance=0"),
+        (
+            "cached, tolerance 0 (default)",
+            "aero.wake_reuse_tolerance=0",
+        ),
         ("cached, tolerance 1e-2", "aero.wake_reuse_tolerance=1e-2"),
         ("cached, tolerance 3e-2", "aero.wake_reuse_tolerance=3e-2"),
         ("treecode (aero.treecode=true)", "aero.treecode=true"),
     ] {
-        let (t, h) = patil_run(&["aero.wake_reuse=true", "aero.threads=1", set], warm, steps);
+        let (t, h) = patil_run(
+            &["aero.wake_reuse=true", "aero.threads=1", set],
+            warm,
+            steps,
+        );
         let p = Percentiles::of_samples(&mut t.clone());
         let err = |i: usize| {
             h.iter()

@@ -60,9 +60,9 @@ impl Errors {
         self.lift = self
             .lift
             .max((la.lift_n - lb.lift_n).abs() / lb.lift_n.abs());
-        self.drag = self
-            .drag
-            .max((la.drag_induced_n - lb.drag_induced_n).abs() / lb.drag_induced_n.abs().max(1e-30));
+        self.drag = self.drag.max(
+            (la.drag_induced_n - lb.drag_induced_n).abs() / lb.drag_induced_n.abs().max(1e-30),
+        );
     }
 }
 
@@ -143,7 +143,10 @@ fn a_manoeuvring_body_renews_the_blocks_and_stays_exact() {
         e.update(&a, &b);
     }
     println!("manoeuvre: {e:?}, {:?}", a.wake_reuse_stats());
-    assert!(e.gamma <= 1e-12 && e.lift <= 1e-12 && e.drag <= 1e-10, "{e:?}");
+    assert!(
+        e.gamma <= 1e-12 && e.lift <= 1e-12 && e.drag <= 1e-10,
+        "{e:?}"
+    );
 }
 
 /// Steps a bending, flapping wing (tip amplitude `amp_m`, first-bending shape, period 40 steps)

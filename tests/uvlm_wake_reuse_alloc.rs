@@ -56,7 +56,10 @@ mirror = true
         length_m: 5.0,
         front_x_m: 0.0,
     };
-    (Uvlm::new(cfg.aero.as_ref().unwrap(), &flight).unwrap(), flow)
+    (
+        Uvlm::new(cfg.aero.as_ref().unwrap(), &flight).unwrap(),
+        flow,
+    )
 }
 
 fn rigid_wing_reuse_does_not_allocate() {
@@ -79,7 +82,10 @@ fn rigid_wing_reuse_does_not_allocate() {
     });
     let after = u.wake_reuse_stats().unwrap();
     assert_eq!(count, 0, "rigid: {count} allocations in 40 steps");
-    assert!(after.far_ahead - before.far_ahead >= 30, "{before:?} {after:?}");
+    assert!(
+        after.far_ahead - before.far_ahead >= 30,
+        "{before:?} {after:?}"
+    );
 }
 
 fn flapping_wing_with_a_tolerance_does_not_allocate() {
@@ -110,7 +116,10 @@ fn flapping_wing_with_a_tolerance_does_not_allocate() {
     });
     let after = u.wake_reuse_stats().unwrap();
     assert_eq!(count, 0, "flapping: {count} allocations in 40 steps");
-    assert!(after.renewed_blocks > before.renewed_blocks, "{before:?} {after:?}");
+    assert!(
+        after.renewed_blocks > before.renewed_blocks,
+        "{before:?} {after:?}"
+    );
 }
 
 /// Without the libtest harness (`harness = false` in `Cargo.toml`), as `tests/uvlm_alloc.rs`:

@@ -312,7 +312,8 @@ impl WakeInfluence {
                     stride,
                 );
                 let t = MatRef::from_column_major_slice(&self.far.shifted, far_cols, bsteps);
-                let mut f = MatMut::from_column_major_slice_mut(&mut self.far.filling, rows, bsteps);
+                let mut f =
+                    MatMut::from_column_major_slice_mut(&mut self.far.filling, rows, bsteps);
                 let o = f.rb_mut().submatrix_mut(r0, 0, r1 - r0, bsteps);
                 faer::linalg::matmul::matmul(o, faer::Accum::Replace, a, t, 1.0, faer::Par::Seq);
             }
@@ -324,7 +325,15 @@ impl WakeInfluence {
 
 /// `out[..rows] = U[..rows, first..first + cols] g[first..first + cols]`, `U` row-major with row
 /// stride `stride`.
-fn product(u: &[f64], stride: usize, rows: usize, first: usize, cols: usize, g: &[f64], out: &mut [f64]) {
+fn product(
+    u: &[f64],
+    stride: usize,
+    rows: usize,
+    first: usize,
+    cols: usize,
+    g: &[f64],
+    out: &mut [f64],
+) {
     let a = MatRef::from_row_major_slice_with_stride(&u[first..], rows, cols, stride);
     let g = MatRef::from_column_major_slice(&g[first..first + cols], cols, 1);
     let o = MatMut::from_column_major_slice_mut(&mut out[..rows], rows, 1);
@@ -429,7 +438,11 @@ impl Uvlm {
                 return false;
             }
         }
-        let (clo, chi) = bounds(self.surfaces.iter().flat_map(|s| s.rings.colloc.iter().copied()));
+        let (clo, chi) = bounds(
+            self.surfaces
+                .iter()
+                .flat_map(|s| s.rings.colloc.iter().copied()),
+        );
         for (si, s) in self.surfaces.iter().enumerate() {
             let (n, rows) = (s.n, s.wake.rows.min(inf.max_rows));
             let w = n + 1;
@@ -578,10 +591,7 @@ impl Uvlm {
                 }
             }
         }
-        let full = self
-            .surfaces
-            .iter()
-            .all(|s| s.wake.rows == inf.max_rows);
+        let full = self.surfaces.iter().all(|s| s.wake.rows == inf.max_rows);
         inf.apply(cols, full);
         for (kp, v) in self.point_velocity[..k].iter_mut().enumerate() {
             v[0] += inf.out[kp];

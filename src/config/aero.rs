@@ -313,8 +313,7 @@ impl AeroConfig {
                 + 2.0 * 3.0 * k * crate::aero::wake_influence::FAR_BLOCK_STEPS as f64 * F64_BYTES;
             if self.wake_reuse_tolerance > 0.0 {
                 // Each block's collocation points.
-                e.linear_bytes +=
-                    3.0 * k * rows as f64 * self.surfaces.len() as f64 * F64_BYTES;
+                e.linear_bytes += 3.0 * k * rows as f64 * self.surfaces.len() as f64 * F64_BYTES;
             }
         }
         e
