@@ -28,7 +28,10 @@
 //! unit velocity changes relatively by about `3 (δ_w + δ_c) / d` (the `1/d³` decay of its
 //! far field), so the block is kept while `3 (δ_w + δ_c) ≤ ε d`. Near rows (small `d`) are then
 //! renewed every step on a deforming wing and far rows seldom; the error this leaves against the
-//! direct sum is measured (`docs/verification.md`, Frozen-wake influence reuse).
+//! direct sum is measured (`docs/verification.md`, Frozen-wake influence reuse). A step that has
+//! to renew more than half of the blocks (a manoeuvring body, whose frozen wake turns with it, or
+//! a lattice deforming beyond the tolerance) costs about a direct sum, so the next
+//! [`BYPASS_STEPS`] steps take the direct sum and the cache is then tried afresh.
 //!
 //! # Far rows a block of steps ahead
 //! Reading `U` (three components, `3k × R n` values) costs more than the arithmetic once it no
@@ -58,6 +61,11 @@ pub fn configured(cfg: &crate::config::aero::AeroConfig) -> bool {
         && cfg.cutoff_distance_m.is_none()
         && !tree
 }
+
+/// Steps left to the direct sum after a step that had to renew more than half of the blocks.
+const BYPASS_STEPS: u32 = 16;
+/// Fewest blocks for which that rule applies (a wake still filling renews one row a step).
+const BYPASS_MIN_BLOCKS: usize = 8;
 
 /// Most ring rows whose blocks are recomputed from one segment set.
 const RUN_ROWS: usize = 8;
@@ -103,6 +111,8 @@ pub(crate) struct WakeInfluence {
     out: Vec<f64>,
     /// Ring rows of one surface to recompute this step.
     renew: Vec<bool>,
+    /// Steps the cache still leaves to the direct sum ([`BYPASS_STEPS`]).
+    bypass: u32,
     /// The unit segments of a run of ring rows and their velocities at one point.
     segs: Segments,
     vx: Vec<f64>,
@@ -185,6 +195,7 @@ impl WakeInfluence {
             out: vec![0.0; 3 * k],
             segs: Segments::with_capacity(run_segments),
             renew: vec![false; max_rows],
+            bypass: 0,
             vx: vec![0.0; lanes],
             vy: vec![0.0; lanes],
             vz: vec![0.0; lanes],
@@ -212,6 +223,7 @@ impl WakeInfluence {
         }
         self.far.shifted_ok = false;
         self.far.ready_ok = false;
+        self.bypass = 0;
         self.colloc_ref.fill([f64::NAN; 3]);
     }
 }
@@ -396,10 +408,19 @@ impl Uvlm {
     /// Renews the blocks whose ring row moved (or, with a tolerance, moved too far) since they
     /// were computed. Returns `false`, having renewed nothing, when the collocation points moved
     /// and no tolerance allows reuse (every block is then marked stale). Allocation-free.
-    fn renew_blocks(&mut self) -> bool {
+    fn renew_blocks(&mut self, on_step: bool) -> bool {
         let Some(inf) = self.influence.as_mut() else {
             return false;
         };
+        if on_step && inf.bypass > 0 {
+            // Recently most blocks had to be renewed: the direct sum is cheaper for a while.
+            inf.bypass -= 1;
+            for v in &mut inf.valid {
+                v.fill(false);
+            }
+            return false;
+        }
+        let (mut blocks, mut renewed) = (0usize, 0usize);
         let k = inf.k;
         let width = inf.width;
         let stride = inf.max_rows * width;
@@ -446,6 +467,7 @@ impl Uvlm {
         for (si, s) in self.surfaces.iter().enumerate() {
             let (n, rows) = (s.n, s.wake.rows.min(inf.max_rows));
             let w = n + 1;
+            blocks += rows;
             for r in 0..rows {
                 let now = &s.wake.points[r * w..(r + 2) * w];
                 let cached = &inf.corners[si][r * 2 * w..(r + 1) * 2 * w];
@@ -478,6 +500,7 @@ impl Uvlm {
                 inf.valid[si][r] = true;
                 inf.version[si][r] += 1;
                 inf.renewed_blocks += 1;
+                renewed += 1;
             }
             // Recompute the renewed blocks in runs of consecutive ring rows, each run's
             // segments evaluated once (a spanwise segment between two renewed rows serves both).
@@ -532,6 +555,11 @@ impl Uvlm {
                 r = r1;
             }
         }
+        if on_step && blocks >= BYPASS_MIN_BLOCKS && 2 * renewed > blocks {
+            // Renewing most blocks costs about a direct sum (a manoeuvring body, a deforming
+            // lattice beyond the tolerance): leave the next steps to the direct sum.
+            inf.bypass = BYPASS_STEPS;
+        }
         true
     }
 
@@ -551,7 +579,7 @@ impl Uvlm {
                 v.fill(false);
             }
         }
-        self.renew_blocks();
+        self.renew_blocks(false);
     }
 
     /// Adds the wakes' velocity (without the horseshoe legs) at every collocation point to
@@ -560,7 +588,7 @@ impl Uvlm {
     /// the collocation points moved and no tolerance allows reuse: the caller then takes the
     /// direct sum. Allocation-free.
     pub(crate) fn add_wake_velocities_reused(&mut self) -> bool {
-        if !self.renew_blocks() {
+        if !self.renew_blocks(true) {
             return false;
         }
         let Some(inf) = self.influence.as_mut() else {
