@@ -67,6 +67,12 @@
 //! (curvature about y, `ei_flap_n_m2` = S₅₅); **edgewise** bending deflects along y (curvature
 //! about z, `ei_edge_n_m2` = S₆₆); torsion is about x (`gj_n_m2` = S₄₄).
 //!
+//! # Free flight
+//! With a free body the rigid-body state of `a` (position, attitude quaternion, velocities) is
+//! marched with the beam in one Newmark/Newton scheme by [`free_body::FreeNewmark`]; the clamped
+//! nodes then carry the frame `a` and the rigid-body equations set their reactions to zero
+//! (module docs of [`free_body`]).
+//!
 //! # Frames
 //! The structure lives in the body frame `a` (crate docs). A clamped node is fixed in `a`.
 //! [`BeamState::c_a_from_b`] includes the initial orientation of the node's section frame.
@@ -74,6 +80,7 @@
 pub mod assembly;
 pub mod banded;
 pub mod element;
+pub mod free_body;
 pub mod geometry;
 pub mod inertia;
 pub mod model;
@@ -83,6 +90,7 @@ pub use crate::rotation;
 pub mod state;
 pub mod statics;
 
+pub use free_body::{FreeNewmark, RigidBodyState};
 pub use model::Beam;
 pub use modes::Mode;
 pub use newmark::{Newmark, NewmarkOptions, StepReport};

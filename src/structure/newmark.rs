@@ -97,15 +97,26 @@ pub struct Newmark {
 
 /// Newmark kinematics of one node from its current position and rotation.
 #[derive(Debug, Clone, Copy)]
-struct Coefficients {
-    dt: f64,
-    gamma: f64,
-    beta: f64,
+pub(crate) struct Coefficients {
+    pub(crate) dt: f64,
+    pub(crate) gamma: f64,
+    pub(crate) beta: f64,
 }
 
 impl Coefficients {
+    /// `γ = ½ + damping`, `β = (γ + ½)²/4` for time step `dt`.
+    pub(crate) fn new(dt: f64, damping: f64) -> Self {
+        let gamma = 0.5 + damping;
+        Self {
+            dt,
+            gamma,
+            beta: 0.25 * (gamma + 0.5) * (gamma + 0.5),
+        }
+    }
+
+    /// Relative kinematics of `node` at `(r, c)` by the Newmark relations from `prev`.
     #[inline]
-    fn motion(
+    pub(crate) fn motion(
         &self,
         prev: &BeamState,
         node: usize,
