@@ -1,7 +1,7 @@
 //! The coupled step allocates nothing after start-up (issue 4; the real-time rule of the
 //! project): a counting global allocator around 20 steps of a plunging, gust-loaded wing with
-//! control inputs, loosely and strongly coupled. Its own test binary, so no other test allocates
-//! meanwhile.
+//! control inputs, loosely and strongly coupled, and of the HALE aircraft in free flight (issue
+//! 14). Its own test binary, so no other test allocates meanwhile.
 
 use aeroplant::config;
 use aeroplant::plant_io::{GustCommand, GustKind, Plant, PlantInputs, PlantOutputs, StepContext};
@@ -11,22 +11,48 @@ use std::path::Path;
 mod counting_alloc;
 use counting_alloc::allocations_during;
 
+const PLUNGING_WING: [&str; 8] = [
+    "aero.surfaces.0.chordwise_panels=4",
+    "aero.surfaces.0.spanwise_panels=8",
+    "aero.wake_rows=20",
+    "structure.members.0.elements=8",
+    "structure.members.1.elements=8",
+    "coupling.motion.kind=\"plunge\"",
+    "coupling.motion.frequency_rad_s=5.0",
+    "coupling.motion.plunge_amplitude_m=0.3",
+];
+
+const FREE_AIRCRAFT: [&str; 9] = [
+    "aero.surfaces.0.chordwise_panels=4",
+    "aero.surfaces.0.spanwise_panels=8",
+    "aero.surfaces.1.chordwise_panels=2",
+    "aero.surfaces.1.spanwise_panels=4",
+    "aero.wake_rows=20",
+    "structure.members.0.elements=8",
+    "structure.members.1.elements=8",
+    "coupling.motion.kind=\"free\"",
+    "coupling.thrust.0.thrust_n=5.0",
+];
+
 fn a_coupled_step_allocates_nothing() {
-    for extra in [None, Some("coupling.sub_iterations=2")] {
-        let mut o: Vec<String> = [
-            "aero.surfaces.0.chordwise_panels=4",
-            "aero.surfaces.0.spanwise_panels=8",
-            "aero.wake_rows=20",
-            "structure.members.0.elements=8",
-            "structure.members.1.elements=8",
-            "coupling.motion.kind=\"plunge\"",
-            "coupling.motion.frequency_rad_s=5.0",
-            "coupling.motion.plunge_amplitude_m=0.3",
-        ]
-        .map(String::from)
-        .to_vec();
+    let cases: [(&str, &[&str], Option<&str>); 4] = [
+        ("config/hale-wing.toml", &PLUNGING_WING, None),
+        (
+            "config/hale-wing.toml",
+            &PLUNGING_WING,
+            Some("coupling.sub_iterations=2"),
+        ),
+        ("config/hale-aircraft.toml", &FREE_AIRCRAFT, None),
+        (
+            "config/hale-aircraft.toml",
+            &FREE_AIRCRAFT,
+            Some("coupling.sub_iterations=2"),
+        ),
+    ];
+    for (path, base, extra) in cases {
+        let mut o: Vec<String> = base.iter().map(|s| s.to_string()).collect();
         o.extend(extra.map(String::from));
-        let cfg = config::load_with_overrides(Path::new("config/hale-wing.toml"), &o).unwrap();
+        let cfg = config::load_with_overrides(Path::new(path), &o).unwrap();
         let mut plant = aeroplant::coupling::build(&cfg).unwrap();
         let mut inputs = PlantInputs {
             gust: GustCommand {
@@ -52,7 +78,10 @@ fn a_coupled_step_allocates_nothing() {
                     .unwrap();
             }
         });
-        assert_eq!(allocations, 0, "allocations in 20 steps ({extra:?})");
+        assert_eq!(
+            allocations, 0,
+            "allocations in 20 steps ({path}, {extra:?})"
+        );
     }
 }
 

@@ -33,9 +33,17 @@ fn load_beam(args: &ConfigArgs) -> anyhow::Result<(crate::config::Config, Beam)>
     Ok((config, beam))
 }
 
-/// Prints the lowest modes of the undeformed structure.
+/// Prints the lowest modes of the undeformed structure. With a free body
+/// (`coupling.motion.kind = "free"`) the clamps are released: the structure is free-free, and its
+/// six rigid-body modes come first at zero frequency.
 pub fn run_modes(args: &ModesArgs) -> anyhow::Result<()> {
-    let (_, beam) = load_beam(&args.config)?;
+    let (config, beam) = load_beam(&args.config)?;
+    let beam = match (config.coupling.motion, config.structure.as_ref()) {
+        (crate::config::coupling::Motion::Free, Some(structure)) => {
+            Beam::from_config(&crate::structure::free_body::unclamped_config(structure))?
+        }
+        _ => beam,
+    };
     let state = BeamState::undeformed(&beam);
     let modes = modes::compute(&beam, &state, args.count)?;
     if args.config.json {

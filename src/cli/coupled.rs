@@ -331,7 +331,42 @@ fn write_vtk(dir: &std::path::Path, plant: &CoupledPlant, step: u64) -> anyhow::
     Ok(())
 }
 
-/// Marches the plant with the config's prescribed motion and no IPC.
+/// The free-flight columns of the `simulate` CSV and keys of its JSON, beside `time_s` and
+/// `alpha_deg`, which every run writes.
+const FLIGHT_COLUMNS: [&str; 12] = [
+    "x_m",
+    "y_m",
+    "altitude_m",
+    "roll_deg",
+    "pitch_deg",
+    "yaw_deg",
+    "airspeed_m_s",
+    "beta_deg",
+    "p_rad_s",
+    "q_rad_s",
+    "r_rad_s",
+    "load_factor",
+];
+
+/// The values of [`FLIGHT_COLUMNS`], in order.
+fn flight_values(f: &crate::coupling::plant::FlightState) -> [f64; 12] {
+    [
+        f.x_m,
+        f.y_m,
+        f.altitude_m,
+        f.roll_deg,
+        f.pitch_deg,
+        f.yaw_deg,
+        f.airspeed_m_s,
+        f.beta_deg,
+        f.p_rad_s,
+        f.q_rad_s,
+        f.r_rad_s,
+        f.load_factor,
+    ]
+}
+
+/// Marches the plant with the config's prescribed motion (or free flight) and no IPC.
 pub fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
     let config = args.config.load()?;
     let steps = args.steps.unwrap_or(config.coupling.simulate_steps);
@@ -354,6 +389,12 @@ pub fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
             let mut header = String::from("step,time_s,alpha_deg,plunge_m");
             for n in &names {
                 header.push_str(&format!(",{n}_cl,{n}_tip_z_m,{n}_wake_rows"));
+            }
+            if plant.is_free() {
+                for c in FLIGHT_COLUMNS {
+                    header.push(',');
+                    header.push_str(c);
+                }
             }
             writeln!(w, "{header}")?;
             Some(w)
@@ -405,6 +446,11 @@ pub fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
                     o.cl, o.tip_displacement_m[2], out.wake_rows[s]
                 ));
             }
+            if let Some(f) = plant.flight_state() {
+                for x in flight_values(&f) {
+                    line.push_str(&format!(",{x:.8}"));
+                }
+            }
             writeln!(w, "{line}")?;
         }
         if let Some(dir) = &args.vtk {
@@ -429,18 +475,23 @@ pub fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         })
         .collect();
     if args.config.json {
-        println!(
-            "{}",
-            json!({
-                "steps": steps,
-                "dt_s": plant.dt_s(),
-                "sim_time_s": out.time_s,
-                "wall_time_s": wall_s,
-                "step_max_s": step_s_max,
-                "real_time_factor": out.time_s / wall_s,
-                "surfaces": surfaces,
-            })
-        );
+        let mut report = json!({
+            "steps": steps,
+            "dt_s": plant.dt_s(),
+            "sim_time_s": out.time_s,
+            "wall_time_s": wall_s,
+            "step_max_s": step_s_max,
+            "real_time_factor": out.time_s / wall_s,
+            "surfaces": surfaces,
+        });
+        if let (Some(f), Some(map)) = (plant.flight_state(), report.as_object_mut()) {
+            map.insert("time_s".into(), json!(f.time_s));
+            map.insert("alpha_deg".into(), json!(f.alpha_deg));
+            for (name, x) in FLIGHT_COLUMNS.iter().zip(flight_values(&f)) {
+                map.insert((*name).into(), json!(x));
+            }
+        }
+        println!("{report}");
     } else {
         println!(
             "{steps} steps of {:.4} ms ({:.3} s simulated) in {wall_s:.2} s ({:.2}x real time)",
@@ -456,6 +507,21 @@ pub fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
             println!(
                 "{:<10} {:>9.5} {:>9.5} {:>12.5} {:>12.5}",
                 names[s], cl_min[s], cl_max[s], tip_min[s], tip_max[s]
+            );
+        }
+        if let Some(f) = plant.flight_state() {
+            println!(
+                "free flight at {:.3} s: position ({:.2}, {:.2}, {:.2}) m, airspeed {:.3} m/s, \
+                 alpha {:.3} deg, pitch {:.3} deg, roll {:.3} deg, load factor {:.3}",
+                f.time_s,
+                f.x_m,
+                f.y_m,
+                f.altitude_m,
+                f.airspeed_m_s,
+                f.alpha_deg,
+                f.pitch_deg,
+                f.roll_deg,
+                f.load_factor
             );
         }
     }

@@ -36,6 +36,11 @@ pub struct RawCoupling {
     #[serde(default)]
     pub attach: Vec<RawAttach>,
     pub motion: Option<RawMotion>,
+    /// `[coupling.free]`: the settings of free flight (`motion.kind = "free"`).
+    pub free: Option<RawFree>,
+    /// `[[coupling.thrust]]`: engines, each a force at a beam node.
+    #[serde(default)]
+    pub thrust: Vec<RawThrust>,
     pub trim: Option<RawTrim>,
     pub flutter: Option<RawFlutter>,
     pub simulate: Option<RawSimulate>,
@@ -68,6 +73,35 @@ pub struct RawMotion {
     /// Pitch amplitude A_α, deg. Default, per the paper, atan(A_h ω / V∞), which cancels the
     /// plunge-induced incidence.
     pub pitch_amplitude_deg: Option<f64>,
+}
+
+/// `[coupling.free]`: free flight of the body frame (`coupling.motion.kind = "free"`).
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RawFree {
+    /// Change of the airspeed from the starting condition, m/s (excites the phugoid). Default 0.
+    pub perturbation_airspeed_m_s: Option<f64>,
+    /// Altitude of the origin of the body frame at the start (z of G), m. Default 0.
+    pub initial_altitude_m: Option<f64>,
+}
+
+/// `[[coupling.thrust]]`: an engine.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawThrust {
+    /// Name of the engine (unique).
+    pub name: String,
+    /// Beam node the thrust acts at (a member end, `structure` node name).
+    pub node: String,
+    /// Direction of the thrust (normalised), in the frame `frame` names.
+    pub direction: [f64; 3],
+    /// `body` (fixed in the body frame a) or `node` (turns with the node's section). Default
+    /// `body`.
+    pub frame: Option<String>,
+    /// Largest thrust, N (the limit commands are checked against).
+    pub max_thrust_n: f64,
+    /// Thrust when no command sets it, N, in [0, max_thrust_n]. Default 0.
+    pub thrust_n: Option<f64>,
 }
 
 /// `[coupling.trim]`.
@@ -176,10 +210,12 @@ pub struct Attach {
     pub mirror: bool,
 }
 
-/// A validated prescribed motion.
+/// A validated motion of the body frame: prescribed, or free.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Motion {
     None,
+    /// Free flight: the rigid-body motion of a is a degree of freedom (paper Eqs. 5–8).
+    Free,
     /// h = A sin(ωt) (Eq. 22).
     Plunge {
         amplitude_m: f64,
@@ -196,6 +232,35 @@ pub enum Motion {
         pitch_amplitude_rad: f64,
         frequency_rad_s: f64,
     },
+}
+
+/// Validated `[coupling.free]`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FreeFlight {
+    pub perturbation_airspeed_m_s: f64,
+    pub initial_altitude_m: f64,
+}
+
+/// Frame of an engine's thrust direction.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ThrustFrame {
+    /// Fixed in the body frame a.
+    Body,
+    /// Fixed in the section frame of its node (turns as the structure deforms).
+    Node,
+}
+
+/// A validated `[[coupling.thrust]]` entry.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Thrust {
+    pub name: String,
+    /// Structure node name (resolved against the beam when the plant is built).
+    pub node: String,
+    /// Unit direction.
+    pub direction: [f64; 3],
+    pub frame: ThrustFrame,
+    pub max_thrust_n: f64,
+    pub thrust_n: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -228,6 +293,10 @@ pub struct CouplingConfig {
     pub static_max_iterations: u32,
     pub attach: Vec<Attach>,
     pub motion: Motion,
+    /// `[coupling.free]` (defaults when absent).
+    pub free: FreeFlight,
+    /// `[[coupling.thrust]]`.
+    pub thrust: Vec<Thrust>,
     pub trim: Option<Trim>,
     pub flutter: Option<Flutter>,
     pub simulate_steps: u64,
@@ -270,6 +339,8 @@ impl Default for CouplingConfig {
             static_max_iterations: 200,
             attach: Vec::new(),
             motion: Motion::None,
+            free: FreeFlight::default(),
+            thrust: Vec::new(),
             trim: None,
             flutter: None,
             simulate_steps: 500,
@@ -357,6 +428,9 @@ pub fn validate_with_airspeed(
         Some(m) => validate_motion(m, &format!("{path}.motion"), v, airspeed_m_s),
     };
 
+    let free = validate_free(raw.free.as_ref(), &format!("{path}.free"), v);
+    let thrust = validate_thrust(&raw.thrust, &format!("{path}.thrust"), v);
+
     let trim = raw
         .trim
         .as_ref()
@@ -379,6 +453,8 @@ pub fn validate_with_airspeed(
         static_max_iterations,
         attach,
         motion,
+        free,
+        thrust,
         trim,
         flutter,
         simulate_steps,
@@ -414,6 +490,90 @@ fn validate_attach(raw: &[RawAttach], path: &str, v: &mut Violations) -> Vec<Att
         });
     }
     attach
+}
+
+/// `[coupling.free]` at path `p`.
+fn validate_free(raw: Option<&RawFree>, p: &str, v: &mut Violations) -> FreeFlight {
+    let d = FreeFlight::default();
+    let Some(f) = raw else {
+        return d;
+    };
+    let perturbation_airspeed_m_s = f
+        .perturbation_airspeed_m_s
+        .unwrap_or(d.perturbation_airspeed_m_s);
+    v.finite(
+        &format!("{p}.perturbation_airspeed_m_s"),
+        perturbation_airspeed_m_s,
+        "metres per second",
+    );
+    let initial_altitude_m = f.initial_altitude_m.unwrap_or(d.initial_altitude_m);
+    v.finite(
+        &format!("{p}.initial_altitude_m"),
+        initial_altitude_m,
+        "metres",
+    );
+    FreeFlight {
+        perturbation_airspeed_m_s,
+        initial_altitude_m,
+    }
+}
+
+/// `[[coupling.thrust]]` at path `p`: unique names, a non-zero direction, a positive limit and
+/// a thrust within it.
+fn validate_thrust(raw: &[RawThrust], p: &str, v: &mut Violations) -> Vec<Thrust> {
+    let mut out = Vec::new();
+    for (i, t) in raw.iter().enumerate() {
+        let q = format!("{p}.{i}");
+        if raw[..i].iter().any(|u| u.name == t.name) {
+            v.push(
+                format!("{q}.name"),
+                format!("`{}` names two engines", t.name),
+            );
+        }
+        let length = t.direction.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let mut direction = [f64::NAN; 3];
+        if v.finite_vec(&format!("{q}.direction"), &t.direction, "(a direction)") {
+            if length > 0.0 {
+                direction = t.direction.map(|x| x / length);
+            } else {
+                v.push(
+                    format!("{q}.direction"),
+                    format!("must be a non-zero vector (got {:?})", t.direction),
+                );
+            }
+        }
+        let frame = match t.frame.as_deref() {
+            None | Some("body") => ThrustFrame::Body,
+            Some("node") => ThrustFrame::Node,
+            Some(other) => {
+                v.push(
+                    format!("{q}.frame"),
+                    format!("must be `body` or `node` (got `{other}`)"),
+                );
+                ThrustFrame::Body
+            }
+        };
+        v.positive(&format!("{q}.max_thrust_n"), t.max_thrust_n, "newtons");
+        let thrust_n = t.thrust_n.unwrap_or(0.0);
+        if t.max_thrust_n.is_finite() {
+            v.in_range(
+                &format!("{q}.thrust_n"),
+                thrust_n,
+                0.0,
+                t.max_thrust_n,
+                "newtons",
+            );
+        }
+        out.push(Thrust {
+            name: t.name.clone(),
+            node: t.node.clone(),
+            direction,
+            frame,
+            max_thrust_n: t.max_thrust_n,
+            thrust_n,
+        });
+    }
+    out
 }
 
 /// `[coupling.trim]` at path `p`.
@@ -642,6 +802,7 @@ fn validate_motion(
     };
     match m.kind.as_str() {
         "none" => Motion::None,
+        "free" => Motion::Free,
         "plunge" => Motion::Plunge {
             amplitude_m: need_plunge(v),
             frequency_rad_s: need_freq(v),
@@ -673,7 +834,9 @@ fn validate_motion(
         other => {
             v.push(
                 format!("{p}.kind"),
-                format!("must be one of none, plunge, pitch, constant-incidence (got `{other}`)"),
+                format!(
+                    "must be one of none, plunge, pitch, constant-incidence, free (got `{other}`)"
+                ),
             );
             Motion::None
         }

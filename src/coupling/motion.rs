@@ -31,10 +31,11 @@ pub struct BodyKinematics {
     pub gravity_a: Vector3<f64>,
 }
 
-/// The instantaneous plunge and pitch state of a prescribed motion at time `t_s`.
+/// The instantaneous plunge and pitch state of a prescribed motion at time `t_s` (none for a
+/// free body, whose motion is a degree of freedom: [`crate::structure::free_body`]).
 pub fn command_at(motion: &Motion, t_s: f64) -> MotionCommand {
     match *motion {
-        Motion::None => MotionCommand::default(),
+        Motion::None | Motion::Free => MotionCommand::default(),
         Motion::Plunge {
             amplitude_m: a,
             frequency_rad_s: w,

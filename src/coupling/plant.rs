@@ -34,7 +34,9 @@
 use super::mapping::{AnchorSet, MappedElement, NodalKinematics};
 use super::motion::{body_kinematics, command_at, BodyKinematics};
 use crate::aero::{FlowState, Uvlm};
-use crate::config::coupling::{Attach as AttachConfig, CouplingConfig, Start, TimeStep};
+use crate::config::coupling::{
+    Attach as AttachConfig, CouplingConfig, Motion, Start, ThrustFrame, TimeStep,
+};
 use crate::config::flight::Flight;
 use crate::config::structure::StructureConfig;
 use crate::config::Config;
@@ -42,9 +44,10 @@ use crate::plant_io::{
     BodyState, ControlDescription, Plant, PlantDescription, PlantInputs, PlantOutputs, Stage,
     StepContext, StepError, MAX_BEAM_NODES, MAX_CONTROLS, MAX_SURFACES,
 };
+use crate::structure::free_body::{euler_angles_rad, free_structure_config};
 use crate::structure::{
-    Beam, BeamState, BeamStepError, BodyMotion, Newmark, NewmarkOptions, NodalLoads, StaticOptions,
-    StaticSolver,
+    Beam, BeamState, BeamStepError, BodyMotion, FreeNewmark, Newmark, NewmarkOptions, NodalLoads,
+    RigidBodyState, StaticOptions, StaticSolver,
 };
 use nalgebra::{Matrix3, Vector3};
 
@@ -114,6 +117,122 @@ struct StructurePart {
     c_a_from_b: Vec<Matrix3<f64>>,
     velocity_a: Vec<Vector3<f64>>,
     angular_velocity_a: Vec<Vector3<f64>>,
+    /// Free flight: the body's degrees of freedom and the engines (`coupling.motion.kind =
+    /// "free"`).
+    free: Option<FreePart>,
+}
+
+/// An engine of `[[coupling.thrust]]`, resolved against the beam.
+#[derive(Debug, Clone)]
+struct Engine {
+    node: usize,
+    /// Unit direction, in a (`Body`) or in the node's section frame (`Node`).
+    direction: Vector3<f64>,
+    frame: ThrustFrame,
+    max_thrust_n: f64,
+    /// Commanded thrust, N.
+    thrust_n: f64,
+}
+
+/// The free body: its integrator and state, and the engines.
+#[derive(Debug, Clone)]
+struct FreePart {
+    integrator: FreeNewmark,
+    body: RigidBodyState,
+    /// The body at the start of the step, for strong-coupling re-solves.
+    start_body: RigidBodyState,
+    engines: Vec<Engine>,
+    /// The step's dead nodal loads: the aerodynamic ones plus the thrust.
+    step_loads: NodalLoads,
+    /// The node that carries the body frame (the first clamped node), where the loads of the
+    /// surfaces rigid in a act.
+    body_node: usize,
+}
+
+impl FreePart {
+    /// `step_loads = aero + thrust`, a node-frame thrust turned by its node's current rotation
+    /// (held over the step, as the aerodynamic loads are).
+    fn gather_step_loads(&mut self, aero: &NodalLoads, state: &BeamState) {
+        copy_loads(&mut self.step_loads, aero);
+        for e in &self.engines {
+            let d = match e.frame {
+                ThrustFrame::Body => e.direction,
+                ThrustFrame::Node => state.c_a_from_b(e.node) * e.direction,
+            };
+            self.step_loads.force_a[e.node] += d * e.thrust_n;
+        }
+    }
+}
+
+/// Flight-mechanics variables of a free body (the `simulate` CSV and JSON names).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightState {
+    pub time_s: f64,
+    /// Position of the origin of a in G, m (x along the prescribed cases' free stream, so a
+    /// trimmed aircraft flies towards −x).
+    pub x_m: f64,
+    pub y_m: f64,
+    /// z of the origin of a in G, m.
+    pub altitude_m: f64,
+    /// Euler angles ([`euler_angles_rad`]), deg.
+    pub roll_deg: f64,
+    pub pitch_deg: f64,
+    pub yaw_deg: f64,
+    /// Speed of the origin of a relative to the (still) air, m/s.
+    pub airspeed_m_s: f64,
+    /// Angle of attack and sideslip of that velocity in body axes, deg.
+    pub alpha_deg: f64,
+    pub beta_deg: f64,
+    /// Body rates about the forward, starboard and downward body axes, rad/s.
+    pub p_rad_s: f64,
+    pub q_rad_s: f64,
+    pub r_rad_s: f64,
+    /// Specific force of the origin of a along the body's up axis (+z of a) over g: 1 in
+    /// level flight with the body axes level.
+    pub load_factor: f64,
+}
+
+/// The body kinematics of a free body at its current state: the air is still in G, so the free
+/// stream the lattice sees is minus the body's velocity.
+fn free_kinematics(body: &RigidBodyState, gravity_g: &Vector3<f64>) -> BodyKinematics {
+    let c_g_from_a = body.c_g_from_a();
+    let relative_air_a = -body.velocity_a;
+    // Body axes forward, starboard, down are (−x, y, −z) of a.
+    let (u, w) = (-body.velocity_a.x, -body.velocity_a.z);
+    BodyKinematics {
+        alpha_rad: w.atan2(u),
+        c_g_from_a,
+        position_g: body.position_g,
+        velocity_a: body.velocity_a,
+        angular_velocity_a: body.angular_velocity_a,
+        velocity_rate_a: body.velocity_rate_a,
+        angular_velocity_rate_a: body.angular_velocity_rate_a,
+        freestream_a: relative_air_a,
+        gravity_a: c_g_from_a.transpose() * gravity_g,
+    }
+}
+
+/// The UVLM's flow state in free flight at time `t_s`. The UVLM moves the air relative to a by
+/// `freestream_a − body_velocity_a − body_rate_a × x`; here the whole translation goes into its
+/// free stream (`−v_a`, the relative wind, so that lift and drag are taken about it) and the body
+/// velocity is zero. The gust field is fixed in G (the air is still); the UVLM carries a gust
+/// with its free stream (`front_x + u_G t`, `u_G = C^{Ga} freestream_a`), so the gust's reference
+/// point is shifted by `u_G t` to cancel that drift.
+fn free_flow_state(
+    kin: &BodyKinematics,
+    t_s: f64,
+    gust: crate::plant_io::GustCommand,
+) -> FlowState {
+    let u_g = kin.c_g_from_a * kin.freestream_a;
+    FlowState {
+        freestream_a: kin.freestream_a,
+        body_velocity_a: Vector3::zeros(),
+        body_rate_a: kin.angular_velocity_a,
+        position_g: kin.position_g + u_g * t_s,
+        c_g_from_a: kin.c_g_from_a,
+        time_s: t_s,
+        gust,
+    }
 }
 
 impl StructurePart {
@@ -229,7 +348,18 @@ impl CoupledPlant {
         let dt_s = time_step_s(&coupling, &flight, &uvlm);
 
         let mut structure = match &config.structure {
-            Some(s) => Some(StructurePart::build(s, dt_s, &coupling, &cfg_err)?),
+            Some(s) => Some(StructurePart::build(
+                s,
+                dt_s,
+                &coupling,
+                flight.gravity_m_s2,
+                &cfg_err,
+            )?),
+            None if coupling.motion == Motion::Free => {
+                return Err(cfg_err(
+                    "coupling.motion.kind = \"free\" needs a [structure] (the body's mass)".into(),
+                ))
+            }
             None => None,
         };
 
@@ -426,6 +556,22 @@ impl CoupledPlant {
                 &mut st.loads_new.moment_a,
             );
         }
+        // In free flight the surfaces rigid in a (not attached to the beam) push the body: their
+        // panel forces go to the body node, with their moments about it.
+        if let Some(free) = &st.free {
+            let node = free.body_node;
+            let at = st.position_a[node];
+            for s in 0..self.uvlm.surface_count() {
+                if self.attached.iter().any(|a| a.surface == s) {
+                    continue;
+                }
+                let points = self.uvlm.panel_force_points_a(s);
+                for (f, p) in self.uvlm.panel_forces_a(s).iter().zip(points) {
+                    st.loads_new.force_a[node] += f;
+                    st.loads_new.moment_a[node] += (p - at).cross(f);
+                }
+            }
+        }
     }
 
     /// Static aeroelastic equilibrium at the current α0: steady aerodynamics on the deformed
@@ -553,20 +699,125 @@ impl CoupledPlant {
             }
         };
         if let Some(st) = self.structure.as_mut() {
-            let kin = body_kinematics(
-                self.alpha0_rad,
-                &command_at(&self.coupling.motion, 0.0),
-                self.flight.airspeed_m_s,
-                self.flight.gravity_m_s2,
-            );
-            st.newmark.initialise_accelerations(
-                &st.beam,
-                &mut st.state,
-                &st.loads,
-                &beam_motion(&kin),
-            )?;
+            if let Some(free) = st.free.as_mut() {
+                // Free flight starts where the prescribed cases sit: pitched to α0 and flying
+                // towards −x of G at the airspeed (changed by the perturbation), in still air.
+                let speed = self.flight.airspeed_m_s + self.coupling.free.perturbation_airspeed_m_s;
+                let c_g_from_a = super::motion::rotation_y(self.alpha0_rad);
+                let mut body = RigidBodyState::with_attitude(
+                    &c_g_from_a,
+                    Vector3::new(0.0, 0.0, self.coupling.free.initial_altitude_m),
+                );
+                body.velocity_a = c_g_from_a.transpose() * Vector3::new(-speed, 0.0, 0.0);
+                free.gather_step_loads(&st.loads, &st.state);
+                free.integrator.initialise_accelerations(
+                    &st.beam,
+                    &mut st.state,
+                    &mut body,
+                    &free.step_loads,
+                )?;
+                free.body = body;
+                free.start_body = body;
+            } else {
+                let kin = body_kinematics(
+                    self.alpha0_rad,
+                    &command_at(&self.coupling.motion, 0.0),
+                    self.flight.airspeed_m_s,
+                    self.flight.gravity_m_s2,
+                );
+                st.newmark.initialise_accelerations(
+                    &st.beam,
+                    &mut st.state,
+                    &st.loads,
+                    &beam_motion(&kin),
+                )?;
+            }
         }
         Ok(outcome)
+    }
+
+    /// Whether the body is free (`coupling.motion.kind = "free"`).
+    pub fn is_free(&self) -> bool {
+        self.free_part().is_some()
+    }
+
+    fn free_part(&self) -> Option<&FreePart> {
+        self.structure.as_ref().and_then(|s| s.free.as_ref())
+    }
+
+    /// The free body's rigid-body state, in free flight.
+    pub fn rigid_body(&self) -> Option<&RigidBodyState> {
+        self.free_part().map(|f| &f.body)
+    }
+
+    /// Names of the engines (`[[coupling.thrust]]`), in order; empty unless the body is free.
+    pub fn engine_count(&self) -> usize {
+        self.free_part().map_or(0, |f| f.engines.len())
+    }
+
+    /// Commanded thrust of engine `k`, N.
+    pub fn thrust_n(&self, k: usize) -> Option<f64> {
+        self.free_part()
+            .and_then(|f| f.engines.get(k))
+            .map(|e| e.thrust_n)
+    }
+
+    /// Commands engine `k` to `thrust_n` N; rejected (nothing changes) outside
+    /// `[0, max_thrust_n]` or for an engine that does not exist.
+    pub fn set_thrust(&mut self, k: usize, thrust_n: f64) -> Result<(), PlantError> {
+        let engine = self
+            .structure
+            .as_mut()
+            .and_then(|s| s.free.as_mut())
+            .and_then(|f| f.engines.get_mut(k))
+            .ok_or_else(|| PlantError::Config {
+                origin: "thrust".into(),
+                message: format!("no engine {k} (engines come with coupling.motion.kind = free)"),
+            })?;
+        if !(thrust_n.is_finite() && (0.0..=engine.max_thrust_n).contains(&thrust_n)) {
+            return Err(PlantError::Config {
+                origin: "thrust".into(),
+                message: format!(
+                    "engine {k}: thrust must be between 0 and max_thrust_n = {} N (got {thrust_n})",
+                    engine.max_thrust_n
+                ),
+            });
+        }
+        engine.thrust_n = thrust_n;
+        Ok(())
+    }
+
+    /// The flight-mechanics variables of the free body now (see [`FlightState`]).
+    pub fn flight_state(&self) -> Option<FlightState> {
+        let f = self.free_part()?;
+        let b = &f.body;
+        let g = self.flight.gravity_m_s2;
+        let (roll, pitch, yaw) = euler_angles_rad(&b.c_g_from_a());
+        // Body axes forward, starboard, down: (−x, y, −z) of a.
+        let (u, v, w) = (-b.velocity_a.x, b.velocity_a.y, -b.velocity_a.z);
+        let speed = b.velocity_a.norm();
+        let motion = b.motion(&f.integrator.gravity_g());
+        let specific_force_a = motion.acceleration_a - motion.gravity_a;
+        Some(FlightState {
+            time_s: self.step_index as f64 * self.dt_s,
+            x_m: b.position_g.x,
+            y_m: b.position_g.y,
+            altitude_m: b.position_g.z,
+            roll_deg: roll.to_degrees(),
+            pitch_deg: pitch.to_degrees(),
+            yaw_deg: yaw.to_degrees(),
+            airspeed_m_s: speed,
+            alpha_deg: w.atan2(u).to_degrees(),
+            beta_deg: if speed > 0.0 {
+                (v / speed).clamp(-1.0, 1.0).asin().to_degrees()
+            } else {
+                0.0
+            },
+            p_rad_s: -b.angular_velocity_a.x,
+            q_rad_s: b.angular_velocity_a.y,
+            r_rad_s: -b.angular_velocity_a.z,
+            load_factor: if g > 0.0 { specific_force_a.z / g } else { 0.0 },
+        })
     }
 
     /// A copy of the whole state (structure, lattice, wake, step index), to restore later.
@@ -619,6 +870,11 @@ impl CoupledPlant {
 
     /// Outputs of the current state without stepping (e.g. the initial state).
     pub fn current_outputs(&self, out: &mut PlantOutputs) {
+        if let Some(f) = self.free_part() {
+            let kin = free_kinematics(&f.body, &f.integrator.gravity_g());
+            self.fill_outputs(&kin, out);
+            return;
+        }
         let cmd = command_at(&self.coupling.motion, self.step_index as f64 * self.dt_s);
         let kin = body_kinematics(
             self.alpha0_rad,
@@ -627,6 +883,107 @@ impl CoupledPlant {
             self.flight.gravity_m_s2,
         );
         self.fill_outputs(&kin, out);
+    }
+}
+
+impl CoupledPlant {
+    /// One step of free flight: the step of the module docs with the body's degrees of freedom
+    /// marched with the structure in stage 2 (under the last aerodynamic loads and the thrust),
+    /// and the body kinematics of the aerodynamic stages taken from the new body state.
+    fn step_free(
+        &mut self,
+        inputs: &PlantInputs,
+        out: &mut PlantOutputs,
+        ctx: StepContext<'_>,
+    ) -> Result<(), StepError> {
+        let StepContext { mut par, clock } = ctx;
+        let next = self.step_index + 1;
+        let t_s = next as f64 * self.dt_s;
+        let sub_iterations = self.coupling.sub_iterations;
+        let no_body = StepError::NonFinite {
+            stage: Stage::Structure,
+        };
+
+        let t0 = clock.now_ns();
+        let mut kin = {
+            let st = self.structure.as_mut().ok_or(no_body)?;
+            let free = st.free.as_mut().ok_or(no_body)?;
+            free.start_body = free.body;
+            if sub_iterations > 0 {
+                st.start.clone_from(&st.state);
+            }
+            free.gather_step_loads(&st.loads, &st.state);
+            free.integrator
+                .step(&st.beam, &mut st.state, &mut free.body, &free.step_loads)
+                .map_err(structure_error)?;
+            free_kinematics(&free.body, &free.integrator.gravity_g())
+        };
+        let t1 = clock.now_ns();
+
+        self.place_lattices()?;
+        let nc = self.uvlm.control_count().min(MAX_CONTROLS);
+        self.controls_rad[..nc].copy_from_slice(&inputs.control_deflection_rad[..nc]);
+        self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
+        let mut flow = free_flow_state(&kin, t_s, inputs.gust);
+        let refactored = self
+            .uvlm
+            .begin_step(&flow, self.dt_s, par.reborrow())
+            .map_err(aero_error)?;
+        let wake_start = clock.now_ns();
+        self.uvlm
+            .advance_wake(&flow, self.dt_s, par.reborrow())
+            .map_err(aero_error)?;
+        let wake_ns = clock.now_ns().saturating_sub(wake_start);
+        self.uvlm
+            .finish_step(&flow, self.dt_s, refactored, par.reborrow())
+            .map_err(aero_error)?;
+        let t2 = clock.now_ns();
+
+        // Strong coupling as in the prescribed step, the body re-solved with the beam.
+        self.gather_loads();
+        let mut aero_ns = t2.saturating_sub(t1);
+        let mut structure_ns = t1.saturating_sub(t0);
+        for _ in 0..sub_iterations {
+            let ts = clock.now_ns();
+            let change = {
+                let st = self.structure.as_mut().ok_or(no_body)?;
+                let free = st.free.as_mut().ok_or(no_body)?;
+                relax_loads(&mut st.loads, &st.loads_new, self.coupling.relaxation);
+                let scale = st.state.max_displacement_m().max(1e-9);
+                st.state.clone_from(&st.start);
+                free.body = free.start_body;
+                free.gather_step_loads(&st.loads, &st.state);
+                free.integrator
+                    .step(&st.beam, &mut st.state, &mut free.body, &free.step_loads)
+                    .map_err(structure_error)?;
+                kin = free_kinematics(&free.body, &free.integrator.gravity_g());
+                (0..st.beam.node_count())
+                    .map(|i| (st.state.position_a(i) - st.position_a[i]).norm())
+                    .fold(0.0, f64::max)
+                    / scale
+            };
+            let ta = clock.now_ns();
+            structure_ns += ta.saturating_sub(ts);
+            self.place_lattices()?;
+            flow = free_flow_state(&kin, t_s, inputs.gust);
+            self.uvlm
+                .resolve(&flow, self.dt_s, par.reborrow())
+                .map_err(aero_error)?;
+            aero_ns += clock.now_ns().saturating_sub(ta);
+            self.gather_loads();
+            if change < self.coupling.tolerance {
+                break;
+            }
+        }
+        if let Some(st) = self.structure.as_mut() {
+            copy_loads(&mut st.loads, &st.loads_new);
+        }
+        self.step_index = next;
+        self.fill_outputs(&kin, out);
+        out.stage_times.structure_ns = structure_ns;
+        out.stage_times.wake_ns = wake_ns;
+        out.stage_times.aero_solve_ns = aero_ns.saturating_sub(wake_ns);
+        Ok(())
     }
 }
 
@@ -772,14 +1129,37 @@ impl AttachedSurface {
 }
 
 impl StructurePart {
-    /// The beam of `s`, its states and solvers for time step `dt_s`, and its load buffers.
+    /// The beam of `s`, its states and solvers for time step `dt_s`, and its load buffers. With
+    /// a free body, the beam is [`free_structure_config`]'s (its clamped nodes carry the body
+    /// frame) and the mass the configuration keeps off the beam (`coupling.trim.extra_mass_kg`
+    /// at `extra_mass_position_m`) rides on the first of them as a point mass.
     fn build(
         s: &StructureConfig,
         dt_s: f64,
         coupling: &CouplingConfig,
+        gravity_m_s2: f64,
         cfg_err: &dyn Fn(String) -> PlantError,
     ) -> Result<Self, PlantError> {
-        let beam = Beam::from_config(s)?;
+        let free_flight = coupling.motion == Motion::Free;
+        let beam = if free_flight {
+            let mut cfg = free_structure_config(s);
+            if let (Some(t), Some(&node)) = (&coupling.trim, cfg.clamped_nodes.first()) {
+                if t.extra_mass_kg > 0.0 {
+                    let at = Beam::from_config(&cfg)?.reference_position_a(node);
+                    let p = t.extra_mass_position_m;
+                    cfg.lumped_masses
+                        .push(crate::config::structure::LumpedMassConfig {
+                            node,
+                            mass_kg: t.extra_mass_kg,
+                            offset_a_m: Vector3::new(p[0], p[1], p[2]) - at,
+                            inertia_a_kg_m2: Matrix3::zeros(),
+                        });
+                }
+            }
+            Beam::from_config(&cfg)?
+        } else {
+            Beam::from_config(s)?
+        };
         let n = beam.node_count();
         if n > MAX_BEAM_NODES {
             return Err(cfg_err(format!(
@@ -797,7 +1177,42 @@ impl StructurePart {
                 ..options
             },
         );
+        let free = if free_flight {
+            let mut engines = Vec::with_capacity(coupling.thrust.len());
+            for (k, t) in coupling.thrust.iter().enumerate() {
+                let node = beam.node_index(&t.node).ok_or_else(|| {
+                    cfg_err(format!(
+                        "coupling.thrust.{k}.node names `{}`, which is not a structure node",
+                        t.node
+                    ))
+                })?;
+                engines.push(Engine {
+                    node,
+                    direction: Vector3::from(t.direction),
+                    frame: t.frame,
+                    max_thrust_n: t.max_thrust_n,
+                    thrust_n: t.thrust_n,
+                });
+            }
+            let integrator = FreeNewmark::new(
+                &beam,
+                NewmarkOptions::new(dt_s, coupling.newmark_damping),
+                Vector3::new(0.0, 0.0, -gravity_m_s2),
+            )?;
+            let body_node = (0..n).find(|&i| beam.is_clamped(i)).unwrap_or(0);
+            Some(FreePart {
+                body_node,
+                integrator,
+                body: RigidBodyState::at_rest(),
+                start_body: RigidBodyState::at_rest(),
+                engines,
+                step_loads: NodalLoads::zeros(n),
+            })
+        } else {
+            None
+        };
         Ok(Self {
+            free,
             start: state.clone(),
             undeformed: state.clone(),
             state,
@@ -834,6 +1249,9 @@ impl Plant for CoupledPlant {
         out: &mut PlantOutputs,
         ctx: StepContext<'_>,
     ) -> Result<(), StepError> {
+        if self.is_free() {
+            return self.step_free(inputs, out, ctx);
+        }
         let StepContext { mut par, clock } = ctx;
         let next = self.step_index + 1;
         let t_s = next as f64 * self.dt_s;
