@@ -489,12 +489,23 @@ impl CoupledPlant {
                 let w = st.state.angular_velocity_a(i);
                 st.state.set_velocity(i, v, w);
             }
-            st.newmark.initialise_accelerations(
-                &st.beam,
-                &mut st.state,
-                &st.loads,
-                &beam_motion(&kin),
-            )?;
+            match st.free.as_mut() {
+                Some(free) => {
+                    free.gather_step_loads(&st.loads, &st.state);
+                    free.integrator.initialise_accelerations(
+                        &st.beam,
+                        &mut st.state,
+                        &mut free.body,
+                        &free.step_loads,
+                    )?;
+                }
+                None => st.newmark.initialise_accelerations(
+                    &st.beam,
+                    &mut st.state,
+                    &st.loads,
+                    &beam_motion(&kin),
+                )?,
+            }
         }
         Ok(())
     }
