@@ -262,3 +262,99 @@ fn free_free_beam_modes() {
         assert!(error.abs() < 5e-3, "flap mode {}: error {error:e}", k + 1);
     }
 }
+
+/// Simo and Vu-Quoc's free flexible beam in space ("flying spaghetti", 1988): a free beam of
+/// length 10 (EA = GA = 1e4, EI = GJ = 500, ρA = 1, ρI = 10), inclined from (6, 0, 0) to
+/// (0, 0, 8), pushed at its first end by a force along x and moments about y and z that rise
+/// linearly to 2.5 s and fall back to zero at 5 s (force = moment about y / 10, moment about z =
+/// moment about y / 2, peak 200), fixed in space; then it flies free, tumbling and bending. The
+/// impulse fixes its linear momentum afterwards: ∫F dt = (50, 0, 0). The loads are held in a over
+/// each step at the attitude extrapolated to mid-step (the beam turns at about a radian a second,
+/// and a load held in a is only approximately fixed in space): within 1 %. After the loads, the momenta and energy are
+/// constant to second order in Δt: within 1e-3 at Δt = 10 ms.
+#[test]
+fn flying_spaghetti_gets_the_impulse_and_keeps_its_momenta() {
+    let section = Section {
+        name: "s",
+        ea_n: 1e4,
+        ga_edge_n: 1e4,
+        ga_flap_n: 1e4,
+        gj_n_m2: 500.0,
+        ei_flap_n_m2: 500.0,
+        ei_edge_n_m2: 500.0,
+        mass_per_length_kg_m: 1.0,
+        inertia_torsion_kg_m: 20.0,
+        inertia_flap_kg_m: 10.0,
+        inertia_edge_kg_m: 10.0,
+        mass_axis_offset_m: [0.0, 0.0],
+    };
+    let member = Straight {
+        from_m: [6.0, 0.0, 0.0],
+        ..Straight::cantilever(10, [0.0, 0.0, 8.0], [0.0, 1.0, 0.0])
+    };
+    let text = format!(
+        "{}{}{}",
+        configs::structure(&[]),
+        section.toml(),
+        member.toml()
+    );
+    let cfg = config::from_str(&text, "test").expect("config");
+    let beam = Beam::from_config(&free_structure_config(cfg.structure.as_ref().expect("s")))
+        .expect("beam");
+    let dt = 0.01;
+    let mut integrator = FreeNewmark::new(&beam, NewmarkOptions::new(dt, 0.0), Vector3::zeros())
+        .expect("integrator");
+    let mut state = BeamState::undeformed(&beam);
+    let mut body = RigidBodyState::at_rest();
+    let end = beam.node_index("root").expect("first end");
+    let mut loads = NodalLoads::zeros(beam.node_count());
+    let moment_y = |t: f64| {
+        if t <= 2.5 {
+            200.0 * t / 2.5
+        } else if t <= 5.0 {
+            400.0 * (1.0 - t / 5.0)
+        } else {
+            0.0
+        }
+    };
+    integrator
+        .initialise_accelerations(&beam, &mut state, &mut body, &loads)
+        .expect("initial accelerations");
+    let mut after_loads = None;
+    let (mut dp, mut dh, mut de) = (0.0f64, 0.0f64, 0.0f64);
+    for k in 1..=750 {
+        let t = k as f64 * dt;
+        let m = moment_y(t);
+        // The loads are fixed in space: held in a over the step at the attitude the body has
+        // half a step on (its rate held), so that their impulse is right to second order.
+        let c_a_from_g =
+            (body.c_g_from_a() * exp_crv(&(body.angular_velocity_a * (0.5 * dt)))).transpose();
+        loads.force_a[end] = c_a_from_g * Vector3::new(m / 10.0, 0.0, 0.0);
+        loads.moment_a[end] = c_a_from_g * Vector3::new(0.0, m, m / 2.0);
+        integrator
+            .step(&beam, &mut state, &mut body, &loads)
+            .expect("step");
+        if k == 500 {
+            let now = invariants(&beam, &state, &body);
+            println!(
+                "at 5 s: linear momentum {:?} kg m/s (impulse (50, 0, 0)), |H_cm| {:.3}, E {:.3} J, \
+                 largest deformation {:.3} m",
+                now.linear.as_slice(),
+                now.angular.norm(),
+                now.energy,
+                state.max_displacement_m()
+            );
+            after_loads = Some(now);
+        } else if let Some(start) = &after_loads {
+            let now = invariants(&beam, &state, &body);
+            dp = dp.max((now.linear - start.linear).norm() / start.linear.norm());
+            dh = dh.max((now.angular - start.angular).norm() / start.angular.norm());
+            de = de.max((now.energy - start.energy).abs() / start.energy);
+        }
+    }
+    let start = after_loads.expect("reached 5 s");
+    println!("free from 5 to 7.5 s: drifts {dp:.3e}, {dh:.3e}, {de:.3e} (relative)");
+    let impulse = Vector3::new(50.0, 0.0, 0.0);
+    assert!((start.linear - impulse).norm() < 0.01 * impulse.norm());
+    assert!(dp < 1e-3 && dh < 1e-3 && de < 1e-3);
+}
