@@ -28,6 +28,16 @@
 //! of its range against the loose scheme, while 4 and 8 sub-iterations agree to 1e-7
 //! (`tests/coupled_plant.rs`). The wake is shed once a step either way.
 //!
+//! # Free flight
+//! With `coupling.motion.kind = "free"` stage 1 has no prescribed motion: stage 2 marches the
+//! body's rigid-body degrees of freedom with the beam ([`crate::structure::free_body`]) under the
+//! last aerodynamic loads and the engines' thrust (`[[coupling.thrust]]`, held in a over the
+//! step), and the body kinematics of stages 3–4 come from the new body state. The air is still
+//! in G: the UVLM's free stream is the relative wind `−v_a`, so the wake convects in a with
+//! `−v_a − ω × x` and stays where it was shed in G. The loads of surfaces rigid in a (not
+//! attached to the beam) act on the node that carries the body frame. The flight starts at α0
+//! flying towards −x of G at the airspeed plus `coupling.free.perturbation_airspeed_m_s`.
+//!
 //! The plant is deterministic (all linear algebra sequential, fixed order of every sum), and a
 //! [`CoupledPlant::snapshot`] restored with [`CoupledPlant::restore`] continues bit-identically.
 
