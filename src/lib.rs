@@ -22,6 +22,7 @@
 //! Units are SI throughout and appear in names (`airspeed_m_s`, `dt_s`).
 
 pub mod aero;
+pub mod bridge;
 pub mod cli;
 pub mod config;
 pub mod coupling;

@@ -44,13 +44,17 @@ enum Command {
     Plot(aeroplant::cli::plot::PlotArgs),
     /// A live terminal view of a running server (subscribes only; q or Ctrl-C quits).
     Monitor(aeroplant::cli::monitor::MonitorArgs),
+    /// Carry one instance's services over Zenoh to controllers on other machines.
+    Bridge(aeroplant::cli::bridge::BridgeArgs),
+    /// The instances served on this machine, with their processes and controllers.
+    List(aeroplant::cli::bridge::ListArgs),
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     if !matches!(
         cli.command,
-        Command::Serve(_) | Command::Demo(_) | Command::Monitor(_)
+        Command::Serve(_) | Command::Demo(_) | Command::Monitor(_) | Command::Bridge(_)
     ) {
         // A command that prints its result ends quietly when its reader goes away
         // (`aeroplant describe --json | head`), as filters do, instead of panicking on the
@@ -87,5 +91,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => server::run_demo(&a),
         Command::Plot(a) => aeroplant::cli::plot::run(&a),
         Command::Monitor(a) => aeroplant::cli::monitor::run(&a),
+        Command::Bridge(a) => aeroplant::cli::bridge::run_bridge(&a),
+        Command::List(a) => aeroplant::cli::bridge::run_list(&a),
     }
 }

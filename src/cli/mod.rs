@@ -5,6 +5,7 @@ use std::path::PathBuf;
 
 pub mod aero;
 pub mod beam;
+pub mod bridge;
 pub mod calibrate;
 pub mod coupled;
 pub mod monitor;
