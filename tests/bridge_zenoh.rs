@@ -34,7 +34,8 @@ fn stop_bridge(sc: &Scope, bridge: std::process::Child) -> ipc_support::procs::D
     done
 }
 
-const LOCKSTEP: &str = "mode = \"lockstep\"\nduration_s = 2.0\n[server.controllers]\nlockstep_timeout_s = 30.0";
+const LOCKSTEP: &str =
+    "mode = \"lockstep\"\nduration_s = 2.0\n[server.controllers]\nlockstep_timeout_s = 30.0";
 
 /// One lockstep run of 200 steps with the recording controller, local (no endpoint) or remote
 /// through a bridge on `zenoh`; returns the recorded state stream.
@@ -114,7 +115,12 @@ fn killed_bridge_flags_remote_controller_silent_and_restart_is_served() {
     assert_eq!(c.code, Some(0), "{}{}", c.stdout, c.stderr);
     assert_eq!(s.code, Some(0), "{}", s.stderr);
     assert_eq!(b.code, Some(0), "{}", b.stderr);
-    assert_eq!(value(&c.stdout, "saw_silent").as_deref(), Some("1"), "{}", c.stdout);
+    assert_eq!(
+        value(&c.stdout, "saw_silent").as_deref(),
+        Some("1"),
+        "{}",
+        c.stdout
+    );
     assert_eq!(
         value(&c.stdout, "clean_after_answer").as_deref(),
         Some("1"),
@@ -125,7 +131,10 @@ fn killed_bridge_flags_remote_controller_silent_and_restart_is_served() {
     assert!(r["counters"]["silent_events"].as_u64().unwrap() >= 1, "{r}");
     assert_eq!(r["controllers"][0]["id"], 5, "{r}");
     assert!(r["controllers"][0]["accepted"].as_u64().unwrap() > 0, "{r}");
-    let forwarded: u64 = value(&b.stdout, "forwarded_inputs").unwrap().parse().unwrap();
+    let forwarded: u64 = value(&b.stdout, "forwarded_inputs")
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!(forwarded > 0, "{}", b.stdout);
 }
 
@@ -147,20 +156,40 @@ fn remote_client_with_other_layout_is_refused_and_counted() {
     let bridge = sc.spawn("bridge", &[("AEROPLANT_TEST_ZENOH", ep.clone())]);
     let client = sc.spawn(
         "zwrong",
-        &[("AEROPLANT_TEST_ZENOH", ep), ("AEROPLANT_TEST_SENDS", "5".into())],
+        &[
+            ("AEROPLANT_TEST_ZENOH", ep),
+            ("AEROPLANT_TEST_SENDS", "5".into()),
+        ],
     );
     let w = wait(client, 60.0, "old remote client");
     let b = stop_bridge(&sc, bridge);
     kill9(server);
     assert_eq!(w.code, Some(0), "{}{}", w.stdout, w.stderr);
-    assert_eq!(value(&w.stdout, "refused_inputs").as_deref(), Some("6"), "{}", w.stdout);
-    assert_eq!(value(&w.stdout, "forwarded_inputs").as_deref(), Some("0"), "{}", w.stdout);
+    assert_eq!(
+        value(&w.stdout, "refused_inputs").as_deref(),
+        Some("6"),
+        "{}",
+        w.stdout
+    );
+    assert_eq!(
+        value(&w.stdout, "forwarded_inputs").as_deref(),
+        Some("0"),
+        "{}",
+        w.stdout
+    );
     assert_eq!(b.code, Some(0), "{}", b.stderr);
-    assert_eq!(value(&b.stdout, "refused_inputs").as_deref(), Some("6"), "{}", b.stdout);
+    assert_eq!(
+        value(&b.stdout, "refused_inputs").as_deref(),
+        Some("6"),
+        "{}",
+        b.stdout
+    );
     assert!(
         b.stderr.contains("refused input 1 ")
-            && b.stderr.contains("type=aeroplant::Input::v1;layout=1;size=120")
-            && b.stderr.contains("type=aeroplant::Input::v2;layout=2;size=168"),
+            && b.stderr
+                .contains("type=aeroplant::Input::v1;layout=1;size=120")
+            && b.stderr
+                .contains("type=aeroplant::Input::v2;layout=2;size=168"),
         "{}",
         b.stderr
     );
@@ -236,11 +265,19 @@ fn python_zenoh_controller_is_served_through_the_bridge() {
     let r = report(&sc, "server.json");
     assert_eq!(r["steps"], 100);
     assert_eq!(r["controllers"][0]["id"], 201, "{r}");
-    assert!(r["controllers"][0]["accepted"].as_u64().unwrap() >= 100, "{r}");
+    assert!(
+        r["controllers"][0]["accepted"].as_u64().unwrap() >= 100,
+        "{r}"
+    );
     assert_eq!(r["counters"]["inputs_rejected"], 0, "{r}");
     // The bending fixture's static deflection under 2 m/s is b_gust·w/ω² ≈ 0.10 m (no
     // control); after 1 s with ζ = 0.3 the tip is well on its way there.
     let tip: f64 = value(&p.stdout, "last_tip_z_m").unwrap().parse().unwrap();
     assert!(tip > 0.02, "{}", p.stdout);
-    assert_eq!(value(&p.stdout, "refused_states").as_deref(), Some("0"), "{}", p.stdout);
+    assert_eq!(
+        value(&p.stdout, "refused_states").as_deref(),
+        Some("0"),
+        "{}",
+        p.stdout
+    );
 }

@@ -46,7 +46,10 @@ pub struct Instance {
 
 /// Finds the instances under `prefix` (iceoryx2 `global.prefix`, default iceoryx2's) and
 /// waits at most `telemetry_wait` for each live one's telemetry.
-pub fn instances(prefix: Option<&str>, telemetry_wait: Duration) -> Result<Vec<Instance>, IpcError> {
+pub fn instances(
+    prefix: Option<&str>,
+    telemetry_wait: Duration,
+) -> Result<Vec<Instance>, IpcError> {
     let opts = IpcOptions {
         instance: "list".to_string(),
         prefix: prefix.map(str::to_string),
@@ -62,7 +65,10 @@ pub fn instances(prefix: Option<&str>, telemetry_wait: Duration) -> Result<Vec<I
     ipc::Service::list(&config, |details| {
         let name = details.static_details.name().as_str().to_string();
         let parts: Vec<&str> = name.split('/').collect();
-        if parts.len() == 3 && parts[0] == "aeroplant" && (parts[2] == "state" || parts[2] == "input") {
+        if parts.len() == 3
+            && parts[0] == "aeroplant"
+            && (parts[2] == "state" || parts[2] == "input")
+        {
             let procs = found.entry(parts[1].to_string()).or_default();
             for n in details.dynamic_details.iter().flat_map(|d| d.nodes.iter()) {
                 let (alive, view_id, view_details) = match n {
@@ -129,7 +135,11 @@ pub fn instances(prefix: Option<&str>, telemetry_wait: Duration) -> Result<Vec<I
 }
 
 /// The newest telemetry of `instance` within `wait` (opened, never created).
-fn newest_telemetry(node: &Node<ipc::Service>, instance: &str, wait: Duration) -> Option<TelemetryMsg> {
+fn newest_telemetry(
+    node: &Node<ipc::Service>,
+    instance: &str,
+    wait: Duration,
+) -> Option<TelemetryMsg> {
     let names = ServiceNames::new(instance);
     let service = node
         .service_builder(&ServiceName::new(&names.telemetry).ok()?)

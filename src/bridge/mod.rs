@@ -314,7 +314,10 @@ pub fn run(
     });
     let status = counters.status(opts, &listen);
     let _ = session
-        .put(&keys.bridge, serde_json::to_vec(&status).unwrap_or_default())
+        .put(
+            &keys.bridge,
+            serde_json::to_vec(&status).unwrap_or_default(),
+        )
         .wait();
     let _ = session.close().wait();
     result.map(|()| status)
@@ -548,7 +551,10 @@ mod tests {
     #[test]
     fn config_sets_endpoints_and_refuses_bad_ones() {
         let c = zenoh_config(None, "peer", &[DEFAULT_LISTEN.into()], &[]).unwrap();
-        assert!(c.get_json("listen/endpoints").unwrap().contains("127.0.0.1"));
+        assert!(c
+            .get_json("listen/endpoints")
+            .unwrap()
+            .contains("127.0.0.1"));
         let e = zenoh_config(None, "peer", &["nonsense".into()], &[]).unwrap_err();
         assert!(e.to_string().contains("listen/endpoints"), "{e}");
     }

@@ -76,7 +76,10 @@ impl RemotePorts {
         let t0 = Instant::now();
         let session = loop {
             let config = zenoh_config(opts.zenoh_config.as_deref(), "client", &[], &opts.connect)?;
-            match open_session(config, &format!("connecting to {}", opts.connect.join(", "))) {
+            match open_session(
+                config,
+                &format!("connecting to {}", opts.connect.join(", ")),
+            ) {
                 Ok(s) => break s,
                 Err(e) if t0.elapsed() >= opts.open_timeout => return Err(e),
                 Err(_) => std::thread::sleep(Duration::from_millis(100)),
@@ -158,11 +161,7 @@ impl RemotePorts {
     pub fn latest_telemetry(&self) -> Result<Option<TelemetryMsg>, BridgeError> {
         let mut last: Option<TelemetryMsg> = None;
         while let Ok(Some(s)) = self.telemetry_sub.try_recv() {
-            last = Some(Self::decode(
-                &self.keys.telemetry,
-                &self.telemetry_tag,
-                &s,
-            )?);
+            last = Some(Self::decode(&self.keys.telemetry, &self.telemetry_tag, &s)?);
         }
         if let Some(t) = &last {
             let mut w = self.watch.get();

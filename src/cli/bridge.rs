@@ -59,9 +59,7 @@ pub fn run_bridge(args: &BridgeArgs) -> anyhow::Result<()> {
         "aeroplant bridge: instance {} on Zenoh {listen} (keys aeroplant/{}/state|telemetry|input)",
         args.instance, args.instance
     );
-    let status = crate::bridge::run(&opts, &stop, &|line| {
-        eprintln!("aeroplant bridge: {line}")
-    })?;
+    let status = crate::bridge::run(&opts, &stop, &|line| eprintln!("aeroplant bridge: {line}"))?;
     eprintln!(
         "aeroplant bridge: forwarded {} states, {} telemetry, {} inputs; refused {} inputs{}",
         status.forwarded_states,

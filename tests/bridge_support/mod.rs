@@ -147,7 +147,8 @@ fn controller() -> i32 {
     let run_s: f64 = env("AEROPLANT_TEST_RUN_S")
         .and_then(|v| v.parse().ok())
         .unwrap_or(30.0);
-    let mut record = env("AEROPLANT_TEST_RECORD").map(|f| std::fs::File::create(dir().join(f)).unwrap());
+    let mut record =
+        env("AEROPLANT_TEST_RECORD").map(|f| std::fs::File::create(dir().join(f)).unwrap());
     let ports = match connect(id) {
         Ok(p) => p,
         Err(e) => {
@@ -156,7 +157,8 @@ fn controller() -> i32 {
         }
     };
     let t0 = Instant::now();
-    let (mut answered, mut saw_silent, mut clean_after_answer, mut gone) = (0u64, false, false, false);
+    let (mut answered, mut saw_silent, mut clean_after_answer, mut gone) =
+        (0u64, false, false, false);
     let mut last_step: Option<u64> = None;
     let mut first_answer: Option<u64> = None;
     let mut last_recorded: Option<u64> = None;
@@ -251,7 +253,12 @@ fn wrong_layout() -> i32 {
     };
     // Wait for the bridge to be serving states, so that its input subscriber is declared.
     let t0 = Instant::now();
-    while ports.wait_state(Duration::from_millis(100)).ok().flatten().is_none() {
+    while ports
+        .wait_state(Duration::from_millis(100))
+        .ok()
+        .flatten()
+        .is_none()
+    {
         if t0.elapsed() > Duration::from_secs(20) {
             eprintln!("no state from the bridge");
             return 6;
