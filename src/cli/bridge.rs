@@ -110,7 +110,7 @@ pub fn run_list(args: &ListArgs) -> anyhow::Result<()> {
                 None => "served, no telemetry yet".to_string(),
             }
         } else {
-            "no live server (stale resources)".to_string()
+            "no server running".to_string()
         };
         println!("{}: {state}", i.instance);
         for c in &i.controllers {
