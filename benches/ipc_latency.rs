@@ -1,13 +1,22 @@
 //! Round-trip latency between two processes, same 168-byte payload (the size of
-//! `aeroplant::ipc::InputMsg`) over four transports, in one run, as percentiles side by side:
+//! `aeroplant::ipc::InputMsg`) over five transports, in one run, as percentiles side by side:
 //! iceoryx2 with busy polling, iceoryx2 with event wake-ups (the peer blocks on a listener),
-//! UDP over loopback, and a Unix datagram socket.
+//! UDP over loopback, a Unix datagram socket, and Zenoh peer to peer over TCP loopback (the
+//! answering process a Zenoh client of the measuring one, no bridge).
+//!
+//! A last row is the remote controller's round trip through `aeroplant bridge` over Zenoh on
+//! TCP loopback, three processes: this one plays the server (publishes a `StateMsg` on the
+//! instance's iceoryx2 state service and waits on the input event), a bridge, and a remote
+//! controller on `aeroplant::bridge::RemotePorts` that answers each state with an `InputMsg`.
+//! Its payloads are the real messages (the state out, the 168-byte input back).
 //!
 //! `cargo bench --bench ipc_latency` (optional env: AEROPLANT_BENCH_ROUNDS, default 20000).
 //! `cargo bench --bench ipc_latency -- --plot FILE` also draws the four round-trip percentile
 //! distributions on one nines chart into FILE (.svg or .png, `aeroplant::plot`).
 //! The peer is this binary re-run with AEROPLANT_BENCH_PEER set.
 
+use aeroplant::bridge::{BridgeOptions, RemoteOptions, RemotePorts};
+use aeroplant::ipc::{InputMsg, IpcOptions, ServerPorts, StateMsg};
 use aeroplant::plot::nines::{Curve, NinesFigure};
 use aeroplant::timing::clock::monotonic_now_ns;
 use aeroplant::timing::histograms::{fixed_histogram, record_ns};
@@ -22,7 +31,9 @@ use std::net::UdpSocket;
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
+use zenoh::Wait;
 
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
@@ -105,6 +116,10 @@ enum Kind {
     IoxEvent,
     Udp,
     Unix,
+    ZenohPeer,
+    /// The bridge row's two helper processes.
+    Bridge,
+    Remote,
 }
 
 impl Kind {
@@ -114,6 +129,8 @@ impl Kind {
             Kind::IoxEvent => "iceoryx2 event",
             Kind::Udp => "UDP loopback",
             Kind::Unix => "Unix datagram",
+            Kind::ZenohPeer => "Zenoh TCP peer",
+            Kind::Bridge | Kind::Remote => "bridge, Zenoh TCP",
         }
     }
     fn tag(self) -> &'static str {
@@ -122,6 +139,9 @@ impl Kind {
             Kind::IoxEvent => "iox-event",
             Kind::Udp => "udp",
             Kind::Unix => "unix",
+            Kind::ZenohPeer => "zenoh",
+            Kind::Bridge => "bridge",
+            Kind::Remote => "remote",
         }
     }
 }
@@ -161,6 +181,25 @@ fn peer(kind: Kind, prefix: &str, dir: &Path, port: u16) {
                 }
             }
         }
+        Kind::ZenohPeer => zenoh_peer(port + 2),
+        Kind::Bridge => {
+            let o = BridgeOptions {
+                ipc: IpcOptions {
+                    instance: std::env::var("AEROPLANT_BENCH_INSTANCE").unwrap(),
+                    prefix: Some(prefix.to_string()),
+                },
+                listen: vec![format!("tcp/127.0.0.1:{}", port + 3)],
+                connect: Vec::new(),
+                zenoh_config: None,
+            };
+            // Runs until the measuring process kills it.
+            aeroplant::bridge::run(&o, &AtomicBool::new(false), &|l| eprintln!("bridge: {l}"))
+                .unwrap();
+        }
+        Kind::Remote => remote_controller(
+            &std::env::var("AEROPLANT_BENCH_INSTANCE").unwrap(),
+            port + 3,
+        ),
         Kind::Unix => {
             let s = UnixDatagram::bind(dir.join("peer.sock")).unwrap();
             let mut b = [0u8; PAYLOAD];
@@ -178,12 +217,74 @@ fn peer(kind: Kind, prefix: &str, dir: &Path, port: u16) {
     }
 }
 
+/// Zenoh on loopback `port`: the measuring side listens, the answering side is its client.
+fn zenoh_session(listen: bool, port: u16) -> zenoh::Session {
+    let ep = vec![format!("tcp/127.0.0.1:{port}")];
+    let (mode, l, c) = if listen {
+        ("peer", ep, Vec::new())
+    } else {
+        ("client", Vec::new(), ep)
+    };
+    let config = aeroplant::bridge::zenoh_config(None, mode, &l, &c).unwrap();
+    let t0 = Instant::now();
+    loop {
+        match zenoh::open(config.clone()).wait() {
+            Ok(s) => return s,
+            Err(e) if t0.elapsed() > Duration::from_secs(20) => panic!("zenoh: {e}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(50)),
+        }
+    }
+}
+
+/// The Zenoh peer: answers every ping on `bench/ping` with the same bytes on `bench/pong`.
+fn zenoh_peer(port: u16) {
+    let session = zenoh_session(false, port);
+    let sub = session.declare_subscriber("bench/ping").wait().unwrap();
+    let publisher = session
+        .declare_publisher("bench/pong")
+        .express(true)
+        .wait()
+        .unwrap();
+    while let Ok(Some(s)) = sub.recv_timeout(Duration::from_secs(20)) {
+        let b = s.payload().to_bytes();
+        publisher.put(&b[..]).wait().unwrap();
+        if seq_of(&b) == STOP {
+            break;
+        }
+    }
+    let _ = session.close().wait();
+}
+
+/// The bridge row's remote controller: answers each new state (by step) with an input.
+fn remote_controller(instance: &str, port: u16) {
+    let o = RemoteOptions::new(instance, &format!("tcp/127.0.0.1:{port}"));
+    let ports = RemotePorts::connect(&o, 1).unwrap();
+    let mut last = None;
+    loop {
+        match ports.wait_state(Duration::from_secs(20)).unwrap() {
+            Some(s) if s.header.step == STOP => return,
+            Some(s) if Some(s.header.step) != last => {
+                last = Some(s.header.step);
+                ports
+                    .send(InputMsg {
+                        step_answered: s.header.step,
+                        ..Default::default()
+                    })
+                    .unwrap();
+            }
+            Some(_) => {}
+            None => return,
+        }
+    }
+}
+
 fn spawn_peer(kind: Kind, prefix: &str, dir: &Path, port: u16) -> Child {
     Command::new(std::env::current_exe().unwrap())
         .env("AEROPLANT_BENCH_PEER", kind.tag())
         .env("AEROPLANT_BENCH_PREFIX", prefix)
         .env("AEROPLANT_BENCH_DIR", dir)
         .env("AEROPLANT_BENCH_PORT", port.to_string())
+        .env("AEROPLANT_BENCH_INSTANCE", bench_instance())
         .spawn()
         .unwrap()
 }
@@ -278,6 +379,49 @@ fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &Path, port: u16) -> (His
             }
             s.send_to(&to_bytes(&ping(STOP)), peer_addr).unwrap();
         }
+        Kind::ZenohPeer => {
+            let session = zenoh_session(true, port + 2);
+            let sub = session.declare_subscriber("bench/pong").wait().unwrap();
+            let publisher = session
+                .declare_publisher("bench/ping")
+                .express(true)
+                .wait()
+                .unwrap();
+            let t0 = Instant::now();
+            'hs: loop {
+                publisher.put(to_bytes(&ping(0)).as_slice()).wait().unwrap();
+                if let Ok(Some(_)) = sub.recv_timeout(Duration::from_millis(50)) {
+                    break 'hs;
+                }
+                assert!(
+                    t0.elapsed() < Duration::from_secs(20),
+                    "peer never answered"
+                );
+            }
+            while let Ok(Some(_)) = sub.try_recv() {}
+            for k in 1..=rounds + warm {
+                let t = monotonic_now_ns();
+                publisher.put(to_bytes(&ping(k)).as_slice()).wait().unwrap();
+                let ok = loop {
+                    match sub.recv_timeout(Duration::from_secs(1)) {
+                        Ok(Some(s)) if seq_of(&s.payload().to_bytes()) == k => break true,
+                        Ok(Some(_)) => continue,
+                        _ => break false,
+                    }
+                };
+                if !ok {
+                    lost += 1;
+                } else if k > warm {
+                    record_ns(&mut h, monotonic_now_ns() - t);
+                }
+            }
+            publisher
+                .put(to_bytes(&ping(STOP)).as_slice())
+                .wait()
+                .unwrap();
+            let _ = session.close().wait();
+        }
+        Kind::Bridge | Kind::Remote => unreachable!("measured by measure_bridge"),
         Kind::Unix => {
             let me = dir.join("main.sock");
             let _ = std::fs::remove_file(&me);
@@ -328,6 +472,77 @@ fn measure(kind: Kind, rounds: u64, prefix: &str, dir: &Path, port: u16) -> (His
     (h, lost)
 }
 
+fn bench_instance() -> String {
+    format!("bench{}", std::process::id())
+}
+
+/// The remote controller's round trip through the bridge: state published on iceoryx2 (this
+/// process, as the server) → bridge → Zenoh → remote controller → Zenoh → bridge → input on
+/// iceoryx2 back here.
+fn measure_bridge(rounds: u64, prefix: &str, dir: &Path, port: u16) -> (Histogram<u64>, u64) {
+    let mut h = fixed_histogram(10_000_000_000).unwrap();
+    let warm = 1000;
+    let mut lost = 0;
+    let opts = IpcOptions {
+        instance: bench_instance(),
+        prefix: Some(prefix.to_string()),
+    };
+    let mut server = ServerPorts::open(&opts).unwrap();
+    let mut bridge = spawn_peer(Kind::Bridge, prefix, dir, port);
+    let mut remote = spawn_peer(Kind::Remote, prefix, dir, port);
+    let mut state = StateMsg::default();
+    let answered = |server: &ServerPorts, step: u64, wait: Duration| {
+        let t0 = Instant::now();
+        loop {
+            let mut got = false;
+            server
+                .receive_inputs(&mut |i| got |= i.step_answered == step)
+                .unwrap();
+            if got {
+                return true;
+            }
+            if t0.elapsed() >= wait {
+                return false;
+            }
+            let _ = server.wait_input_event(Duration::from_millis(100));
+        }
+    };
+    let t0 = Instant::now();
+    loop {
+        server.refresh_connections();
+        server.send_state(&state).unwrap();
+        if answered(&server, 0, Duration::from_millis(200)) {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "bridge or remote controller never answered"
+        );
+    }
+    for k in 1..=rounds + warm {
+        state.header.step = k;
+        let t = monotonic_now_ns();
+        state.header.publish_time_ns = t;
+        server.send_state(&state).unwrap();
+        if !answered(&server, k, Duration::from_secs(1)) {
+            lost += 1;
+        } else if k > warm {
+            record_ns(&mut h, monotonic_now_ns() - t);
+        }
+    }
+    state.header.step = STOP;
+    server.send_state(&state).unwrap();
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(5) && remote.try_wait().unwrap().is_none() {
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    for c in [&mut remote, &mut bridge] {
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+    (h, lost)
+}
+
 /// The FILE of `--plot FILE` (cargo passes `--bench` too, which is ignored).
 fn plot_path() -> Option<PathBuf> {
     let args: Vec<String> = std::env::args().collect();
@@ -343,10 +558,18 @@ fn plot_path() -> Option<PathBuf> {
 
 fn main() {
     if let Ok(tag) = std::env::var("AEROPLANT_BENCH_PEER") {
-        let kind = [Kind::IoxBusy, Kind::IoxEvent, Kind::Udp, Kind::Unix]
-            .into_iter()
-            .find(|k| k.tag() == tag)
-            .unwrap();
+        let kind = [
+            Kind::IoxBusy,
+            Kind::IoxEvent,
+            Kind::Udp,
+            Kind::Unix,
+            Kind::ZenohPeer,
+            Kind::Bridge,
+            Kind::Remote,
+        ]
+        .into_iter()
+        .find(|k| k.tag() == tag)
+        .unwrap();
         let prefix = std::env::var("AEROPLANT_BENCH_PREFIX").unwrap();
         let dir = PathBuf::from(std::env::var("AEROPLANT_BENCH_DIR").unwrap());
         let port: u16 = std::env::var("AEROPLANT_BENCH_PORT")
@@ -376,17 +599,33 @@ fn main() {
     let mut curves = Vec::new();
     let environment = aeroplant::timing::Environment::capture(Vec::new()).summary();
     println!("ipc_latency: {rounds} round trips per transport after 1000 warm-up, {PAYLOAD}-byte payload, two processes, no pinning");
+    println!(
+        "(the bridge row: {}-byte state out, {}-byte input back, three processes)",
+        std::mem::size_of::<StateMsg>(),
+        std::mem::size_of::<InputMsg>()
+    );
     println!("{environment}");
     println!(
         "{:<20} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>6}   (round trip, µs)",
         "transport", "p50", "p90", "p99", "p99.9", "max", "count", "lost"
     );
-    for (i, kind) in [Kind::IoxBusy, Kind::IoxEvent, Kind::Udp, Kind::Unix]
-        .into_iter()
-        .enumerate()
+    for (i, kind) in [
+        Kind::IoxBusy,
+        Kind::IoxEvent,
+        Kind::Udp,
+        Kind::Unix,
+        Kind::ZenohPeer,
+        Kind::Bridge,
+    ]
+    .into_iter()
+    .enumerate()
     {
         let prefix = format!("apb{pid}x{i}_");
-        let (h, lost) = measure(kind, rounds, &prefix, &dir, port);
+        let (h, lost) = if kind == Kind::Bridge {
+            measure_bridge(rounds, &prefix, &dir, port)
+        } else {
+            measure(kind, rounds, &prefix, &dir, port)
+        };
         let p = Percentiles::of(&h);
         curves.push(Curve::from_histogram_ns(
             &format!("{} (p50 {:.1} µs, p99 {:.1} µs)", kind.name(), p.p50, p.p99),

@@ -13,8 +13,11 @@
 //! air carries it to the wing (x = 0 of G) at the phase's time: front_x = −V t with V the
 //! free-stream speed from the state. The report compares the two peaks of |Δz|.
 //!
-//! Blocks on a WaitSet attached to the state event (no spinning).
+//! Blocks on a WaitSet attached to the state event (no spinning). With `--zenoh-connect
+//! ENDPOINT` it runs on another machine instead: it reaches the server through an
+//! `aeroplant bridge` listening on ENDPOINT and blocks on the Zenoh state subscriber.
 
+use aeroplant::bridge::{RemoteOptions, RemotePorts};
 use aeroplant::ipc::messages::{channels, flags};
 use aeroplant::ipc::{ControllerPorts, InputMsg, IpcOptions, Liveness, StateMsg};
 use clap::Parser;
@@ -33,6 +36,13 @@ struct Args {
     instance: String,
     #[arg(long)]
     ipc_prefix: Option<String>,
+    /// Run remotely: reach the server through the `aeroplant bridge` at this Zenoh endpoint
+    /// (e.g. tcp/192.168.1.10:7447) instead of this machine's iceoryx2 services.
+    #[arg(long, value_name = "ENDPOINT")]
+    zenoh_connect: Option<String>,
+    /// Zenoh configuration file (TLS, credentials) for --zenoh-connect.
+    #[arg(long, value_name = "FILE", requires = "zenoh_connect")]
+    zenoh_config: Option<std::path::PathBuf>,
     #[arg(long, default_value_t = 1)]
     controller_id: u32,
     /// Control surfaces to drive (indices, comma-separated).
@@ -169,17 +179,6 @@ fn main() -> anyhow::Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     let s2 = stop.clone();
     ctrlc::set_handler(move || s2.store(true, Ordering::SeqCst)).ok();
-    let ports = ControllerPorts::connect(
-        &IpcOptions {
-            instance: a.instance.clone(),
-            prefix: a.ipc_prefix.clone(),
-        },
-        a.controller_id,
-    )?;
-    let waitset = WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()?;
-    let _guard = waitset.attach_notification(&ports.state_listener)?;
     let mut d = Damper {
         a: a.clone(),
         open: Phase::default(),
@@ -187,56 +186,44 @@ fn main() -> anyhow::Result<()> {
         last: None,
         max_command_rad: 0.0,
     };
-    let t0 = Instant::now();
-    let (mut answered, mut rejected_seen, mut last_step, mut free_stream) =
-        (0u64, 0u64, None::<u64>, 0.0);
-    let mut finished = false;
-    let mut server_stopped = false;
-    let mut server_gone = None::<f64>;
-    while !stop.load(Ordering::SeqCst) && t0.elapsed().as_secs_f64() < a.timeout_s {
-        waitset.wait_and_process_once_with_timeout(
-            |_| {
-                let _ = ports.consume_events();
-                CallbackProgression::Continue
-            },
-            Duration::from_millis(100),
-        )?;
-        let Some(s) = ports.latest_state()? else {
-            // No new state: a server that died shows in its heartbeat (within a second).
-            if let Liveness::Gone { silent_s } = ports.server_liveness()? {
-                server_gone = Some(silent_s);
-                break;
-            }
-            continue;
-        };
-        if s.header.flags & flags::SHUTTING_DOWN != 0 {
-            server_stopped = true;
-            finished = s.header.sim_time_s >= d.end() - 0.5 * s.header.dt_s;
-            break;
+    let run = match &a.zenoh_connect {
+        Some(endpoint) => {
+            let mut o = RemoteOptions::new(&a.instance, endpoint);
+            o.zenoh_config = a.zenoh_config.clone();
+            let ports = RemotePorts::connect(&o, a.controller_id)?;
+            serve(&Remote(&ports), &mut d, &a, &stop)?
         }
-        if last_step == Some(s.header.step) {
-            continue;
+        None => {
+            let ports = ControllerPorts::connect(
+                &IpcOptions {
+                    instance: a.instance.clone(),
+                    prefix: a.ipc_prefix.clone(),
+                },
+                a.controller_id,
+            )?;
+            let waitset = WaitSetBuilder::new()
+                .signal_handling_mode(SignalHandlingMode::Disabled)
+                .create::<ipc::Service>()?;
+            let _guard = waitset.attach_notification(&ports.state_listener)?;
+            serve(
+                &Local {
+                    ports: &ports,
+                    waitset: &waitset,
+                },
+                &mut d,
+                &a,
+                &stop,
+            )?
         }
-        last_step = Some(s.header.step);
-        rejected_seen = s.header.inputs_rejected_total;
-        free_stream = s.free_stream_m_s;
-        anyhow::ensure!(
-            free_stream > 0.0,
-            "the state carries no free-stream speed: cannot place the gust"
-        );
-        anyhow::ensure!(
-            a.gust_length_m / free_stream < 0.5 * a.window_s,
-            "the gust takes {:.2} s to pass, more than half of --window-s {}",
-            a.gust_length_m / free_stream,
-            a.window_s
-        );
-        if s.header.sim_time_s >= d.end() {
-            finished = true;
-            break;
-        }
-        ports.send(d.answer(&s))?;
-        answered += 1;
-    }
+    };
+    let Run {
+        answered,
+        rejected_seen,
+        free_stream,
+        finished,
+        server_stopped,
+        server_gone,
+    } = run;
     let reduction = if d.open.peak_m > 0.0 {
         100.0 * (1.0 - d.closed.peak_m / d.open.peak_m)
     } else {
@@ -273,4 +260,120 @@ fn main() -> anyhow::Result<()> {
         "the run ended before both phases were done (server stopped: {server_stopped})"
     );
     Ok(())
+}
+
+/// Where the states come from and the inputs go: this machine's iceoryx2 services, or a bridge
+/// over Zenoh.
+trait Ports {
+    /// The newest new state within `timeout`, if any.
+    fn next_state(&self, timeout: Duration) -> anyhow::Result<Option<StateMsg>>;
+    /// The server's liveness from its heartbeat.
+    fn liveness(&self) -> anyhow::Result<Liveness>;
+    fn send(&self, i: InputMsg) -> anyhow::Result<()>;
+}
+
+/// The local services, blocking on a WaitSet attached to the state event.
+struct Local<'a> {
+    ports: &'a ControllerPorts,
+    waitset: &'a WaitSet<ipc::Service>,
+}
+
+impl Ports for Local<'_> {
+    fn next_state(&self, timeout: Duration) -> anyhow::Result<Option<StateMsg>> {
+        self.waitset.wait_and_process_once_with_timeout(
+            |_| {
+                let _ = self.ports.consume_events();
+                CallbackProgression::Continue
+            },
+            timeout,
+        )?;
+        Ok(self.ports.latest_state()?)
+    }
+    fn liveness(&self) -> anyhow::Result<Liveness> {
+        Ok(self.ports.server_liveness()?)
+    }
+    fn send(&self, i: InputMsg) -> anyhow::Result<()> {
+        Ok(self.ports.send(i)?)
+    }
+}
+
+/// A bridge's keys over Zenoh, blocking on the state subscriber.
+struct Remote<'a>(&'a RemotePorts);
+
+impl Ports for Remote<'_> {
+    fn next_state(&self, timeout: Duration) -> anyhow::Result<Option<StateMsg>> {
+        Ok(self.0.wait_state(timeout)?)
+    }
+    fn liveness(&self) -> anyhow::Result<Liveness> {
+        Ok(self.0.server_liveness()?)
+    }
+    fn send(&self, i: InputMsg) -> anyhow::Result<()> {
+        Ok(self.0.send(i)?)
+    }
+}
+
+/// How a run ended.
+struct Run {
+    answered: u64,
+    rejected_seen: u64,
+    free_stream: f64,
+    finished: bool,
+    server_stopped: bool,
+    server_gone: Option<f64>,
+}
+
+/// Answers states until the run's end, the server's, a stop request or `--timeout-s`.
+fn serve(ports: &dyn Ports, d: &mut Damper, a: &Args, stop: &AtomicBool) -> anyhow::Result<Run> {
+    let timeout_s = a.timeout_s;
+    let t0 = Instant::now();
+    let (mut answered, mut rejected_seen, mut last_step, mut free_stream) =
+        (0u64, 0u64, None::<u64>, 0.0);
+    let mut finished = false;
+    let mut server_stopped = false;
+    let mut server_gone = None::<f64>;
+    while !stop.load(Ordering::SeqCst) && t0.elapsed().as_secs_f64() < timeout_s {
+        let Some(s) = ports.next_state(Duration::from_millis(100))? else {
+            // No new state: a server that died shows in its heartbeat (within a second).
+            if let Liveness::Gone { silent_s } = ports.liveness()? {
+                server_gone = Some(silent_s);
+                break;
+            }
+            continue;
+        };
+        if s.header.flags & flags::SHUTTING_DOWN != 0 {
+            server_stopped = true;
+            finished = s.header.sim_time_s >= d.end() - 0.5 * s.header.dt_s;
+            break;
+        }
+        if last_step == Some(s.header.step) {
+            continue;
+        }
+        last_step = Some(s.header.step);
+        rejected_seen = s.header.inputs_rejected_total;
+        free_stream = s.free_stream_m_s;
+        anyhow::ensure!(
+            free_stream > 0.0,
+            "the state carries no free-stream speed: cannot place the gust"
+        );
+        anyhow::ensure!(
+            d.a.gust_length_m / free_stream < 0.5 * d.a.window_s,
+            "the gust takes {:.2} s to pass, more than half of --window-s {}",
+            d.a.gust_length_m / free_stream,
+            d.a.window_s
+        );
+        if s.header.sim_time_s >= d.end() {
+            finished = true;
+            break;
+        }
+        ports.send(d.answer(&s))?;
+        answered += 1;
+    }
+    Ok(Run {
+        answered,
+        rejected_seen,
+        free_stream,
+        finished,
+        server_stopped,
+        server_gone,
+    })
 }
