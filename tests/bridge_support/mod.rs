@@ -96,8 +96,8 @@ fn bridge() -> i32 {
 
 /// A controller over this machine's iceoryx2 services or over Zenoh through a bridge.
 enum Ports {
-    Local(ControllerPorts),
-    Remote(RemotePorts),
+    Local(Box<ControllerPorts>),
+    Remote(Box<RemotePorts>),
 }
 
 impl Ports {
@@ -126,11 +126,11 @@ fn connect(id: u32) -> Result<Ports, String> {
         Some(ep) => {
             let o = RemoteOptions::new(&env("AEROPLANT_TEST_INSTANCE").unwrap(), &ep);
             RemotePorts::connect(&o, id)
-                .map(Ports::Remote)
+                .map(|p| Ports::Remote(Box::new(p)))
                 .map_err(|e| e.to_string())
         }
         None => ControllerPorts::connect(&opts(), id)
-            .map(Ports::Local)
+            .map(|p| Ports::Local(Box::new(p)))
             .map_err(|e| e.to_string()),
     }
 }
