@@ -908,6 +908,54 @@ impl CoupledPlant {
 }
 
 impl CoupledPlant {
+    /// The UVLM's stages at the new time level: the lattices placed on the beam, the control
+    /// deflections of `inputs` set, then geometry, wake and solve one by one, so that the wake
+    /// stage is timed on its own. Returns the wake stage's time, ns.
+    fn aero_stages(
+        &mut self,
+        flow: &FlowState,
+        inputs: &PlantInputs,
+        par: &mut crate::parallel::Par<'_>,
+        clock: &dyn crate::timing::Clock,
+    ) -> Result<u64, StepError> {
+        self.place_lattices()?;
+        let nc = self.uvlm.control_count().min(MAX_CONTROLS);
+        self.controls_rad[..nc].copy_from_slice(&inputs.control_deflection_rad[..nc]);
+        self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
+        let refactored = self
+            .uvlm
+            .begin_step(flow, self.dt_s, par.reborrow())
+            .map_err(aero_error)?;
+        let wake_start = clock.now_ns();
+        self.uvlm
+            .advance_wake(flow, self.dt_s, par.reborrow())
+            .map_err(aero_error)?;
+        let wake_ns = clock.now_ns().saturating_sub(wake_start);
+        self.uvlm
+            .finish_step(flow, self.dt_s, refactored, par.reborrow())
+            .map_err(aero_error)?;
+        Ok(wake_ns)
+    }
+
+    /// Ends step `next`: the converged aerodynamic loads become the next step's, the outputs
+    /// are filled, and the stage times (`[structure, wake, aero including wake]`, ns) recorded.
+    fn end_step(
+        &mut self,
+        next: u64,
+        kin: &BodyKinematics,
+        out: &mut PlantOutputs,
+        [structure_ns, wake_ns, aero_ns]: [u64; 3],
+    ) {
+        if let Some(st) = self.structure.as_mut() {
+            copy_loads(&mut st.loads, &st.loads_new);
+        }
+        self.step_index = next;
+        self.fill_outputs(kin, out);
+        out.stage_times.structure_ns = structure_ns;
+        out.stage_times.wake_ns = wake_ns;
+        out.stage_times.aero_solve_ns = aero_ns.saturating_sub(wake_ns);
+    }
+
     /// One step of free flight: the step of the module docs with the body's degrees of freedom
     /// marched with the structure in stage 2 (under the last aerodynamic loads and the thrust),
     /// and the body kinematics of the aerodynamic stages taken from the new body state.
@@ -941,23 +989,8 @@ impl CoupledPlant {
         };
         let t1 = clock.now_ns();
 
-        self.place_lattices()?;
-        let nc = self.uvlm.control_count().min(MAX_CONTROLS);
-        self.controls_rad[..nc].copy_from_slice(&inputs.control_deflection_rad[..nc]);
-        self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
         let mut flow = free_flow_state(&kin, t_s, inputs.gust);
-        let refactored = self
-            .uvlm
-            .begin_step(&flow, self.dt_s, par.reborrow())
-            .map_err(aero_error)?;
-        let wake_start = clock.now_ns();
-        self.uvlm
-            .advance_wake(&flow, self.dt_s, par.reborrow())
-            .map_err(aero_error)?;
-        let wake_ns = clock.now_ns().saturating_sub(wake_start);
-        self.uvlm
-            .finish_step(&flow, self.dt_s, refactored, par.reborrow())
-            .map_err(aero_error)?;
+        let wake_ns = self.aero_stages(&flow, inputs, &mut par, clock)?;
         let t2 = clock.now_ns();
 
         // Strong coupling as in the prescribed step, the body re-solved with the beam.
@@ -996,14 +1029,7 @@ impl CoupledPlant {
                 break;
             }
         }
-        if let Some(st) = self.structure.as_mut() {
-            copy_loads(&mut st.loads, &st.loads_new);
-        }
-        self.step_index = next;
-        self.fill_outputs(&kin, out);
-        out.stage_times.structure_ns = structure_ns;
-        out.stage_times.wake_ns = wake_ns;
-        out.stage_times.aero_solve_ns = aero_ns.saturating_sub(wake_ns);
+        self.end_step(next, &kin, out, [structure_ns, wake_ns, aero_ns]);
         Ok(())
     }
 }
@@ -1300,24 +1326,8 @@ impl Plant for CoupledPlant {
         let t1 = clock.now_ns();
 
         // Geometry and aerodynamics at the new time.
-        self.place_lattices()?;
-        let nc = self.uvlm.control_count().min(MAX_CONTROLS);
-        self.controls_rad[..nc].copy_from_slice(&inputs.control_deflection_rad[..nc]);
-        self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
         let flow = flow_state(&kin, t_s, inputs.gust);
-        // The UVLM's stages one by one, so that the wake stage is timed on its own.
-        let refactored = self
-            .uvlm
-            .begin_step(&flow, self.dt_s, par.reborrow())
-            .map_err(aero_error)?;
-        let wake_start = clock.now_ns();
-        self.uvlm
-            .advance_wake(&flow, self.dt_s, par.reborrow())
-            .map_err(aero_error)?;
-        let wake_ns = clock.now_ns().saturating_sub(wake_start);
-        self.uvlm
-            .finish_step(&flow, self.dt_s, refactored, par.reborrow())
-            .map_err(aero_error)?;
+        let wake_ns = self.aero_stages(&flow, inputs, &mut par, clock)?;
         let t2 = clock.now_ns();
 
         // Loads back to the beam. Strong coupling: re-solve the structure from the start of
@@ -1354,14 +1364,7 @@ impl Plant for CoupledPlant {
                 break;
             }
         }
-        if let Some(st) = self.structure.as_mut() {
-            copy_loads(&mut st.loads, &st.loads_new);
-        }
-        self.step_index = next;
-        self.fill_outputs(&kin, out);
-        out.stage_times.structure_ns = structure_ns;
-        out.stage_times.wake_ns = wake_ns;
-        out.stage_times.aero_solve_ns = aero_ns.saturating_sub(wake_ns);
+        self.end_step(next, &kin, out, [structure_ns, wake_ns, aero_ns]);
         Ok(())
     }
 }
