@@ -188,8 +188,12 @@ fn remote_client_with_other_layout_is_refused_and_counted() {
         b.stderr.contains("refused input 1 ")
             && b.stderr
                 .contains("type=aeroplant::Input::v1;layout=1;size=120")
-            && b.stderr
-                .contains("type=aeroplant::Input::v2;layout=2;size=168"),
+            && b.stderr.contains(&format!(
+                "type={};layout={};size={}",
+                aeroplant::ipc::messages::INPUT_TYPE_NAME,
+                aeroplant::ipc::LAYOUT_VERSION,
+                std::mem::size_of::<aeroplant::ipc::InputMsg>()
+            )),
         "{}",
         b.stderr
     );

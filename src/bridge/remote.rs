@@ -8,8 +8,7 @@
 
 use super::{message_bytes, message_from_bytes, open_session, zenoh_config, zerr, BridgeError};
 use super::{BridgeStatus, Tag, ZenohKeys};
-use crate::ipc::messages::{HEARTBEAT_INTERVAL_NS, HEARTBEAT_MISSES};
-use crate::ipc::{InputMsg, Liveness, StateMsg, TelemetryMsg, LAYOUT_VERSION};
+use crate::ipc::{HeartbeatWatch, InputMsg, Liveness, StateMsg, TelemetryMsg, LAYOUT_VERSION};
 use crate::timing::clock::monotonic_now_ns;
 use std::cell::Cell;
 use std::path::PathBuf;
@@ -56,16 +55,7 @@ pub struct RemotePorts {
     input_tag: String,
     state_tag: Tag,
     telemetry_tag: Tag,
-    watch: Cell<Watch>,
-}
-
-/// The last heartbeat seen and when (this machine's CLOCK_MONOTONIC).
-#[derive(Debug, Clone, Copy, Default)]
-struct Watch {
-    seen: bool,
-    heartbeat: u64,
-    interval_ns: u64,
-    changed_ns: u64,
+    watch: Cell<HeartbeatWatch>,
 }
 
 impl RemotePorts {
@@ -112,7 +102,7 @@ impl RemotePorts {
             input_tag: Tag::input().text(),
             state_tag: Tag::state(),
             telemetry_tag: Tag::telemetry(),
-            watch: Cell::new(Watch::default()),
+            watch: Cell::new(HeartbeatWatch::default()),
         })
     }
 
@@ -165,15 +155,8 @@ impl RemotePorts {
         }
         if let Some(t) = &last {
             let mut w = self.watch.get();
-            if !w.seen || t.heartbeat != w.heartbeat {
-                w = Watch {
-                    seen: true,
-                    heartbeat: t.heartbeat,
-                    interval_ns: t.heartbeat_interval_ns,
-                    changed_ns: monotonic_now_ns(),
-                };
-                self.watch.set(w);
-            }
+            w.observe(t, monotonic_now_ns());
+            self.watch.set(w);
         }
         Ok(last)
     }
@@ -182,23 +165,7 @@ impl RemotePorts {
     /// with the same rule as [`crate::ipc::ControllerPorts::server_liveness`].
     pub fn server_liveness(&self) -> Result<Liveness, BridgeError> {
         self.latest_telemetry()?;
-        let w = self.watch.get();
-        if !w.seen {
-            return Ok(Liveness::NotSeen);
-        }
-        let interval = if w.interval_ns > 0 {
-            w.interval_ns
-        } else {
-            HEARTBEAT_INTERVAL_NS
-        };
-        let silent = monotonic_now_ns().saturating_sub(w.changed_ns);
-        if silent > HEARTBEAT_MISSES * interval {
-            Ok(Liveness::Gone {
-                silent_s: silent as f64 * 1e-9,
-            })
-        } else {
-            Ok(Liveness::Alive)
-        }
+        Ok(self.watch.get().liveness(monotonic_now_ns()))
     }
 
     /// The bridge's newest status, if one arrived (it is published once a second).

@@ -2,7 +2,7 @@
 //! that a receiver refuses another layout before it reads a byte of it.
 //!
 //! The attachment is UTF-8 text, `type=<type name>;layout=<layout version>;size=<bytes>`, for
-//! instance `type=aeroplant::Input::v2;layout=2;size=168`: the message's iceoryx2 type name, the
+//! instance `type=aeroplant::Input::v3;layout=3;size=168`: the message's iceoryx2 type name, the
 //! [`LAYOUT_VERSION`] it was built with and its size, the three things iceoryx2 compares when a
 //! local process opens a service. Fields are separated by `;`, keys from values by the first `=`;
 //! unknown keys are ignored, so that a later version may add some.
@@ -135,7 +135,14 @@ mod tests {
     #[test]
     fn our_tag_round_trips_and_passes() {
         let t = Tag::input();
-        assert_eq!(t.text(), "type=aeroplant::Input::v2;layout=2;size=168");
+        assert_eq!(
+            t.text(),
+            format!(
+                "type={};layout={};size=168",
+                crate::ipc::messages::INPUT_TYPE_NAME,
+                crate::ipc::LAYOUT_VERSION
+            )
+        );
         assert_eq!(Tag::parse(t.text().as_bytes()).unwrap(), t);
         assert_eq!(t.check(Some(t.text().as_bytes()), 168), Ok(()));
     }
@@ -150,11 +157,11 @@ mod tests {
         ));
         assert_eq!(t.check(None, 168), Err(Refusal::NoAttachment));
         assert!(matches!(
-            t.check(Some(b"type=aeroplant::Input::v2;layout=x;size=168"), 168),
+            t.check(Some(b"type=aeroplant::Input::v3;layout=x;size=168"), 168),
             Err(Refusal::Malformed { .. })
         ));
         assert!(matches!(
-            t.check(Some(b"layout=2;size=168"), 168),
+            t.check(Some(b"layout=3;size=168"), 168),
             Err(Refusal::Malformed { .. })
         ));
         assert_eq!(

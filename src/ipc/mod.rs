@@ -10,7 +10,9 @@ pub mod messages;
 pub mod services;
 
 pub use messages::{InputMsg, StateMsg, TelemetryMsg, LAYOUT_VERSION};
-pub use services::{ControllerPorts, IpcOptions, Liveness, PortFailure, ServerPorts, ServiceNames};
+pub use services::{
+    ControllerPorts, HeartbeatWatch, IpcOptions, Liveness, PortFailure, ServerPorts, ServiceNames,
+};
 
 /// Errors of the IPC area.
 #[derive(Debug, thiserror::Error)]

@@ -590,13 +590,50 @@ pub enum Liveness {
     Gone { silent_s: f64 },
 }
 
-/// The last heartbeat a controller saw and when (its own CLOCK_MONOTONIC).
+/// The last heartbeat a controller saw and when (its own CLOCK_MONOTONIC): the liveness rule
+/// every controller's ports apply, local ([`ControllerPorts`]) or remote
+/// ([`crate::bridge::RemotePorts`]).
 #[derive(Debug, Clone, Copy, Default)]
-struct HeartbeatWatch {
+pub struct HeartbeatWatch {
     seen: bool,
     heartbeat: u64,
     interval_ns: u64,
     changed_ns: u64,
+}
+
+impl HeartbeatWatch {
+    /// Takes in a telemetry message read at `now_ns`: a new heartbeat restarts the watch.
+    pub fn observe(&mut self, t: &TelemetryMsg, now_ns: u64) {
+        if !self.seen || t.heartbeat != self.heartbeat {
+            *self = HeartbeatWatch {
+                seen: true,
+                heartbeat: t.heartbeat,
+                interval_ns: t.heartbeat_interval_ns,
+                changed_ns: now_ns,
+            };
+        }
+    }
+
+    /// The server is gone once its heartbeat has stood still for [`HEARTBEAT_MISSES`] ×
+    /// `heartbeat_interval_ns` (the default interval when the server sent none).
+    pub fn liveness(&self, now_ns: u64) -> Liveness {
+        if !self.seen {
+            return Liveness::NotSeen;
+        }
+        let interval = if self.interval_ns > 0 {
+            self.interval_ns
+        } else {
+            HEARTBEAT_INTERVAL_NS
+        };
+        let silent = now_ns.saturating_sub(self.changed_ns);
+        if silent > HEARTBEAT_MISSES * interval {
+            Liveness::Gone {
+                silent_s: silent as f64 * 1e-9,
+            }
+        } else {
+            Liveness::Alive
+        }
+    }
 }
 
 impl ControllerPorts {
@@ -652,15 +689,8 @@ impl ControllerPorts {
         }
         if let Some(t) = &last {
             let mut w = self.watch.get();
-            if !w.seen || t.heartbeat != w.heartbeat {
-                w = HeartbeatWatch {
-                    seen: true,
-                    heartbeat: t.heartbeat,
-                    interval_ns: t.heartbeat_interval_ns,
-                    changed_ns: crate::timing::clock::monotonic_now_ns(),
-                };
-                self.watch.set(w);
-            }
+            w.observe(t, crate::timing::clock::monotonic_now_ns());
+            self.watch.set(w);
         }
         Ok(last)
     }
@@ -671,23 +701,10 @@ impl ControllerPorts {
     /// 100 ms, say), so that a server that died is seen within a second.
     pub fn server_liveness(&self) -> Result<Liveness, IpcError> {
         self.latest_telemetry()?;
-        let w = self.watch.get();
-        if !w.seen {
-            return Ok(Liveness::NotSeen);
-        }
-        let interval = if w.interval_ns > 0 {
-            w.interval_ns
-        } else {
-            HEARTBEAT_INTERVAL_NS
-        };
-        let silent = crate::timing::clock::monotonic_now_ns().saturating_sub(w.changed_ns);
-        if silent > HEARTBEAT_MISSES * interval {
-            Ok(Liveness::Gone {
-                silent_s: silent as f64 * 1e-9,
-            })
-        } else {
-            Ok(Liveness::Alive)
-        }
+        Ok(self
+            .watch
+            .get()
+            .liveness(crate::timing::clock::monotonic_now_ns()))
     }
 
     /// The newest state that arrived, if any (older ones in the buffer are skipped).
