@@ -16,6 +16,7 @@ import time
 import iceoryx2 as iox2
 
 import aeroplant_messages as m
+from tip_rate_damper import TipRateDamper
 
 # The one definition of the service settings, mirrored from src/ipc/services.rs.
 STATE_SETTINGS = dict(history=1, buffer=1, borrowed=2, publishers=1, subscribers=16, nodes=40)
@@ -48,10 +49,6 @@ def open_event(node, name):
         .max_nodes(EVENT_MAX_NODES)
         .open_or_create()
     )
-
-
-def monotonic_ns():
-    return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
 
 
 def main(argv=None):
@@ -90,7 +87,8 @@ def main(argv=None):
     guard = waitset.attach_notification(listener)
     channels = [int(c) for c in a.channels.split(",") if c.strip()]
 
-    answered, last_step, last_z = 0, None, None
+    damper = TipRateDamper(a.controller_id, a.kd, a.max_deflection_rad, channels, a.gust_m_s)
+    answered = 0
     t0 = time.monotonic()
     try:
         while time.monotonic() - t0 < a.seconds:
@@ -107,25 +105,9 @@ def main(argv=None):
             h = newest.header
             if h.flags & m.FLAG_SHUTTING_DOWN:
                 break
-            if h.step == last_step:
+            msg = damper.answer(newest)
+            if msg is None:
                 continue
-            z = newest.tip_displacement_m[0][2]
-            rate = 0.0 if last_z is None or last_step is None or h.step <= last_step else (z - last_z) / ((h.step - last_step) * h.dt_s)
-            last_step, last_z = h.step, z
-            msg = m.Input()
-            msg.layout_version = m.LAYOUT_VERSION
-            msg.controller_id = a.controller_id
-            msg.step_answered = h.step
-            delta = max(-a.max_deflection_rad, min(a.max_deflection_rad, -a.kd * rate))
-            for c in channels:
-                if 0 <= c < min(m.MAX_CONTROLS, h.control_count):
-                    msg.channels |= 1 << c
-                    msg.control_deflection_rad[c] = delta
-            if a.gust_m_s is not None:
-                msg.channels |= m.CHANNEL_GUST
-                msg.gust_kind = 1
-                msg.gust_amplitude_m_s = a.gust_m_s
-            msg.send_time_ns = monotonic_ns()
             pub.send_copy(msg)
             notifier.notify()
             answered += 1

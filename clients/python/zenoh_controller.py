@@ -20,15 +20,12 @@ import time
 import zenoh
 
 import aeroplant_messages as m
+from tip_rate_damper import TipRateDamper
 
 
 def tag(cls):
     """The attachment of one message class: type name, layout version and size."""
     return f"type={cls.type_name()};layout={m.LAYOUT_VERSION};size={ctypes.sizeof(cls)}"
-
-
-def monotonic_ns():
-    return time.clock_gettime_ns(time.CLOCK_MONOTONIC)
 
 
 def main(argv=None):
@@ -73,7 +70,8 @@ def main(argv=None):
     state_tag, input_tag = tag(m.State).encode(), tag(m.Input).encode()
     channels = [int(c) for c in a.channels.split(",") if c.strip()]
 
-    answered, refused, last_step, last_z, tip_z = 0, 0, None, None, 0.0
+    damper = TipRateDamper(a.controller_id, a.kd, a.max_deflection_rad, channels, a.gust_m_s)
+    answered, refused, tip_z = 0, 0, 0.0
     try:
         while time.monotonic() - t0 < a.seconds:
             try:
@@ -95,27 +93,11 @@ def main(argv=None):
             h = s.header
             if h.flags & m.FLAG_SHUTTING_DOWN:
                 break
-            if h.step == last_step:
+            msg = damper.answer(s)
+            if msg is None:
                 continue
-            z = s.tip_displacement_m[0][2]
-            tip_z = z
-            rate = 0.0 if last_z is None or last_step is None or h.step <= last_step else (z - last_z) / ((h.step - last_step) * h.dt_s)
-            last_step, last_z = h.step, z
-            msg = m.Input()
-            msg.layout_version = m.LAYOUT_VERSION
-            msg.controller_id = a.controller_id
-            msg.step_answered = h.step
-            delta = max(-a.max_deflection_rad, min(a.max_deflection_rad, -a.kd * rate))
-            for c in channels:
-                if 0 <= c < min(m.MAX_CONTROLS, h.control_count):
-                    msg.channels |= 1 << c
-                    msg.control_deflection_rad[c] = delta
-            if a.gust_m_s is not None:
-                msg.channels |= m.CHANNEL_GUST
-                msg.gust_kind = 1
-                msg.gust_amplitude_m_s = a.gust_m_s
+            tip_z = s.tip_displacement_m[0][2]
             # The bridge stamps its own clock's time on arrival; this one is informative.
-            msg.send_time_ns = monotonic_ns()
             pub.put(bytes(msg), attachment=input_tag)
             answered += 1
             if a.exit_after and answered >= a.exit_after:
@@ -126,7 +108,7 @@ def main(argv=None):
         session.close()
     print(f"answered={answered}")
     print(f"refused_states={refused}")
-    print(f"last_step={last_step}")
+    print(f"last_step={damper.last_step}")
     print(f"last_tip_z_m={tip_z}")
     return 0
 
