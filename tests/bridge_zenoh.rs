@@ -7,7 +7,7 @@ mod bridge_support;
 mod ipc_support;
 
 use bridge_support::{endpoint, free_port};
-use ipc_support::procs::{kill9, value, wait, Scope};
+use ipc_support::procs::{assert_silent_then_served, kill9, value, wait, Scope};
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -18,12 +18,6 @@ use std::time::Duration;
 fn child_entry() {
     bridge_support::run();
     ipc_support::roles::run();
-}
-
-fn report(scope: &Scope, name: &str) -> serde_json::Value {
-    let text =
-        std::fs::read_to_string(scope.dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
-    serde_json::from_str(&text).unwrap()
 }
 
 /// Stops a bridge child through its stop file and returns its output.
@@ -56,7 +50,7 @@ fn lockstep_stream(test: &str, zenoh: Option<String>) -> String {
     }
     assert_eq!(s.code, Some(0), "{}", s.stderr);
     assert_eq!(c.code, Some(0), "{}{}", c.stdout, c.stderr);
-    assert_eq!(report(&sc, "server.json")["steps"], 200);
+    assert_eq!(sc.report("server.json")["steps"], 200);
     std::fs::read_to_string(sc.dir.join("stream.txt")).unwrap()
 }
 
@@ -115,22 +109,7 @@ fn killed_bridge_flags_remote_controller_silent_and_restart_is_served() {
     assert_eq!(c.code, Some(0), "{}{}", c.stdout, c.stderr);
     assert_eq!(s.code, Some(0), "{}", s.stderr);
     assert_eq!(b.code, Some(0), "{}", b.stderr);
-    assert_eq!(
-        value(&c.stdout, "saw_silent").as_deref(),
-        Some("1"),
-        "{}",
-        c.stdout
-    );
-    assert_eq!(
-        value(&c.stdout, "clean_after_answer").as_deref(),
-        Some("1"),
-        "{}",
-        c.stdout
-    );
-    let r = report(&sc, "server.json");
-    assert!(r["counters"]["silent_events"].as_u64().unwrap() >= 1, "{r}");
-    assert_eq!(r["controllers"][0]["id"], 5, "{r}");
-    assert!(r["controllers"][0]["accepted"].as_u64().unwrap() > 0, "{r}");
+    assert_silent_then_served(&c, &sc.report("server.json"), 5);
     let forwarded: u64 = value(&b.stdout, "forwarded_inputs")
         .unwrap()
         .parse()
@@ -266,7 +245,7 @@ fn python_zenoh_controller_is_served_through_the_bridge() {
     assert_eq!(p.code, Some(0), "{}{}", p.stdout, p.stderr);
     assert_eq!(s.code, Some(0), "{}", s.stderr);
     assert_eq!(b.code, Some(0), "{}", b.stderr);
-    let r = report(&sc, "server.json");
+    let r = sc.report("server.json");
     assert_eq!(r["steps"], 100);
     assert_eq!(r["controllers"][0]["id"], 201, "{r}");
     assert!(

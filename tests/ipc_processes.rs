@@ -5,7 +5,7 @@
 
 mod ipc_support;
 
-use ipc_support::procs::{kill9, value, wait, Scope};
+use ipc_support::procs::{assert_silent_then_served, kill9, value, wait, Scope};
 use std::time::Duration;
 
 /// Child-process entry point (see tests/ipc_support `roles`); does nothing in a normal run.
@@ -13,12 +13,6 @@ use std::time::Duration;
 #[ignore = "entry point of the child processes the other tests start"]
 fn child_entry() {
     ipc_support::roles::run();
-}
-
-fn report(scope: &Scope, name: &str) -> serde_json::Value {
-    let text =
-        std::fs::read_to_string(scope.dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
-    serde_json::from_str(&text).unwrap()
 }
 
 /// A controller sends a NaN deflection in its answer to state 20 (lockstep, 100 steps): the
@@ -38,7 +32,7 @@ fn nan_input_rejected_and_counted() {
     let c = wait(ctl, 60.0, "controller");
     assert_eq!(s.code, Some(0), "{}", s.stderr);
     assert_eq!(c.code, Some(0), "{}", c.stderr);
-    let r = report(&sc, "server.json");
+    let r = sc.report("server.json");
     assert_eq!(r["counters"]["inputs_rejected"], 1);
     assert_eq!(r["steps"], 100);
     assert_eq!(
@@ -81,22 +75,7 @@ fn killed_controller_flagged_and_restarted_one_served() {
     let s = wait(server, 60.0, "server");
     assert_eq!(c.code, Some(0), "{}", c.stderr);
     assert_eq!(s.code, Some(0), "{}", s.stderr);
-    assert_eq!(
-        value(&c.stdout, "saw_silent").as_deref(),
-        Some("1"),
-        "{}",
-        c.stdout
-    );
-    assert_eq!(
-        value(&c.stdout, "clean_after_answer").as_deref(),
-        Some("1"),
-        "{}",
-        c.stdout
-    );
-    let r = report(&sc, "server.json");
-    assert!(r["counters"]["silent_events"].as_u64().unwrap() >= 1, "{r}");
-    assert_eq!(r["controllers"][0]["id"], 5);
-    assert!(r["controllers"][0]["accepted"].as_u64().unwrap() > 0, "{r}");
+    assert_silent_then_served(&c, &sc.report("server.json"), 5);
 }
 
 /// A server killed with SIGKILL leaves stale iceoryx2 resources (its state publisher under
@@ -133,7 +112,7 @@ fn killed_server_followed_by_clean_start() {
     );
     let s = wait(second, 60.0, "second server");
     assert_eq!(s.code, Some(0), "{}", s.stderr);
-    assert_eq!(report(&sc, "second.json")["steps"], 100);
+    assert_eq!(sc.report("second.json")["steps"], 100);
 }
 
 fn lockstep_stream(sc: &Scope, file: &str) -> String {
@@ -235,7 +214,7 @@ fn realtime_run_report() {
     );
     println!(
         "{}",
-        serde_json::to_string_pretty(&report(&sc, "server.json")).unwrap()
+        serde_json::to_string_pretty(&sc.report("server.json")).unwrap()
     );
 }
 
@@ -267,7 +246,7 @@ fn environment_record_reports_grants() {
     );
     let s = wait(server, 60.0, "server");
     assert_eq!(s.code, Some(0), "{}", s.stderr);
-    let r = report(&sc, "server.json");
+    let r = sc.report("server.json");
     let e = &r["environment"];
     let refused = e["refused"].to_string();
     if e["mlockall_granted"] == true {
@@ -332,7 +311,7 @@ fn sigterm_shuts_down_cleanly() {
     assert_eq!(c.code, Some(0), "{}", c.stderr);
     let answered: u64 = value(&c.stdout, "answered").unwrap().parse().unwrap();
     assert!(answered > 0);
-    let r = report(&sc, "server.json");
+    let r = sc.report("server.json");
     assert_eq!(r["stop_reason"], "signal");
     assert!(r["steps"].as_u64().unwrap() < 12_000, "{}", r["steps"]);
 }
@@ -375,7 +354,7 @@ fn lockstep_wrong_layout_inputs_answer_and_are_counted() {
     let c = wait(ctl, 60.0, "controller");
     assert_eq!(s.code, Some(0), "{}", s.stderr);
     assert_eq!(c.code, Some(0), "{}", c.stderr);
-    let r = report(&sc, "server.json");
+    let r = sc.report("server.json");
     assert_eq!(r["steps"], 50);
     // Answers to states 0..=49 were drained before steps 1..=50.
     assert_eq!(r["counters"]["inputs_rejected"], 50, "{r}");
@@ -468,7 +447,7 @@ fn lockstep_restarted_controller_picks_up_the_run() {
     let c = wait(second, 60.0, "restarted controller");
     assert_eq!(s.code, Some(0), "{}", s.stderr);
     assert_eq!(c.code, Some(0), "{}", c.stderr);
-    let r = report(&sc, "server.json");
+    let r = sc.report("server.json");
     assert_eq!(r["steps"], 200);
     assert!(r["counters"]["rejoins"].as_u64().unwrap() >= 1, "{r}");
     let answered: u64 = value(&c.stdout, "answered").unwrap().parse().unwrap();

@@ -195,6 +195,13 @@ pub mod procs {
     }
 
     impl Scope {
+        /// A JSON report the test's processes wrote into its directory.
+        pub fn report(&self, name: &str) -> serde_json::Value {
+            let text = std::fs::read_to_string(self.dir.join(name))
+                .unwrap_or_else(|e| panic!("{name}: {e}"));
+            serde_json::from_str(&text).unwrap()
+        }
+
         pub fn new(test: &str) -> Self {
             let pid = std::process::id();
             let dir = std::env::temp_dir().join(format!("aeroplant-test-{test}-{pid}"));
@@ -282,6 +289,24 @@ pub mod procs {
         pub code: Option<i32>,
         pub stdout: String,
         pub stderr: String,
+    }
+
+    /// What a controller that went silent and came back must show, locally or through the
+    /// bridge: it saw its own silence flagged, then clean states after answering, and the
+    /// server's report counts a silent event and inputs accepted from controller `id`.
+    pub fn assert_silent_then_served(controller: &Done, report: &serde_json::Value, id: u32) {
+        for key in ["saw_silent", "clean_after_answer"] {
+            assert_eq!(
+                value(&controller.stdout, key).as_deref(),
+                Some("1"),
+                "{key}: {}",
+                controller.stdout
+            );
+        }
+        let r = report;
+        assert!(r["counters"]["silent_events"].as_u64().unwrap() >= 1, "{r}");
+        assert_eq!(r["controllers"][0]["id"], id, "{r}");
+        assert!(r["controllers"][0]["accepted"].as_u64().unwrap() > 0, "{r}");
     }
 
     /// Waits at most `secs` for the child; kills it and panics on timeout.
