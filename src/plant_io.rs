@@ -13,6 +13,8 @@ pub const MAX_SURFACES: usize = 4;
 pub const MAX_CONTROLS: usize = 8;
 /// Most beam nodes a plant can report.
 pub const MAX_BEAM_NODES: usize = 128;
+/// Most engines (`[[coupling.thrust]]`) a plant can take thrust inputs for.
+pub const MAX_ENGINES: usize = 4;
 
 /// Shape of a gust field.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -69,6 +71,10 @@ pub struct PlantInputs {
     pub gust: GustCommand,
     /// Prescribed motion from the inputs; when `None`, the config's prescribed motion (or none).
     pub motion: Option<MotionCommand>,
+    /// Thrust of each engine, N, in the order of [`PlantDescription::engines`]; when `None`,
+    /// every engine keeps the thrust the plant holds (configured or trimmed). Entries past the
+    /// plant's engine count are ignored.
+    pub thrust_n: Option<[f64; MAX_ENGINES]>,
 }
 
 /// Per-surface outputs.
@@ -122,7 +128,72 @@ pub struct PlantOutputs {
     pub node_rotation_rad: [[f64; 3]; MAX_BEAM_NODES],
     /// Wake rows currently kept, per surface.
     pub wake_rows: [u32; MAX_SURFACES],
+    /// The flight variables of a free body (`coupling.motion.kind = "free"`); `None` for a
+    /// clamped or prescribed one.
+    pub flight: Option<FlightState>,
+    /// Set when a free aircraft has left its flight envelope in this step (it keeps flying:
+    /// the server flags the state and applies its policy).
+    pub envelope: Option<EnvelopeFault>,
+    /// Engines reported in `thrust_n`.
+    pub engine_count: usize,
+    /// Thrust applied in the step, N, per engine.
+    pub thrust_n: [f64; MAX_ENGINES],
     pub stage_times: StageTimes,
+}
+
+/// How a free aircraft has left its flight envelope (the state's `envelope_fault` codes,
+/// [`crate::ipc::messages::envelope`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EnvelopeFault {
+    /// The angle of attack is outside `[coupling.free] alpha_min_deg … alpha_max_deg`.
+    Alpha,
+    /// The model stalled.
+    Stall,
+    /// The body's origin went below altitude 0.
+    Ground,
+}
+
+impl EnvelopeFault {
+    /// The state's `envelope_fault` code (1, 2, 3; 0 is inside the envelope).
+    pub fn code(self) -> u32 {
+        match self {
+            EnvelopeFault::Alpha => 1,
+            EnvelopeFault::Stall => 2,
+            EnvelopeFault::Ground => 3,
+        }
+    }
+}
+
+/// The flight variables of a free body at the end of a step: where it is, how it is oriented
+/// and how it moves through the air. Names and units are those of `simulate`'s CSV columns
+/// and the served state's flight block.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FlightState {
+    pub time_s: f64,
+    /// Position of the origin of a in G, m (x along the prescribed cases' free stream, so a
+    /// trimmed aircraft flies towards −x).
+    pub x_m: f64,
+    pub y_m: f64,
+    /// z of the origin of a in G, m.
+    pub altitude_m: f64,
+    /// Euler angles (roll, pitch, yaw; yaw–pitch–roll sequence of the body's forward,
+    /// starboard and down axes against earth axes along −x, +y, −z of G), deg: nose up
+    /// positive pitch, starboard wing down positive roll.
+    pub roll_deg: f64,
+    pub pitch_deg: f64,
+    pub yaw_deg: f64,
+    /// Speed of the origin of a relative to the (still) air, m/s.
+    pub airspeed_m_s: f64,
+    /// Angle of attack and sideslip of that velocity in body axes, deg.
+    pub alpha_deg: f64,
+    pub beta_deg: f64,
+    /// Body rates about the forward, starboard and downward body axes, rad/s.
+    pub p_rad_s: f64,
+    pub q_rad_s: f64,
+    pub r_rad_s: f64,
+    /// Specific force of the origin of a along the body's up axis (+z of a) over g: 1 in
+    /// level flight with the body axes level.
+    pub load_factor: f64,
 }
 
 impl Default for PlantOutputs {
@@ -137,6 +208,10 @@ impl Default for PlantOutputs {
             node_displacement_m: [[0.0; 3]; MAX_BEAM_NODES],
             node_rotation_rad: [[0.0; 3]; MAX_BEAM_NODES],
             wake_rows: [0; MAX_SURFACES],
+            flight: None,
+            envelope: None,
+            engine_count: 0,
+            thrust_n: [0.0; MAX_ENGINES],
             stage_times: StageTimes::default(),
         }
     }
@@ -148,6 +223,19 @@ pub struct ControlDescription {
     pub name: String,
     pub min_rad: f64,
     pub max_rad: f64,
+    /// The deflection the plant holds when no input commands this surface (its trim
+    /// deflection, 0 untrimmed), rad: the server starts each run's inputs from it.
+    pub held_rad: f64,
+}
+
+/// A named engine (`[[coupling.thrust]]`) and its limits.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EngineDescription {
+    pub name: String,
+    /// Largest accepted thrust, N (the smallest is 0).
+    pub max_thrust_n: f64,
+    /// The thrust the plant holds when no input commands this engine (configured or trimmed), N.
+    pub held_thrust_n: f64,
 }
 
 /// What a plant is: its step, its surfaces, its controls and input limits.
@@ -156,6 +244,8 @@ pub struct PlantDescription {
     pub dt_s: f64,
     pub surfaces: Vec<String>,
     pub controls: Vec<ControlDescription>,
+    /// The engines thrust inputs command; empty unless the body is free.
+    pub engines: Vec<EngineDescription>,
     pub node_count: usize,
     /// Largest accepted |gust amplitude|, m/s.
     pub max_gust_m_s: f64,

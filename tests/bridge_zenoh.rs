@@ -177,9 +177,10 @@ fn remote_client_with_other_layout_is_refused_and_counted() {
         b.stderr
     );
     assert!(
-        value(&b.stdout, "last_refusal")
-            .unwrap()
-            .contains("payload of 120 bytes, the message is 168 bytes"),
+        value(&b.stdout, "last_refusal").unwrap().contains(&format!(
+            "payload of 120 bytes, the message is {} bytes",
+            std::mem::size_of::<aeroplant::ipc::InputMsg>()
+        )),
         "{}",
         b.stdout
     );

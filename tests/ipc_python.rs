@@ -64,7 +64,7 @@ fn python_mirrors_match_describe() {
         "{text}{}",
         String::from_utf8_lossy(&r.stderr)
     );
-    assert!(text.contains("layout ok: 92 variables"), "{text}");
+    assert!(text.contains("layout ok: 109 variables"), "{text}");
 }
 
 /// A lockstep run of 100 steps waits for the Python controller's answer to every step: the

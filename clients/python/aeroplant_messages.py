@@ -1,4 +1,4 @@
-"""ctypes mirrors of aeroplant's iceoryx2 messages (layout version 2).
+"""ctypes mirrors of aeroplant's iceoryx2 messages (layout version 4).
 
 Each class's ``type_name()`` returns the Rust ``#[type_name]``, so that iceoryx2 matches the
 Python and Rust services; size, alignment and field offsets must equal the Rust ``#[repr(C)]``
@@ -7,10 +7,11 @@ layout, which ``check_layout.py`` verifies against ``aeroplant describe --json``
 
 import ctypes
 
-LAYOUT_VERSION = 3
+LAYOUT_VERSION = 4
 MAX_CONTROLS = 8
 MAX_SURFACES = 4
 MAX_BEAM_NODES = 128
+MAX_ENGINES = 4
 MAX_CONTROLLERS = 16
 
 # Rejection reasons, in the order of Telemetry.rejected_by_reason and controller_rejected;
@@ -29,8 +30,15 @@ FLAG_DIVERGED = 1 << 3
 FLAG_SHUTTING_DOWN = 1 << 4
 FLAG_CONTROLLER_SILENT = 1 << 5
 FLAG_INITIAL = 1 << 6
+FLAG_FREE_FLIGHT = 1 << 7
+FLAG_ENVELOPE = 1 << 8
 
-# Input channel bits (Input.channels): bit i < MAX_CONTROLS is control surface i.
+# State.header.envelope_fault codes (0 = inside the envelope).
+ENVELOPE_FAULTS = ["alpha", "stall", "ground"]
+
+# Input channel bits (Input.channels): bit i < MAX_CONTROLS is control surface i,
+# bit CHANNEL_THRUST_SHIFT + k is engine k.
+CHANNEL_THRUST_SHIFT = 16
 CHANNEL_GUST = 1 << 30
 CHANNEL_MOTION = 1 << 31
 
@@ -63,6 +71,8 @@ class StateHeader(ctypes.Structure):
         ("control_count", u32),
         ("node_count", u32),
         ("controllers_connected", u32),
+        ("engine_count", u32),
+        ("envelope_fault", u32),
         ("inputs_rejected_total", u64),
         ("overruns_total", u64),
     ]
@@ -76,6 +86,20 @@ class State(ctypes.Structure):
         ("alpha_rad", f64),
         ("pitch_rate_rad_s", f64),
         ("free_stream_m_s", f64),
+        ("x_m", f64),
+        ("y_m", f64),
+        ("altitude_m", f64),
+        ("roll_deg", f64),
+        ("pitch_deg", f64),
+        ("yaw_deg", f64),
+        ("airspeed_m_s", f64),
+        ("alpha_deg", f64),
+        ("beta_deg", f64),
+        ("p_rad_s", f64),
+        ("q_rad_s", f64),
+        ("r_rad_s", f64),
+        ("load_factor", f64),
+        ("thrust_n", f64 * MAX_ENGINES),
         ("applied_control_rad", f64 * MAX_CONTROLS),
         ("cl", f64 * MAX_SURFACES),
         ("cd", f64 * MAX_SURFACES),
@@ -89,7 +113,7 @@ class State(ctypes.Structure):
 
     @staticmethod
     def type_name():
-        return "aeroplant::State::v3"
+        return "aeroplant::State::v4"
 
 
 class Input(ctypes.Structure):
@@ -110,11 +134,12 @@ class Input(ctypes.Structure):
         ("pitch_rad", f64),
         ("pitch_rate_rad_s", f64),
         ("pitch_accel_rad_s2", f64),
+        ("thrust_n", f64 * MAX_ENGINES),
     ]
 
     @staticmethod
     def type_name():
-        return "aeroplant::Input::v3"
+        return "aeroplant::Input::v4"
 
 
 class Percentiles(ctypes.Structure):
@@ -163,7 +188,7 @@ class Telemetry(ctypes.Structure):
 
     @staticmethod
     def type_name():
-        return "aeroplant::Telemetry::v3"
+        return "aeroplant::Telemetry::v4"
 
 
 def flatten(struct, prefix="", base=0):

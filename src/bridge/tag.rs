@@ -2,7 +2,7 @@
 //! that a receiver refuses another layout before it reads a byte of it.
 //!
 //! The attachment is UTF-8 text, `type=<type name>;layout=<layout version>;size=<bytes>`, for
-//! instance `type=aeroplant::Input::v3;layout=3;size=168`: the message's iceoryx2 type name, the
+//! instance `type=aeroplant::Input::v4;layout=4;size=200`: the message's iceoryx2 type name, the
 //! [`LAYOUT_VERSION`] it was built with and its size, the three things iceoryx2 compares when a
 //! local process opens a service. Fields are separated by `;`, keys from values by the first `=`;
 //! unknown keys are ignored, so that a later version may add some.
@@ -157,11 +157,11 @@ mod tests {
         ));
         assert_eq!(t.check(None, 168), Err(Refusal::NoAttachment));
         assert!(matches!(
-            t.check(Some(b"type=aeroplant::Input::v3;layout=x;size=168"), 168),
+            t.check(Some(b"type=aeroplant::Input::v4;layout=x;size=200"), 200),
             Err(Refusal::Malformed { .. })
         ));
         assert!(matches!(
-            t.check(Some(b"layout=3;size=168"), 168),
+            t.check(Some(b"layout=3;size=200"), 200),
             Err(Refusal::Malformed { .. })
         ));
         assert_eq!(

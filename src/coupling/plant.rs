@@ -51,8 +51,9 @@ use crate::config::flight::Flight;
 use crate::config::structure::StructureConfig;
 use crate::config::Config;
 use crate::plant_io::{
-    BodyState, ControlDescription, Plant, PlantDescription, PlantInputs, PlantOutputs, Stage,
-    StepContext, StepError, MAX_BEAM_NODES, MAX_CONTROLS, MAX_SURFACES,
+    BodyState, ControlDescription, EngineDescription, Plant, PlantDescription, PlantInputs,
+    PlantOutputs, Stage, StepContext, StepError, MAX_BEAM_NODES, MAX_CONTROLS, MAX_ENGINES,
+    MAX_SURFACES,
 };
 use crate::structure::free_body::{euler_angles_rad, free_structure_config};
 use crate::structure::{
@@ -174,33 +175,7 @@ impl FreePart {
     }
 }
 
-/// Flight-mechanics variables of a free body (the `simulate` CSV and JSON names).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FlightState {
-    pub time_s: f64,
-    /// Position of the origin of a in G, m (x along the prescribed cases' free stream, so a
-    /// trimmed aircraft flies towards −x).
-    pub x_m: f64,
-    pub y_m: f64,
-    /// z of the origin of a in G, m.
-    pub altitude_m: f64,
-    /// Euler angles ([`euler_angles_rad`]), deg.
-    pub roll_deg: f64,
-    pub pitch_deg: f64,
-    pub yaw_deg: f64,
-    /// Speed of the origin of a relative to the (still) air, m/s.
-    pub airspeed_m_s: f64,
-    /// Angle of attack and sideslip of that velocity in body axes, deg.
-    pub alpha_deg: f64,
-    pub beta_deg: f64,
-    /// Body rates about the forward, starboard and downward body axes, rad/s.
-    pub p_rad_s: f64,
-    pub q_rad_s: f64,
-    pub r_rad_s: f64,
-    /// Specific force of the origin of a along the body's up axis (+z of a) over g: 1 in
-    /// level flight with the body axes level.
-    pub load_factor: f64,
-}
+pub use crate::plant_io::FlightState;
 
 /// The body kinematics of a free body at its current state: the air is still in G, so the free
 /// stream the lattice sees is minus the body's velocity.
@@ -403,6 +378,7 @@ impl CoupledPlant {
                 name: name.to_string(),
                 min_rad: -uvlm.control_limit_rad(c),
                 max_rad: uvlm.control_limit_rad(c),
+                held_rad: 0.0,
             })
             .collect();
         let description = PlantDescription {
@@ -411,6 +387,19 @@ impl CoupledPlant {
                 .map(|s| uvlm.surface_name(s).to_string())
                 .collect(),
             controls,
+            engines: if structure.as_ref().is_some_and(|s| s.free.is_some()) {
+                coupling
+                    .thrust
+                    .iter()
+                    .map(|t| EngineDescription {
+                        name: t.name.clone(),
+                        max_thrust_n: t.max_thrust_n,
+                        held_thrust_n: t.thrust_n,
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            },
             node_count: structure.as_ref().map_or(0, |s| s.beam.node_count()),
             max_gust_m_s: 0.5 * flight.airspeed_m_s,
         };
@@ -472,11 +461,16 @@ impl CoupledPlant {
         &self.flight
     }
     /// Sets the control-surface deflections (rad, in the order of the plant description) used
-    /// by the static solutions; the step takes its own from the inputs.
+    /// by the static solutions; the step takes its own from the inputs. They become the
+    /// deflections the plant holds ([`ControlDescription::held_rad`]), where a server starts
+    /// its inputs from, so a trimmed elevator stays trimmed until a controller moves it.
     pub fn set_controls(&mut self, deflection_rad: &[f64]) {
         let nc = self.uvlm.control_count().min(MAX_CONTROLS);
         for (c, d) in self.controls_rad[..nc].iter_mut().enumerate() {
             *d = deflection_rad.get(c).copied().unwrap_or(0.0);
+            if let Some(desc) = self.description.controls.get_mut(c) {
+                desc.held_rad = *d;
+            }
         }
         self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
     }
@@ -805,6 +799,9 @@ impl CoupledPlant {
             });
         }
         engine.thrust_n = thrust_n;
+        if let Some(desc) = self.description.engines.get_mut(k) {
+            desc.held_thrust_n = thrust_n;
+        }
         Ok(())
     }
 
@@ -875,6 +872,14 @@ impl CoupledPlant {
                 _ => [0.0; 3],
             };
             out.wake_rows[s] = self.uvlm.wake_rows(s) as u32;
+        }
+        out.flight = self.flight_state();
+        out.engine_count = 0;
+        if let Some(f) = self.free_part() {
+            out.engine_count = f.engines.len().min(MAX_ENGINES);
+            for (o, e) in out.thrust_n.iter_mut().zip(&f.engines) {
+                *o = e.thrust_n;
+            }
         }
         match &self.structure {
             Some(st) => {
@@ -978,6 +983,11 @@ impl CoupledPlant {
             let st = self.structure.as_mut().ok_or(no_body)?;
             let free = st.free.as_mut().ok_or(no_body)?;
             free.start_body = free.body;
+            if let Some(thrust_n) = inputs.thrust_n {
+                for (e, &t) in free.engines.iter_mut().zip(&thrust_n) {
+                    e.thrust_n = t.clamp(0.0, e.max_thrust_n);
+                }
+            }
             if sub_iterations > 0 {
                 st.start.clone_from(&st.state);
             }

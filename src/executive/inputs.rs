@@ -13,7 +13,7 @@ use crate::config::server::{SilentPolicy, MAX_CONTROLLERS};
 use crate::ipc::messages::channels;
 use crate::ipc::{InputMsg, LAYOUT_VERSION};
 use crate::plant_io::{
-    GustCommand, GustKind, MotionCommand, PlantDescription, PlantInputs, MAX_CONTROLS,
+    GustCommand, GustKind, MotionCommand, PlantDescription, PlantInputs, MAX_CONTROLS, MAX_ENGINES,
 };
 use serde::Serialize;
 
@@ -138,30 +138,55 @@ impl std::fmt::Display for Arrivals {
     }
 }
 
-/// Input limits, from the plant description.
+/// Input limits and the values the plant holds where no controller commands, from the plant
+/// description.
 #[derive(Debug, Clone, Copy)]
 pub struct Limits {
     pub control_count: usize,
     pub min_rad: [f64; MAX_CONTROLS],
     pub max_rad: [f64; MAX_CONTROLS],
+    /// Deflections the plant holds (trim), rad: a control no controller commands stays there.
+    pub held_rad: [f64; MAX_CONTROLS],
     pub max_gust_m_s: f64,
+    pub engine_count: usize,
+    pub max_thrust_n: [f64; MAX_ENGINES],
+    /// Thrust the plant holds (configured or trimmed), N.
+    pub held_thrust_n: [f64; MAX_ENGINES],
 }
 
 impl Limits {
     pub fn from_description(d: &PlantDescription) -> Self {
         let mut min_rad = [0.0; MAX_CONTROLS];
         let mut max_rad = [0.0; MAX_CONTROLS];
+        let mut held_rad = [0.0; MAX_CONTROLS];
         let n = d.controls.len().min(MAX_CONTROLS);
         for (i, c) in d.controls.iter().take(n).enumerate() {
             min_rad[i] = c.min_rad;
             max_rad[i] = c.max_rad;
+            held_rad[i] = c.held_rad;
+        }
+        let mut max_thrust_n = [0.0; MAX_ENGINES];
+        let mut held_thrust_n = [0.0; MAX_ENGINES];
+        let ne = d.engines.len().min(MAX_ENGINES);
+        for (k, e) in d.engines.iter().take(ne).enumerate() {
+            max_thrust_n[k] = e.max_thrust_n;
+            held_thrust_n[k] = e.held_thrust_n;
         }
         Self {
             control_count: n,
             min_rad,
             max_rad,
+            held_rad,
             max_gust_m_s: d.max_gust_m_s,
+            engine_count: ne,
+            max_thrust_n,
+            held_thrust_n,
         }
+    }
+
+    /// Channel bits of the engines the plant has.
+    fn engine_bits(&self) -> u32 {
+        ((1u32 << self.engine_count) - 1) << channels::THRUST_SHIFT
     }
 
     /// Checks one input; `Ok` if every commanded value is finite and within limits.
@@ -169,9 +194,23 @@ impl Limits {
         if i.layout_version != LAYOUT_VERSION {
             return Err(Rejection::LayoutVersion);
         }
-        let allowed = ((1u32 << self.control_count) - 1) | channels::GUST | channels::MOTION;
+        let allowed = ((1u32 << self.control_count) - 1)
+            | self.engine_bits()
+            | channels::GUST
+            | channels::MOTION;
         if i.channels & !allowed != 0 {
             return Err(Rejection::UnknownChannel);
+        }
+        for k in 0..self.engine_count {
+            if i.channels & (1 << (channels::THRUST_SHIFT as usize + k)) != 0 {
+                let t = i.thrust_n[k];
+                if !t.is_finite() {
+                    return Err(Rejection::NonFinite);
+                }
+                if !(0.0..=self.max_thrust_n[k]).contains(&t) {
+                    return Err(Rejection::OutOfLimits);
+                }
+            }
         }
         for k in 0..self.control_count {
             if i.channels & (1 << k) != 0 {
@@ -420,10 +459,15 @@ impl ControllerTable {
         }
     }
 
-    /// Merges every controller's newest values into the plant inputs. A silent controller
-    /// contributes its last values under `Hold` and nothing (neutral) under `Neutral`.
-    pub fn merge(&self, policy: SilentPolicy, out: &mut PlantInputs) {
-        *out = PlantInputs::default();
+    /// Merges every controller's newest values into the plant inputs, over the values the plant
+    /// holds (`limits.held_rad`, `held_thrust_n`: its trim) where no controller commands. A
+    /// silent controller contributes its last values under `Hold` and nothing under `Neutral`
+    /// (its channels go back to the held values).
+    pub fn merge(&self, policy: SilentPolicy, limits: &Limits, out: &mut PlantInputs) {
+        *out = PlantInputs {
+            control_deflection_rad: limits.held_rad,
+            ..PlantInputs::default()
+        };
         let mut claimed = 0u32;
         for s in self.registered() {
             if s.silent && policy != SilentPolicy::Hold {
@@ -447,6 +491,14 @@ impl ControllerTable {
                     length_m: i.gust_length_m,
                     front_x_m: i.gust_front_x_m,
                 };
+            }
+            if fresh & channels::THRUST != 0 {
+                let thrust = out.thrust_n.get_or_insert(limits.held_thrust_n);
+                for (k, t) in thrust.iter_mut().enumerate() {
+                    if fresh & (1 << (channels::THRUST_SHIFT as usize + k)) != 0 {
+                        *t = i.thrust_n[k];
+                    }
+                }
             }
             if fresh & channels::MOTION != 0 {
                 out.motion = Some(MotionCommand {
@@ -481,7 +533,7 @@ impl ControllerTable {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::plant_io::ControlDescription;
+    use crate::plant_io::{ControlDescription, EngineDescription};
 
     fn limits() -> Limits {
         Limits::from_description(&PlantDescription {
@@ -492,13 +544,20 @@ mod tests {
                     name: "aileron".into(),
                     min_rad: -0.3,
                     max_rad: 0.3,
+                    held_rad: 0.0,
                 },
                 ControlDescription {
                     name: "flap".into(),
                     min_rad: -0.2,
                     max_rad: 0.4,
+                    held_rad: 0.05,
                 },
             ],
+            engines: vec![EngineDescription {
+                name: "engine".into(),
+                max_thrust_n: 100.0,
+                held_thrust_n: 20.0,
+            }],
             node_count: 3,
             max_gust_m_s: 10.0,
         })
@@ -532,7 +591,7 @@ mod tests {
         assert!(!t.offer(&bad_channel, &l, 4, 0));
         assert_eq!(t.rejected_total, 4);
         let mut out = PlantInputs::default();
-        t.merge(SilentPolicy::Hold, &mut out);
+        t.merge(SilentPolicy::Hold, &l, &mut out);
         assert_eq!(out.control_deflection_rad[0], 0.1);
     }
 
@@ -544,16 +603,45 @@ mod tests {
         t.offer(&input(9, 0.2), &l, 0, 0);
         t.offer(&input(3, -0.1), &l, 0, 0);
         let mut out = PlantInputs::default();
-        t.merge(SilentPolicy::Hold, &mut out);
+        t.merge(SilentPolicy::Hold, &l, &mut out);
         assert_eq!(out.control_deflection_rad[0], -0.1);
         assert_eq!(t.update_silence(1_000, 500), Some((3, 0)));
-        t.merge(SilentPolicy::Neutral, &mut out);
+        t.merge(SilentPolicy::Neutral, &l, &mut out);
         assert_eq!(out.control_deflection_rad[0], 0.0);
-        t.merge(SilentPolicy::Hold, &mut out);
+        t.merge(SilentPolicy::Hold, &l, &mut out);
         assert_eq!(out.control_deflection_rad[0], -0.1);
         // A new input brings it back.
         t.offer(&input(3, 0.05), &l, 2_000, 0);
         assert_eq!(t.connected_count(), 1);
+    }
+
+    /// Where no controller commands, the plant's held values (its trim) stand; an engine's
+    /// thrust is checked against its own limit and merged per engine bit.
+    #[test]
+    fn held_values_and_thrust() {
+        let l = limits();
+        let mut t = ControllerTable::default();
+        let mut out = PlantInputs::default();
+        t.merge(SilentPolicy::Hold, &l, &mut out);
+        assert_eq!(out.control_deflection_rad[1], 0.05);
+        assert_eq!(out.thrust_n, None);
+        let bit = 1 << channels::THRUST_SHIFT;
+        let thrust = |n: f64, channels: u32| InputMsg {
+            layout_version: LAYOUT_VERSION,
+            controller_id: 4,
+            channels,
+            thrust_n: [n, 0.0, 0.0, 0.0],
+            ..Default::default()
+        };
+        assert!(!t.offer(&thrust(100.5, bit), &l, 0, 0));
+        assert!(!t.offer(&thrust(-1.0, bit), &l, 1, 0));
+        assert!(!t.offer(&thrust(f64::NAN, bit), &l, 2, 0));
+        assert!(!t.offer(&thrust(10.0, bit << 1), &l, 3, 0));
+        assert_eq!(t.rejected_total, 4);
+        assert!(t.offer(&thrust(60.0, bit), &l, 4, 0));
+        t.merge(SilentPolicy::Hold, &l, &mut out);
+        assert_eq!(out.thrust_n.map(|x| x[0]), Some(60.0));
+        assert_eq!(out.control_deflection_rad[1], 0.05);
     }
 
     /// [`ANSWER_RULE`]: a rejected input answers its step like an accepted one, from the first

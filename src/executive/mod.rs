@@ -467,7 +467,10 @@ impl<'a, P: Plant + ?Sized, C: Clock, L: Link> Loop<'a, P, C, L> {
             interval_hists,
             table: ControllerTable::default(),
             limits: Limits::from_description(&desc),
-            inputs: PlantInputs::default(),
+            inputs: PlantInputs {
+                control_deflection_rad: Limits::from_description(&desc).held_rad,
+                ..PlantInputs::default()
+            },
             outputs,
             state,
             tel: TelemetryMsg {
@@ -546,13 +549,35 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
         if self.table.any_silent() {
             f |= flags::CONTROLLER_SILENT;
         }
-        st.header.flags = f;
         st.position_m = o.body.position_m;
         st.velocity_m_s = o.body.velocity_m_s;
         st.alpha_rad = o.body.alpha_rad;
         st.pitch_rate_rad_s = o.body.pitch_rate_rad_s;
         st.free_stream_m_s = self.s.free_stream_m_s;
         st.applied_control_rad = self.inputs.control_deflection_rad;
+        st.header.engine_count = o.engine_count as u32;
+        st.header.envelope_fault = o.envelope.map_or(0, |e| e.code());
+        if o.envelope.is_some() {
+            f |= flags::ENVELOPE;
+        }
+        st.thrust_n = o.thrust_n;
+        if let Some(fs) = &o.flight {
+            f |= flags::FREE_FLIGHT;
+            st.x_m = fs.x_m;
+            st.y_m = fs.y_m;
+            st.altitude_m = fs.altitude_m;
+            st.roll_deg = fs.roll_deg;
+            st.pitch_deg = fs.pitch_deg;
+            st.yaw_deg = fs.yaw_deg;
+            st.airspeed_m_s = fs.airspeed_m_s;
+            st.alpha_deg = fs.alpha_deg;
+            st.beta_deg = fs.beta_deg;
+            st.p_rad_s = fs.p_rad_s;
+            st.q_rad_s = fs.q_rad_s;
+            st.r_rad_s = fs.r_rad_s;
+            st.load_factor = fs.load_factor;
+        }
+        st.header.flags = f;
         for k in 0..MAX_SURFACES {
             let srf = &o.surfaces[k];
             st.cl[k] = srf.cl;
@@ -822,7 +847,8 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
                 }
             }
         }
-        self.table.merge(s.silent_policy, &mut self.inputs);
+        self.table
+            .merge(s.silent_policy, &self.limits, &mut self.inputs);
         true
     }
 

@@ -74,6 +74,11 @@ pub struct ModelDescription {
     /// `applied_control_rad`, with the limits the server enforces on it; empty when no plant
     /// could be built.
     pub controls: Vec<ControlEntry>,
+    /// The engine behind each index of the input's and the state's `thrust_n`, with its limit;
+    /// empty unless the body flies free.
+    pub engines: Vec<EngineEntry>,
+    /// The codes of the state's `header.envelope_fault` (0 = inside the envelope).
+    pub envelope_faults: Vec<(&'static str, u32)>,
     pub controllers: ControllersDescription,
     pub lockstep: LockstepDescription,
     /// How a controller learns that the server died, and how it rejoins a lockstep run.
@@ -106,6 +111,23 @@ pub struct ControlEntry {
     /// The same in degrees, as the configuration gives them.
     pub min_deg: f64,
     pub max_deg: f64,
+}
+
+/// One engine and its limit.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct EngineEntry {
+    /// Its index in `thrust_n`.
+    pub index: usize,
+    pub name: String,
+    /// Its bit in the input's `channels` (`1 << (16 + index)`).
+    pub channel_bit: u32,
+    pub unit: &'static str,
+    /// Accepted thrust, N: an input outside is rejected as out of limits.
+    pub min: f64,
+    pub max: f64,
+    /// The thrust the plant holds until a controller commands this engine (configured or
+    /// trimmed), N.
+    pub held: f64,
 }
 
 /// Who may send inputs.
@@ -264,7 +286,9 @@ fn vars(prefix: &str, base: usize, causality: &'static str, rows: &[Row]) -> Vec
 }
 
 fn state_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
-    use crate::plant_io::{MAX_BEAM_NODES as N, MAX_CONTROLS as C, MAX_SURFACES as S};
+    use crate::plant_io::{
+        MAX_BEAM_NODES as N, MAX_CONTROLS as C, MAX_ENGINES as E, MAX_SURFACES as S,
+    };
     let header = rows! {
         StateHeader,
         (layout_version, "1", "u32", 1, "message layout version"),
@@ -278,6 +302,8 @@ fn state_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
         (control_count, "1", "u32", 1, "control surfaces accepted"),
         (node_count, "1", "u32", 1, "beam nodes reported"),
         (controllers_connected, "1", "u32", 1, "controllers connected and not silent"),
+        (engine_count, "1", "u32", 1, "engines reported in thrust_n (0 unless free flight)"),
+        (envelope_fault, "1", "u32", 1, "why the aircraft left its envelope: envelope_faults code, 0 = inside"),
         (inputs_rejected_total, "1", "u64", 1, "inputs rejected since start"),
         (overruns_total, "1", "u64", 1, "overruns since start"),
     };
@@ -288,6 +314,20 @@ fn state_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
         (alpha_rad, "rad", "f64", 1, "angle of attack of the body frame"),
         (pitch_rate_rad_s, "rad/s", "f64", 1, "pitch rate"),
         (free_stream_m_s, "m/s", "f64", 1, "free-stream speed"),
+        (x_m, "m", "f64", 1, "free flight: x of the body origin in G"),
+        (y_m, "m", "f64", 1, "free flight: y of the body origin in G"),
+        (altitude_m, "m", "f64", 1, "free flight: altitude (z of the body origin in G)"),
+        (roll_deg, "deg", "f64", 1, "free flight: roll angle, starboard wing down positive"),
+        (pitch_deg, "deg", "f64", 1, "free flight: pitch angle, nose up positive"),
+        (yaw_deg, "deg", "f64", 1, "free flight: yaw angle"),
+        (airspeed_m_s, "m/s", "f64", 1, "free flight: speed through the air"),
+        (alpha_deg, "deg", "f64", 1, "free flight: angle of attack"),
+        (beta_deg, "deg", "f64", 1, "free flight: sideslip angle"),
+        (p_rad_s, "rad/s", "f64", 1, "free flight: roll rate (forward body axis)"),
+        (q_rad_s, "rad/s", "f64", 1, "free flight: pitch rate (starboard body axis)"),
+        (r_rad_s, "rad/s", "f64", 1, "free flight: yaw rate (down body axis)"),
+        (load_factor, "1", "f64", 1, "free flight: specific force along the body's up axis over g"),
+        (thrust_n, "N", "f64", E, "free flight: thrust applied this step per engine"),
         (applied_control_rad, "rad", "f64", C, "control deflections applied this step"),
         (cl, "1", "f64", S, "per-surface lift coefficient"),
         (cd, "1", "f64", S, "per-surface induced drag coefficient"),
@@ -308,6 +348,9 @@ fn state_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
             if x.name == "applied_control_rad" {
                 x.elements = d.controls.iter().map(|c| c.name.clone()).collect();
             }
+            if x.name == "thrust_n" {
+                x.elements = d.engines.iter().map(|e| e.name.clone()).collect();
+            }
             if ["cl", "cd", "cm", "lift_n", "wake_rows"].contains(&x.name.as_str()) {
                 x.elements = d.surfaces.clone();
             }
@@ -317,14 +360,14 @@ fn state_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
 }
 
 fn input_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
-    use crate::plant_io::MAX_CONTROLS as C;
+    use crate::plant_io::{MAX_CONTROLS as C, MAX_ENGINES as E};
     let parameters = rows! {
         InputMsg,
         (layout_version, "1", "u32", 1, "must equal the server's layout version"),
         (controller_id, "1", "u32", 1, "controller identity"),
         (step_answered, "1", "u64", 1, "state step this input answers"),
         (send_time_ns, "ns", "u64", 1, "send time, CLOCK_MONOTONIC"),
-        (channels, "1", "u32", 1, "channel bits: controls 0..7, gust 30, motion 31"),
+        (channels, "1", "u32", 1, "channel bits: controls 0..7, engines 16..19, gust 30, motion 31"),
     };
     let inputs = rows! {
         InputMsg,
@@ -340,6 +383,7 @@ fn input_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
         (pitch_rad, "rad", "f64", 1, "prescribed pitch added to trim"),
         (pitch_rate_rad_s, "rad/s", "f64", 1, "prescribed pitch rate"),
         (pitch_accel_rad_s2, "rad/s2", "f64", 1, "prescribed pitch acceleration"),
+        (thrust_n, "N", "f64", E, "thrust per engine (free flight)"),
     };
     let mut v = vars("", 0, "parameter", &parameters);
     v.extend(vars("", 0, "input", &inputs));
@@ -354,6 +398,13 @@ fn input_vars(d: Option<&PlantDescription>) -> Vec<Variable> {
         ctl.max = d.controls.iter().map(|c| c.max_rad).reduce(f64::min);
         v[7].min = Some(-d.max_gust_m_s);
         v[7].max = Some(d.max_gust_m_s);
+        if let Some(thrust) = v.iter_mut().find(|x| x.name == "thrust_n") {
+            thrust.elements = d.engines.iter().map(|e| e.name.clone()).collect();
+            thrust.element_min = vec![0.0; d.engines.len()];
+            thrust.element_max = d.engines.iter().map(|e| e.max_thrust_n).collect();
+            thrust.min = Some(0.0);
+            thrust.max = d.engines.iter().map(|e| e.max_thrust_n).reduce(f64::min);
+        }
     }
     v
 }
@@ -508,9 +559,12 @@ pub fn describe_with_config(
             ("shutting_down", flags::SHUTTING_DOWN),
             ("controller_silent", flags::CONTROLLER_SILENT),
             ("initial", flags::INITIAL),
+            ("free_flight", flags::FREE_FLIGHT),
+            ("envelope", flags::ENVELOPE),
         ],
         input_channels: vec![
             ("controls", channels::CONTROLS),
+            ("thrust", channels::THRUST),
             ("gust", channels::GUST),
             ("motion", channels::MOTION),
         ],
@@ -545,6 +599,28 @@ pub fn describe_with_config(
                     .collect()
             })
             .unwrap_or_default(),
+        engines: plant
+            .map(|p| {
+                p.engines
+                    .iter()
+                    .enumerate()
+                    .map(|(index, e)| EngineEntry {
+                        index,
+                        name: e.name.clone(),
+                        channel_bit: 1 << (channels::THRUST_SHIFT as usize + index),
+                        unit: "N",
+                        min: 0.0,
+                        max: e.max_thrust_n,
+                        held: e.held_thrust_n,
+                    })
+                    .collect()
+            })
+            .unwrap_or_default(),
+        envelope_faults: envelope::NAMES
+            .iter()
+            .zip(1..)
+            .map(|(&n, code)| (n, code))
+            .collect(),
         controllers: ControllersDescription {
             id_min: 0,
             id_max: u32::MAX,

@@ -7,16 +7,16 @@
 //! (type name, size or alignment differ), and the server rejects an input whose
 //! `layout_version` is not its own.
 
-use crate::plant_io::{MAX_BEAM_NODES, MAX_CONTROLS, MAX_SURFACES};
+use crate::plant_io::{MAX_BEAM_NODES, MAX_CONTROLS, MAX_ENGINES, MAX_SURFACES};
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Layout version of every message below.
-pub const LAYOUT_VERSION: u32 = 3;
+pub const LAYOUT_VERSION: u32 = 4;
 
 /// Type names iceoryx2 matches; a Python mirror's `type_name()` returns the same strings.
-pub const STATE_TYPE_NAME: &str = "aeroplant::State::v3";
-pub const INPUT_TYPE_NAME: &str = "aeroplant::Input::v3";
-pub const TELEMETRY_TYPE_NAME: &str = "aeroplant::Telemetry::v3";
+pub const STATE_TYPE_NAME: &str = "aeroplant::State::v4";
+pub const INPUT_TYPE_NAME: &str = "aeroplant::Input::v4";
+pub const TELEMETRY_TYPE_NAME: &str = "aeroplant::Telemetry::v4";
 
 /// Controller slots reported in the telemetry (the server's controller table).
 pub const TELEMETRY_CONTROLLERS: usize = crate::config::server::MAX_CONTROLLERS;
@@ -65,10 +65,33 @@ pub mod flags {
     pub const CONTROLLER_SILENT: u32 = 1 << 5;
     /// The initial state (step 0) before any step: motion and loads not yet computed.
     pub const INITIAL: u32 = 1 << 6;
+    /// The body flies free (`coupling.motion.kind = "free"`): the flight variables
+    /// (`x_m` … `load_factor`) and `thrust_n` are valid.
+    pub const FREE_FLIGHT: u32 = 1 << 7;
+    /// The aircraft has left its flight envelope (`StateHeader::envelope_fault` says how).
+    pub const ENVELOPE: u32 = 1 << 8;
 }
 
-/// Input channel bits (`InputMsg::channels`): bit `i < MAX_CONTROLS` = control surface `i`.
+/// Why a free aircraft left its envelope (`StateHeader::envelope_fault`; 0 = inside it), the
+/// codes of [`crate::plant_io::EnvelopeFault::code`].
+pub mod envelope {
+    /// The angle of attack is outside `[coupling.free] alpha_min_deg … alpha_max_deg`.
+    pub const ALPHA: u32 = 1;
+    /// The model stalled (lift no longer rises with the angle of attack).
+    pub const STALL: u32 = 2;
+    /// The body's origin went below altitude 0 (a crash).
+    pub const GROUND: u32 = 3;
+    /// Names of the codes, index = code − 1.
+    pub const NAMES: [&str; 3] = ["alpha", "stall", "ground"];
+}
+
+/// Input channel bits (`InputMsg::channels`): bit `i < MAX_CONTROLS` = control surface `i`,
+/// bit `THRUST_SHIFT + k` = engine `k`.
 pub mod channels {
+    /// Bit of engine 0's thrust; engine `k` is `1 << (THRUST_SHIFT + k)`.
+    pub const THRUST_SHIFT: u32 = 16;
+    /// Every engine bit.
+    pub const THRUST: u32 = ((1 << crate::plant_io::MAX_ENGINES) - 1) << THRUST_SHIFT;
     /// The gust fields are set.
     pub const GUST: u32 = 1 << 30;
     /// The prescribed-motion fields are set.
@@ -100,6 +123,10 @@ pub struct StateHeader {
     pub node_count: u32,
     /// Controllers that sent an accepted input and are not silent.
     pub controllers_connected: u32,
+    /// Engines reported in `thrust_n` (0 unless the body flies free).
+    pub engine_count: u32,
+    /// Why the aircraft left its envelope ([`envelope`] codes; 0 = inside it).
+    pub envelope_fault: u32,
     /// Inputs rejected since the start.
     pub inputs_rejected_total: u64,
     /// Overruns since the start.
@@ -109,7 +136,7 @@ pub struct StateHeader {
 /// The plant's state after one step, published to every controller.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("aeroplant::State::v3")]
+#[type_name("aeroplant::State::v4")]
 pub struct StateMsg {
     pub header: StateHeader,
     /// Body-frame origin position in G, m.
@@ -121,6 +148,28 @@ pub struct StateMsg {
     pub pitch_rate_rad_s: f64,
     /// Free-stream speed of the flight condition, m/s (0 when the config has none).
     pub free_stream_m_s: f64,
+    /// Free flight ([`flags::FREE_FLIGHT`]; zeros otherwise): position of the body origin in G
+    /// (x along the prescribed cases' free stream, so a trimmed aircraft flies towards −x), m.
+    pub x_m: f64,
+    pub y_m: f64,
+    pub altitude_m: f64,
+    /// Euler angles (yaw–pitch–roll of the forward, starboard, down body axes against earth
+    /// axes along −x, +y, −z of G), deg.
+    pub roll_deg: f64,
+    pub pitch_deg: f64,
+    pub yaw_deg: f64,
+    /// Speed through the (still) air, m/s; angle of attack and sideslip, deg.
+    pub airspeed_m_s: f64,
+    pub alpha_deg: f64,
+    pub beta_deg: f64,
+    /// Body rates about the forward, starboard and down axes, rad/s.
+    pub p_rad_s: f64,
+    pub q_rad_s: f64,
+    pub r_rad_s: f64,
+    /// Specific force along the body's up axis over g (1 in level flight).
+    pub load_factor: f64,
+    /// Thrust applied in this step per engine, N (first `engine_count` valid).
+    pub thrust_n: [f64; MAX_ENGINES],
     /// Control deflections applied in this step, rad.
     pub applied_control_rad: [f64; MAX_CONTROLS],
     /// Per-surface lift coefficient.
@@ -153,6 +202,20 @@ impl Default for StateMsg {
             alpha_rad: 0.0,
             pitch_rate_rad_s: 0.0,
             free_stream_m_s: 0.0,
+            x_m: 0.0,
+            y_m: 0.0,
+            altitude_m: 0.0,
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            yaw_deg: 0.0,
+            airspeed_m_s: 0.0,
+            alpha_deg: 0.0,
+            beta_deg: 0.0,
+            p_rad_s: 0.0,
+            q_rad_s: 0.0,
+            r_rad_s: 0.0,
+            load_factor: 0.0,
+            thrust_n: [0.0; MAX_ENGINES],
             applied_control_rad: [0.0; MAX_CONTROLS],
             cl: [0.0; MAX_SURFACES],
             cd: [0.0; MAX_SURFACES],
@@ -169,7 +232,7 @@ impl Default for StateMsg {
 /// A controller's answer to one state.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("aeroplant::Input::v3")]
+#[type_name("aeroplant::Input::v4")]
 pub struct InputMsg {
     /// [`LAYOUT_VERSION`]; any other value is rejected.
     pub layout_version: u32,
@@ -197,6 +260,8 @@ pub struct InputMsg {
     pub pitch_rad: f64,
     pub pitch_rate_rad_s: f64,
     pub pitch_accel_rad_s2: f64,
+    /// Thrust per engine, N, between 0 and the engine's `max_thrust_n` (free flight only).
+    pub thrust_n: [f64; MAX_ENGINES],
 }
 
 /// Percentiles of one histogram, µs.
@@ -227,7 +292,7 @@ impl From<crate::timing::Percentiles> for PercentilesMsg {
 /// Timing summary, published once per status interval.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
-#[type_name("aeroplant::Telemetry::v3")]
+#[type_name("aeroplant::Telemetry::v4")]
 pub struct TelemetryMsg {
     pub layout_version: u32,
     pub controllers_connected: u32,
@@ -296,14 +361,38 @@ mod tests {
         }
     }
 
+    /// The envelope codes the state carries are the plant's, in the order of their names.
+    #[test]
+    fn envelope_codes_match_names() {
+        use crate::plant_io::EnvelopeFault as F;
+        for (f, name) in [
+            (F::Alpha, "alpha"),
+            (F::Stall, "stall"),
+            (F::Ground, "ground"),
+        ] {
+            assert_eq!(envelope::NAMES[f.code() as usize - 1], name);
+        }
+        assert_eq!(
+            [envelope::ALPHA, envelope::STALL, envelope::GROUND],
+            [F::Alpha.code(), F::Stall.code(), F::Ground.code()]
+        );
+    }
+
     /// Sizes follow from the field list with no padding: InputMsg = 4+4+8+8+4+4 + 8*8 + 9*8
-    /// = 168 bytes; StateHeader = 4+4+8*5+4*4+8*2 = 80 bytes.
+    /// + 8*4 = 200 bytes; StateHeader = 4+4+8*5+4*6+8*2 = 88 bytes.
     #[test]
     fn sizes_have_no_hidden_padding() {
-        assert_eq!(std::mem::size_of::<InputMsg>(), 168);
-        assert_eq!(std::mem::size_of::<StateHeader>(), 80);
-        let state = 80
-            + 8 * (3 + 3 + 3 + MAX_CONTROLS + 4 * MAX_SURFACES + 3 * MAX_SURFACES)
+        assert_eq!(std::mem::size_of::<InputMsg>(), 200);
+        assert_eq!(std::mem::size_of::<StateHeader>(), 88);
+        let state = 88
+            + 8 * (3
+                + 3
+                + 3
+                + 13
+                + MAX_ENGINES
+                + MAX_CONTROLS
+                + 4 * MAX_SURFACES
+                + 3 * MAX_SURFACES)
             + 4 * MAX_SURFACES
             + 2 * 24 * MAX_BEAM_NODES;
         assert_eq!(std::mem::size_of::<StateMsg>(), state);

@@ -1,0 +1,123 @@
+//! Free flight served (issue 14, "Outputs" and "Thrust"): the executive in-process, in
+//! lockstep on a mock clock and an in-memory link, with the coarse free HALE aircraft. The
+//! states carry the flight variables the plant computes and the `free_flight` flag; the
+//! inputs' thrust channel commands the engine, an out-of-range thrust is rejected and counted
+//! and the engine keeps its thrust.
+
+mod ipc_support;
+
+use aeroplant::config;
+use aeroplant::executive::{self, MemoryLink, RunSettings};
+use aeroplant::ipc::messages::{channels, flags};
+use aeroplant::ipc::{InputMsg, StateMsg, LAYOUT_VERSION};
+use aeroplant::plant_io::Plant;
+use aeroplant::timing::MockClock;
+use ipc_support::server_config;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+
+/// The coarse free aircraft of tests/free_flight.rs.
+const COARSE_FREE: [&str; 8] = [
+    "aero.surfaces.0.chordwise_panels=4",
+    "aero.surfaces.0.spanwise_panels=8",
+    "aero.surfaces.1.chordwise_panels=2",
+    "aero.surfaces.1.spanwise_panels=4",
+    "aero.wake_rows=30",
+    "structure.members.0.elements=8",
+    "structure.members.1.elements=8",
+    "coupling.motion.kind=\"free\"",
+];
+
+/// Thrust the controller commands from step 5 on, N (the engine's limit is 40 N).
+const COMMANDED_N: f64 = 30.0;
+
+#[test]
+fn flight_variables_and_thrust_go_through_the_messages() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-aircraft.toml");
+    let o: Vec<String> = COARSE_FREE.iter().map(|s| s.to_string()).collect();
+    let cfg = config::load_with_overrides(&path, &o).expect("config");
+    let mut plant = aeroplant::coupling::build(&cfg).expect("plant");
+    let desc = plant.description().clone();
+    assert_eq!(desc.engines.len(), 1, "the aircraft's engine");
+    let held = desc.engines[0].held_thrust_n;
+
+    let bit = 1 << channels::THRUST_SHIFT;
+    let responder = Box::new(move |s: &StateMsg| {
+        let step = s.header.step;
+        let mut i = InputMsg {
+            layout_version: LAYOUT_VERSION,
+            controller_id: 3,
+            step_answered: step,
+            ..Default::default()
+        };
+        if step >= 5 {
+            i.channels = bit;
+            // One command beyond the engine's limit, at step 8: rejected, the 30 N stays.
+            i.thrust_n[0] = if step == 8 { 41.0 } else { COMMANDED_N };
+        }
+        Some(i)
+    });
+    let mut link = MemoryLink {
+        responder: Some(responder),
+        ..Default::default()
+    };
+    let clock = MockClock::new(0);
+    let s = RunSettings::new(
+        &server_config("mode = \"lockstep\"\nduration_s = 0.5\ntimer_floor_s = 0.0"),
+        &desc,
+        cfg.flight.as_ref().map_or(0.0, |f| f.airspeed_m_s),
+    )
+    .expect("settings");
+    let steps = (0.5 / desc.dt_s).round() as u64;
+    assert!(steps > 12, "{steps} steps");
+    let stop = AtomicBool::new(false);
+    let report = executive::run(&mut plant, &clock, &mut link, &s, &stop, None, None).unwrap();
+    assert!(report.error.is_none(), "{:?}", report.error);
+
+    let states = &link.published;
+    for st in states {
+        assert!(
+            st.header.flags & flags::FREE_FLIGHT != 0,
+            "step {}",
+            st.header.step
+        );
+        assert_eq!(st.header.engine_count, 1);
+        assert_eq!(st.header.envelope_fault, 0);
+    }
+    // The initial state flies at the configured airspeed at the configured altitude.
+    let first = &states[0];
+    assert!(
+        (first.airspeed_m_s - 25.0).abs() < 1e-9,
+        "{}",
+        first.airspeed_m_s
+    );
+    assert_eq!(first.thrust_n[0], held);
+    // The last state's flight variables are the plant's own.
+    let last = states.last().unwrap();
+    let fs = plant.flight_state().expect("free body");
+    assert_eq!(last.altitude_m, fs.altitude_m);
+    assert_eq!(last.airspeed_m_s, fs.airspeed_m_s);
+    assert_eq!(last.pitch_deg, fs.pitch_deg);
+    assert_eq!(last.q_rad_s, fs.q_rad_s);
+    assert_eq!(last.load_factor, fs.load_factor);
+    assert!(last.x_m < first.x_m, "the aircraft flies towards -x");
+    // The engine follows the thrust channel from the step after the command, and the
+    // out-of-range command changed nothing.
+    for st in states {
+        let step = st.header.step;
+        let expected = if step >= 6 { COMMANDED_N } else { held };
+        assert_eq!(st.thrust_n[0], expected, "thrust at step {step}");
+    }
+    assert_eq!(plant.thrust_n(0), Some(COMMANDED_N));
+    assert_eq!(last.header.inputs_rejected_total, 1);
+    let flagged: Vec<u64> = states
+        .iter()
+        .filter(|st| st.header.flags & flags::REJECTED_INPUT != 0)
+        .map(|st| st.header.step)
+        .collect();
+    assert_eq!(
+        flagged,
+        vec![9],
+        "the state after the rejected input is flagged"
+    );
+}
