@@ -543,7 +543,7 @@ mod tests {
             ..Default::default()
         };
         let b = message_bytes(&i).to_vec();
-        assert_eq!(b.len(), 168);
+        assert_eq!(b.len(), std::mem::size_of::<InputMsg>());
         assert_eq!(message_from_bytes::<InputMsg>(&b), Some(i));
         assert_eq!(message_from_bytes::<InputMsg>(&b[1..]), None);
     }

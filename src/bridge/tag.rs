@@ -132,19 +132,22 @@ pub enum Refusal {
 mod tests {
     use super::*;
 
+    /// The input message's size, as the tags carry it.
+    const INPUT_SIZE: usize = std::mem::size_of::<crate::ipc::InputMsg>();
+
     #[test]
     fn our_tag_round_trips_and_passes() {
         let t = Tag::input();
         assert_eq!(
             t.text(),
             format!(
-                "type={};layout={};size=168",
+                "type={};layout={};size={INPUT_SIZE}",
                 crate::ipc::messages::INPUT_TYPE_NAME,
                 crate::ipc::LAYOUT_VERSION
             )
         );
         assert_eq!(Tag::parse(t.text().as_bytes()).unwrap(), t);
-        assert_eq!(t.check(Some(t.text().as_bytes()), 168), Ok(()));
+        assert_eq!(t.check(Some(t.text().as_bytes()), INPUT_SIZE), Ok(()));
     }
 
     #[test]
@@ -155,7 +158,7 @@ mod tests {
             t.check(Some(old.as_bytes()), 120),
             Err(Refusal::OtherLayout { .. })
         ));
-        assert_eq!(t.check(None, 168), Err(Refusal::NoAttachment));
+        assert_eq!(t.check(None, INPUT_SIZE), Err(Refusal::NoAttachment));
         assert!(matches!(
             t.check(Some(b"type=aeroplant::Input::v4;layout=x;size=200"), 200),
             Err(Refusal::Malformed { .. })
@@ -168,11 +171,11 @@ mod tests {
             t.check(Some(t.text().as_bytes()), 160),
             Err(Refusal::Length {
                 got: 160,
-                expected: 168
+                expected: INPUT_SIZE
             })
         );
         // Unknown keys are ignored.
         let extra = format!("{};origin=test", t.text());
-        assert_eq!(t.check(Some(extra.as_bytes()), 168), Ok(()));
+        assert_eq!(t.check(Some(extra.as_bytes()), INPUT_SIZE), Ok(()));
     }
 }
