@@ -22,6 +22,7 @@ pub mod biot_savart;
 pub mod control;
 pub mod gust;
 pub mod lattice;
+pub mod linear;
 pub mod loads;
 pub mod non_penetration;
 mod resolve;
@@ -80,6 +81,9 @@ pub enum AeroError {
     /// A non-finite flight condition.
     #[error("flight condition is not finite or airspeed is not positive")]
     BadFlight,
+    /// The model or its state cannot be linearised ([`linear::LinearUvlm::about`]).
+    #[error("cannot linearise the UVLM: {what}")]
+    NotLinearisable { what: String },
     /// An error of the same kind a step can raise.
     #[error(transparent)]
     Step(#[from] AeroStepError),
