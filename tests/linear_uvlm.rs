@@ -87,15 +87,41 @@ fn matrices_match_finite_differences_of_the_step() {
 }
 
 /// Test 1 on a wing with dihedral and a twisted, offset tail (two surfaces, so that each sees
-/// the other's bound rings and wake; no horseshoe, the wake ends in its closing segments).
+/// the other's bound rings and wake; no horseshoe, the wake ends in its closing segments),
+/// an antisymmetric aileron at zero and the elevator trimmed at −4° (so that the rotation of
+/// the grid aft of a hinge enters the displacement inputs). The control inputs against
+/// central differences of `Uvlm::set_control_deflections` (1e-6 rad).
 #[test]
 fn matrices_match_finite_differences_wing_and_tail() {
     let cfg = config(WING_AND_TAIL);
     let mut u0 = uvlm(&cfg);
     let flow = FlowState::steady(&cfg.flight.unwrap());
     let dt = 0.25 / SPEED_M_S;
+    let trim = [0.0, (-4.0f64).to_radians()];
+    u0.set_control_deflections(&trim);
     u0.solve_steady(&flow, dt).expect("steady");
     fd_check(&u0, &flow, dt);
+    let lin = LinearUvlm::about(&u0, &flow, dt).unwrap();
+    let l = &lin.layout;
+    let (ns, nv3) = (l.state_count(), 3 * l.vertices);
+    let zero3 = vec![0.0; nv3];
+    let cbd = &lin.c * &lin.b + &lin.d;
+    for c in 0..l.controls {
+        let h = 1e-6;
+        let deflected = |sign: f64| {
+            let mut u = u0.clone();
+            let mut d = trim;
+            d[c] += sign * h;
+            u.set_control_deflections(&d);
+            step_from(&u, &lin, &flow, dt, &DVector::zeros(ns), &zero3, &zero3)
+        };
+        let ((xp, yp), (xm, ym)) = (deflected(1.0), deflected(-1.0));
+        let col = l.control_input_offset() + c;
+        let ex = (lin.b.column(col) - (xp - xm) / (2.0 * h)).norm() / lin.b.column(col).norm();
+        let ey = (cbd.column(col) - (yp - ym) / (2.0 * h)).norm() / cbd.column(col).norm();
+        println!("control {c}: B error {ex:.2e}, C B + D error {ey:.2e}");
+        assert!(ex < 1e-5 && ey < 1e-5);
+    }
 }
 
 const WING_AND_TAIL: &str = r#"
@@ -122,6 +148,9 @@ stations = [
 chordwise_panels = 3
 spanwise_panels = 3
 mirror = true
+controls = [
+  { name = "aileron", hinge_chord_fraction = 0.7, span_fraction = [0.5, 1.0], antisymmetric = true },
+]
 
 [[aero.surfaces]]
 name = "tail"
@@ -132,6 +161,9 @@ stations = [
 chordwise_panels = 2
 spanwise_panels = 2
 mirror = true
+controls = [
+  { name = "elevator", hinge_chord_fraction = 0.5, span_fraction = [0.0, 1.0] },
+]
 "#;
 
 /// Test 1's comparison on a steady solution `u0`.

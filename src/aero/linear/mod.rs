@@ -21,10 +21,13 @@
 //!   time level n (all surfaces, the Uvlm's global ring order, panel `i * n + j` of each
 //!   surface), the wake ring circulations (surface by surface, row `r` newest first, index
 //!   `r * n + j`), and the bound circulations at level `n − 1` (for `∂Γ/∂t` in the loads).
-//! - Inputs `u = [δζ, δζ̇, δu_ext]`, each `3 N_v` long: displacement, velocity (relative to
-//!   frame a) and external (gust) air velocity of every grid vertex, surface by surface in the
-//!   order of [`Uvlm::reference_grid_a`] (vertex `i * (n + 1) + j`), components x, y, z of
-//!   frame a; vertex `v` component `c` of block `b` is input `b · 3N_v + 3v + c`.
+//! - Inputs `u = [δζ, δζ̇, δu_ext, δβ]`: the first three each `3 N_v` long, displacement,
+//!   velocity (relative to frame a) and external (gust) air velocity of every grid vertex of
+//!   the undeflected grid ([`Uvlm::set_grid`]; displacements from the reference's grid, the
+//!   deformed one when the reference is a static aeroelastic solution), surface by surface in the order of
+//!   [`Uvlm::reference_grid_a`] (vertex `i * (n + 1) + j`), components x, y, z of frame a;
+//!   vertex `v` component `c` of block `b` is input `b · 3N_v + 3v + c`. Then the `N_c`
+//!   control deflections, rad ([`Uvlm::set_control_deflections`] order), at `9 N_v + c`.
 //! - Outputs `y = δF`, `3 N_p` long: the force of each panel ([`Uvlm::panel_forces_a`]) in a,
 //!   panel `p` component `c` at `3p + c`, global panel order.
 //!
@@ -41,6 +44,8 @@
 //!   own Biot–Savart gradients (offset core, [`kernel`]) — and in `δζ̇` and `δu_ext`, which
 //!   reach the collocation points by the same bilinear weights as the grid velocity.
 //!   `Γ_b` is solved from them inside the state equation with an LU of the influence matrix.
+//! - Controls ([`crate::aero::control`]): the rows aft of a hinge are rotated about the hinge
+//!   line; the rotation's derivatives in the grid and in the angle map both onto the rings.
 //! - Loads ([`crate::aero::loads`]): `F = ρ V × Σ_t ΔΓ_t l_t + ρ (∂Γ/∂t) ΔA n` per panel,
 //!   linearised in the segment circulations, the segment vectors `l_t` (ring corners move with
 //!   `δζ`), the local velocity `V` (air, wake, and the load set of bound segments, each with
@@ -59,7 +64,8 @@
 //!   `δu_ext` at the vertices.
 //!
 //! Requirements checked by [`LinearUvlm::about`]: a steady solution on a frozen wake with all
-//! its rows, no far wake, the offset core, no cut-off, no gust, zero control deflections.
+//! its rows, no far wake, the offset core, no cut-off, no gust. Control deflections may be
+//! non-zero at the reference (a trim).
 
 pub mod kernel;
 pub mod reduce;
@@ -105,6 +111,8 @@ pub struct LinearUvlmLayout {
     pub wake_panels: usize,
     /// Grid vertices `N_v` of all surfaces.
     pub vertices: usize,
+    /// Control surfaces `N_c` ([`Uvlm::control_names`] order).
+    pub controls: usize,
 }
 
 impl LinearUvlmLayout {
@@ -124,9 +132,9 @@ impl LinearUvlmLayout {
     pub fn previous_state_offset(&self) -> usize {
         self.panels + self.wake_panels
     }
-    /// `9 N_v`.
+    /// `9 N_v + N_c`.
     pub fn input_count(&self) -> usize {
-        9 * self.vertices
+        9 * self.vertices + self.controls
     }
     /// First input of the vertex displacements δζ, m (0).
     pub fn displacement_input_offset(&self) -> usize {
@@ -139,6 +147,11 @@ impl LinearUvlmLayout {
     /// First input of the external (gust) air velocities δu_ext, m/s (`6 N_v`).
     pub fn external_velocity_input_offset(&self) -> usize {
         6 * self.vertices
+    }
+    /// First input of the control deflections δβ, rad, trailing edge down positive, in the
+    /// order of [`Uvlm::control_names`] (`9 N_v`).
+    pub fn control_input_offset(&self) -> usize {
+        9 * self.vertices
     }
     /// `3 N_p` (panel forces, N).
     pub fn output_count(&self) -> usize {
@@ -415,7 +428,8 @@ impl LinearUvlm {
         }
 
         // Non-penetration: A0 Γ_b = −(W Γ_w + G u).
-        let ni = layout.input_count();
+        // Geometric inputs; the controls are appended at the end.
+        let ni = 9 * nv;
         let mut wn = DMatrix::zeros(np, nw);
         let mut g = DMatrix::zeros(np, ni);
         let vo = layout.velocity_input_offset();
@@ -436,7 +450,7 @@ impl LinearUvlm {
             // Rotation of the normal against the total reference velocity.
             let s = &uvlm.surfaces[st];
             let v_tot = v3(uvlm.air_colloc[kg]) + v_wake[kg] + v_all[kg];
-            let grid = |i: usize, j: usize| v3(s.grid[i * (s.n + 1) + j]);
+            let grid = |i: usize, j: usize| v3(s.deflected[i * (s.n + 1) + j]);
             let (pa, pb, pc, pd) = (
                 grid(it, jt),
                 grid(it, jt + 1),
@@ -617,6 +631,7 @@ impl LinearUvlm {
                 .copy_from_slice(&s.wake.gamma[..len]);
         }
         x0.rows_mut(op, np).copy_from_slice(&uvlm.gamma_prev);
+        let (b, d) = with_controls(uvlm, &layout, &b, &d);
         Ok(Self {
             a,
             b,
@@ -639,6 +654,17 @@ impl LinearUvlm {
             d: &self.c * &self.b + &self.d,
             dt_s: self.dt_s,
         }
+    }
+
+    /// Balanced truncation of the whole system ([`LinearUvlm::standard_form`]) to `order`
+    /// states, with every Hankel singular value ([`StateSpace::balanced_truncation`]). Project
+    /// the inputs and outputs first ([`StateSpace::project`]) when only some matter: the
+    /// Gramians of a few inputs and outputs have far lower rank.
+    pub fn balanced_truncation(
+        &self,
+        order: usize,
+    ) -> Result<(StateSpace, Vec<f64>), reduce::ReduceError> {
+        self.standard_form().balanced_truncation(order)
     }
 
     /// The nonlinear model's circulation state as a perturbation of the reference:
@@ -743,12 +769,6 @@ fn check(uvlm: &Uvlm, flow: &FlowState, dt_s: f64) -> Result<(), AeroError> {
                 s.name, s.wake.rows, s.wake.max_rows
             )));
         }
-        if s.deflected != s.grid {
-            return Err(refuse(format!(
-                "surface `{}`: control deflections must be zero at the reference",
-                s.name
-            )));
-        }
     }
     let scale = uvlm.gamma.iter().fold(0.0f64, |a, g| a.max(g.abs()));
     let change = uvlm
@@ -786,6 +806,7 @@ fn layout_of(uvlm: &Uvlm) -> LinearUvlmLayout {
         panels: uvlm.k_total,
         wake_panels: wo,
         vertices: vo,
+        controls: uvlm.controls.len(),
     }
 }
 
@@ -934,4 +955,98 @@ fn segments(
         }
     }
     (bound, wake, legs)
+}
+
+/// Maps the input columns of the geometry seen by the rings (the grid with the controls
+/// deflected, [`crate::aero::control::apply_controls`]) onto the inputs of the system: the
+/// displacements of the undeflected grid (`δζ_defl = J δζ`) and the control deflections
+/// (`δζ_defl = J_c δβ`), appended as the last inputs. A vertex aft of a hinge is
+/// `p' = o + R(k, θ)(p − o)`, `o` the hinge vertex of its column, `k` the unit hinge line
+/// through its neighbours `a`, `b`, θ the column's angle (the mean of its controlled panels'):
+/// `∂p'/∂p = R`, `∂p'/∂o = I − R`, `∂p'/∂k = −sin θ [v]× + (1 − cos θ)((k·v) I + k vᵀ)` with
+/// `v = p − o` and `∂k/∂b = −∂k/∂a = (I − k kᵀ)/|b − a|`, and `∂p'/∂θ = k × R v`. The control
+/// rate does not enter: the nonlinear model's collocation velocity is the grid velocity alone.
+fn with_controls(
+    uvlm: &Uvlm,
+    layout: &LinearUvlmLayout,
+    b: &DMatrix<f64>,
+    d: &DMatrix<f64>,
+) -> (DMatrix<f64>, DMatrix<f64>) {
+    let nc = layout.controls;
+    let geo = b.ncols();
+    let mut bo = DMatrix::zeros(b.nrows(), geo + nc);
+    let mut dout = DMatrix::zeros(d.nrows(), geo + nc);
+    bo.columns_mut(0, geo).copy_from(b);
+    dout.columns_mut(0, geo).copy_from(d);
+    for (si, s) in uvlm.surfaces.iter().enumerate() {
+        let (m, n) = (s.m, s.n);
+        let w = n + 1;
+        // Control, sign and hinge row of every panel column.
+        let mut column_control = vec![None; n];
+        for (ci, ctl) in uvlm.controls.iter().enumerate() {
+            if ctl.surface == si {
+                for &(j, sign) in &ctl.columns {
+                    column_control[j] = Some((ci, sign, ctl.hinge_row));
+                }
+            }
+        }
+        for g in 0..=n {
+            let left = g.checked_sub(1).and_then(|j| column_control[j]);
+            let right = if g < n { column_control[g] } else { None };
+            let (shares, hinge): (Vec<(usize, f64)>, usize) = match (left, right) {
+                (Some(l), Some(r)) => (vec![(l.0, 0.5 * l.1), (r.0, 0.5 * r.1)], l.2),
+                (Some(l), None) => (vec![(l.0, l.1)], l.2),
+                (None, Some(r)) => (vec![(r.0, r.1)], r.2),
+                (None, None) => continue,
+            };
+            let angle: f64 = shares
+                .iter()
+                .map(|&(c, sg)| sg * uvlm.deflection_rad[c])
+                .sum();
+            let o = v3(s.grid[hinge * w + g]);
+            let ia = hinge * w + g.saturating_sub(1);
+            let ib = hinge * w + (g + 1).min(n);
+            let t = v3(s.grid[ib]) - v3(s.grid[ia]);
+            let k = t / t.norm();
+            let (sn, cs) = angle.sin_cos();
+            let rot = Matrix3::identity() * cs + skew(&k) * sn + k * k.transpose() * (1.0 - cs);
+            let dk = (Matrix3::identity() - k * k.transpose()) / t.norm();
+            let vid = |i: usize, j: usize| layout.vertex(si, i, j);
+            for i in hinge + 1..=m {
+                let dv = vid(i, g);
+                let v = v3(s.grid[i * w + g]) - o;
+                // Control deflections.
+                let dtheta = k.cross(&(rot * v));
+                for &(c, sg) in &shares {
+                    let src_b = b.columns(3 * dv, 3) * dtheta * sg;
+                    let src_d = d.columns(3 * dv, 3) * dtheta * sg;
+                    let mut cb = bo.column_mut(geo + c);
+                    cb += &src_b;
+                    let mut cd = dout.column_mut(geo + c);
+                    cd += &src_d;
+                }
+                if angle == 0.0 {
+                    continue;
+                }
+                // Displacements of the undeflected grid: replace the identity of this vertex.
+                let dpk = -skew(&v) * sn
+                    + (Matrix3::identity() * k.dot(&v) + k * v.transpose()) * (1.0 - cs);
+                let blocks = [
+                    (dv, rot - Matrix3::identity()),
+                    (vid(hinge, g), Matrix3::identity() - rot),
+                    (layout.surfaces[si].vertex_offset + ia, -(dpk * dk)),
+                    (layout.surfaces[si].vertex_offset + ib, dpk * dk),
+                ];
+                let src_b = b.columns(3 * dv, 3).into_owned();
+                let src_d = d.columns(3 * dv, 3).into_owned();
+                for (gv, mtx) in blocks {
+                    let mut cb = bo.columns_mut(3 * gv, 3);
+                    cb += &src_b * mtx;
+                    let mut cd = dout.columns_mut(3 * gv, 3);
+                    cd += &src_d * mtx;
+                }
+            }
+        }
+    }
+    (bo, dout)
 }
