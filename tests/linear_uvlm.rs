@@ -512,3 +512,106 @@ fn balanced_truncation_reproduces_the_heave_response() {
     }
     assert!(at_40 < 0.01, "{at_40}");
 }
+
+/// The shipped configurations linearise (rigid lattice at the configured flight condition and
+/// the plant's time step): sizes, the time `LinearUvlm::about` takes, and the spectral radius
+/// of A estimated by power iteration (below 1: the frozen-wake system is stable). Slow in
+/// the test profile; run with `cargo test --release --test linear_uvlm -- --ignored`.
+#[test]
+#[ignore]
+fn shipped_configurations_linearise() {
+    for name in ["goland", "hale-wing", "hale-aircraft"] {
+        let path = format!("{}/config/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+        let cfg = config(&std::fs::read_to_string(&path).unwrap());
+        let mut u = uvlm(&cfg);
+        let flow = FlowState::steady(&cfg.flight.unwrap());
+        // One root panel chord of the first surface per step (the configurations'
+        // `dt_panel_chords = 1`).
+        let (m, n) = u.grid_shape(0);
+        let grid = u.reference_grid_a(0);
+        let root = (0..=n)
+            .min_by(|&a, &b| grid[a].y.abs().total_cmp(&grid[b].y.abs()))
+            .unwrap();
+        let chord = (grid[m * (n + 1) + root] - grid[root]).norm();
+        let dt = chord / m as f64 / cfg.flight.unwrap().airspeed_m_s;
+        u.solve_steady(&flow, dt).unwrap();
+        let t0 = std::time::Instant::now();
+        let lin = LinearUvlm::about(&u, &flow, dt).unwrap();
+        let secs = t0.elapsed().as_secs_f64();
+        assert!(lin.a.iter().chain(lin.b.iter()).all(|x| x.is_finite()));
+        assert!(lin.c.iter().chain(lin.d.iter()).all(|x| x.is_finite()));
+        let mut v = DVector::from_element(lin.a.nrows(), 1.0);
+        let mut rho = 0.0;
+        for _ in 0..400 {
+            let w = &lin.a * &v;
+            rho = w.norm() / v.norm();
+            v = w / rho.max(1e-300);
+        }
+        println!(
+            "{name}: {} states, {} inputs, {} outputs; about() {secs:.2} s; |A^n v| ratio {rho:.4}",
+            lin.layout.state_count(),
+            lin.layout.input_count(),
+            lin.layout.output_count()
+        );
+        assert!(rho < 1.0);
+    }
+}
+
+/// Balanced truncation at the size of a shipped case: the heave system of the Goland wing's
+/// lattice (`config/goland.toml`, 6 × 24 panels, 60 wake rows, 1728 states), orders 20, 40
+/// and 60, the heave transfer functions' error over 0 ≤ k ≤ 1 as in
+/// `balanced_truncation_reproduces_the_heave_response`, with the time of the reduction.
+#[test]
+#[ignore]
+fn goland_heave_rom() {
+    let path = format!("{}/config/goland.toml", env!("CARGO_MANIFEST_DIR"));
+    let cfg = config(&std::fs::read_to_string(&path).unwrap());
+    let flight = cfg.flight.unwrap();
+    let mut u = uvlm(&cfg);
+    let flow = FlowState::steady(&flight);
+    let (m, _) = u.grid_shape(0);
+    let chord = 1.8288;
+    let dt = chord / m as f64 / flight.airspeed_m_s;
+    u.solve_steady(&flow, dt).unwrap();
+    let lin = LinearUvlm::about(&u, &flow, dt).unwrap();
+    let full = heave_system(&lin);
+    let omegas: Vec<f64> = (0..=40)
+        .map(|i| i as f64 / 40.0 * flight.airspeed_m_s / (0.5 * chord))
+        .collect();
+    let heave = |g: &DMatrix<Complex<f64>>, w: f64, row: usize| {
+        g[(row, 0)] + g[(row, 1)] * Complex::new(0.0, w)
+    };
+    let g_full: Vec<_> = omegas
+        .iter()
+        .map(|&w| frequency_response(&full, w))
+        .collect();
+    let peak: Vec<f64> = (0..2)
+        .map(|r| {
+            omegas
+                .iter()
+                .zip(&g_full)
+                .map(|(&w, g)| heave(g, w, r).norm())
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    for order in [20, 40, 60] {
+        let t0 = std::time::Instant::now();
+        let (rom, hsv) = full.balanced_truncation(order).unwrap();
+        let secs = t0.elapsed().as_secs_f64();
+        let mut err = [0.0f64; 2];
+        for (&w, g) in omegas.iter().zip(&g_full) {
+            let gr = frequency_response(&rom, w);
+            for r in 0..2 {
+                err[r] = err[r].max((heave(&gr, w, r) - heave(g, w, r)).norm() / peak[r]);
+            }
+        }
+        println!(
+            "goland heave, order {order} of {}: error Fx {:.2e}, Fz {:.2e} over k ≤ 1; \
+             {} Hankel values; reduction {secs:.1} s",
+            full.a.nrows(),
+            err[0],
+            err[1],
+            hsv.len()
+        );
+    }
+}

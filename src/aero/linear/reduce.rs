@@ -2,18 +2,22 @@
 //! truncation (square-root method on the Gramians of the Stein equations).
 //!
 //! Gramians of `x_{n+1} = A x_n + B u_n`, `y_n = C x_n + D u_n` (A stable):
-//! `P = A P Aᵀ + B Bᵀ`, `Q = Aᵀ Q A + Cᵀ C`, each by the squared Smith iteration
-//! `P_{k+1} = P_k + A_k P_k A_kᵀ`, `A_{k+1} = A_k²` (`P_k` sums the first `2^k` terms of
-//! `Σ A^i B Bᵀ A^iᵀ`; Smith, SIAM J. Appl. Math. 16, 1968; Antoulas, *Approximation of
-//! Large-Scale Dynamical Systems*, SIAM 2005, §6.1.7). The square-root balanced truncation
-//! (Antoulas §7.1; Laub et al., IEEE TAC 32, 1987) factors `P = Lp Lpᵀ`, `Q = Lq Lqᵀ` (from
-//! their symmetric eigendecompositions, dropping the numerically zero part), takes the SVD
-//! `Lqᵀ Lp = W Σ Vᵀ` — `Σ` holds the Hankel singular values — and projects with
-//! `T = Lp V_r Σ_r^{-1/2}`, `T⁻ = Σ_r^{-1/2} W_rᵀ Lqᵀ`. The error bound
-//! `‖G − G_r‖∞ ≤ 2 Σ_{i>r} σ_i` holds for the discrete-time system as for the continuous one.
+//! `P = A P Aᵀ + B Bᵀ = Σ_i A^i B Bᵀ A^iᵀ`, `Q = Aᵀ Q A + Cᵀ C`, kept as low-rank factors
+//! `P = Lp Lpᵀ`, `Q = Lq Lqᵀ`: the Smith series `Lp = [B, A B, A² B, …]` summed until its terms
+//! fall below [`SMITH_TOLERANCE`] of the first, its columns compressed by a thin SVD whenever
+//! they pass twice the rank found (dropping singular values below [`RANK_TOLERANCE`] of the
+//! largest), as in the modified low-rank Smith method of Gugercin, Sorensen & Antoulas
+//! (Numer. Algorithms 32, 2003) with the shift of the discrete-time (Stein) equation at zero.
+//! Each term costs one product of A with the few columns of B (or Cᵀ), so a system of
+//! thousands of states with a few inputs and outputs reduces in seconds. The square-root
+//! balanced truncation (Antoulas, *Approximation of Large-Scale Dynamical Systems*, SIAM
+//! 2005, §7.1; Laub et al., IEEE TAC 32, 1987) takes the SVD `Lqᵀ Lp = W Σ Vᵀ` — `Σ` holds the
+//! Hankel singular values — and projects with `T = Lp V_r Σ_r^{-1/2}`,
+//! `T⁻ = Σ_r^{-1/2} W_rᵀ Lqᵀ`. The error bound `‖G − G_r‖∞ ≤ 2 Σ_{i>r} σ_i` holds for the
+//! discrete-time system as for the continuous one.
 
 use faer::linalg::solvers::Solve;
-use faer::{Mat, Side};
+use faer::Mat;
 use nalgebra::{Complex, DMatrix};
 
 /// A discrete-time system `x_{n+1} = A x_n + B u_n`, `y_n = C x_n + D u_n` at `dt_s`.
@@ -29,9 +33,9 @@ pub struct StateSpace {
 /// Why a reduction failed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ReduceError {
-    /// The Smith iteration did not converge: the system is not (numerically) stable.
-    #[error("the Gramians did not converge in {squarings} squarings of A (|A^(2^k)| = {residual:e}): the system is not stable")]
-    NotStable { squarings: usize, residual: f64 },
+    /// The Smith series did not converge: the system is not (numerically) stable.
+    #[error("the Gramian series did not converge in {terms} terms (last term {residual:e} of the first): the system is not stable")]
+    NotStable { terms: usize, residual: f64 },
     /// More states asked for than the balanced realisation has.
     #[error("reduced order {order} must be between 1 and {available} (the numerically non-zero Hankel singular values)")]
     BadOrder { order: usize, available: usize },
@@ -40,12 +44,13 @@ pub enum ReduceError {
     Decomposition { what: &'static str },
 }
 
-/// Most squarings of A in the Smith iteration (`2^60` steps of the system).
-const MAX_SQUARINGS: usize = 60;
-/// `|A_k|_F / |A|_F` below which the Smith iteration stops.
-const SMITH_TOLERANCE: f64 = 1e-15;
-/// Gramian eigenvalues below this fraction of the largest count as zero.
-const RANK_TOLERANCE: f64 = 1e-14;
+/// Most terms of the Smith series (steps of the system).
+const MAX_TERMS: usize = 200_000;
+/// `|A^i B|_F / |B|_F` below which the Smith series stops (its Gramian terms are then the
+/// square of that below the first).
+const SMITH_TOLERANCE: f64 = 1e-9;
+/// Singular values of a Gramian factor below this fraction of the largest count as zero.
+const RANK_TOLERANCE: f64 = 1e-12;
 
 fn to_faer(m: &DMatrix<f64>) -> Mat<f64> {
     Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)])
@@ -79,11 +84,9 @@ impl StateSpace {
         let a = to_faer(&self.a);
         let b = to_faer(&self.b);
         let c = to_faer(&self.c);
-        let p = stein_gramian(&a, &(&b * b.transpose()))?;
+        let lp = smith_factor(&a, &b)?;
         let at = a.transpose().to_owned();
-        let q = stein_gramian(&at, &(c.transpose() * &c))?;
-        let lp = sqrt_factor(&p)?;
-        let lq = sqrt_factor(&q)?;
+        let lq = smith_factor(&at, &c.transpose().to_owned())?;
         let svd = (lq.transpose() * &lp)
             .thin_svd()
             .map_err(|_| ReduceError::Decomposition {
@@ -129,50 +132,64 @@ impl StateSpace {
     }
 }
 
-/// `X = Σ_i A^i W A^iᵀ` by the squared Smith iteration (module docs).
-fn stein_gramian(a: &Mat<f64>, w: &Mat<f64>) -> Result<Mat<f64>, ReduceError> {
-    let a_norm = a.norm_l2().max(1e-300);
-    let mut x = w.clone();
-    let mut ak = a.clone();
-    for k in 0..MAX_SQUARINGS {
-        let step = &ak * &x * ak.transpose();
-        x += &step;
-        ak = &ak * &ak;
-        let residual = ak.norm_l2() / a_norm;
-        if !residual.is_finite() || residual > 1e100 {
+/// `L` with `L Lᵀ = Σ_i A^i B Bᵀ A^iᵀ` (module docs).
+fn smith_factor(a: &Mat<f64>, b: &Mat<f64>) -> Result<Mat<f64>, ReduceError> {
+    let b_norm = b.norm_l2();
+    if b_norm == 0.0 {
+        return Ok(Mat::zeros(a.nrows(), 0));
+    }
+    let mut z = b.clone();
+    let mut v = b.clone();
+    let mut rank = b.ncols();
+    for step in 0..MAX_TERMS {
+        v = a * &v;
+        let v_norm = v.norm_l2();
+        if !v_norm.is_finite() || v_norm > 1e100 * b_norm {
             return Err(ReduceError::NotStable {
-                squarings: k + 1,
-                residual,
+                terms: step + 1,
+                residual: v_norm / b_norm,
             });
         }
-        if residual < SMITH_TOLERANCE {
-            // Symmetrise away the round-off.
-            let n = x.nrows();
-            return Ok(Mat::from_fn(n, n, |i, j| 0.5 * (x[(i, j)] + x[(j, i)])));
+        if v_norm < SMITH_TOLERANCE * b_norm {
+            return compress(&z);
+        }
+        z = concat(&z, &v);
+        if z.ncols() > 2 * rank.max(b.ncols()) {
+            z = compress(&z)?;
+            rank = z.ncols();
         }
     }
     Err(ReduceError::NotStable {
-        squarings: MAX_SQUARINGS,
-        residual: ak.norm_l2() / a_norm,
+        terms: MAX_TERMS,
+        residual: v.norm_l2() / b_norm,
     })
 }
 
-/// `L` with `X = L Lᵀ` for a symmetric positive semi-definite `X`: `U_r S_r^{1/2}` over the
-/// eigenvalues above [`RANK_TOLERANCE`] of the largest.
-fn sqrt_factor(x: &Mat<f64>) -> Result<Mat<f64>, ReduceError> {
-    let evd = x
-        .self_adjoint_eigen(Side::Lower)
-        .map_err(|_| ReduceError::Decomposition {
-            what: "eigendecomposition of a Gramian",
-        })?;
-    let s = evd.S().column_vector();
-    let u = evd.U();
-    let n = s.nrows();
-    let smax = (0..n).fold(0.0f64, |acc, i| acc.max(s[i]));
-    let keep: Vec<usize> = (0..n).filter(|&i| s[i] > RANK_TOLERANCE * smax).collect();
-    Ok(Mat::from_fn(x.nrows(), keep.len(), |i, j| {
-        u[(i, keep[j])] * s[keep[j]].sqrt()
-    }))
+/// `[x, y]`.
+fn concat(x: &Mat<f64>, y: &Mat<f64>) -> Mat<f64> {
+    let (n, cx) = (x.nrows(), x.ncols());
+    Mat::from_fn(n, cx + y.ncols(), |i, j| {
+        if j < cx {
+            x[(i, j)]
+        } else {
+            y[(i, j - cx)]
+        }
+    })
+}
+
+/// `U_r S_r` of the thin SVD of `z`, over the singular values above [`RANK_TOLERANCE`] of the
+/// largest: the same `z zᵀ` to that tolerance with at most `rank` columns.
+fn compress(z: &Mat<f64>) -> Result<Mat<f64>, ReduceError> {
+    let svd = z.thin_svd().map_err(|_| ReduceError::Decomposition {
+        what: "SVD of a Gramian factor",
+    })?;
+    let s = svd.S().column_vector();
+    let smax = if s.nrows() > 0 { s[0] } else { 0.0 };
+    let r = (0..s.nrows())
+        .filter(|&i| s[i] > RANK_TOLERANCE * smax)
+        .count();
+    let u = svd.U();
+    Ok(Mat::from_fn(z.nrows(), r, |i, j| u[(i, j)] * s[j]))
 }
 
 /// Frequency response `G(e^{iω dt}) = C (zI − A)⁻¹ B + D` of `sys` at `omega_rad_s`
