@@ -43,7 +43,9 @@
 //!   and of the wake's first point row (it sits on the current trailing edge) in the segments'
 //!   own Biot–Savart gradients (offset core, [`kernel`]) — and in `δζ̇` and `δu_ext`, which
 //!   reach the collocation points by the same bilinear weights as the grid velocity.
-//!   `Γ_b` is solved from them inside the state equation with an LU of the influence matrix.
+//!   `Γ_b` is solved from them inside the state equation with faer's LU of the influence
+//!   matrix, assembled from the same segments as the derivatives (the Uvlm's own factors may
+//!   be those of an earlier geometry when it reuses factors).
 //! - Controls ([`crate::aero::control`]): the rows aft of a hinge are rotated about the hinge
 //!   line; the rotation's derivatives in the grid and in the angle map both onto the rings.
 //! - Loads ([`crate::aero::loads`]): `F = ρ V × Σ_t ΔΓ_t l_t + ρ (∂Γ/∂t) ΔA n` per panel,
@@ -53,12 +55,13 @@
 //!   same backward difference of the potential jump `0.75 Γ_(i,j) + 0.25 Γ_(i−1,j)`.
 //!
 //! # What is neglected, and why
-//! - The motion of the wake behind its first point row: the wake geometry is frozen at the
-//!   reference (Maraniello & Palacios 2019, Section II, prescribed wake), so a displacement of
-//!   the trailing edge moves the wake's first row (as in the nonlinear step) but is not carried
-//!   downstream. About a steady reference the one-step Jacobians are therefore exact; over many
-//!   steps of a moving trailing edge the neglected term is the displaced wake's second-order
-//!   effect on the normal-wash.
+//! - The motion of the wake behind its first point row: the wake geometry is not a state, it
+//!   stays at the reference (a prescribed wake, as in Maraniello & Palacios 2019), so a
+//!   displacement of the trailing edge moves the wake's first row (as in the nonlinear step)
+//!   but is not carried downstream. About a steady reference the one-step Jacobians are
+//!   therefore exact; over many steps of a moving trailing edge the neglected term is the
+//!   displaced wake's induced-velocity change, first order in the displacement and scaled by
+//!   the reference wake circulation (it vanishes about an unloaded reference).
 //! - `(∂Γ/∂t) δ(ΔA n)`: the reference is steady, `∂Γ/∂t = 0` there (checked).
 //! - The gust field's gradient: the reference flow has no gust (checked); a gust enters as
 //!   `δu_ext` at the vertices.

@@ -217,13 +217,19 @@ pub fn frequency_response(sys: &StateSpace, omega_rad_s: f64) -> DMatrix<Complex
 mod tests {
     use super::*;
 
-    /// A stable diagonal system has Hankel singular values `|b_i c_i| / (1 − a_i²)`, and the
-    /// full-order balanced realisation has the same frequency response.
+    /// A stable diagonal system: its Gramians are known in closed form,
+    /// `P_ij = b_i b_j / (1 − a_i a_j)`, `Q_ij = c_i c_j / (1 − a_i a_j)`, so its Hankel singular
+    /// values are the square roots of the eigenvalues of `Lᵀ Q L` (`P = L Lᵀ`); the full-order
+    /// balanced realisation has the system's frequency response, and a truncation stays within
+    /// the bound `2 Σ_{i>r} σ_i`.
     #[test]
     fn diagonal_system_hankel_values_and_response() {
-        let a = DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![0.9, 0.5, -0.3]));
-        let b = DMatrix::from_column_slice(3, 1, &[1.0, 0.5, 0.2]);
-        let c = DMatrix::from_row_slice(1, 3, &[0.3, 1.0, 0.7]);
+        let av = [0.9, 0.5, -0.3, 0.7];
+        let bv = [1.0, 0.5, 0.2, -0.4];
+        let cv = [0.3, 1.0, 0.7, 0.2];
+        let a = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&av));
+        let b = DMatrix::from_column_slice(4, 1, &bv);
+        let c = DMatrix::from_row_slice(1, 4, &cv);
         let d = DMatrix::from_element(1, 1, 0.1);
         let sys = StateSpace {
             a,
@@ -232,15 +238,27 @@ mod tests {
             d,
             dt_s: 0.01,
         };
-        let (full, hsv) = sys.balanced_truncation(3).unwrap();
-        assert_eq!(hsv.len(), 3);
-        for w in [0.0, 10.0, 100.0] {
+        let p = DMatrix::from_fn(4, 4, |i, j| bv[i] * bv[j] / (1.0 - av[i] * av[j]));
+        let q = DMatrix::from_fn(4, 4, |i, j| cv[i] * cv[j] / (1.0 - av[i] * av[j]));
+        let l = p.cholesky().unwrap().l();
+        let mut exact: Vec<f64> = (l.transpose() * q * &l)
+            .symmetric_eigenvalues()
+            .iter()
+            .map(|x| x.max(0.0).sqrt())
+            .collect();
+        exact.sort_by(|x, y| y.total_cmp(x));
+        let (full, hsv) = sys.balanced_truncation(4).unwrap();
+        for (h, e) in hsv.iter().zip(&exact) {
+            assert!((h - e).abs() < 1e-9 * exact[0], "{h} vs {e}");
+        }
+        let (two, _) = sys.balanced_truncation(2).unwrap();
+        let bound = 2.0 * (exact[2] + exact[3]);
+        for w in [0.0, 10.0, 100.0, 300.0] {
             let g = frequency_response(&sys, w)[(0, 0)];
             let gr = frequency_response(&full, w)[(0, 0)];
-            assert!((g - gr).norm() < 1e-10 * g.norm(), "{g} vs {gr}");
+            assert!((g - gr).norm() < 1e-9 * g.norm(), "{g} vs {gr}");
+            let g2 = frequency_response(&two, w)[(0, 0)];
+            assert!((g - g2).norm() <= bound * (1.0 + 1e-9), "{w}: {g} vs {g2}");
         }
-        // σ1 is at least the largest single-state value and at most the sum.
-        let single = 0.3 / (1.0 - 0.81);
-        assert!(hsv[0] >= single * 0.5 && hsv[0] <= 2.0 * single);
     }
 }
