@@ -433,7 +433,11 @@ fn heave_system(lin: &LinearUvlm) -> StateSpace {
         tout[(0, 3 * p)] = 1.0;
         tout[(1, 3 * p + 2)] = 1.0;
     }
-    lin.standard_form().project(&tin, &tout)
+    let sys = lin.standard_form_projected(&tin, &tout);
+    // The same as projecting the full standard form.
+    let reference = lin.standard_form().project(&tin, &tout);
+    assert!(rel(&sys.b, &reference.b) < 1e-13 && rel(&sys.d, &reference.d) < 1e-13);
+    sys
 }
 
 /// Test 4. Balanced truncation of the heave system of the AR 8 wing (4 × 8 panels, 40 wake

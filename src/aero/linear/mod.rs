@@ -650,12 +650,46 @@ impl LinearUvlm {
     /// The same system in the standard form `x'_{n+1} = A x'_n + B' u_n`,
     /// `y_n = C x'_n + D' u_n` with `x' = x − B u`, `B' = A B`, `D' = C B + D` (module docs).
     pub fn standard_form(&self) -> StateSpace {
+        let (bb, cb) = self.through_state(&self.b);
         StateSpace {
             a: self.a.clone(),
-            b: &self.a * &self.b,
+            b: bb,
             c: self.c.clone(),
-            d: &self.c * &self.b + &self.d,
+            d: cb + &self.d,
             dt_s: self.dt_s,
+        }
+    }
+
+    /// The standard form seen through an input map `u = T_in v` and an output map
+    /// `w = T_out y`: `(A, A B T_in, T_out C, T_out (C B + D) T_in)`, without forming the
+    /// standard form of every input first (for a few inputs and outputs of a large model,
+    /// before [`StateSpace::balanced_truncation`]).
+    pub fn standard_form_projected(
+        &self,
+        input_map: &DMatrix<f64>,
+        output_map: &DMatrix<f64>,
+    ) -> StateSpace {
+        let bt = &self.b * input_map;
+        let (bb, cb) = self.through_state(&bt);
+        StateSpace {
+            a: self.a.clone(),
+            b: bb,
+            c: output_map * &self.c,
+            d: output_map * (cb + &self.d * input_map),
+            dt_s: self.dt_s,
+        }
+    }
+
+    /// `(A X, C X)` for an input matrix `X` of the shape of `B`; only the bound-circulation
+    /// rows of `X` are non-zero when it comes from `B`, and the products use those alone.
+    fn through_state(&self, x: &DMatrix<f64>) -> (DMatrix<f64>, DMatrix<f64>) {
+        let k = self.layout.panels;
+        let ns = self.a.nrows();
+        if x.rows(k, ns - k).iter().all(|v| *v == 0.0) {
+            let xb = x.rows(0, k);
+            (self.a.columns(0, k) * xb, self.c.columns(0, k) * xb)
+        } else {
+            (&self.a * x, &self.c * x)
         }
     }
 
