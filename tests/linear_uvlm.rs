@@ -88,9 +88,10 @@ fn matrices_match_finite_differences_of_the_step() {
 
 /// Test 1 on a wing with dihedral and a twisted, offset tail (two surfaces, so that each sees
 /// the other's bound rings and wake; no horseshoe, the wake ends in its closing segments),
-/// an antisymmetric aileron at zero and the elevator trimmed at −4° (so that the rotation of
-/// the grid aft of a hinge enters the displacement inputs). The control inputs against
-/// central differences of `Uvlm::set_control_deflections` (1e-6 rad).
+/// an antisymmetric aileron at zero and the elevator trimmed at −4°: the displacement inputs
+/// of the undeflected grid through `deflection_jacobian` and the control inputs through
+/// `control_map`, against central differences of `Uvlm::set_grid` and
+/// `Uvlm::set_control_deflections` (1e-6 m, 1e-6 rad).
 #[test]
 fn matrices_match_finite_differences_wing_and_tail() {
     let cfg = config(WING_AND_TAIL);
@@ -106,6 +107,8 @@ fn matrices_match_finite_differences_wing_and_tail() {
     let (ns, nv3) = (l.state_count(), 3 * l.vertices);
     let zero3 = vec![0.0; nv3];
     let cbd = &lin.c * &lin.b + &lin.d;
+    let b_z = lin.b.columns(0, nv3).into_owned();
+    let cbd_z = cbd.columns(0, nv3).into_owned();
     for c in 0..l.controls {
         let h = 1e-6;
         let deflected = |sign: f64| {
@@ -116,9 +119,10 @@ fn matrices_match_finite_differences_wing_and_tail() {
             step_from(&u, &lin, &flow, dt, &DVector::zeros(ns), &zero3, &zero3)
         };
         let ((xp, yp), (xm, ym)) = (deflected(1.0), deflected(-1.0));
-        let col = l.control_input_offset() + c;
-        let ex = (lin.b.column(col) - (xp - xm) / (2.0 * h)).norm() / lin.b.column(col).norm();
-        let ey = (cbd.column(col) - (yp - ym) / (2.0 * h)).norm() / cbd.column(col).norm();
+        let bc = &b_z * lin.control_map.column(c);
+        let dc = &cbd_z * lin.control_map.column(c);
+        let ex = (&bc - (xp - xm) / (2.0 * h)).norm() / bc.norm();
+        let ey = (&dc - (yp - ym) / (2.0 * h)).norm() / dc.norm();
         println!("control {c}: B error {ex:.2e}, C B + D error {ey:.2e}");
         assert!(ex < 1e-5 && ey < 1e-5);
     }
@@ -216,7 +220,15 @@ fn fd_check(u0: &Uvlm, flow: &FlowState, dt: f64) {
         cbd_fd.set_column(2 * nv3 + col, &(-cbd_fd.column(nv3 + col)));
     }
     let ca = &lin.c * &lin.a;
-    let cbd = &lin.c * &lin.b + &lin.d;
+    let mut cbd = &lin.c * &lin.b + &lin.d;
+    // The differences move the undeflected grid: its displacement reaches δζ through J.
+    let mut lin_b = lin.b.clone();
+    let jz = &lin.deflection_jacobian;
+    lin_b
+        .columns_mut(0, nv3)
+        .copy_from(&(lin.b.columns(0, nv3) * jz));
+    let cz = cbd.columns(0, nv3) * jz;
+    cbd.columns_mut(0, nv3).copy_from(&cz);
     let (np, nw) = (l.panels, l.wake_panels);
     let blocks_x = [("Γ_b", 0, np), ("Γ_w", np, nw), ("Γ_prev", np + nw, np)];
     let blocks_u = [("δζ", 0, nv3), ("δζ̇", nv3, nv3)];
@@ -235,7 +247,7 @@ fn fd_check(u0: &Uvlm, flow: &FlowState, dt: f64) {
             worst = worst.max(e);
         }
     }
-    for (name, full, fd) in [("B", &lin.b, &b_fd), ("C B + D", &cbd, &cbd_fd)] {
+    for (name, full, fd) in [("B", &lin_b, &b_fd), ("C B + D", &cbd, &cbd_fd)] {
         for (bn, off, len) in blocks_u {
             let e = rel(
                 &full.columns(off, len).into_owned(),

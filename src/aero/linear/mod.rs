@@ -21,13 +21,16 @@
 //!   time level n (all surfaces, the Uvlm's global ring order, panel `i * n + j` of each
 //!   surface), the wake ring circulations (surface by surface, row `r` newest first, index
 //!   `r * n + j`), and the bound circulations at level `n − 1` (for `∂Γ/∂t` in the loads).
-//! - Inputs `u = [δζ, δζ̇, δu_ext, δβ]`: the first three each `3 N_v` long, displacement,
-//!   velocity (relative to frame a) and external (gust) air velocity of every grid vertex of
-//!   the undeflected grid ([`Uvlm::set_grid`]; displacements from the reference's grid, the
-//!   deformed one when the reference is a static aeroelastic solution), surface by surface in the order of
-//!   [`Uvlm::reference_grid_a`] (vertex `i * (n + 1) + j`), components x, y, z of frame a;
-//!   vertex `v` component `c` of block `b` is input `b · 3N_v + 3v + c`. Then the `N_c`
-//!   control deflections, rad ([`Uvlm::set_control_deflections`] order), at `9 N_v + c`.
+//! - Inputs `u = [δζ, δζ̇, δu_ext]`, each `3 N_v` long: displacement, velocity (relative to
+//!   frame a) and external (gust) air velocity of every grid vertex, surface by surface in the
+//!   order of [`Uvlm::reference_grid_a`] (vertex `i * (n + 1) + j`), components x, y, z of
+//!   frame a; vertex `v` component `c` of block `b` is input `b · 3N_v + 3v + c`. δζ is the
+//!   displacement of the grid the rings see (with the controls deflected; the grid handed to
+//!   [`Uvlm::set_grid`] when no control is deflected at the reference), from the reference's
+//!   grid (the deformed one when the reference is a static aeroelastic solution); δζ̇ is the
+//!   velocity handed to [`Uvlm::set_grid`]. [`LinearUvlm::deflection_jacobian`] maps the
+//!   displacement of the undeflected grid onto δζ and [`LinearUvlm::control_map`] the control
+//!   deflections.
 //! - Outputs `y = δF`, `3 N_p` long: the force of each panel ([`Uvlm::panel_forces_a`]) in a,
 //!   panel `p` component `c` at `3p + c`, global panel order.
 //!
@@ -47,7 +50,8 @@
 //!   matrix, assembled from the same segments as the derivatives (the Uvlm's own factors may
 //!   be those of an earlier geometry when it reuses factors).
 //! - Controls ([`crate::aero::control`]): the rows aft of a hinge are rotated about the hinge
-//!   line; the rotation's derivatives in the grid and in the angle map both onto the rings.
+//!   line; the rotation's derivatives in the grid and in the angle
+//!   ([`LinearUvlm::deflection_jacobian`], [`LinearUvlm::control_map`]) map both onto δζ.
 //! - Loads ([`crate::aero::loads`]): `F = ρ V × Σ_t ΔΓ_t l_t + ρ (∂Γ/∂t) ΔA n` per panel,
 //!   linearised in the segment circulations, the segment vectors `l_t` (ring corners move with
 //!   `δζ`), the local velocity `V` (air, wake, and the load set of bound segments, each with
@@ -114,7 +118,8 @@ pub struct LinearUvlmLayout {
     pub wake_panels: usize,
     /// Grid vertices `N_v` of all surfaces.
     pub vertices: usize,
-    /// Control surfaces `N_c` ([`Uvlm::control_names`] order).
+    /// Control surfaces `N_c` ([`Uvlm::control_names`] order; the columns of
+    /// [`LinearUvlm::control_map`]).
     pub controls: usize,
 }
 
@@ -135,9 +140,9 @@ impl LinearUvlmLayout {
     pub fn previous_state_offset(&self) -> usize {
         self.panels + self.wake_panels
     }
-    /// `9 N_v + N_c`.
+    /// `9 N_v`.
     pub fn input_count(&self) -> usize {
-        9 * self.vertices + self.controls
+        9 * self.vertices
     }
     /// First input of the vertex displacements δζ, m (0).
     pub fn displacement_input_offset(&self) -> usize {
@@ -150,11 +155,6 @@ impl LinearUvlmLayout {
     /// First input of the external (gust) air velocities δu_ext, m/s (`6 N_v`).
     pub fn external_velocity_input_offset(&self) -> usize {
         6 * self.vertices
-    }
-    /// First input of the control deflections δβ, rad, trailing edge down positive, in the
-    /// order of [`Uvlm::control_names`] (`9 N_v`).
-    pub fn control_input_offset(&self) -> usize {
-        9 * self.vertices
     }
     /// `3 N_p` (panel forces, N).
     pub fn output_count(&self) -> usize {
@@ -248,6 +248,14 @@ pub struct LinearUvlm {
     pub reference_state: DVector<f64>,
     /// The reference panel forces, N.
     pub reference_output: DVector<f64>,
+    /// `J`, `3 N_v × 3 N_v`: the displacement of the grid the rings see (controls deflected)
+    /// per displacement of the undeflected grid handed to [`Uvlm::set_grid`]
+    /// (`δζ = J δζ_grid`; the identity where no control is deflected at the reference).
+    pub deflection_jacobian: DMatrix<f64>,
+    /// `J_c`, `3 N_v × N_c`: the displacement of the grid the rings see per radian of each
+    /// control ([`Uvlm::control_names`] order, trailing edge down positive), so the control
+    /// inputs are `B_δζ J_c` (`δζ = J δζ_grid + J_c δβ`).
+    pub control_map: DMatrix<f64>,
 }
 
 /// A bound segment: its end points, their grid weights, its rings and reference circulation.
@@ -634,7 +642,7 @@ impl LinearUvlm {
                 .copy_from_slice(&s.wake.gamma[..len]);
         }
         x0.rows_mut(op, np).copy_from_slice(&uvlm.gamma_prev);
-        let (b, d) = with_controls(uvlm, &layout, &b, &d);
+        let (deflection_jacobian, control_map) = deflection_maps(uvlm, &layout);
         Ok(Self {
             a,
             b,
@@ -644,6 +652,8 @@ impl LinearUvlm {
             layout,
             reference_state: x0,
             reference_output: y0,
+            deflection_jacobian,
+            control_map,
         })
     }
 
@@ -994,30 +1004,23 @@ fn segments(
     (bound, wake, legs)
 }
 
-/// Maps the input columns of the geometry seen by the rings (the grid with the controls
-/// deflected, [`crate::aero::control::apply_controls`]) onto the inputs of the system: the
-/// displacements of the undeflected grid (`δζ_defl = J δζ`) and the control deflections
-/// (`δζ_defl = J_c δβ`), appended as the last inputs. A vertex aft of a hinge is
-/// `p' = o + R(k, θ)(p − o)`, `o` the hinge vertex of its column, `k` the unit hinge line
-/// through its neighbours `a`, `b`, θ the column's angle (the mean of its controlled panels'):
-/// `∂p'/∂p = R`, `∂p'/∂o = I − R`, `∂p'/∂k = −sin θ [v]× + (1 − cos θ)((k·v) I + k vᵀ)` with
-/// `v = p − o` and `∂k/∂b = −∂k/∂a = (I − k kᵀ)/|b − a|`, and `∂p'/∂θ = k × R v`. The control
-/// rate does not enter: the nonlinear model's collocation velocity is the grid velocity alone.
-fn with_controls(
-    uvlm: &Uvlm,
-    layout: &LinearUvlmLayout,
-    b: &DMatrix<f64>,
-    d: &DMatrix<f64>,
-) -> (DMatrix<f64>, DMatrix<f64>) {
-    let nc = layout.controls;
-    let geo = b.ncols();
-    let mut bo = DMatrix::zeros(b.nrows(), geo + nc);
-    let mut dout = DMatrix::zeros(d.nrows(), geo + nc);
-    bo.columns_mut(0, geo).copy_from(b);
-    dout.columns_mut(0, geo).copy_from(d);
+/// The maps from the undeflected grid and the control deflections to the grid the rings see
+/// (the grid with the controls deflected, [`crate::aero::control::apply_controls`]):
+/// `δζ_defl = J δζ + J_c δβ`. A vertex aft of a hinge is `p' = o + R(k, θ)(p − o)`, `o` the
+/// hinge vertex of its column, `k` the unit hinge line through its neighbours `a`, `b`, θ the
+/// column's angle (the mean of its controlled panels'): `∂p'/∂p = R`, `∂p'/∂o = I − R`,
+/// `∂p'/∂k = −sin θ [v]× + (1 − cos θ)((k·v) I + k vᵀ)` with `v = p − o` and
+/// `∂k/∂b = −∂k/∂a = (I − k kᵀ)/|b − a|`, and `∂p'/∂θ = k × R v`; every other vertex is
+/// carried as it is. The control rate does not enter: the nonlinear model's collocation
+/// velocity is the grid velocity alone.
+fn deflection_maps(uvlm: &Uvlm, layout: &LinearUvlmLayout) -> (DMatrix<f64>, DMatrix<f64>) {
+    let nv3 = 3 * layout.vertices;
+    let mut jz = DMatrix::identity(nv3, nv3);
+    let mut jc = DMatrix::zeros(nv3, layout.controls);
     for (si, s) in uvlm.surfaces.iter().enumerate() {
         let (m, n) = (s.m, s.n);
         let w = n + 1;
+        let vo = layout.surfaces[si].vertex_offset;
         // Control, sign and hinge row of every panel column.
         let mut column_control = vec![None; n];
         for (ci, ctl) in uvlm.controls.iter().enumerate() {
@@ -1048,42 +1051,31 @@ fn with_controls(
             let (sn, cs) = angle.sin_cos();
             let rot = Matrix3::identity() * cs + skew(&k) * sn + k * k.transpose() * (1.0 - cs);
             let dk = (Matrix3::identity() - k * k.transpose()) / t.norm();
-            let vid = |i: usize, j: usize| layout.vertex(si, i, j);
             for i in hinge + 1..=m {
-                let dv = vid(i, g);
+                let dv = vo + i * w + g;
                 let v = v3(s.grid[i * w + g]) - o;
-                // Control deflections.
                 let dtheta = k.cross(&(rot * v));
                 for &(c, sg) in &shares {
-                    let src_b = b.columns(3 * dv, 3) * dtheta * sg;
-                    let src_d = d.columns(3 * dv, 3) * dtheta * sg;
-                    let mut cb = bo.column_mut(geo + c);
-                    cb += &src_b;
-                    let mut cd = dout.column_mut(geo + c);
-                    cd += &src_d;
+                    for q in 0..3 {
+                        jc[(3 * dv + q, c)] += sg * dtheta[q];
+                    }
                 }
                 if angle == 0.0 {
                     continue;
                 }
-                // Displacements of the undeflected grid: replace the identity of this vertex.
                 let dpk = -skew(&v) * sn
                     + (Matrix3::identity() * k.dot(&v) + k * v.transpose()) * (1.0 - cs);
-                let blocks = [
+                for (gv, mtx) in [
                     (dv, rot - Matrix3::identity()),
-                    (vid(hinge, g), Matrix3::identity() - rot),
-                    (layout.surfaces[si].vertex_offset + ia, -(dpk * dk)),
-                    (layout.surfaces[si].vertex_offset + ib, dpk * dk),
-                ];
-                let src_b = b.columns(3 * dv, 3).into_owned();
-                let src_d = d.columns(3 * dv, 3).into_owned();
-                for (gv, mtx) in blocks {
-                    let mut cb = bo.columns_mut(3 * gv, 3);
-                    cb += &src_b * mtx;
-                    let mut cd = dout.columns_mut(3 * gv, 3);
-                    cd += &src_d * mtx;
+                    (vo + hinge * w + g, Matrix3::identity() - rot),
+                    (vo + ia, -(dpk * dk)),
+                    (vo + ib, dpk * dk),
+                ] {
+                    let mut blk = jz.fixed_view_mut::<3, 3>(3 * dv, 3 * gv);
+                    blk += mtx;
                 }
             }
         }
     }
-    (bo, dout)
+    (jz, jc)
 }
