@@ -17,6 +17,8 @@
 //! Semi-infinite leg from `a` along the unit `e`: `v = c g q`, `c = e × r1`, `g = 1 + e·r1/|r1|`,
 //! `q = 1 / (|c|² + r_c²)`; only `∂v/∂p` is needed (the legs start on the frozen wake).
 
+// Comparisons are written `!(x > limit)` on purpose: NaN must fail them.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 #![allow(clippy::many_single_char_names)]
 
 use super::super::biot_savart::INV_FOUR_PI;

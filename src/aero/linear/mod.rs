@@ -74,6 +74,9 @@
 //! its rows, no far wake, the offset core, no cut-off, no gust. Control deflections may be
 //! non-zero at the reference (a trim).
 
+// Comparisons are written `!(x > limit)` on purpose: NaN must fail them.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod kernel;
 pub mod reduce;
 
