@@ -1,0 +1,264 @@
+//! A discrete-time state space in standard form, its frequency response and its balanced
+//! truncation (square-root method on the Gramians of the Stein equations).
+//!
+//! Gramians of `x_{n+1} = A x_n + B u_n`, `y_n = C x_n + D u_n` (A stable):
+//! `P = A P Aᵀ + B Bᵀ = Σ_i A^i B Bᵀ A^iᵀ`, `Q = Aᵀ Q A + Cᵀ C`, kept as low-rank factors
+//! `P = Lp Lpᵀ`, `Q = Lq Lqᵀ`: the Smith series `Lp = [B, A B, A² B, …]` summed until its terms
+//! fall below [`SMITH_TOLERANCE`] of the first, its columns compressed by a thin SVD whenever
+//! they pass twice the rank found (dropping singular values below [`RANK_TOLERANCE`] of the
+//! largest), as in the modified low-rank Smith method of Gugercin, Sorensen & Antoulas
+//! (Numer. Algorithms 32, 2003) with the shift of the discrete-time (Stein) equation at zero.
+//! Each term costs one product of A with the few columns of B (or Cᵀ), so a system of
+//! thousands of states with a few inputs and outputs reduces in seconds. The square-root
+//! balanced truncation (Antoulas, *Approximation of Large-Scale Dynamical Systems*, SIAM
+//! 2005, §7.1; Laub et al., IEEE TAC 32, 1987) takes the SVD `Lqᵀ Lp = W Σ Vᵀ` — `Σ` holds the
+//! Hankel singular values — and projects with `T = Lp V_r Σ_r^{-1/2}`,
+//! `T⁻ = Σ_r^{-1/2} W_rᵀ Lqᵀ`. The error bound `‖G − G_r‖∞ ≤ 2 Σ_{i>r} σ_i` holds for the
+//! discrete-time system as for the continuous one.
+
+use faer::linalg::solvers::Solve;
+use faer::Mat;
+use nalgebra::{Complex, DMatrix};
+
+/// A discrete-time system `x_{n+1} = A x_n + B u_n`, `y_n = C x_n + D u_n` at `dt_s`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateSpace {
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+    pub d: DMatrix<f64>,
+    pub dt_s: f64,
+}
+
+/// Why a reduction failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReduceError {
+    /// The Smith series did not converge: the system is not (numerically) stable.
+    #[error("the Gramian series did not converge in {terms} terms (last term {residual:e} of the first): the system is not stable")]
+    NotStable { terms: usize, residual: f64 },
+    /// More states asked for than the balanced realisation has.
+    #[error("reduced order {order} must be between 1 and {available} (the numerically non-zero Hankel singular values)")]
+    BadOrder { order: usize, available: usize },
+    /// A dense decomposition failed.
+    #[error("{what} failed")]
+    Decomposition { what: &'static str },
+}
+
+/// Most terms of the Smith series (steps of the system).
+const MAX_TERMS: usize = 200_000;
+/// `|A^i B|_F / |B|_F` below which the Smith series stops (its Gramian terms are then the
+/// square of that below the first).
+const SMITH_TOLERANCE: f64 = 1e-9;
+/// Singular values of a Gramian factor below this fraction of the largest count as zero.
+const RANK_TOLERANCE: f64 = 1e-12;
+
+fn to_faer(m: &DMatrix<f64>) -> Mat<f64> {
+    Mat::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)])
+}
+
+fn to_nalgebra(m: faer::MatRef<'_, f64>) -> DMatrix<f64> {
+    DMatrix::from_fn(m.nrows(), m.ncols(), |i, j| m[(i, j)])
+}
+
+impl StateSpace {
+    /// States, inputs, outputs.
+    pub fn sizes(&self) -> (usize, usize, usize) {
+        (self.a.nrows(), self.b.ncols(), self.c.nrows())
+    }
+
+    /// The system seen through an input map `u = T_in v` and an output map `w = T_out y`:
+    /// `(A, B T_in, T_out C, T_out D T_in)`.
+    pub fn project(&self, input_map: &DMatrix<f64>, output_map: &DMatrix<f64>) -> StateSpace {
+        StateSpace {
+            a: self.a.clone(),
+            b: &self.b * input_map,
+            c: output_map * &self.c,
+            d: output_map * &self.d * input_map,
+            dt_s: self.dt_s,
+        }
+    }
+
+    /// Balanced truncation to `order` states. Returns the reduced system (same inputs, outputs
+    /// and `dt_s`) and every Hankel singular value of the full system, largest first.
+    pub fn balanced_truncation(&self, order: usize) -> Result<(StateSpace, Vec<f64>), ReduceError> {
+        let a = to_faer(&self.a);
+        let b = to_faer(&self.b);
+        let c = to_faer(&self.c);
+        let lp = smith_factor(&a, &b)?;
+        let at = a.transpose().to_owned();
+        let lq = smith_factor(&at, &c.transpose().to_owned())?;
+        let svd = (lq.transpose() * &lp)
+            .thin_svd()
+            .map_err(|_| ReduceError::Decomposition {
+                what: "SVD of the Gramian factors",
+            })?;
+        let s = svd.S().column_vector();
+        let hsv: Vec<f64> = (0..s.nrows()).map(|i| s[i]).collect();
+        let smax = hsv.first().copied().unwrap_or(0.0);
+        let available = hsv.iter().filter(|&&x| x > RANK_TOLERANCE * smax).count();
+        if order == 0 || order > available {
+            return Err(ReduceError::BadOrder { order, available });
+        }
+        let w = svd.U();
+        let v = svd.V();
+        let scale = Mat::from_fn(order, 1, |i, _| 1.0 / hsv[i].sqrt());
+        let t = Mat::from_fn(lp.nrows(), order, |i, j| {
+            let mut acc = 0.0;
+            for k in 0..lp.ncols() {
+                acc += lp[(i, k)] * v[(k, j)];
+            }
+            acc * scale[(j, 0)]
+        });
+        let ti = Mat::from_fn(order, lq.nrows(), |i, j| {
+            let mut acc = 0.0;
+            for k in 0..lq.ncols() {
+                acc += w[(k, i)] * lq[(j, k)];
+            }
+            acc * scale[(i, 0)]
+        });
+        let ar = &ti * &a * &t;
+        let br = &ti * &b;
+        let cr = &c * &t;
+        Ok((
+            StateSpace {
+                a: to_nalgebra(ar.as_ref()),
+                b: to_nalgebra(br.as_ref()),
+                c: to_nalgebra(cr.as_ref()),
+                d: self.d.clone(),
+                dt_s: self.dt_s,
+            },
+            hsv,
+        ))
+    }
+}
+
+/// `L` with `L Lᵀ = Σ_i A^i B Bᵀ A^iᵀ` (module docs).
+fn smith_factor(a: &Mat<f64>, b: &Mat<f64>) -> Result<Mat<f64>, ReduceError> {
+    let b_norm = b.norm_l2();
+    if b_norm == 0.0 {
+        return Ok(Mat::zeros(a.nrows(), 0));
+    }
+    let mut z = b.clone();
+    let mut v = b.clone();
+    let mut rank = b.ncols();
+    for step in 0..MAX_TERMS {
+        v = a * &v;
+        let v_norm = v.norm_l2();
+        if !v_norm.is_finite() || v_norm > 1e100 * b_norm {
+            return Err(ReduceError::NotStable {
+                terms: step + 1,
+                residual: v_norm / b_norm,
+            });
+        }
+        if v_norm < SMITH_TOLERANCE * b_norm {
+            return compress(&z);
+        }
+        z = concat(&z, &v);
+        if z.ncols() > 2 * rank.max(b.ncols()) {
+            z = compress(&z)?;
+            rank = z.ncols();
+        }
+    }
+    Err(ReduceError::NotStable {
+        terms: MAX_TERMS,
+        residual: v.norm_l2() / b_norm,
+    })
+}
+
+/// `[x, y]`.
+fn concat(x: &Mat<f64>, y: &Mat<f64>) -> Mat<f64> {
+    let (n, cx) = (x.nrows(), x.ncols());
+    Mat::from_fn(n, cx + y.ncols(), |i, j| {
+        if j < cx {
+            x[(i, j)]
+        } else {
+            y[(i, j - cx)]
+        }
+    })
+}
+
+/// `U_r S_r` of the thin SVD of `z`, over the singular values above [`RANK_TOLERANCE`] of the
+/// largest: the same `z zᵀ` to that tolerance with at most `rank` columns.
+fn compress(z: &Mat<f64>) -> Result<Mat<f64>, ReduceError> {
+    let svd = z.thin_svd().map_err(|_| ReduceError::Decomposition {
+        what: "SVD of a Gramian factor",
+    })?;
+    let s = svd.S().column_vector();
+    let smax = if s.nrows() > 0 { s[0] } else { 0.0 };
+    let r = (0..s.nrows())
+        .filter(|&i| s[i] > RANK_TOLERANCE * smax)
+        .count();
+    let u = svd.U();
+    Ok(Mat::from_fn(z.nrows(), r, |i, j| u[(i, j)] * s[j]))
+}
+
+/// Frequency response `G(e^{iω dt}) = C (zI − A)⁻¹ B + D` of `sys` at `omega_rad_s`
+/// (outputs × inputs).
+pub fn frequency_response(sys: &StateSpace, omega_rad_s: f64) -> DMatrix<Complex<f64>> {
+    let n = sys.a.nrows();
+    let z = Complex::from_polar(1.0, omega_rad_s * sys.dt_s);
+    let m = Mat::<Complex<f64>>::from_fn(n, n, |i, j| {
+        let diag = if i == j { z } else { Complex::new(0.0, 0.0) };
+        diag - Complex::new(sys.a[(i, j)], 0.0)
+    });
+    let rhs =
+        Mat::<Complex<f64>>::from_fn(n, sys.b.ncols(), |i, j| Complex::new(sys.b[(i, j)], 0.0));
+    let x = m.partial_piv_lu().solve(&rhs);
+    DMatrix::from_fn(sys.c.nrows(), sys.b.ncols(), |i, j| {
+        let mut acc = Complex::new(sys.d[(i, j)], 0.0);
+        for k in 0..n {
+            acc += x[(k, j)] * sys.c[(i, k)];
+        }
+        acc
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A stable diagonal system: its Gramians are known in closed form,
+    /// `P_ij = b_i b_j / (1 − a_i a_j)`, `Q_ij = c_i c_j / (1 − a_i a_j)`, so its Hankel singular
+    /// values are the square roots of the eigenvalues of `Lᵀ Q L` (`P = L Lᵀ`); the full-order
+    /// balanced realisation has the system's frequency response, and a truncation stays within
+    /// the bound `2 Σ_{i>r} σ_i`.
+    #[test]
+    fn diagonal_system_hankel_values_and_response() {
+        let av = [0.9, 0.5, -0.3, 0.7];
+        let bv = [1.0, 0.5, 0.2, -0.4];
+        let cv = [0.3, 1.0, 0.7, 0.2];
+        let a = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(&av));
+        let b = DMatrix::from_column_slice(4, 1, &bv);
+        let c = DMatrix::from_row_slice(1, 4, &cv);
+        let d = DMatrix::from_element(1, 1, 0.1);
+        let sys = StateSpace {
+            a,
+            b,
+            c,
+            d,
+            dt_s: 0.01,
+        };
+        let p = DMatrix::from_fn(4, 4, |i, j| bv[i] * bv[j] / (1.0 - av[i] * av[j]));
+        let q = DMatrix::from_fn(4, 4, |i, j| cv[i] * cv[j] / (1.0 - av[i] * av[j]));
+        let l = p.cholesky().unwrap().l();
+        let mut exact: Vec<f64> = (l.transpose() * q * &l)
+            .symmetric_eigenvalues()
+            .iter()
+            .map(|x| x.max(0.0).sqrt())
+            .collect();
+        exact.sort_by(|x, y| y.total_cmp(x));
+        let (full, hsv) = sys.balanced_truncation(4).unwrap();
+        for (h, e) in hsv.iter().zip(&exact) {
+            assert!((h - e).abs() < 1e-9 * exact[0], "{h} vs {e}");
+        }
+        let (two, _) = sys.balanced_truncation(2).unwrap();
+        let bound = 2.0 * (exact[2] + exact[3]);
+        for w in [0.0, 10.0, 100.0, 300.0] {
+            let g = frequency_response(&sys, w)[(0, 0)];
+            let gr = frequency_response(&full, w)[(0, 0)];
+            assert!((g - gr).norm() < 1e-9 * g.norm(), "{g} vs {gr}");
+            let g2 = frequency_response(&two, w)[(0, 0)];
+            assert!((g - g2).norm() <= bound * (1.0 + 1e-9), "{w}: {g} vs {g2}");
+        }
+    }
+}
