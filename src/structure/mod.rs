@@ -83,6 +83,7 @@ pub mod element;
 pub mod free_body;
 pub mod geometry;
 pub mod inertia;
+pub mod linear;
 pub mod model;
 pub mod modes;
 pub mod newmark;
