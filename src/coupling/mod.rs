@@ -4,6 +4,7 @@
 
 pub mod analysis;
 pub mod flutter;
+pub mod linear;
 pub mod mapping;
 pub mod motion;
 pub mod plant;

@@ -530,6 +530,27 @@ impl CoupledPlant {
             .unwrap_or_else(|| self.uvlm.reference_grid_a(s))
     }
 
+    /// The anchors of every surface carried by the beam: `(surface, grid anchors, force-point
+    /// anchors)` (for the linearised mapping, [`super::linear`]).
+    pub fn attached_anchors(
+        &self,
+    ) -> impl Iterator<Item = (usize, &super::mapping::AnchorSet, &super::mapping::AnchorSet)> {
+        self.attached
+            .iter()
+            .map(|a| (a.surface, &a.grid_anchors, &a.force_anchors))
+    }
+
+    /// The control deflections the static solutions use, rad (plant description order).
+    pub fn controls_rad(&self) -> &[f64] {
+        &self.controls_rad[..self.uvlm.control_count().min(MAX_CONTROLS)]
+    }
+
+    /// The aerodynamic nodal loads the next structural step takes (a components, about the
+    /// nodes), when there is a structure.
+    pub fn nodal_loads(&self) -> Option<&NodalLoads> {
+        self.structure.as_ref().map(|s| &s.loads)
+    }
+
     /// Beam node whose displacement is surface `s`'s tip deflection.
     pub fn tip_node(&self, s: usize) -> Option<usize> {
         self.tip_node.get(s).copied().flatten()

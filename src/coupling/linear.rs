@@ -1,0 +1,901 @@
+//! The coupled aeroelastic system linearised about an equilibrium: the discrete state space of
+//! Eqs. (18) and (21) of the paper, `x_{n+1} = A x_n + B u_n`, `y_n = C x_n + D u_n`, at the
+//! plant's time step, step for step the linearisation of [`super::plant::CoupledPlant`]'s step.
+//!
+//! # The step it linearises
+//! As the nonlinear plant ([`super::plant`]): the beam's Newmark step under the nodal loads of
+//! the last aerodynamic solve ([`crate::structure::linear`]); the lattice placed on the new
+//! beam state through the linearised mapping (below), the control deflections of the step
+//! applied on top; the UVLM's step at the new time level (its own linearisation, given as a
+//! [`AeroStateSpace`]); the panel forces mapped back to nodal forces and moments, which are
+//! the next step's loads. With `coupling.sub_iterations > 0` the nonlinear plant iterates the
+//! beam and the aerodynamics of a step to a fixed point; the linear system then solves that
+//! fixed point directly (the beam under the loads of the same step).
+//!
+//! # States
+//! `x = (z, x_aero, f_nodal, c, g)`: the beam's Newmark state `z = (q, q̇, q̈)` (nodal
+//! perturbations or modal amplitudes), the aerodynamic states, the nodal loads the next beam
+//! step takes (equation order), the per-surface coefficients `(CL, CD, CM)` of the last solve
+//! (so that every output is a state and `D = 0`), and the gust delay line.
+//!
+//! # Inputs and outputs
+//! Inputs: each control's deflection (rad, applied for the step, as a controller's input
+//! message is) and the vertical gust velocity at the leading edge (m/s, along +z of G). The
+//! gust travels with the air: a lattice vertex a distance `d` downstream of the foremost leading
+//! edge sees the gust that entered `d / (V Δt)` steps earlier, held in a delay line of gust
+//! states and interpolated linearly between its steps. Outputs: the tip displacement of every
+//! surface carried by the beam (x, y, z in a, m) and every surface's CL, CD and CM (the state
+//! message's `tip_displacement_m`, `cl`, `cd`, `cm`), as perturbations about the equilibrium.
+//!
+//! # The linearised mapping
+//! A lattice vertex follows `x = P(t) + C(t) o` with `P = lerp(R₁, R₂, t)` and the geodesic
+//! `C(t) = C₁ exp(t Φ)`, `Φ = log(C₁ᵀ C₂)` ([`super::mapping`]). With spatial increments
+//! `δφ₁`, `δφ₂` of the node triads, `C₁ᵀC₂` changes by the material increment
+//! `ε = C₂ᵀ (δφ₂ − δφ₁)`, so `δΦ = J_R(Φ)⁻¹ ε` and the spatial increment of `C(t)` is
+//! `δφ_t = δφ₁ + t C(t) J_R(tΦ) J_R(Φ)⁻¹ C₂ᵀ (δφ₂ − δφ₁)` (`J_R` the right Jacobian,
+//! `J_R(φ) = J_L(φ)ᵀ`); then `δx = lerp(δR₁, δR₂, t) − skew(C(t) o) δφ_t`. The velocity
+//! `lerp(V) + lerp(ω) × C(t) o` is linear in the rates about a state at rest. The nodal loads
+//! of a panel force `f` at `p` are `w_k f` and `w_k (p − R_k) × f`; their perturbation adds
+//! the moment-arm terms `w_k (δp − δR_k) × f₀`, `δp` the force point's motion (the middle of
+//! the ring's leading segment, linear in the vertices).
+
+use super::mapping::{interpolate_rotation, Anchor};
+use super::plant::{CoupledPlant, PlantError};
+use crate::aero::control::{apply_controls, build_controls, ControlGeom};
+use crate::aero::lattice::build_planform;
+use crate::config::Config;
+use crate::plant_io::Plant;
+use crate::rotation::{left_jacobian, left_jacobian_inverse, log_crv, skew};
+use crate::structure::linear::{DiscreteBeam, LinearBeam};
+use crate::structure::{modes, BodyMotion};
+use nalgebra::{DMatrix, Matrix3, Vector3};
+
+/// A named input or output with its unit.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct Signal {
+    pub name: String,
+    pub unit: String,
+}
+
+impl Signal {
+    fn new(name: impl Into<String>, unit: &str) -> Self {
+        Self {
+            name: name.into(),
+            unit: unit.into(),
+        }
+    }
+}
+
+/// The linearised UVLM as the coupling takes it: `x' = A x + B u'`, `f' = C x' + D u'`, with
+/// `u = (δζ, δζ̇, δu_ext)` (every lattice vertex of every surface in the order of
+/// [`crate::aero::Uvlm::reference_grid_a`], surface after surface, 3 components each, a frame)
+/// at the new time level and `f` the panel forces (surface after surface, panel `i n + j`,
+/// 3 components, a frame).
+#[derive(Debug, Clone)]
+pub struct AeroStateSpace {
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+    pub d: DMatrix<f64>,
+}
+
+/// One eigenvalue of the discrete system and its continuous-time reading.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Eigenvalue {
+    pub re: f64,
+    pub im: f64,
+    /// `|ln z| / Δt`, rad/s.
+    pub frequency_rad_s: f64,
+    /// `−Re(ln z) / |ln z|` (negative: growing).
+    pub damping_ratio: f64,
+}
+
+impl Eigenvalue {
+    /// The reading of the discrete eigenvalue `re + i im` at time step `dt_s`.
+    pub fn from_discrete(re: f64, im: f64, dt_s: f64) -> Self {
+        let z = nalgebra::Complex::new(re, im);
+        let l = z.ln();
+        let magnitude = l.norm();
+        Self {
+            re,
+            im,
+            frequency_rad_s: magnitude / dt_s,
+            damping_ratio: if magnitude > 0.0 {
+                -l.re / magnitude
+            } else {
+                0.0
+            },
+        }
+    }
+    /// Damped (oscillation) frequency `|Im(ln z)| / Δt`, rad/s.
+    pub fn damped_frequency_rad_s(&self, dt_s: f64) -> f64 {
+        self.im.atan2(self.re).abs() / dt_s
+    }
+}
+
+/// Options of a linearisation.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LinearOptions {
+    /// Project the beam on this many vibration modes (all nodal coordinates when `None`).
+    pub modes: Option<usize>,
+}
+
+/// Where each group of states sits in the state vector.
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize)]
+pub struct StateLayout {
+    /// Beam coordinates (a third of the beam's Newmark states).
+    pub beam_coordinates: usize,
+    pub beam: std::ops::Range<usize>,
+    pub aero: std::ops::Range<usize>,
+    pub loads: std::ops::Range<usize>,
+    pub coefficients: std::ops::Range<usize>,
+    pub gust: std::ops::Range<usize>,
+}
+
+/// The values about which the plant is linearised.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Equilibrium {
+    pub airspeed_m_s: f64,
+    pub alpha_rad: f64,
+    /// Control deflections at the equilibrium, rad.
+    pub controls_rad: Vec<f64>,
+    /// Output values at the equilibrium, in the order of [`LinearPlant::outputs`].
+    pub outputs: Vec<f64>,
+}
+
+/// The coupled linear discrete-time plant.
+#[derive(Debug, Clone)]
+pub struct LinearPlant {
+    pub a: DMatrix<f64>,
+    pub b: DMatrix<f64>,
+    pub c: DMatrix<f64>,
+    pub d: DMatrix<f64>,
+    pub dt_s: f64,
+    pub layout: StateLayout,
+    pub inputs: Vec<Signal>,
+    pub outputs: Vec<Signal>,
+    pub equilibrium: Equilibrium,
+}
+
+/// The linearised mapping between the beam and the lattice of a plant, all surfaces stacked.
+#[derive(Debug, Clone)]
+pub struct LinearMapping {
+    /// Vertex displacements from the nodal perturbations (3 Nv x equations).
+    pub vertex_from_nodal: DMatrix<f64>,
+    /// Vertex velocities from the nodal rates (3 Nv x equations).
+    pub vertex_velocity_from_nodal: DMatrix<f64>,
+    /// Nodal loads from the panel forces (equations x 3 Np).
+    pub nodal_from_panel_force: DMatrix<f64>,
+    /// Nodal moments from the force points' motion at the equilibrium forces (equations x 3 Np).
+    pub nodal_from_force_point: DMatrix<f64>,
+    /// Nodal moments from the nodes' motion at the equilibrium forces (equations x equations).
+    pub nodal_from_nodal: DMatrix<f64>,
+    /// Force points' motion from the vertices' (3 Np x 3 Nv).
+    pub force_point_from_vertex: DMatrix<f64>,
+}
+
+/// Right Jacobian of the exponential map, `J_R(φ) = J_L(φ)ᵀ`.
+fn right_jacobian(phi: &Vector3<f64>) -> Matrix3<f64> {
+    left_jacobian(phi).transpose()
+}
+
+/// `∂x/∂(δR₁, δφ₁, δR₂, δφ₂)` of an anchored point at the current node states, each block 3x3,
+/// and the velocity map `∂v/∂(δV₁, δω₁, δV₂, δω₂)`, before any mirror.
+pub fn anchor_jacobians(a: &Anchor, c_a_from_b: &[Matrix3<f64>]) -> ([Matrix3<f64>; 4], [Matrix3<f64>; 4]) {
+    let t = a.t;
+    let c1 = c_a_from_b[a.node_1] * a.node_to_section_1;
+    let c2 = c_a_from_b[a.node_2] * a.node_to_section_2;
+    let ct = interpolate_rotation(&c1, &c2, t);
+    let arm = ct * a.offset_b;
+    let phi = log_crv(&(c1.transpose() * c2));
+    // J_R(Φ)⁻¹ = J_L(Φ)⁻ᵀ.
+    let q = if t == 0.0 {
+        Matrix3::zeros()
+    } else {
+        ct * right_jacobian(&(phi * t)) * left_jacobian_inverse(&phi).transpose() * c2.transpose()
+            * t
+    };
+    let id = Matrix3::identity();
+    let sa = skew(&arm);
+    let pos = [
+        id * (1.0 - t),
+        -sa * (id - q),
+        id * t,
+        -sa * q,
+    ];
+    let vel = [id * (1.0 - t), -sa * (1.0 - t), id * t, -sa * t];
+    (pos, vel)
+}
+
+/// Reflection about y = 0 (the mirrored half of a half model).
+fn reflection() -> Matrix3<f64> {
+    Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, 1.0))
+}
+
+fn add_block(m: &mut DMatrix<f64>, r: usize, c: usize, b: &Matrix3<f64>) {
+    for i in 0..3 {
+        for j in 0..3 {
+            m[(r + i, c + j)] += b[(i, j)];
+        }
+    }
+}
+
+impl LinearMapping {
+    /// The linearised mapping of `plant` about its current state (the surfaces rigid in a have
+    /// zero rows).
+    pub fn of(plant: &CoupledPlant) -> Result<Self, PlantError> {
+        let uvlm = plant.uvlm();
+        let (beam, state) = plant.beam().ok_or_else(|| PlantError::Config {
+            origin: "linearize".into(),
+            message: "the linear model needs a [structure]".into(),
+        })?;
+        let ne = beam.equation_count();
+        let nn = beam.node_count();
+        let position: Vec<_> = (0..nn).map(|i| state.position_a(i)).collect();
+        let rotation: Vec<_> = (0..nn).map(|i| state.c_a_from_b(i)).collect();
+        let (mut nv, mut np) = (0, 0);
+        let mut vertex_offset = Vec::new();
+        let mut panel_offset = Vec::new();
+        for s in 0..uvlm.surface_count() {
+            let (m, n) = uvlm.grid_shape(s);
+            vertex_offset.push(nv);
+            panel_offset.push(np);
+            nv += (m + 1) * (n + 1);
+            np += m * n;
+        }
+        let mut out = Self {
+            vertex_from_nodal: DMatrix::zeros(3 * nv, ne),
+            vertex_velocity_from_nodal: DMatrix::zeros(3 * nv, ne),
+            nodal_from_panel_force: DMatrix::zeros(ne, 3 * np),
+            nodal_from_force_point: DMatrix::zeros(ne, 3 * np),
+            nodal_from_nodal: DMatrix::zeros(ne, ne),
+            force_point_from_vertex: DMatrix::zeros(3 * np, 3 * nv),
+        };
+        for s in 0..uvlm.surface_count() {
+            let (m, n) = uvlm.grid_shape(s);
+            let w = n + 1;
+            // Force point = ½ (corner(i, j) + corner(i, j + 1)), corner = ¾ g(i) + ¼ g(i + 1).
+            for i in 0..m {
+                for j in 0..n {
+                    let k = panel_offset[s] + i * n + j;
+                    for (gi, gj, wt) in [
+                        (i, j, 0.375),
+                        (i + 1, j, 0.125),
+                        (i, j + 1, 0.375),
+                        (i + 1, j + 1, 0.125),
+                    ] {
+                        let v = vertex_offset[s] + gi * w + gj;
+                        add_block(
+                            &mut out.force_point_from_vertex,
+                            3 * k,
+                            3 * v,
+                            &(Matrix3::identity() * wt),
+                        );
+                    }
+                }
+            }
+        }
+        for (s, grid_anchors, force_anchors) in plant.attached_anchors() {
+            for (v, a) in grid_anchors.anchors.iter().enumerate() {
+                let (pos, vel) = anchor_jacobians(a, &rotation);
+                let r = 3 * (vertex_offset[s] + v);
+                let mirror = if a.mirrored {
+                    reflection()
+                } else {
+                    Matrix3::identity()
+                };
+                for (k, node) in [a.node_1, a.node_1, a.node_2, a.node_2].iter().enumerate() {
+                    let Some(eq) = beam.equation_of_node(*node) else {
+                        continue;
+                    };
+                    let col = eq + 3 * (k % 2);
+                    add_block(&mut out.vertex_from_nodal, r, col, &(mirror * pos[k]));
+                    add_block(
+                        &mut out.vertex_velocity_from_nodal,
+                        r,
+                        col,
+                        &(mirror * vel[k]),
+                    );
+                }
+            }
+            let forces = uvlm.panel_forces_a(s);
+            let points = uvlm.panel_force_points_a(s);
+            for (k, a) in force_anchors.anchors.iter().enumerate() {
+                if a.mirrored {
+                    continue;
+                }
+                let c = 3 * (panel_offset[s] + k);
+                let f0 = forces[k];
+                for (node, wk) in [(a.node_1, 1.0 - a.t), (a.node_2, a.t)] {
+                    let Some(eq) = beam.equation_of_node(node) else {
+                        continue;
+                    };
+                    let arm = points[k] - position[node];
+                    add_block(
+                        &mut out.nodal_from_panel_force,
+                        eq,
+                        c,
+                        &(Matrix3::identity() * wk),
+                    );
+                    add_block(
+                        &mut out.nodal_from_panel_force,
+                        eq + 3,
+                        c,
+                        &(skew(&arm) * wk),
+                    );
+                    // (δp − δR) × f₀ = −skew(f₀) (δp − δR).
+                    let sf = skew(&f0) * wk;
+                    add_block(&mut out.nodal_from_force_point, eq + 3, c, &(-sf));
+                    add_block(&mut out.nodal_from_nodal, eq + 3, eq, &sf);
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+/// The vertex displacements of every surface per unit deflection of each control (3 Nv x
+/// controls), at the equilibrium deflections `controls_rad`, and the Jacobian of the deflected
+/// grid in the undeflected one (3 Nv x 3 Nv; the identity where nothing is deflected), both by
+/// central differences of the nonlinear deflection ([`apply_controls`]).
+fn control_maps(
+    config: &Config,
+    plant: &CoupledPlant,
+    controls_rad: &[f64],
+) -> Result<(DMatrix<f64>, DMatrix<f64>), PlantError> {
+    let uvlm = plant.uvlm();
+    let aero = config.aero.as_ref().ok_or_else(|| PlantError::Config {
+        origin: config.origin.clone(),
+        message: "the linear model needs an [aero] section".into(),
+    })?;
+    let mut controls: Vec<ControlGeom> = Vec::new();
+    for (si, sc) in aero.surfaces.iter().enumerate() {
+        let pf = build_planform(sc);
+        controls.extend(build_controls(si, sc, &pf)?);
+    }
+    let nc = controls.len();
+    let nv: usize = (0..uvlm.surface_count())
+        .map(|s| {
+            let (m, n) = uvlm.grid_shape(s);
+            (m + 1) * (n + 1)
+        })
+        .sum();
+    let mut per_control = DMatrix::zeros(3 * nv, nc);
+    let mut grid_jacobian = DMatrix::zeros(3 * nv, 3 * nv);
+    let h = 1e-6;
+    let mut offset = 0;
+    for s in 0..uvlm.surface_count() {
+        let (m, n) = uvlm.grid_shape(s);
+        let grid: Vec<[f64; 3]> = plant
+            .current_grid_a(s)
+            .iter()
+            .map(|p| [p.x, p.y, p.z])
+            .collect();
+        let mut angle = vec![0.0; n];
+        let mut hinge = vec![0; n];
+        let mut plus = grid.clone();
+        let mut minus = grid.clone();
+        let mut deflect = |g: &[[f64; 3]], d: &[f64], out: &mut [[f64; 3]]| {
+            apply_controls(s, m, n, g, &controls, d, &mut angle, &mut hinge, out)
+        };
+        for c in 0..nc {
+            if controls[c].surface != s {
+                continue;
+            }
+            let mut d = controls_rad.to_vec();
+            d.resize(nc, 0.0);
+            d[c] += h;
+            deflect(&grid, &d, &mut plus);
+            d[c] -= 2.0 * h;
+            deflect(&grid, &d, &mut minus);
+            for v in 0..grid.len() {
+                for k in 0..3 {
+                    per_control[(3 * (offset + v) + k, c)] =
+                        (plus[v][k] - minus[v][k]) / (2.0 * h);
+                }
+            }
+        }
+        let mut d0 = controls_rad.to_vec();
+        d0.resize(nc, 0.0);
+        let length = uvlm.reference_chord_m(s).max(1e-3);
+        let hg = 1e-6 * length;
+        let mut g = grid.clone();
+        for v in 0..grid.len() {
+            for k in 0..3 {
+                g[v][k] = grid[v][k] + hg;
+                deflect(&g, &d0, &mut plus);
+                g[v][k] = grid[v][k] - hg;
+                deflect(&g, &d0, &mut minus);
+                g[v][k] = grid[v][k];
+                for u in 0..grid.len() {
+                    for r in 0..3 {
+                        let x = (plus[u][r] - minus[u][r]) / (2.0 * hg);
+                        if x != 0.0 {
+                            grid_jacobian[(3 * (offset + u) + r, 3 * (offset + v) + k)] = x;
+                        }
+                    }
+                }
+            }
+        }
+        offset += grid.len();
+    }
+    Ok((per_control, grid_jacobian))
+}
+
+/// The gust delay line: per vertex, the two delay steps it interpolates between and the weight
+/// of the later one, and the number of gust states.
+fn gust_delays(plant: &CoupledPlant, freestream_a: &Vector3<f64>) -> (Vec<(usize, f64)>, usize) {
+    let uvlm = plant.uvlm();
+    let speed = freestream_a.norm();
+    let e = freestream_a / speed;
+    let points: Vec<Vector3<f64>> = (0..uvlm.surface_count())
+        .flat_map(|s| plant.current_grid_a(s).to_vec())
+        .collect();
+    let front = points.iter().map(|p| p.dot(&e)).fold(f64::INFINITY, f64::min);
+    let step_m = speed * plant.dt_s();
+    let delays: Vec<(usize, f64)> = points
+        .iter()
+        .map(|p| {
+            let tau = (p.dot(&e) - front) / step_m;
+            let k = tau.floor();
+            (k as usize, tau - k)
+        })
+        .collect();
+    let states = delays.iter().map(|d| d.0 + 1).max().unwrap_or(1);
+    (delays, states)
+}
+
+/// The beam's view of the steady equilibrium: the frame a at rest, gravity in a.
+fn steady_body(plant: &CoupledPlant) -> BodyMotion {
+    let kin = super::motion::body_kinematics(
+        plant.alpha0_rad(),
+        &Default::default(),
+        plant.flight().airspeed_m_s,
+        plant.flight().gravity_m_s2,
+    );
+    BodyMotion::at_rest(kin.gravity_a)
+}
+
+/// The steady flow the plant's equilibrium sits in.
+pub fn steady_flow(plant: &CoupledPlant) -> crate::aero::FlowState {
+    let kin = super::motion::body_kinematics(
+        plant.alpha0_rad(),
+        &Default::default(),
+        plant.flight().airspeed_m_s,
+        plant.flight().gravity_m_s2,
+    );
+    crate::aero::FlowState {
+        freestream_a: kin.freestream_a,
+        body_velocity_a: kin.velocity_a,
+        body_rate_a: kin.angular_velocity_a,
+        position_g: kin.position_g,
+        c_g_from_a: kin.c_g_from_a,
+        time_s: 0.0,
+        gust: Default::default(),
+    }
+}
+
+impl LinearPlant {
+    /// Linearises `plant` (at its equilibrium: static aeroelastic solution or trim, prescribed
+    /// motion at rest) with the aerodynamic subsystem `aero` (the UVLM linearised about the
+    /// same state, [`AeroStateSpace`]). `config` is the plant's configuration (the controls'
+    /// geometry).
+    pub fn assemble(
+        config: &Config,
+        plant: &CoupledPlant,
+        aero: &AeroStateSpace,
+        options: LinearOptions,
+    ) -> Result<Self, PlantError> {
+        if plant.is_free() {
+            return Err(PlantError::Config {
+                origin: config.origin.clone(),
+                message: "the linear model covers prescribed (clamped) motion; coupling.motion.kind = \"free\" is not linearised yet".into(),
+            });
+        }
+        let uvlm = plant.uvlm();
+        let (beam, state) = plant.beam().ok_or_else(|| PlantError::Config {
+            origin: config.origin.clone(),
+            message: "the linear model needs a [structure]".into(),
+        })?;
+        let dt = plant.dt_s();
+        let body = steady_body(plant);
+        let flow = steady_flow(plant);
+        let mut lin = LinearBeam::about(beam, state, &body)?;
+        if let Some(count) = options.modes {
+            let shapes = modes::compute(beam, state, count)?;
+            lin = lin.project(beam, &shapes);
+        }
+        let DiscreteBeam {
+            a: a_s, b: b_s, ..
+        } = lin.discrete(dt, plant.coupling().newmark_damping)?;
+        let nq = lin.coordinate_count();
+        let ne = beam.equation_count();
+        let map = LinearMapping::of(plant)?;
+        let controls_rad = plant.controls_rad().to_vec();
+        let (per_control, deflect_jacobian) = control_maps(config, plant, &controls_rad)?;
+        let nc = per_control.ncols();
+        let (delays, ng) = gust_delays(plant, &flow.freestream_a);
+        let nv3 = map.vertex_from_nodal.nrows();
+        let np3 = map.nodal_from_panel_force.ncols();
+        let ns_surf = uvlm.surface_count();
+        let na = aero.a.nrows();
+        let check = |what: &str, got: usize, expected: usize| {
+            if got == expected {
+                Ok(())
+            } else {
+                Err(PlantError::Config {
+                    origin: config.origin.clone(),
+                    message: format!(
+                        "linear UVLM: {what} is {got}, the lattice needs {expected}"
+                    ),
+                })
+            }
+        };
+        check("the input count", aero.b.ncols(), 3 * nv3)?;
+        check("the output count", aero.c.nrows(), np3)?;
+
+        // State layout.
+        let nz = 3 * nq;
+        let layout = StateLayout {
+            beam_coordinates: nq,
+            beam: 0..nz,
+            aero: nz..nz + na,
+            loads: nz + na..nz + na + ne,
+            coefficients: nz + na + ne..nz + na + ne + 3 * ns_surf,
+            gust: nz + na + ne + 3 * ns_surf..nz + na + ne + 3 * ns_surf + ng,
+        };
+        let nx = layout.gust.end;
+        let nu = nc + 1;
+        let gust_input = nc;
+
+        // The step's driving vector d = (z', u, g): the new beam state, the inputs and the gust
+        // states; everything at the new time level is linear in d and in x_aero.
+        let nd = nz + nu + ng;
+        let (dz, du, dg) = (0..nz, nz..nz + nu, nz + nu..nd);
+        // Nodal perturbations and rates at the new time level from z'.
+        let basis = &lin.basis;
+        let mut q_of_d = DMatrix::zeros(ne, nd);
+        q_of_d.view_mut((0, dz.start), (ne, nq)).copy_from(basis);
+        let mut v_of_d = DMatrix::zeros(ne, nd);
+        v_of_d.view_mut((0, dz.start + nq), (ne, nq)).copy_from(basis);
+        // Lattice inputs: δζ = J (T q) + Z δ, δζ̇ = T_v v, δu_ext from the gust line.
+        let mut zeta = &deflect_jacobian * (&map.vertex_from_nodal * &q_of_d);
+        zeta.view_mut((0, du.start), (nv3, nc)).copy_from(&per_control);
+        let zeta_dot = &map.vertex_velocity_from_nodal * &v_of_d;
+        let mut ext = DMatrix::zeros(nv3, nd);
+        let up_a = flow.c_g_from_a.transpose() * Vector3::z();
+        for (v, &(k, frac)) in delays.iter().enumerate() {
+            for (step, weight) in [(k, 1.0 - frac), (k + 1, frac)] {
+                if weight == 0.0 {
+                    continue;
+                }
+                // Delay 0 is this step's input; delay j ≥ 1 the gust state j − 1.
+                let col = if step == 0 {
+                    du.start + gust_input
+                } else {
+                    dg.start + step - 1
+                };
+                for r in 0..3 {
+                    ext[(3 * v + r, col)] += weight * up_a[r];
+                }
+            }
+        }
+        let mut u_aero = DMatrix::zeros(3 * nv3, nd);
+        u_aero.view_mut((0, 0), (nv3, nd)).copy_from(&zeta);
+        u_aero.view_mut((nv3, 0), (nv3, nd)).copy_from(&zeta_dot);
+        u_aero.view_mut((2 * nv3, 0), (nv3, nd)).copy_from(&ext);
+        // x_aero' = A x + B u'; f' = C A x + (C B + D) u'.
+        let b_d = &aero.b * &u_aero;
+        let f_x = &aero.c * &aero.a;
+        let f_d = &aero.c * &b_d + &aero.d * &u_aero;
+        let p_d = &map.force_point_from_vertex * &zeta;
+        // Nodal loads and coefficients of the new solve.
+        let loads_x = &map.nodal_from_panel_force * &f_x;
+        let loads_d = &map.nodal_from_panel_force * &f_d
+            + &map.nodal_from_force_point * &p_d
+            + &map.nodal_from_nodal * &q_of_d;
+        let (coef_f, coef_p) = coefficient_maps(plant, &flow.freestream_a);
+        let coef_x = &coef_f * &f_x;
+        let coef_d = &coef_f * &f_d + &coef_p * &p_d;
+
+        // z' in terms of (x, u): loose, under the loads state; strong, under the step's own
+        // loads (the fixed point the sub-iterations converge to).
+        let mut z_xu = DMatrix::zeros(nz, nx + nu);
+        let strong = plant.coupling().sub_iterations > 0;
+        let b_full = &b_s;
+        if strong {
+            // (I − B L_z) z' = A z + B (L_x x_aero + L_u u + L_g g).
+            let l_z = loads_d.columns(dz.start, nz).into_owned();
+            let lhs = DMatrix::<f64>::identity(nz, nz) - b_full * &l_z;
+            let mut rhs = DMatrix::zeros(nz, nx + nu);
+            rhs.view_mut((0, layout.beam.start), (nz, nz)).copy_from(&a_s);
+            rhs.view_mut((0, layout.aero.start), (nz, na))
+                .copy_from(&(b_full * &loads_x));
+            rhs.view_mut((0, nx), (nz, nu))
+                .copy_from(&(b_full * loads_d.columns(du.start, nu)));
+            rhs.view_mut((0, layout.gust.start), (nz, ng))
+                .copy_from(&(b_full * loads_d.columns(dg.start, ng)));
+            z_xu = lhs.lu().solve(&rhs).ok_or(PlantError::Config {
+                origin: config.origin.clone(),
+                message: "the strongly coupled linear step is singular".into(),
+            })?;
+        } else {
+            z_xu.view_mut((0, layout.beam.start), (nz, nz))
+                .copy_from(&a_s);
+            z_xu.view_mut((0, layout.loads.start), (nz, ne))
+                .copy_from(b_full);
+        }
+        // d in terms of (x, u).
+        let mut d_xu = DMatrix::zeros(nd, nx + nu);
+        d_xu.view_mut((0, 0), (nz, nx + nu)).copy_from(&z_xu);
+        for i in 0..nu {
+            d_xu[(du.start + i, nx + i)] = 1.0;
+        }
+        for i in 0..ng {
+            d_xu[(dg.start + i, layout.gust.start + i)] = 1.0;
+        }
+        let select_aero = |m: &DMatrix<f64>, rows: usize| {
+            let mut out = DMatrix::zeros(rows, nx + nu);
+            out.view_mut((0, layout.aero.start), (rows, na)).copy_from(m);
+            out
+        };
+        let rows_aero = select_aero(&aero.a, na) + &b_d * &d_xu;
+        let rows_loads = select_aero(&loads_x, ne) + &loads_d * &d_xu;
+        let rows_coef = select_aero(&coef_x, 3 * ns_surf) + &coef_d * &d_xu;
+        let mut rows_gust = DMatrix::zeros(ng, nx + nu);
+        rows_gust[(0, nx + gust_input)] = 1.0;
+        for i in 1..ng {
+            rows_gust[(i, layout.gust.start + i - 1)] = 1.0;
+        }
+        let mut full = DMatrix::zeros(nx, nx + nu);
+        full.view_mut((layout.beam.start, 0), (nz, nx + nu))
+            .copy_from(&z_xu);
+        full.view_mut((layout.aero.start, 0), (na, nx + nu))
+            .copy_from(&rows_aero);
+        full.view_mut((layout.loads.start, 0), (ne, nx + nu))
+            .copy_from(&rows_loads);
+        full.view_mut((layout.coefficients.start, 0), (3 * ns_surf, nx + nu))
+            .copy_from(&rows_coef);
+        full.view_mut((layout.gust.start, 0), (ng, nx + nu))
+            .copy_from(&rows_gust);
+        let a = full.columns(0, nx).into_owned();
+        let b = full.columns(nx, nu).into_owned();
+
+        // Inputs and outputs.
+        let mut inputs: Vec<Signal> = plant
+            .description()
+            .controls
+            .iter()
+            .map(|c| Signal::new(format!("control_deflection_rad.{}", c.name), "rad"))
+            .collect();
+        inputs.truncate(nc);
+        inputs.push(Signal::new("gust_vertical_velocity_m_s", "m/s"));
+        let mut outputs = Vec::new();
+        let mut c_rows: Vec<Vec<(usize, f64)>> = Vec::new();
+        let mut values = Vec::new();
+        for s in 0..ns_surf {
+            let Some(node) = plant.tip_node(s) else {
+                continue;
+            };
+            let Some(eq) = beam.equation_of_node(node) else {
+                continue;
+            };
+            let d0 = state.displacement_a(node);
+            for (k, axis) in ["x", "y", "z"].iter().enumerate() {
+                outputs.push(Signal::new(
+                    format!("tip_displacement_m.{}.{axis}", uvlm.surface_name(s)),
+                    "m",
+                ));
+                c_rows.push(
+                    (0..nq)
+                        .map(|j| (layout.beam.start + j, basis[(eq + k, j)]))
+                        .collect(),
+                );
+                values.push(d0[k]);
+            }
+        }
+        for s in 0..ns_surf {
+            let l = uvlm.surface_loads(s);
+            for (k, (name, v)) in [("cl", l.cl), ("cd", l.cd_induced), ("cm", l.cm)]
+                .iter()
+                .enumerate()
+            {
+                outputs.push(Signal::new(format!("{name}.{}", uvlm.surface_name(s)), "1"));
+                c_rows.push(vec![(layout.coefficients.start + 3 * s + k, 1.0)]);
+                values.push(*v);
+            }
+        }
+        let mut c = DMatrix::zeros(outputs.len(), nx);
+        for (i, row) in c_rows.iter().enumerate() {
+            for &(j, v) in row {
+                c[(i, j)] = v;
+            }
+        }
+        let d = DMatrix::zeros(outputs.len(), nu);
+        if a.iter().chain(b.iter()).any(|x| !x.is_finite()) {
+            return Err(PlantError::Beam(crate::structure::BeamError::NonFinite {
+                stage: "linear plant matrices",
+            }));
+        }
+        Ok(Self {
+            a,
+            b,
+            c,
+            d,
+            dt_s: dt,
+            layout,
+            inputs,
+            outputs,
+            equilibrium: Equilibrium {
+                airspeed_m_s: plant.flight().airspeed_m_s,
+                alpha_rad: plant.alpha0_rad(),
+                controls_rad,
+                outputs: values,
+            },
+        })
+    }
+
+    /// Number of states.
+    pub fn state_count(&self) -> usize {
+        self.a.nrows()
+    }
+
+    /// Eigenvalues of `A` with their continuous-time frequency and damping.
+    pub fn eigenvalues(&self) -> Result<Vec<Eigenvalue>, PlantError> {
+        let n = self.a.nrows();
+        let m = faer::Mat::<f64>::from_fn(n, n, |i, j| self.a[(i, j)]);
+        let values = m.eigenvalues().map_err(|e| {
+            PlantError::Beam(crate::structure::BeamError::Eigen(format!("{e:?}")))
+        })?;
+        Ok(values
+            .iter()
+            .map(|z| Eigenvalue::from_discrete(z.re, z.im, self.dt_s))
+            .collect())
+    }
+
+    /// One step: `x ← A x + B u`.
+    pub fn step(&self, x: &mut nalgebra::DVector<f64>, u: &nalgebra::DVector<f64>) {
+        let next = &self.a * &*x + &self.b * u;
+        *x = next;
+    }
+
+    /// Outputs at state `x` and input `u`.
+    pub fn output(
+        &self,
+        x: &nalgebra::DVector<f64>,
+        u: &nalgebra::DVector<f64>,
+    ) -> nalgebra::DVector<f64> {
+        &self.c * x + &self.d * u
+    }
+}
+
+/// Per-surface `(CL, CD, CM)` from the panel forces (3 S x 3 Np) and from the force points'
+/// motion at the equilibrium forces (the moment arms of CM), as [`crate::aero::Uvlm`]'s loads
+/// take them: lift along `e_d × y` normalised, drag along the free stream, moment about +y at the
+/// surface's moment reference, over `q S` (and `c`).
+fn coefficient_maps(plant: &CoupledPlant, freestream_a: &Vector3<f64>) -> (DMatrix<f64>, DMatrix<f64>) {
+    let uvlm = plant.uvlm();
+    let speed = freestream_a.norm();
+    let e_d = freestream_a / speed;
+    let e_l = e_d.cross(&Vector3::y()).normalize();
+    let q = 0.5 * uvlm.air_density_kg_m3() * speed * speed;
+    let np: usize = (0..uvlm.surface_count())
+        .map(|s| {
+            let (m, n) = uvlm.grid_shape(s);
+            m * n
+        })
+        .sum();
+    let ns = uvlm.surface_count();
+    let mut cf = DMatrix::zeros(3 * ns, 3 * np);
+    let mut cp = DMatrix::zeros(3 * ns, 3 * np);
+    let mut offset = 0;
+    for s in 0..ns {
+        let qs = q * uvlm.reference_area_m2(s);
+        let qsc = qs * uvlm.reference_chord_m(s);
+        let r0 = uvlm.moment_reference_a(s);
+        let forces = uvlm.panel_forces_a(s);
+        let points = uvlm.panel_force_points_a(s);
+        for (k, (f, p)) in forces.iter().zip(points).enumerate() {
+            let col = 3 * (offset + k);
+            // M_y = [(p − r0) × f]_y; δ: row y of skew(p − r0) on δf, of −skew(f) on δp.
+            let arm = skew(&(p - r0));
+            let sf = -skew(f);
+            for r in 0..3 {
+                cf[(3 * s, col + r)] = e_l[r] / qs;
+                cf[(3 * s + 1, col + r)] = e_d[r] / qs;
+                cf[(3 * s + 2, col + r)] = arm[(1, r)] / qsc;
+                cp[(3 * s + 2, col + r)] = sf[(1, r)] / qsc;
+            }
+        }
+        offset += forces.len();
+    }
+    (cf, cp)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::coupling::mapping::{AnchorSet, MappedElement, NodalKinematics};
+    use crate::rotation::exp_crv;
+
+    /// The analytic vertex Jacobians of the mapping equal central differences of
+    /// [`AnchorSet::place`] at a bent and twisted beam (node triads far apart, so the geodesic
+    /// interpolation's Jacobians matter), for positions and velocities.
+    #[test]
+    fn mapping_jacobians_match_finite_differences() {
+        let pos0: Vec<_> = (0..3).map(|i| Vector3::new(0.0, i as f64, 0.0)).collect();
+        let c = Matrix3::new(0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0);
+        let rot0 = vec![c; 3];
+        let el: Vec<_> = (0..2)
+            .map(|i| MappedElement {
+                node_1: i,
+                node_2: i + 1,
+                node_to_section_1: Matrix3::identity(),
+                node_to_section_2: Matrix3::identity(),
+            })
+            .collect();
+        let zeros = vec![Vector3::zeros(); 3];
+        let rest = NodalKinematics {
+            position_a: &pos0,
+            c_a_from_b: &rot0,
+            velocity_a: &zeros,
+            angular_velocity_a: &zeros,
+        };
+        let pts = vec![Vector3::new(0.4, 0.7, 0.05), Vector3::new(-0.3, 1.6, -0.1)];
+        let set = AnchorSet::build(&pts, &el, &rest, false).unwrap();
+        let pos: Vec<_> = pos0
+            .iter()
+            .map(|p| p + Vector3::new(0.1 * p.y, 0.0, 0.2 * p.y * p.y))
+            .collect();
+        let rot: Vec<_> = (0..3)
+            .map(|i| exp_crv(&Vector3::new(0.3 * i as f64, -0.2 * i as f64, 0.4 * i as f64)) * c)
+            .collect();
+        let place = |p: &[Vector3<f64>], r: &[Matrix3<f64>], v: &[Vector3<f64>], w: &[Vector3<f64>]| {
+            let kin = NodalKinematics {
+                position_a: p,
+                c_a_from_b: r,
+                velocity_a: v,
+                angular_velocity_a: w,
+            };
+            let mut x = vec![Vector3::zeros(); 2];
+            let mut xv = vec![Vector3::zeros(); 2];
+            set.place(&kin, &mut x, &mut xv);
+            (x, xv)
+        };
+        let h = 1e-6;
+        for (k, a) in set.anchors.iter().enumerate() {
+            let (jp, jv) = anchor_jacobians(a, &rot);
+            for (slot, node) in [a.node_1, a.node_1, a.node_2, a.node_2].iter().enumerate() {
+                for axis in 0..3 {
+                    let mut d = Vector3::zeros();
+                    d[axis] = h;
+                    let (mut pp, mut pm) = (pos.clone(), pos.clone());
+                    let (mut rp, mut rm) = (rot.clone(), rot.clone());
+                    let (mut vp, mut vm) = (zeros.clone(), zeros.clone());
+                    let (mut wp, mut wm) = (zeros.clone(), zeros.clone());
+                    if slot % 2 == 0 {
+                        pp[*node] += d;
+                        pm[*node] -= d;
+                        vp[*node] += d;
+                        vm[*node] -= d;
+                    } else {
+                        rp[*node] = exp_crv(&d) * rot[*node];
+                        rm[*node] = exp_crv(&(-d)) * rot[*node];
+                        wp[*node] += d;
+                        wm[*node] -= d;
+                    }
+                    let (xp, _) = place(&pp, &rp, &zeros, &zeros);
+                    let (xm, _) = place(&pm, &rm, &zeros, &zeros);
+                    let fd = (xp[k] - xm[k]) / (2.0 * h);
+                    let an = jp[slot].column(axis).into_owned();
+                    assert!((fd - an).norm() < 1e-8, "position {k} {slot} {axis}: {fd} vs {an}");
+                    let (_, up) = place(&pos, &rot, &vp, &wp);
+                    let (_, um) = place(&pos, &rot, &vm, &wm);
+                    let fd = (up[k] - um[k]) / (2.0 * h);
+                    let an = jv[slot].column(axis).into_owned();
+                    assert!((fd - an).norm() < 1e-8, "velocity {k} {slot} {axis}: {fd} vs {an}");
+                }
+            }
+        }
+    }
+}
