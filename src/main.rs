@@ -27,6 +27,10 @@ enum Command {
     Flutter(aeroplant::cli::coupled::FlutterArgs),
     /// Time-marching run with the config's prescribed motion, no IPC.
     Simulate(aeroplant::cli::coupled::SimulateArgs),
+    /// The coupled plant linearised about its equilibrium: discrete A, B, C, D (JSON, .npz).
+    Linearize(aeroplant::cli::linear::LinearizeArgs),
+    /// Eigenvalue flutter sweep: the linearised plant at each airspeed, onset by interpolation.
+    Stability(aeroplant::cli::linear::StabilityArgs),
     /// Steady vortex-lattice solution of the rigid configuration (lift, induced drag, moment).
     Aero(aeroplant::cli::aero::AeroArgs),
     /// The longest wake whose p99.9 step time stays under a fraction of dt where it runs.
@@ -83,6 +87,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Trim(args) => aeroplant::cli::coupled::run_trim(&args),
         Command::Flutter(args) => aeroplant::cli::coupled::run_flutter(&args),
         Command::Simulate(args) => aeroplant::cli::coupled::run_simulate(&args),
+        Command::Linearize(args) => aeroplant::cli::linear::run_linearize(&args),
+        Command::Stability(args) => aeroplant::cli::linear::run_stability(&args),
         Command::Aero(args) => aeroplant::cli::aero::run(&args),
         Command::Calibrate(args) => aeroplant::cli::calibrate::run(&args),
         Command::Serve(a) => server::run_serve(&a),

@@ -2,13 +2,17 @@
 //! nonlinear steps they linearise, and their eigenvalues against the reference flutter results
 //! of `docs/verification.md` ("Linear models").
 
-use aeroplant::config;
+use aeroplant::aero::linear::LinearUvlm;
+use aeroplant::config::{self, Config};
+use aeroplant::coupling::linear::{steady_flow, LinearOptions, LinearPlant};
+use aeroplant::coupling::plant::CoupledPlant;
+use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs, StepContext};
 use aeroplant::structure::linear::{deviation, perturbed, LinearBeam};
 use aeroplant::structure::{
     modes, Beam, BeamState, BodyMotion, Newmark, NewmarkOptions, NodalLoads, StaticOptions,
     StaticSolver,
 };
-use nalgebra::{DMatrix, Vector3};
+use nalgebra::{DMatrix, DVector, Vector3};
 use std::path::Path;
 
 fn config_path(name: &str) -> std::path::PathBuf {
@@ -165,4 +169,188 @@ fn beam_linear_modes_are_the_vibration_modes() {
             "{arg} against {expected}"
         );
     }
+}
+
+/// Patil's HALE wing (both halves on the beam, flap and aileron) on a coarse lattice (4 x 16
+/// panels, 8 frozen wake rows) and beam (4 elements a half), with the exact solver paths of
+/// the UVLM (no factor or wake reuse), at 20 m/s and 2° under gravity: deformed, loaded, with
+/// moment arms and controls, and small enough for a column-by-column difference of the
+/// whole nonlinear step.
+fn small_hale(extra: &[&str]) -> Config {
+    let mut o: Vec<String> = [
+        "aero.surfaces.0.chordwise_panels=4",
+        "aero.surfaces.0.spanwise_panels=8",
+        "aero.wake_rows=8",
+        "aero.reuse_factors=false",
+        "aero.wake_reuse=false",
+        "structure.members.0.elements=4",
+        "structure.members.1.elements=4",
+        "flight.airspeed_m_s=20",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    o.extend(extra.iter().map(|s| s.to_string()));
+    config::load_with_overrides(&config_path("hale-wing.toml"), &o).expect("valid config")
+}
+
+/// The nonlinear plant's step from the equilibrium `eq` with the linear plant's state
+/// perturbed by `x` (beam, circulations, nodal loads) and the controls at `u`: the new state as
+/// perturbations in the linear plant's order (beam, aero, loads, coefficients).
+fn nonlinear_step(
+    eq: &CoupledPlant,
+    lin: &LinearPlant,
+    aero: &LinearUvlm,
+    x: &DVector<f64>,
+    u: &DVector<f64>,
+) -> DVector<f64> {
+    let l = &lin.layout;
+    let mut p = eq.clone();
+    let (beam, eq_state) = {
+        let (b, s) = eq.beam().expect("beam");
+        (b.clone(), s.clone())
+    };
+    let n = beam.equation_count();
+    let xs = x.rows(l.beam.start, 3 * n).into_owned();
+    let s = perturbed(
+        &beam,
+        &eq_state,
+        xs.rows(0, n).as_slice(),
+        xs.rows(n, n).as_slice(),
+        xs.rows(2 * n, n).as_slice(),
+    );
+    *p.beam_state_mut().expect("beam") = s;
+    aero.set_state(p.uvlm_mut(), &x.rows(l.aero.start, l.aero.len()).into_owned());
+    let loads = p.nodal_loads_mut().expect("loads");
+    for node in 0..beam.node_count() {
+        if let Some(e) = beam.equation_of_node(node) {
+            for k in 0..3 {
+                loads.force_a[node][k] += x[l.loads.start + e + k];
+                loads.moment_a[node][k] += x[l.loads.start + e + 3 + k];
+            }
+        }
+    }
+    let mut inputs = PlantInputs::default();
+    for c in 0..u.len() {
+        inputs.control_deflection_rad[c] = u[c];
+    }
+    let mut out = PlantOutputs::default();
+    p.step(&inputs, &mut out, StepContext::default())
+        .expect("nonlinear step");
+    let (_, new_state) = p.beam().expect("beam");
+    let (q, v, a) = deviation(&beam, &eq_state, new_state);
+    let da = aero.state_of(p.uvlm());
+    let mut y = DVector::zeros(l.coefficients.end);
+    y.rows_mut(l.beam.start, n).copy_from(&q);
+    y.rows_mut(l.beam.start + n, n).copy_from(&v);
+    y.rows_mut(l.beam.start + 2 * n, n).copy_from(&a);
+    y.rows_mut(l.aero.start, l.aero.len()).copy_from(&da);
+    let (new_loads, eq_loads) = (p.nodal_loads().expect("loads"), eq.nodal_loads().expect("loads"));
+    for node in 0..beam.node_count() {
+        if let Some(e) = beam.equation_of_node(node) {
+            for k in 0..3 {
+                y[l.loads.start + e + k] = new_loads.force_a[node][k] - eq_loads.force_a[node][k];
+                y[l.loads.start + e + 3 + k] =
+                    new_loads.moment_a[node][k] - eq_loads.moment_a[node][k];
+            }
+        }
+    }
+    for s in 0..p.uvlm().surface_count() {
+        let (a1, a0) = (p.uvlm().surface_loads(s), eq.uvlm().surface_loads(s));
+        y[l.coefficients.start + 3 * s] = a1.cl - a0.cl;
+        y[l.coefficients.start + 3 * s + 1] = a1.cd_induced - a0.cd_induced;
+        y[l.coefficients.start + 3 * s + 2] = a1.cm - a0.cm;
+    }
+    y
+}
+
+/// The coupled linear plant's `A` (columns of the beam, aerodynamic and load states; rows of
+/// those and of the coefficients) and `B` (the control columns) against central differences of
+/// the whole nonlinear `CoupledPlant` step on the small HALE wing, loosely coupled (the
+/// paper's scheme) and strongly coupled (4 sub-iterations). Steps: 1e-6 m or rad in the beam,
+/// 1e-6 of the largest circulation, 1e-3 N or N·m in the loads, 1e-5 rad in the controls. The
+/// nonlinear step is converged to its own tolerances (Newton on the beam, the sub-iterations
+/// to 1e-12), which with the difference's truncation bounds what 1e-5 of each block's largest
+/// entry can resolve. The gust columns are not differenced here: the nonlinear gust is a field
+/// in G, not a leading-edge input (the delay line is checked in its own test).
+fn coupled_step_matches_finite_differences(extra: &[&str]) {
+    let cfg = small_hale(extra);
+    let plant = aeroplant::coupling::build(&cfg).expect("equilibrium");
+    let lin = LinearPlant::about(&cfg, &plant, LinearOptions::default()).expect("linear plant");
+    let aero = LinearUvlm::about(plant.uvlm(), &steady_flow(&plant), plant.dt_s()).expect("uvlm");
+    let l = lin.layout.clone();
+    let nx = lin.state_count();
+    let nc = lin.inputs.len() - 1;
+    let rows = l.coefficients.end;
+    let gamma_scale = aero.reference_state.amax().max(1e-9);
+    let blocks = [
+        ("beam", l.beam.clone(), 1e-6),
+        ("aero", l.aero.clone(), 1e-6 * gamma_scale),
+        ("loads", l.loads.clone(), 1e-3),
+    ];
+    let u0 = DVector::zeros(nc);
+    let row_blocks = [
+        ("beam", l.beam.clone()),
+        ("aero", l.aero.clone()),
+        ("loads", l.loads.clone()),
+        ("coefficients", l.coefficients.clone()),
+    ];
+    let mut worst: f64 = 0.0;
+    for (cname, cols, h) in &blocks {
+        let mut fd = DMatrix::<f64>::zeros(rows, cols.len());
+        for (k, j) in cols.clone().enumerate() {
+            let mut xp = DVector::zeros(nx);
+            xp[j] = *h;
+            let p = nonlinear_step(&plant, &lin, &aero, &xp, &u0);
+            let m = nonlinear_step(&plant, &lin, &aero, &(-xp), &u0);
+            fd.column_mut(k).copy_from(&((p - m) / (2.0 * h)));
+        }
+        for (rname, r) in &row_blocks {
+            let an = lin.a.view((r.start, cols.start), (r.len(), cols.len())).into_owned();
+            let num = fd.rows(r.start, r.len()).into_owned();
+            let scale = an.amax().max(num.amax());
+            if scale == 0.0 {
+                continue;
+            }
+            let e = (an - num).amax() / scale;
+            println!("A[{rname}, {cname}]: relative error {e:.2e} (largest entry {scale:.3e})");
+            worst = worst.max(e);
+        }
+    }
+    let h = 1e-5;
+    let mut fd = DMatrix::<f64>::zeros(rows, nc);
+    for c in 0..nc {
+        let mut up = DVector::zeros(nc);
+        up[c] = h;
+        let x0 = DVector::zeros(nx);
+        let p = nonlinear_step(&plant, &lin, &aero, &x0, &up);
+        let m = nonlinear_step(&plant, &lin, &aero, &x0, &(-up));
+        fd.column_mut(c).copy_from(&((p - m) / (2.0 * h)));
+    }
+    for (rname, r) in &row_blocks {
+        let an = lin.b.view((r.start, 0), (r.len(), nc)).into_owned();
+        let num = fd.rows(r.start, r.len()).into_owned();
+        let scale = an.amax().max(num.amax());
+        if scale == 0.0 {
+            continue;
+        }
+        let e = (an - num).amax() / scale;
+        println!("B[{rname}, controls]: relative error {e:.2e} (largest entry {scale:.3e})");
+        worst = worst.max(e);
+    }
+    assert!(worst < 1e-5, "largest block relative error {worst:e}");
+}
+
+#[test]
+fn coupled_step_matrices_match_finite_differences_loose() {
+    coupled_step_matches_finite_differences(&[]);
+}
+
+#[test]
+fn coupled_step_matrices_match_finite_differences_strong() {
+    coupled_step_matches_finite_differences(&[
+        "coupling.sub_iterations=30",
+        "coupling.tolerance=1e-12",
+        "coupling.relaxation=1.0",
+    ]);
 }

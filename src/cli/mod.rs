@@ -8,6 +8,7 @@ pub mod beam;
 pub mod bridge;
 pub mod calibrate;
 pub mod coupled;
+pub mod linear;
 pub mod monitor;
 pub mod plot;
 pub mod server;

@@ -7,7 +7,7 @@
 //! the last aerodynamic solve ([`crate::structure::linear`]); the lattice placed on the new
 //! beam state through the linearised mapping (below), the control deflections of the step
 //! applied on top; the UVLM's step at the new time level (its own linearisation, given as a
-//! [`AeroStateSpace`]); the panel forces mapped back to nodal forces and moments, which are
+//! [`crate::aero::linear::LinearUvlm`], optionally balanced-truncated); the panel forces mapped back to nodal forces and moments, which are
 //! the next step's loads. With `coupling.sub_iterations > 0` the nonlinear plant iterates the
 //! beam and the aerodynamics of a step to a fixed point; the linear system then solves that
 //! fixed point directly (the beam under the loads of the same step).
@@ -43,6 +43,7 @@ use super::mapping::{interpolate_rotation, Anchor};
 use super::plant::{CoupledPlant, PlantError};
 use crate::aero::control::{apply_controls, build_controls, ControlGeom};
 use crate::aero::lattice::build_planform;
+use crate::aero::linear::{LinearUvlm, StateSpace};
 use crate::config::Config;
 use crate::plant_io::Plant;
 use crate::rotation::{left_jacobian, left_jacobian_inverse, log_crv, skew};
@@ -64,19 +65,6 @@ impl Signal {
             unit: unit.into(),
         }
     }
-}
-
-/// The linearised UVLM as the coupling takes it: `x' = A x + B u'`, `f' = C x' + D u'`, with
-/// `u = (δζ, δζ̇, δu_ext)` (every lattice vertex of every surface in the order of
-/// [`crate::aero::Uvlm::reference_grid_a`], surface after surface, 3 components each, a frame)
-/// at the new time level and `f` the panel forces (surface after surface, panel `i n + j`,
-/// 3 components, a frame).
-#[derive(Debug, Clone)]
-pub struct AeroStateSpace {
-    pub a: DMatrix<f64>,
-    pub b: DMatrix<f64>,
-    pub c: DMatrix<f64>,
-    pub d: DMatrix<f64>,
 }
 
 /// One eigenvalue of the discrete system and its continuous-time reading.
@@ -118,6 +106,9 @@ impl Eigenvalue {
 pub struct LinearOptions {
     /// Project the beam on this many vibration modes (all nodal coordinates when `None`).
     pub modes: Option<usize>,
+    /// Reduce the aerodynamic subsystem, as the coupling drives and reads it, to this many
+    /// states by balanced truncation (the full linear UVLM when `None`).
+    pub rom_order: Option<usize>,
 }
 
 /// Where each group of states sits in the state vector.
@@ -476,14 +467,23 @@ pub fn steady_flow(plant: &CoupledPlant) -> crate::aero::FlowState {
 }
 
 impl LinearPlant {
-    /// Linearises `plant` (at its equilibrium: static aeroelastic solution or trim, prescribed
-    /// motion at rest) with the aerodynamic subsystem `aero` (the UVLM linearised about the
-    /// same state, [`AeroStateSpace`]). `config` is the plant's configuration (the controls'
-    /// geometry).
+    /// Linearises `plant` at its current equilibrium (static aeroelastic solution or trim,
+    /// prescribed motion at rest): the beam, the mapping, and the UVLM about the same state
+    /// ([`LinearUvlm::about`]). `config` is the plant's configuration (the controls' geometry).
+    pub fn about(
+        config: &Config,
+        plant: &CoupledPlant,
+        options: LinearOptions,
+    ) -> Result<Self, PlantError> {
+        let aero = LinearUvlm::about(plant.uvlm(), &steady_flow(plant), plant.dt_s())?;
+        Self::assemble(config, plant, &aero, options)
+    }
+
+    /// [`LinearPlant::about`] with the linearised UVLM `aero` given.
     pub fn assemble(
         config: &Config,
         plant: &CoupledPlant,
-        aero: &AeroStateSpace,
+        aero: &LinearUvlm,
         options: LinearOptions,
     ) -> Result<Self, PlantError> {
         if plant.is_free() {
@@ -518,7 +518,6 @@ impl LinearPlant {
         let nv3 = map.vertex_from_nodal.nrows();
         let np3 = map.nodal_from_panel_force.ncols();
         let ns_surf = uvlm.surface_count();
-        let na = aero.a.nrows();
         let check = |what: &str, got: usize, expected: usize| {
             if got == expected {
                 Ok(())
@@ -533,9 +532,22 @@ impl LinearPlant {
         };
         check("the input count", aero.b.ncols(), 3 * nv3)?;
         check("the output count", aero.c.nrows(), np3)?;
+        check("the vertex count", aero.layout.vertices, nv3 / 3)?;
+
+        let (coef_f, coef_p) = coefficient_maps(plant, &flow.freestream_a);
+        // What the coupling reads of the panel forces: the nodal loads and the coefficients.
+        let mut read = DMatrix::zeros(ne + 3 * ns_surf, np3);
+        read.view_mut((0, 0), (ne, np3))
+            .copy_from(&map.nodal_from_panel_force);
+        read.view_mut((ne, 0), (3 * ns_surf, np3)).copy_from(&coef_f);
+        let nz = 3 * nq;
+        let nu = nc + 1;
+        let na = match options.rom_order {
+            Some(k) => k,
+            None => aero.a.nrows(),
+        };
 
         // State layout.
-        let nz = 3 * nq;
         let layout = StateLayout {
             beam_coordinates: nq,
             beam: 0..nz,
@@ -545,7 +557,6 @@ impl LinearPlant {
             gust: nz + na + ne + 3 * ns_surf..nz + na + ne + 3 * ns_surf + ng,
         };
         let nx = layout.gust.end;
-        let nu = nc + 1;
         let gust_input = nc;
 
         // The step's driving vector d = (z', u, g): the new beam state, the inputs and the gust
@@ -584,19 +595,48 @@ impl LinearPlant {
         u_aero.view_mut((0, 0), (nv3, nd)).copy_from(&zeta);
         u_aero.view_mut((nv3, 0), (nv3, nd)).copy_from(&zeta_dot);
         u_aero.view_mut((2 * nv3, 0), (nv3, nd)).copy_from(&ext);
-        // x_aero' = A x + B u'; f' = C A x + (C B + D) u'.
-        let b_d = &aero.b * &u_aero;
-        let f_x = &aero.c * &aero.a;
-        let f_d = &aero.c * &b_d + &aero.d * &u_aero;
+        // The aerodynamic subsystem as the coupling drives and reads it: x' = A x + B d',
+        // w' = C x + D d' (C on the state before the step), w = (nodal loads, coefficients) of
+        // the panel forces. Full: the linear UVLM's own states, `(A, B E, R C A, R (C B + D) E)`;
+        // reduced: balanced truncation of its standard form seen through E and R.
+        let sub = {
+            let be = &aero.b * &u_aero;
+            let de = (&aero.c * &aero.b + &aero.d) * &u_aero;
+            match options.rom_order {
+                None => StateSpace {
+                    a: aero.a.clone(),
+                    b: be,
+                    c: &read * (&aero.c * &aero.a),
+                    d: &read * de,
+                    dt_s: dt,
+                },
+                Some(order) => {
+                    let standard = StateSpace {
+                        a: aero.a.clone(),
+                        b: &aero.a * &be,
+                        c: &read * &aero.c,
+                        d: &read * de,
+                        dt_s: dt,
+                    };
+                    standard
+                        .balanced_truncation(order)
+                        .map_err(|e| PlantError::Config {
+                            origin: config.origin.clone(),
+                            message: format!("--rom-order {order}: {e}"),
+                        })?
+                        .0
+                }
+            }
+        };
+        let b_d = sub.b.clone();
         let p_d = &map.force_point_from_vertex * &zeta;
         // Nodal loads and coefficients of the new solve.
-        let loads_x = &map.nodal_from_panel_force * &f_x;
-        let loads_d = &map.nodal_from_panel_force * &f_d
+        let loads_x = sub.c.rows(0, ne).into_owned();
+        let loads_d = sub.d.rows(0, ne)
             + &map.nodal_from_force_point * &p_d
             + &map.nodal_from_nodal * &q_of_d;
-        let (coef_f, coef_p) = coefficient_maps(plant, &flow.freestream_a);
-        let coef_x = &coef_f * &f_x;
-        let coef_d = &coef_f * &f_d + &coef_p * &p_d;
+        let coef_x = sub.c.rows(ne, 3 * ns_surf).into_owned();
+        let coef_d = sub.d.rows(ne, 3 * ns_surf) + &coef_p * &p_d;
 
         // z' in terms of (x, u): loose, under the loads state; strong, under the step's own
         // loads (the fixed point the sub-iterations converge to).
@@ -639,7 +679,7 @@ impl LinearPlant {
             out.view_mut((0, layout.aero.start), (rows, na)).copy_from(m);
             out
         };
-        let rows_aero = select_aero(&aero.a, na) + &b_d * &d_xu;
+        let rows_aero = select_aero(&sub.a, na) + &b_d * &d_xu;
         let rows_loads = select_aero(&loads_x, ne) + &loads_d * &d_xu;
         let rows_coef = select_aero(&coef_x, 3 * ns_surf) + &coef_d * &d_xu;
         let mut rows_gust = DMatrix::zeros(ng, nx + nu);

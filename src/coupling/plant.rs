@@ -551,6 +551,17 @@ impl CoupledPlant {
         self.structure.as_ref().map(|s| &s.loads)
     }
 
+    /// Mutable aerodynamic nodal loads of the next structural step (to start the plant from
+    /// a perturbed state, e.g. one of the linear model's).
+    pub fn nodal_loads_mut(&mut self) -> Option<&mut NodalLoads> {
+        self.structure.as_mut().map(|s| &mut s.loads)
+    }
+
+    /// Mutable aerodynamic model (to set its circulations, e.g. from the linear model's state).
+    pub fn uvlm_mut(&mut self) -> &mut Uvlm {
+        &mut self.uvlm
+    }
+
     /// Beam node whose displacement is surface `s`'s tip deflection.
     pub fn tip_node(&self, s: usize) -> Option<usize> {
         self.tip_node.get(s).copied().flatten()
