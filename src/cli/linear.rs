@@ -117,7 +117,7 @@ pub fn run_linearize(args: &LinearizeArgs) -> anyhow::Result<()> {
         );
         println!("least damped oscillatory modes:");
         println!("{:>16} {:>14}", "frequency_rad_s", "damping_ratio");
-        for e in least_damped(&eigenvalues, 10) {
+        for e in least_damped(&eigenvalues, 10, plant.dt_s) {
             println!("{:>16.4} {:>14.6}", e.frequency_rad_s, e.damping_ratio);
         }
         if let Some(path) = &args.npz {
@@ -136,12 +136,19 @@ fn finite(x: f64) -> Value {
     }
 }
 
-/// The `count` least damped oscillatory eigenvalues (one of each complex pair, `Im z > 0`),
-/// in ascending frequency.
-pub fn least_damped(eigenvalues: &[Eigenvalue], count: usize) -> Vec<Eigenvalue> {
+/// Whether an eigenvalue's frequency is resolved by the time step: at least 8 steps a period
+/// (`ω ≤ π / (4 Δt)`). Near the Nyquist frequency `π/Δt` sit the time discretisation's own
+/// modes (the stiff beam modes Newmark damps, the wake's shift), not the physics'.
+pub fn resolved(e: &Eigenvalue, dt_s: f64) -> bool {
+    e.frequency_rad_s.is_finite() && e.frequency_rad_s <= std::f64::consts::PI / (4.0 * dt_s)
+}
+
+/// The `count` least damped oscillatory eigenvalues (one of each complex pair, `Im z > 0`)
+/// resolved by the time step ([`resolved`]), in ascending frequency.
+pub fn least_damped(eigenvalues: &[Eigenvalue], count: usize, dt_s: f64) -> Vec<Eigenvalue> {
     let mut v: Vec<Eigenvalue> = eigenvalues
         .iter()
-        .filter(|e| e.im > 0.0 && e.frequency_rad_s.is_finite())
+        .filter(|e| e.im > 0.0 && resolved(e, dt_s))
         .copied()
         .collect();
     v.sort_by(|a, b| a.damping_ratio.total_cmp(&b.damping_ratio));
@@ -154,18 +161,19 @@ pub fn least_damped(eigenvalues: &[Eigenvalue], count: usize) -> Vec<Eigenvalue>
 #[derive(Debug, Clone)]
 pub struct StabilityPoint {
     pub speed_m_s: f64,
+    pub dt_s: f64,
     pub eigenvalues: Vec<Eigenvalue>,
 }
 
-/// The flutter onset of a sweep: the first speed interval over which an eigenvalue crosses
-/// the unit circle (its damping ratio changes sign), the crossing interpolated linearly in the
+/// The flutter onset of a sweep: the first speed interval over which an eigenvalue resolved by
+/// the time step ([`resolved`]) crosses the unit circle (its damping ratio changes sign), the crossing interpolated linearly in the
 /// damping ratio of that eigenvalue, paired between the two speeds by the nearest frequency.
 /// Returns `(speed m/s, frequency rad/s)`.
 pub fn flutter_onset(points: &[StabilityPoint]) -> Option<(f64, f64)> {
     let unstable = |p: &StabilityPoint| -> Vec<Eigenvalue> {
         p.eigenvalues
             .iter()
-            .filter(|e| e.im >= 0.0 && e.damping_ratio < 0.0 && e.frequency_rad_s.is_finite())
+            .filter(|e| e.im >= 0.0 && e.damping_ratio < 0.0 && resolved(e, p.dt_s))
             .copied()
             .collect()
     };
@@ -182,7 +190,7 @@ pub fn flutter_onset(points: &[StabilityPoint]) -> Option<(f64, f64)> {
             let Some(partner) = lo
                 .eigenvalues
                 .iter()
-                .filter(|p| p.im >= 0.0 && p.frequency_rad_s.is_finite())
+                .filter(|p| p.im >= 0.0 && resolved(p, lo.dt_s))
                 .min_by(|a, b| {
                     (a.frequency_rad_s - e.frequency_rad_s)
                         .abs()
@@ -227,6 +235,7 @@ pub fn stability_sweep(
         let plant = linearize(&cfg, options).with_context(|| format!("at {v} m/s"))?;
         out.push(StabilityPoint {
             speed_m_s: v,
+            dt_s: plant.dt_s,
             eigenvalues: plant.eigenvalues()?,
         });
         progress();
@@ -254,7 +263,7 @@ pub fn run_stability(args: &StabilityArgs) -> anyhow::Result<()> {
             .map(|p| {
                 json!({
                     "speed_m_s": p.speed_m_s,
-                    "modes": least_damped(&p.eigenvalues, 12).iter().map(|e| json!({
+                    "modes": least_damped(&p.eigenvalues, 12, p.dt_s).iter().map(|e| json!({
                         "frequency_rad_s": e.frequency_rad_s,
                         "damping_ratio": e.damping_ratio,
                     })).collect::<Vec<_>>(),
@@ -271,7 +280,7 @@ pub fn run_stability(args: &StabilityArgs) -> anyhow::Result<()> {
         );
     } else {
         for p in &points {
-            let m = least_damped(&p.eigenvalues, 3);
+            let m = least_damped(&p.eigenvalues, 3, p.dt_s);
             let text: Vec<String> = m
                 .iter()
                 .map(|e| format!("{:.3} rad/s ζ {:+.5}", e.frequency_rad_s, e.damping_ratio))
