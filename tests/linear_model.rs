@@ -354,3 +354,24 @@ fn coupled_step_matrices_match_finite_differences_strong() {
         "coupling.relaxation=1.0",
     ]);
 }
+
+/// Goland wing, eigenvalue flutter (`aeroplant stability config/goland.toml --speeds
+/// 150:180:5`): the paper's Table 2 gives 165 m/s at 69 rad/s for its time-domain UVLM, and its
+/// other entries span 163.8–177 m/s. Asserted: the onset inside that spread, the frequency
+/// within 10 % of 69 rad/s. Slow (a full linearisation of 2,000 states at each of 7 speeds).
+#[test]
+#[ignore]
+fn goland_eigenvalue_flutter() {
+    let args = aeroplant::cli::ConfigArgs {
+        config: config_path("goland.toml"),
+        overrides: Vec::new(),
+        json: false,
+    };
+    let speeds: Vec<f64> = (0..7).map(|k| 150.0 + 5.0 * k as f64).collect();
+    let points = aeroplant::cli::linear::stability_sweep(&args, &speeds, LinearOptions::default(), &|| {})
+        .expect("sweep");
+    let (v, w) = aeroplant::cli::linear::flutter_onset(&points).expect("an onset in the sweep");
+    println!("Goland eigenvalue flutter: {v:.2} m/s at {w:.2} rad/s");
+    assert!((163.8..=177.0).contains(&v), "flutter speed {v} m/s");
+    assert!((w - 69.0).abs() < 6.9, "flutter frequency {w} rad/s");
+}
