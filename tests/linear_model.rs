@@ -16,7 +16,9 @@ use nalgebra::{DMatrix, DVector, Vector3};
 use std::path::Path;
 
 fn config_path(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("config").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("config")
+        .join(name)
 }
 
 fn goland_beam() -> Beam {
@@ -77,7 +79,8 @@ fn beam_step_matrices_match_finite_differences_of_the_nonlinear_step() {
     let step = |state: &BeamState, extra: &NodalLoads| -> Vec<f64> {
         let mut s = state.clone();
         let mut nm = Newmark::new(&beam, options);
-        nm.step(&beam, &mut s, extra, &body).expect("nonlinear step");
+        nm.step(&beam, &mut s, extra, &body)
+            .expect("nonlinear step");
         let (q, v, a) = deviation(&beam, &eq, &s);
         q.iter().chain(v.iter()).chain(a.iter()).copied().collect()
     };
@@ -141,11 +144,7 @@ fn beam_linear_modes_are_the_vibration_modes() {
     let w = lin.natural_frequencies_rad_s().expect("frequencies");
     for (m, wl) in reference.iter().zip(&w) {
         let e = (wl - m.frequency_rad_s).abs() / m.frequency_rad_s;
-        assert!(
-            e < 1e-6,
-            "{wl} rad/s against {} rad/s",
-            m.frequency_rad_s
-        );
+        assert!(e < 1e-6, "{wl} rad/s against {} rad/s", m.frequency_rad_s);
     }
     let dt = 0.002;
     let projected = lin.project(&beam, &reference[..4]);
@@ -220,7 +219,10 @@ fn nonlinear_step(
         xs.rows(2 * n, n).as_slice(),
     );
     *p.beam_state_mut().expect("beam") = s;
-    aero.set_state(p.uvlm_mut(), &x.rows(l.aero.start, l.aero.len()).into_owned());
+    aero.set_state(
+        p.uvlm_mut(),
+        &x.rows(l.aero.start, l.aero.len()).into_owned(),
+    );
     let loads = p.nodal_loads_mut().expect("loads");
     for node in 0..beam.node_count() {
         if let Some(e) = beam.equation_of_node(node) {
@@ -245,7 +247,10 @@ fn nonlinear_step(
     y.rows_mut(l.beam.start + n, n).copy_from(&v);
     y.rows_mut(l.beam.start + 2 * n, n).copy_from(&a);
     y.rows_mut(l.aero.start, l.aero.len()).copy_from(&da);
-    let (new_loads, eq_loads) = (p.nodal_loads().expect("loads"), eq.nodal_loads().expect("loads"));
+    let (new_loads, eq_loads) = (
+        p.nodal_loads().expect("loads"),
+        eq.nodal_loads().expect("loads"),
+    );
     for node in 0..beam.node_count() {
         if let Some(e) = beam.equation_of_node(node) {
             for k in 0..3 {
@@ -306,7 +311,10 @@ fn coupled_step_matches_finite_differences(extra: &[&str]) {
             fd.column_mut(k).copy_from(&((p - m) / (2.0 * h)));
         }
         for (rname, r) in &row_blocks {
-            let an = lin.a.view((r.start, cols.start), (r.len(), cols.len())).into_owned();
+            let an = lin
+                .a
+                .view((r.start, cols.start), (r.len(), cols.len()))
+                .into_owned();
             let num = fd.rows(r.start, r.len()).into_owned();
             let scale = an.amax().max(num.amax());
             if scale == 0.0 {
@@ -368,8 +376,9 @@ fn goland_eigenvalue_flutter() {
         json: false,
     };
     let speeds: Vec<f64> = (0..7).map(|k| 150.0 + 5.0 * k as f64).collect();
-    let points = aeroplant::cli::linear::stability_sweep(&args, &speeds, LinearOptions::default(), &|| {})
-        .expect("sweep");
+    let points =
+        aeroplant::cli::linear::stability_sweep(&args, &speeds, LinearOptions::default(), &|| {})
+            .expect("sweep");
     let (v, w) = aeroplant::cli::linear::flutter_onset(&points).expect("an onset in the sweep");
     println!("Goland eigenvalue flutter: {v:.2} m/s at {w:.2} rad/s");
     assert!((163.8..=177.0).contains(&v), "flutter speed {v} m/s");

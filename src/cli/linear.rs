@@ -402,7 +402,10 @@ pub mod npz {
             let name = format!("{}.npy", a.name);
             let crc = crc32fast::hash(&body);
             let size = u32::try_from(body.len()).map_err(|_| {
-                std::io::Error::other(format!("array `{}` exceeds the 4 GiB of a ZIP entry", a.name))
+                std::io::Error::other(format!(
+                    "array `{}` exceeds the 4 GiB of a ZIP entry",
+                    a.name
+                ))
             })?;
             let offset = u32::try_from(out.len())
                 .map_err(|_| std::io::Error::other("archive exceeds 4 GiB"))?;

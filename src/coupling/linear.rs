@@ -172,7 +172,10 @@ fn right_jacobian(phi: &Vector3<f64>) -> Matrix3<f64> {
 
 /// `∂x/∂(δR₁, δφ₁, δR₂, δφ₂)` of an anchored point at the current node states, each block 3x3,
 /// and the velocity map `∂v/∂(δV₁, δω₁, δV₂, δω₂)`, before any mirror.
-pub fn anchor_jacobians(a: &Anchor, c_a_from_b: &[Matrix3<f64>]) -> ([Matrix3<f64>; 4], [Matrix3<f64>; 4]) {
+pub fn anchor_jacobians(
+    a: &Anchor,
+    c_a_from_b: &[Matrix3<f64>],
+) -> ([Matrix3<f64>; 4], [Matrix3<f64>; 4]) {
     let t = a.t;
     let c1 = c_a_from_b[a.node_1] * a.node_to_section_1;
     let c2 = c_a_from_b[a.node_2] * a.node_to_section_2;
@@ -183,17 +186,14 @@ pub fn anchor_jacobians(a: &Anchor, c_a_from_b: &[Matrix3<f64>]) -> ([Matrix3<f6
     let q = if t == 0.0 {
         Matrix3::zeros()
     } else {
-        ct * right_jacobian(&(phi * t)) * left_jacobian_inverse(&phi).transpose() * c2.transpose()
+        ct * right_jacobian(&(phi * t))
+            * left_jacobian_inverse(&phi).transpose()
+            * c2.transpose()
             * t
     };
     let id = Matrix3::identity();
     let sa = skew(&arm);
-    let pos = [
-        id * (1.0 - t),
-        -sa * (id - q),
-        id * t,
-        -sa * q,
-    ];
+    let pos = [id * (1.0 - t), -sa * (id - q), id * t, -sa * q];
     let vel = [id * (1.0 - t), -sa * (1.0 - t), id * t, -sa * t];
     (pos, vel)
 }
@@ -381,8 +381,7 @@ fn control_maps(
             deflect(&grid, &d, &mut minus);
             for v in 0..grid.len() {
                 for k in 0..3 {
-                    per_control[(3 * (offset + v) + k, c)] =
-                        (plus[v][k] - minus[v][k]) / (2.0 * h);
+                    per_control[(3 * (offset + v) + k, c)] = (plus[v][k] - minus[v][k]) / (2.0 * h);
                 }
             }
         }
@@ -422,7 +421,10 @@ fn gust_delays(plant: &CoupledPlant, freestream_a: &Vector3<f64>) -> (Vec<(usize
     let points: Vec<Vector3<f64>> = (0..uvlm.surface_count())
         .flat_map(|s| plant.current_grid_a(s).to_vec())
         .collect();
-    let front = points.iter().map(|p| p.dot(&e)).fold(f64::INFINITY, f64::min);
+    let front = points
+        .iter()
+        .map(|p| p.dot(&e))
+        .fold(f64::INFINITY, f64::min);
     let step_m = speed * plant.dt_s();
     let delays: Vec<(usize, f64)> = points
         .iter()
@@ -505,9 +507,8 @@ impl LinearPlant {
             let shapes = modes::compute(beam, state, count)?;
             lin = lin.project(beam, &shapes);
         }
-        let DiscreteBeam {
-            a: a_s, b: b_s, ..
-        } = lin.discrete(dt, plant.coupling().newmark_damping)?;
+        let DiscreteBeam { a: a_s, b: b_s, .. } =
+            lin.discrete(dt, plant.coupling().newmark_damping)?;
         let nq = lin.coordinate_count();
         let ne = beam.equation_count();
         let map = LinearMapping::of(plant)?;
@@ -524,9 +525,7 @@ impl LinearPlant {
             } else {
                 Err(PlantError::Config {
                     origin: config.origin.clone(),
-                    message: format!(
-                        "linear UVLM: {what} is {got}, the lattice needs {expected}"
-                    ),
+                    message: format!("linear UVLM: {what} is {got}, the lattice needs {expected}"),
                 })
             }
         };
@@ -539,7 +538,8 @@ impl LinearPlant {
         let mut read = DMatrix::zeros(ne + 3 * ns_surf, np3);
         read.view_mut((0, 0), (ne, np3))
             .copy_from(&map.nodal_from_panel_force);
-        read.view_mut((ne, 0), (3 * ns_surf, np3)).copy_from(&coef_f);
+        read.view_mut((ne, 0), (3 * ns_surf, np3))
+            .copy_from(&coef_f);
         let nz = 3 * nq;
         let nu = nc + 1;
         let na = match options.rom_order {
@@ -568,10 +568,13 @@ impl LinearPlant {
         let mut q_of_d = DMatrix::zeros(ne, nd);
         q_of_d.view_mut((0, dz.start), (ne, nq)).copy_from(basis);
         let mut v_of_d = DMatrix::zeros(ne, nd);
-        v_of_d.view_mut((0, dz.start + nq), (ne, nq)).copy_from(basis);
+        v_of_d
+            .view_mut((0, dz.start + nq), (ne, nq))
+            .copy_from(basis);
         // Lattice inputs: δζ = J (T q) + Z δ, δζ̇ = T_v v, δu_ext from the gust line.
         let mut zeta = &deflect_jacobian * (&map.vertex_from_nodal * &q_of_d);
-        zeta.view_mut((0, du.start), (nv3, nc)).copy_from(&per_control);
+        zeta.view_mut((0, du.start), (nv3, nc))
+            .copy_from(&per_control);
         let zeta_dot = &map.vertex_velocity_from_nodal * &v_of_d;
         let mut ext = DMatrix::zeros(nv3, nd);
         let up_a = flow.c_g_from_a.transpose() * Vector3::z();
@@ -648,7 +651,8 @@ impl LinearPlant {
             let l_z = loads_d.columns(dz.start, nz).into_owned();
             let lhs = DMatrix::<f64>::identity(nz, nz) - b_full * &l_z;
             let mut rhs = DMatrix::zeros(nz, nx + nu);
-            rhs.view_mut((0, layout.beam.start), (nz, nz)).copy_from(&a_s);
+            rhs.view_mut((0, layout.beam.start), (nz, nz))
+                .copy_from(&a_s);
             rhs.view_mut((0, layout.aero.start), (nz, na))
                 .copy_from(&(b_full * &loads_x));
             rhs.view_mut((0, nx), (nz, nu))
@@ -676,7 +680,8 @@ impl LinearPlant {
         }
         let select_aero = |m: &DMatrix<f64>, rows: usize| {
             let mut out = DMatrix::zeros(rows, nx + nu);
-            out.view_mut((0, layout.aero.start), (rows, na)).copy_from(m);
+            out.view_mut((0, layout.aero.start), (rows, na))
+                .copy_from(m);
             out
         };
         let rows_aero = select_aero(&sub.a, na) + &b_d * &d_xu;
@@ -784,9 +789,9 @@ impl LinearPlant {
     pub fn eigenvalues(&self) -> Result<Vec<Eigenvalue>, PlantError> {
         let n = self.a.nrows();
         let m = faer::Mat::<f64>::from_fn(n, n, |i, j| self.a[(i, j)]);
-        let values = m.eigenvalues().map_err(|e| {
-            PlantError::Beam(crate::structure::BeamError::Eigen(format!("{e:?}")))
-        })?;
+        let values = m
+            .eigenvalues()
+            .map_err(|e| PlantError::Beam(crate::structure::BeamError::Eigen(format!("{e:?}"))))?;
         Ok(values
             .iter()
             .map(|z| Eigenvalue::from_discrete(z.re, z.im, self.dt_s))
@@ -813,7 +818,10 @@ impl LinearPlant {
 /// motion at the equilibrium forces (the moment arms of CM), as [`crate::aero::Uvlm`]'s loads
 /// take them: lift along `e_d × y` normalised, drag along the free stream, moment about +y at the
 /// surface's moment reference, over `q S` (and `c`).
-fn coefficient_maps(plant: &CoupledPlant, freestream_a: &Vector3<f64>) -> (DMatrix<f64>, DMatrix<f64>) {
+fn coefficient_maps(
+    plant: &CoupledPlant,
+    freestream_a: &Vector3<f64>,
+) -> (DMatrix<f64>, DMatrix<f64>) {
     let uvlm = plant.uvlm();
     let speed = freestream_a.norm();
     let e_d = freestream_a / speed;
@@ -888,20 +896,27 @@ mod tests {
             .map(|p| p + Vector3::new(0.1 * p.y, 0.0, 0.2 * p.y * p.y))
             .collect();
         let rot: Vec<_> = (0..3)
-            .map(|i| exp_crv(&Vector3::new(0.3 * i as f64, -0.2 * i as f64, 0.4 * i as f64)) * c)
+            .map(|i| {
+                exp_crv(&Vector3::new(
+                    0.3 * i as f64,
+                    -0.2 * i as f64,
+                    0.4 * i as f64,
+                )) * c
+            })
             .collect();
-        let place = |p: &[Vector3<f64>], r: &[Matrix3<f64>], v: &[Vector3<f64>], w: &[Vector3<f64>]| {
-            let kin = NodalKinematics {
-                position_a: p,
-                c_a_from_b: r,
-                velocity_a: v,
-                angular_velocity_a: w,
+        let place =
+            |p: &[Vector3<f64>], r: &[Matrix3<f64>], v: &[Vector3<f64>], w: &[Vector3<f64>]| {
+                let kin = NodalKinematics {
+                    position_a: p,
+                    c_a_from_b: r,
+                    velocity_a: v,
+                    angular_velocity_a: w,
+                };
+                let mut x = vec![Vector3::zeros(); 2];
+                let mut xv = vec![Vector3::zeros(); 2];
+                set.place(&kin, &mut x, &mut xv);
+                (x, xv)
             };
-            let mut x = vec![Vector3::zeros(); 2];
-            let mut xv = vec![Vector3::zeros(); 2];
-            set.place(&kin, &mut x, &mut xv);
-            (x, xv)
-        };
         let h = 1e-6;
         for (k, a) in set.anchors.iter().enumerate() {
             let (jp, jv) = anchor_jacobians(a, &rot);
@@ -928,12 +943,18 @@ mod tests {
                     let (xm, _) = place(&pm, &rm, &zeros, &zeros);
                     let fd = (xp[k] - xm[k]) / (2.0 * h);
                     let an = jp[slot].column(axis).into_owned();
-                    assert!((fd - an).norm() < 1e-8, "position {k} {slot} {axis}: {fd} vs {an}");
+                    assert!(
+                        (fd - an).norm() < 1e-8,
+                        "position {k} {slot} {axis}: {fd} vs {an}"
+                    );
                     let (_, up) = place(&pos, &rot, &vp, &wp);
                     let (_, um) = place(&pos, &rot, &vm, &wm);
                     let fd = (up[k] - um[k]) / (2.0 * h);
                     let an = jv[slot].column(axis).into_owned();
-                    assert!((fd - an).norm() < 1e-8, "velocity {k} {slot} {axis}: {fd} vs {an}");
+                    assert!(
+                        (fd - an).norm() < 1e-8,
+                        "velocity {k} {slot} {axis}: {fd} vs {an}"
+                    );
                 }
             }
         }

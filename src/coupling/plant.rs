@@ -534,7 +534,13 @@ impl CoupledPlant {
     /// anchors)` (for the linearised mapping, [`super::linear`]).
     pub fn attached_anchors(
         &self,
-    ) -> impl Iterator<Item = (usize, &super::mapping::AnchorSet, &super::mapping::AnchorSet)> {
+    ) -> impl Iterator<
+        Item = (
+            usize,
+            &super::mapping::AnchorSet,
+            &super::mapping::AnchorSet,
+        ),
+    > {
         self.attached
             .iter()
             .map(|a| (a.surface, &a.grid_anchors, &a.force_anchors))

@@ -232,9 +232,7 @@ impl LinearBeam {
         rhs.view_mut((0, 0), (n, n)).copy_from(&rq);
         rhs.view_mut((0, n), (n, n)).copy_from(&rv);
         rhs.view_mut((0, 2 * n), (n, n)).copy_from(&ra);
-        let q_rows = lu
-            .solve(&rhs)
-            .ok_or(BeamError::Singular { equation: 0 })?;
+        let q_rows = lu.solve(&rhs).ok_or(BeamError::Singular { equation: 0 })?;
         let q_force = lu
             .solve(&self.basis.transpose())
             .ok_or(BeamError::Singular { equation: 0 })?;
