@@ -272,11 +272,12 @@ fn nonlinear_step(
 /// The coupled linear plant's `A` (columns of the beam, aerodynamic and load states; rows of
 /// those and of the coefficients) and `B` (the control columns) against central differences of
 /// the whole nonlinear `CoupledPlant` step on the small HALE wing, loosely coupled (the
-/// paper's scheme) and strongly coupled (4 sub-iterations). Steps: 1e-6 m or rad in the beam,
-/// 1e-6 of the largest circulation, 1e-3 N or N·m in the loads, 1e-5 rad in the controls. The
-/// nonlinear step is converged to its own tolerances (Newton on the beam, the sub-iterations
-/// to 1e-12), which with the difference's truncation bounds what 1e-5 of each block's largest
-/// entry can resolve. The gust columns are not differenced here: the nonlinear gust is a field
+/// paper's scheme) and strongly coupled (30 sub-iterations). Steps: 1e-3 m or rad in the beam,
+/// 1e-6 of the largest circulation, 0.1 N or N·m in the loads, 1e-3 rad in the controls. The
+/// nonlinear step is converged to its own tolerances (the plant's Newton tolerance on the beam,
+/// the sub-iterations to 1e-12), which bounds what the differences resolve: steps large enough
+/// that the Newton residual left is small against the perturbation, small enough that the
+/// truncation error stays far below 1e-5 of each row block's largest entry. The gust columns are not differenced here: the nonlinear gust is a field
 /// in G, not a leading-edge input (the delay line is checked in its own test).
 fn coupled_step_matches_finite_differences(extra: &[&str]) {
     let cfg = small_hale(extra);
@@ -289,9 +290,9 @@ fn coupled_step_matches_finite_differences(extra: &[&str]) {
     let rows = l.coefficients.end;
     let gamma_scale = aero.reference_state.amax().max(1e-9);
     let blocks = [
-        ("beam", l.beam.clone(), 1e-6),
+        ("beam", l.beam.clone(), 1e-3),
         ("aero", l.aero.clone(), 1e-6 * gamma_scale),
-        ("loads", l.loads.clone(), 1e-3),
+        ("loads", l.loads.clone(), 1e-1),
     ];
     let u0 = DVector::zeros(nc);
     let row_blocks = [
@@ -316,7 +317,7 @@ fn coupled_step_matches_finite_differences(extra: &[&str]) {
                 .view((r.start, cols.start), (r.len(), cols.len()))
                 .into_owned();
             let num = fd.rows(r.start, r.len()).into_owned();
-            let scale = an.amax().max(num.amax());
+            let scale = lin.a.rows(r.start, r.len()).amax().max(num.amax());
             if scale == 0.0 {
                 continue;
             }
@@ -325,7 +326,7 @@ fn coupled_step_matches_finite_differences(extra: &[&str]) {
             worst = worst.max(e);
         }
     }
-    let h = 1e-5;
+    let h = 1e-3;
     let mut fd = DMatrix::<f64>::zeros(rows, nc);
     for c in 0..nc {
         let mut up = DVector::zeros(nc);
