@@ -125,19 +125,43 @@ pub fn run_trim(args: &TrimArgs) -> anyhow::Result<()> {
     let mut plant = CoupledPlant::new(&config)?;
     let r = analysis::trim(&mut plant).with_context(|| format!("{}: trim", config.origin))?;
     if args.config.json {
+        let mut report = json!({
+            "alpha_deg": r.alpha_rad.to_degrees(),
+            "elevator_deg": r.elevator_rad.map(f64::to_degrees),
+            "weight_n": r.weight_n,
+            "lift_residual_n": r.lift_residual_n,
+            "iterations": r.iterations,
+            "converged": true,
+            "surfaces": surfaces_json(&plant),
+            "members": members_json(&plant),
+        });
+        if let (Some(t), Some(a), Some(map)) =
+            (r.thrust_n, r.body_accelerations_g, report.as_object_mut())
+        {
+            map.insert("thrust_n".into(), json!(t));
+            map.insert("acceleration_residual_m_s2".into(), json!([a[0], a[1], a[2]]));
+            map.insert(
+                "angular_acceleration_residual_rad_s2".into(),
+                json!([a[3], a[4], a[5]]),
+            );
+        }
+        println!("{report}");
+    } else if let (Some(t), Some(a)) = (r.thrust_n, r.body_accelerations_g) {
         println!(
-            "{}",
-            json!({
-                "alpha_deg": r.alpha_rad.to_degrees(),
-                "elevator_deg": r.elevator_rad.map(f64::to_degrees),
-                "weight_n": r.weight_n,
-                "lift_residual_n": r.lift_residual_n,
-                "iterations": r.iterations,
-                "converged": true,
-                "surfaces": surfaces_json(&plant),
-                "members": members_json(&plant),
-            })
+            "free-flight trim at {} m/s: alpha = {:.4} deg, elevator = {:.4} deg, thrust = {:.4} N \
+             (weight {:.2} N, {} iterations)",
+            plant.flight().airspeed_m_s,
+            r.alpha_rad.to_degrees(),
+            r.elevator_rad.unwrap_or(0.0).to_degrees(),
+            t,
+            r.weight_n,
+            r.iterations
         );
+        println!(
+            "residual accelerations in G: ({:.3e}, {:.3e}, {:.3e}) m/s^2, ({:.3e}, {:.3e}, {:.3e}) rad/s^2",
+            a[0], a[1], a[2], a[3], a[4], a[5]
+        );
+        print_surfaces(&plant);
     } else {
         println!(
             "trim at {} m/s: alpha = {:.4} deg{} (weight {:.2} N, lift - weight {:.3e} N, {} iterations)",
@@ -371,9 +395,8 @@ pub fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
     let config = args.config.load()?;
     let steps = args.steps.unwrap_or(config.coupling.simulate_steps);
     anyhow::ensure!(steps > 0, "--steps must be at least 1 (got 0)");
-    let mut plant = CoupledPlant::new(&config)?;
-    plant
-        .initialise()
+    // Trimmed first when `coupling.trim.at_start` asks for it.
+    let mut plant = crate::coupling::build(&config)
         .with_context(|| format!("{}: initial state", config.origin))?;
     if let Some(dir) = &args.vtk {
         std::fs::create_dir_all(dir)
@@ -402,9 +425,10 @@ pub fn run_simulate(args: &SimulateArgs) -> anyhow::Result<()> {
         None => None,
     };
     let mut out = PlantOutputs::default();
+    // The controls stay where the plant holds them (the trim's elevator, say).
     let inputs = PlantInputs {
         gust: config.coupling.simulate_gust,
-        ..PlantInputs::default()
+        ..plant.held_inputs()
     };
     let ns = names.len();
     let mut cl_min = vec![f64::INFINITY; ns];

@@ -83,6 +83,12 @@ pub struct RawFree {
     pub perturbation_airspeed_m_s: Option<f64>,
     /// Altitude of the origin of the body frame at the start (z of G), m. Default 0.
     pub initial_altitude_m: Option<f64>,
+    /// Lowest angle of attack of the flight envelope, deg: below it the plant stops with an
+    /// envelope fault. Default -10.
+    pub alpha_min_deg: Option<f64>,
+    /// Highest angle of attack of the flight envelope, deg (the attached-flow range of the
+    /// inviscid model: it has no stall of its own). Default 15.
+    pub alpha_max_deg: Option<f64>,
 }
 
 /// `[[coupling.thrust]]`: an engine.
@@ -235,10 +241,24 @@ pub enum Motion {
 }
 
 /// Validated `[coupling.free]`.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FreeFlight {
     pub perturbation_airspeed_m_s: f64,
     pub initial_altitude_m: f64,
+    /// Angle-of-attack envelope, rad (`alpha_min_deg`, `alpha_max_deg`).
+    pub alpha_min_rad: f64,
+    pub alpha_max_rad: f64,
+}
+
+impl Default for FreeFlight {
+    fn default() -> Self {
+        Self {
+            perturbation_airspeed_m_s: 0.0,
+            initial_altitude_m: 0.0,
+            alpha_min_rad: (-10f64).to_radians(),
+            alpha_max_rad: 15f64.to_radians(),
+        }
+    }
 }
 
 /// Frame of an engine's thrust direction.
@@ -512,9 +532,23 @@ fn validate_free(raw: Option<&RawFree>, p: &str, v: &mut Violations) -> FreeFlig
         initial_altitude_m,
         "metres",
     );
+    let alpha_min_deg = f.alpha_min_deg.unwrap_or(d.alpha_min_rad.to_degrees());
+    let alpha_max_deg = f.alpha_max_deg.unwrap_or(d.alpha_max_rad.to_degrees());
+    let min_ok = v.in_range(&format!("{p}.alpha_min_deg"), alpha_min_deg, -90.0, 90.0, "degrees");
+    let max_ok = v.in_range(&format!("{p}.alpha_max_deg"), alpha_max_deg, -90.0, 90.0, "degrees");
+    if min_ok && max_ok && alpha_min_deg >= alpha_max_deg {
+        v.push(
+            format!("{p}.alpha_max_deg"),
+            format!(
+                "must be greater than alpha_min_deg = {alpha_min_deg} degrees (got {alpha_max_deg})"
+            ),
+        );
+    }
     FreeFlight {
         perturbation_airspeed_m_s,
         initial_altitude_m,
+        alpha_min_rad: alpha_min_deg.to_radians(),
+        alpha_max_rad: alpha_max_deg.to_radians(),
     }
 }
 

@@ -22,6 +22,13 @@ pub struct TrimResult {
     /// Trim iterations (each a static aeroelastic solution).
     pub iterations: u32,
     pub last_static: StaticOutcome,
+    /// Free flight: the engines' total thrust, N.
+    pub thrust_n: Option<f64>,
+    /// Free flight: the body's six accelerations at the solution, in G (acceleration of the
+    /// origin of a, m/s², then angular acceleration, rad/s²; see
+    /// [`CoupledPlant::body_accelerations_g`]). x, z and the pitch (y) are what trim zeroes;
+    /// y, roll (x) and yaw (z) are zero by symmetry and reported as a check.
+    pub body_accelerations_g: Option<[f64; 6]>,
 }
 
 /// Total lift of every surface, N.
@@ -52,13 +59,22 @@ fn pitching_moment_n_m(
     m.y
 }
 
+/// Finds the trim of the plant: [`trim_free`] with a free body, else [`trim_prescribed`].
+pub fn trim(plant: &mut CoupledPlant) -> Result<TrimResult, PlantError> {
+    if plant.is_free() {
+        trim_free(plant)
+    } else {
+        trim_prescribed(plant)
+    }
+}
+
 /// Finds the angle of attack (and, with `coupling.trim.elevator`, the elevator deflection that
 /// zeroes the pitching moment about `coupling.trim.moment_reference_m`) at which the total lift
 /// of the static aeroelastic solution balances the weight `(beam mass + extra mass) g`.
 /// Secant iterations on α alone; Newton with a finite-difference Jacobian on (α, δ) with an
 /// elevator. Each evaluation is a full nonlinear static aeroelastic solution, started from the
 /// previous one.
-pub fn trim(plant: &mut CoupledPlant) -> Result<TrimResult, PlantError> {
+pub fn trim_prescribed(plant: &mut CoupledPlant) -> Result<TrimResult, PlantError> {
     let trim_cfg = plant
         .coupling()
         .trim
@@ -134,6 +150,8 @@ pub fn trim(plant: &mut CoupledPlant) -> Result<TrimResult, PlantError> {
                 weight_n,
                 iterations: it,
                 last_static: last,
+                thrust_n: None,
+                body_accelerations_g: None,
             });
         }
         if elevator.is_none() {
@@ -171,6 +189,140 @@ pub fn trim(plant: &mut CoupledPlant) -> Result<TrimResult, PlantError> {
             alpha.to_degrees()
         ),
     })
+}
+
+/// Free-flight trim: the body pitch α, the elevator deflection δ and the engines' total thrust
+/// T of steady level flight at `flight.airspeed_m_s`. At each (α, δ, T) the plant solves the
+/// static aeroelastic equilibrium with the body pitched by α, the free stream along −x of G, the
+/// elevator at δ and every engine at the same fraction T / Σ max_thrust_n of its limit; the body
+/// is then started there ([`CoupledPlant::start_free_body`]) and its equations of motion give its
+/// six accelerations. Level flight at constant speed has all of them zero: the horizontal and
+/// vertical accelerations of the origin of a and the pitch acceleration are the residuals (drag
+/// against thrust along the path, lift against weight, the pitching moment about the centre of
+/// mass), solved by Newton with a forward-difference Jacobian, each evaluation a full static
+/// solution started from the previous one; the lateral three vanish by symmetry and are
+/// reported. Converged when every scaled residual (`a / g`, `ω̇ c / g` with c the first
+/// surface's reference chord) is below `coupling.trim.tolerance`. The elevator is the control
+/// `coupling.trim.elevator` names, else the one named `elevator`. Leaves the plant at the trim:
+/// the static shape with its steady wake, the trim deflections ([`CoupledPlant::set_controls`], held by [`CoupledPlant::held_inputs`])
+/// and the engines' thrust set, the body started at the airspeed.
+pub fn trim_free(plant: &mut CoupledPlant) -> Result<TrimResult, PlantError> {
+    let trim_err = |message: String| PlantError::Trim { message };
+    let trim_cfg = plant
+        .coupling()
+        .trim
+        .clone()
+        .ok_or_else(|| trim_err("the configuration has no [coupling.trim] section".into()))?;
+    let name = trim_cfg.elevator.as_deref().unwrap_or("elevator");
+    let elevator = plant
+        .description()
+        .controls
+        .iter()
+        .position(|c| c.name == name)
+        .ok_or_else(|| {
+            trim_err(format!(
+                "free-flight trim needs an elevator: coupling.trim.elevator or a control named \
+                 `elevator` (`{name}` is not a control)"
+            ))
+        })?;
+    let elevator_limit_rad = plant.description().controls[elevator].max_rad;
+    let max_thrust_n = plant.max_total_thrust_n();
+    if max_thrust_n <= 0.0 {
+        return Err(trim_err(
+            "free-flight trim needs an engine ([[coupling.thrust]] with max_thrust_n > 0)".into(),
+        ));
+    }
+    let g = plant.flight().gravity_m_s2;
+    let speed = plant.flight().airspeed_m_s;
+    let weight_n = plant.structural_mass_kg() * g;
+    if weight_n <= 0.0 || g <= 0.0 {
+        return Err(trim_err(format!(
+            "nothing to balance: the weight is {weight_n} N"
+        )));
+    }
+    let chord_m = plant.uvlm().reference_chord_m(0);
+    let mut controls = [0.0; crate::plant_io::MAX_CONTROLS];
+    // Scaled residuals (horizontal, vertical, pitch) and the six accelerations at x = (α, δ, T).
+    let mut evaluate = |plant: &mut CoupledPlant,
+                        x: &nalgebra::Vector3<f64>|
+     -> Result<(nalgebra::Vector3<f64>, [f64; 6], StaticOutcome), PlantError> {
+        plant.set_alpha0(x[0]);
+        controls[elevator] = x[1];
+        plant.set_controls(&controls);
+        plant.set_throttle_unchecked(x[2] / max_thrust_n);
+        let outcome = plant.solve_static()?;
+        plant.start_free_body(speed)?;
+        let a = plant
+            .body_accelerations_g()
+            .ok_or_else(|| trim_err("the body is not free".into()))?;
+        let r = nalgebra::Vector3::new(a[0] / g, a[2] / g, a[4] * chord_m / g);
+        Ok((r, a, outcome))
+    };
+    let max_iterations = 30;
+    let steps = nalgebra::Vector3::new(
+        0.1f64.to_radians(),
+        0.25f64.to_radians(),
+        0.02 * max_thrust_n,
+    );
+    let mut x = nalgebra::Vector3::new(plant.alpha0_rad(), 0.0, plant.total_thrust_n());
+    let (mut r, mut acc, mut last) = evaluate(plant, &x)?;
+    for it in 1..=max_iterations {
+        if r.amax() < trim_cfg.tolerance {
+            if !(0.0..=max_thrust_n).contains(&x[2]) {
+                return Err(trim_err(format!(
+                    "level flight at {speed} m/s needs {:.3} N of thrust, outside the engines' \
+                     range [0, {max_thrust_n}] N",
+                    x[2]
+                )));
+            }
+            if x[1].abs() > elevator_limit_rad {
+                return Err(trim_err(format!(
+                    "level flight at {speed} m/s needs the elevator at {:.3} deg, beyond its \
+                     limit {:.3} deg",
+                    x[1].to_degrees(),
+                    elevator_limit_rad.to_degrees()
+                )));
+            }
+            return Ok(TrimResult {
+                alpha_rad: x[0],
+                elevator_rad: Some(x[1]),
+                lift_residual_n: acc[2] * weight_n / g,
+                weight_n,
+                iterations: it,
+                last_static: last,
+                thrust_n: Some(x[2]),
+                body_accelerations_g: Some(acc),
+            });
+        }
+        let mut jacobian = nalgebra::Matrix3::zeros();
+        for k in 0..3 {
+            let mut xk = x;
+            xk[k] += steps[k];
+            let (rk, _, _) = evaluate(plant, &xk)?;
+            jacobian.set_column(k, &((rk - r) / steps[k]));
+        }
+        let dx = jacobian.lu().solve(&(-r)).ok_or_else(|| {
+            trim_err("singular trim Jacobian (no elevator or thrust authority?)".into())
+        })?;
+        // Steps limited to 2 deg of α and 5 deg of elevator: far from trim the static
+        // solutions are strongly nonlinear.
+        let limit = (2f64.to_radians() / dx[0].abs().max(1e-300))
+            .min(5f64.to_radians() / dx[1].abs().max(1e-300))
+            .min(1.0);
+        x += dx * limit;
+        x[0] = x[0].clamp(-0.5, 0.5);
+        (r, acc, last) = evaluate(plant, &x)?;
+    }
+    Err(trim_err(format!(
+        "no convergence in {max_iterations} iterations (alpha {:.3} deg, elevator {:.3} deg, \
+         thrust {:.3} N, scaled residuals {:.3e} {:.3e} {:.3e})",
+        x[0].to_degrees(),
+        x[1].to_degrees(),
+        x[2],
+        r[0],
+        r[1],
+        r[2]
+    )))
 }
 
 /// A flutter sweep's outcome.

@@ -481,6 +481,15 @@ impl CoupledPlant {
         self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
     }
 
+    /// Inputs that hold the plant where it is: the deflections last set
+    /// ([`CoupledPlant::set_controls`], e.g. by trim) and no gust, motion or thrust command (the
+    /// engines keep their thrust). A run stepped with them from a trim stays trimmed.
+    pub fn held_inputs(&self) -> PlantInputs {
+        let mut inputs = PlantInputs::default();
+        inputs.control_deflection_rad = self.controls_rad;
+        inputs
+    }
+
     /// Gives every free beam node the extra velocity `velocity_a` (a flutter perturbation) and
     /// makes the accelerations consistent with it.
     pub fn perturb_structure(&mut self, velocity_a: Vector3<f64>) -> Result<(), PlantError> {
@@ -633,14 +642,21 @@ impl CoupledPlant {
             } else {
                 &mut st.statics_incremental
             };
-            let report = match solver.solve(&st.beam, &mut st.state, &st.loads, &body) {
+            // A free body's engines push the beam too (the aerodynamic loads plus the thrust).
+            let loads = match st.free.as_mut() {
+                Some(free) => {
+                    free.gather_step_loads(&st.loads, &st.state);
+                    &free.step_loads
+                }
+                None => &st.loads,
+            };
+            let report = match solver.solve(&st.beam, &mut st.state, loads, &body) {
                 Ok(r) => r,
                 // Too far from equilibrium for one step (or for load stepping from a deformed
                 // start): restart from the undeformed shape with load stepping.
                 Err(_) => {
                     st.state.clone_from(&st.undeformed);
-                    st.statics
-                        .solve(&st.beam, &mut st.state, &st.loads, &body)?
+                    st.statics.solve(&st.beam, &mut st.state, loads, &body)?
                 }
             };
             structural_iterations += report.iterations;
@@ -719,42 +735,69 @@ impl CoupledPlant {
                 at_rest
             }
         };
-        if let Some(st) = self.structure.as_mut() {
-            if let Some(free) = st.free.as_mut() {
-                // Free flight starts where the prescribed cases sit: pitched to α0 and flying
-                // towards −x of G at the airspeed (changed by the perturbation), in still air.
-                let speed = self.flight.airspeed_m_s + self.coupling.free.perturbation_airspeed_m_s;
-                let c_g_from_a = super::motion::rotation_y(self.alpha0_rad);
-                let mut body = RigidBodyState::with_attitude(
-                    &c_g_from_a,
-                    Vector3::new(0.0, 0.0, self.coupling.free.initial_altitude_m),
-                );
-                body.velocity_a = c_g_from_a.transpose() * Vector3::new(-speed, 0.0, 0.0);
-                free.gather_step_loads(&st.loads, &st.state);
-                free.integrator.initialise_accelerations(
-                    &st.beam,
-                    &mut st.state,
-                    &mut body,
-                    &free.step_loads,
-                )?;
-                free.body = body;
-                free.start_body = body;
-            } else {
-                let kin = body_kinematics(
-                    self.alpha0_rad,
-                    &command_at(&self.coupling.motion, 0.0),
-                    self.flight.airspeed_m_s,
-                    self.flight.gravity_m_s2,
-                );
-                st.newmark.initialise_accelerations(
-                    &st.beam,
-                    &mut st.state,
-                    &st.loads,
-                    &beam_motion(&kin),
-                )?;
-            }
+        if self.is_free() {
+            // Free flight starts where the prescribed cases sit: pitched to α0 and flying
+            // towards −x of G at the airspeed (changed by the perturbation), in still air.
+            let speed = self.flight.airspeed_m_s + self.coupling.free.perturbation_airspeed_m_s;
+            self.start_free_body(speed)?;
+        } else if let Some(st) = self.structure.as_mut() {
+            let kin = body_kinematics(
+                self.alpha0_rad,
+                &command_at(&self.coupling.motion, 0.0),
+                self.flight.airspeed_m_s,
+                self.flight.gravity_m_s2,
+            );
+            st.newmark.initialise_accelerations(
+                &st.beam,
+                &mut st.state,
+                &st.loads,
+                &beam_motion(&kin),
+            )?;
         }
         Ok(outcome)
+    }
+
+    /// Puts the free body at the start of a flight at `speed_m_s`: pitched to α0 (the attitude
+    /// `C^{Ga}` a rotation about +y by α0), at `coupling.free.initial_altitude_m`, flying towards
+    /// −x of G with no rotation, and the accelerations of the body and the beam consistent with
+    /// the current shape and loads (the equations of motion solved for them). In a steady,
+    /// trimmed state those six body accelerations are zero ([`CoupledPlant::body_accelerations`]).
+    /// Does nothing without a free body.
+    pub fn start_free_body(&mut self, speed_m_s: f64) -> Result<(), PlantError> {
+        let alpha = self.alpha0_rad;
+        let altitude_m = self.coupling.free.initial_altitude_m;
+        let Some(st) = self.structure.as_mut() else {
+            return Ok(());
+        };
+        let Some(free) = st.free.as_mut() else {
+            return Ok(());
+        };
+        let c_g_from_a = super::motion::rotation_y(alpha);
+        let mut body =
+            RigidBodyState::with_attitude(&c_g_from_a, Vector3::new(0.0, 0.0, altitude_m));
+        body.velocity_a = c_g_from_a.transpose() * Vector3::new(-speed_m_s, 0.0, 0.0);
+        free.gather_step_loads(&st.loads, &st.state);
+        free.integrator.initialise_accelerations(
+            &st.beam,
+            &mut st.state,
+            &mut body,
+            &free.step_loads,
+        )?;
+        free.body = body;
+        free.start_body = body;
+        Ok(())
+    }
+
+    /// The free body's six accelerations now, in G: the inertial acceleration of the origin of
+    /// a, m/s², then the angular acceleration, rad/s² (both `C^{Ga}` times their a components;
+    /// at zero body rates the rates of the components are the accelerations). `None` without a
+    /// free body.
+    pub fn body_accelerations_g(&self) -> Option<[f64; 6]> {
+        let b = self.rigid_body()?;
+        let c = b.c_g_from_a();
+        let a = c * (b.velocity_rate_a + b.angular_velocity_a.cross(&b.velocity_a));
+        let w = c * b.angular_velocity_rate_a;
+        Some([a.x, a.y, a.z, w.x, w.y, w.z])
     }
 
     /// Whether the body is free (`coupling.motion.kind = "free"`).
@@ -781,6 +824,29 @@ impl CoupledPlant {
         self.free_part()
             .and_then(|f| f.engines.get(k))
             .map(|e| e.thrust_n)
+    }
+
+    /// Sum of the engines' `max_thrust_n`, N (0 without a free body).
+    pub fn max_total_thrust_n(&self) -> f64 {
+        self.free_part()
+            .map_or(0.0, |f| f.engines.iter().map(|e| e.max_thrust_n).sum())
+    }
+
+    /// Sum of the engines' commanded thrust, N.
+    pub fn total_thrust_n(&self) -> f64 {
+        self.free_part()
+            .map_or(0.0, |f| f.engines.iter().map(|e| e.thrust_n).sum())
+    }
+
+    /// Sets every engine to the same `fraction` of its `max_thrust_n`, without the limit check
+    /// of [`CoupledPlant::set_thrust`]: trim's Newton iterates may pass beyond the limits, and
+    /// trim checks the thrust it ends with.
+    pub(super) fn set_throttle_unchecked(&mut self, fraction: f64) {
+        if let Some(f) = self.structure.as_mut().and_then(|s| s.free.as_mut()) {
+            for e in &mut f.engines {
+                e.thrust_n = fraction * e.max_thrust_n;
+            }
+        }
     }
 
     /// Commands engine `k` to `thrust_n` N; rejected (nothing changes) outside
