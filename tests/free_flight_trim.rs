@@ -1,0 +1,167 @@
+//! Free-flight trim (issue 14): `trim` of a free body finds the pitch, elevator and thrust of
+//! steady level flight, and `coupling.trim.at_start` starts free flight from it. The stiffened
+//! HALE aircraft on a coarsened lattice (seconds a run in a test build); the cases and their
+//! tolerances are in `docs/verification.md`, "Free flight".
+
+use aeroplant::config;
+use aeroplant::coupling::analysis;
+use aeroplant::coupling::plant::CoupledPlant;
+use aeroplant::plant_io::{Plant, PlantOutputs, StepContext};
+use serde_json::Value;
+use std::path::Path;
+use std::process::Command;
+
+/// The coarse free aircraft's overrides.
+const COARSE_FREE: [&str; 8] = [
+    "aero.surfaces.0.chordwise_panels=4",
+    "aero.surfaces.0.spanwise_panels=8",
+    "aero.surfaces.1.chordwise_panels=2",
+    "aero.surfaces.1.spanwise_panels=4",
+    "aero.wake_rows=30",
+    "structure.members.0.elements=8",
+    "structure.members.1.elements=8",
+    "coupling.motion.kind=\"free\"",
+];
+
+fn config_with(extra: &[&str]) -> config::Config {
+    let mut o: Vec<String> = COARSE_FREE.iter().map(|s| s.to_string()).collect();
+    o.extend(extra.iter().map(|s| s.to_string()));
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-aircraft.toml");
+    config::load_with_overrides(&path, &o).expect("config")
+}
+
+/// Flies `seconds` with the held (trimmed) inputs; returns the (altitude, airspeed) histories.
+fn fly(plant: &mut CoupledPlant, seconds: f64) -> (Vec<f64>, Vec<f64>) {
+    let inputs = plant.held_inputs();
+    let mut out = PlantOutputs::default();
+    let steps = (seconds / plant.dt_s()).round() as usize;
+    let (mut h, mut v) = (Vec::new(), Vec::new());
+    for _ in 0..steps {
+        plant
+            .step(&inputs, &mut out, StepContext::default())
+            .expect("step");
+        let f = plant.flight_state().expect("free flight");
+        h.push(f.altitude_m);
+        v.push(f.airspeed_m_s);
+    }
+    (h, v)
+}
+
+fn largest_change(x: &[f64], from: f64) -> f64 {
+    x.iter().map(|y| (y - from).abs()).fold(0.0, f64::max)
+}
+
+/// The trim zeroes the three longitudinal accelerations to the trim tolerance (1e-4 g, and
+/// 1e-4 g / c for the pitch acceleration), the lateral three vanish by symmetry (to 1e-6 g, the static solutions' convergence tolerance),
+/// and the solution is a flyable one: nose up, a few degrees of elevator, thrust a small part of
+/// the engine's 40 N (the UVLM gives induced drag only).
+#[test]
+fn trim_zeroes_the_six_body_accelerations() {
+    let cfg = config_with(&[]);
+    let mut plant = CoupledPlant::new(&cfg).expect("plant");
+    let r = analysis::trim(&mut plant).expect("trim");
+    let a = r.body_accelerations_g.expect("free-flight residuals");
+    let thrust = r.thrust_n.expect("thrust");
+    let elevator = r.elevator_rad.expect("elevator").to_degrees();
+    println!(
+        "free trim: alpha {:.4} deg, elevator {elevator:.4} deg, thrust {thrust:.4} N, \
+         accelerations {a:?}",
+        r.alpha_rad.to_degrees()
+    );
+    let g = 9.81;
+    let chord = plant.uvlm().reference_chord_m(0);
+    assert!(a[0].abs() < 1e-4 * g && a[2].abs() < 1e-4 * g, "{a:?}");
+    assert!(a[4].abs() * chord < 1e-4 * g, "{a:?}");
+    assert!(
+        a[1].abs() < 1e-6 * g && (a[3].abs() + a[5].abs()) * chord < 1e-6 * g,
+        "{a:?}"
+    );
+    assert!((3.0..12.0).contains(&r.alpha_rad.to_degrees()));
+    assert!(elevator.abs() < 15.0);
+    assert!(thrust > 0.0 && thrust < 40.0);
+}
+
+/// `coupling.trim.at_start` with a free body: an untouched run stays level. Over 2 s (300
+/// steps) the altitude moves by less than 5 mm and the airspeed by less than 5 mm/s (the
+/// residual accelerations of the trim alone would move them by far less); the same start with
+/// the elevator at zero departs by at least 20 times more (checked too, so that the test sees
+/// the trim's effect and not a frozen plant).
+#[test]
+fn a_trimmed_start_stays_level() {
+    let cfg = config_with(&["coupling.trim.at_start=true"]);
+    let mut plant = aeroplant::coupling::build(&cfg).expect("trimmed plant");
+    let start = plant.flight_state().expect("free flight");
+    let (h, v) = fly(&mut plant, 2.0);
+    let dh = largest_change(&h, start.altitude_m);
+    let dv = largest_change(&v, start.airspeed_m_s);
+    println!("trimmed: largest altitude change {dh:.3e} m, airspeed change {dv:.3e} m/s");
+    assert!((start.airspeed_m_s - 25.0).abs() < 1e-9);
+    assert!(dh < 5e-3 && dv < 5e-3, "altitude {dh} m, airspeed {dv} m/s");
+
+    // The same start, the elevator and thrust not trimmed: it does not stay level.
+    let mut untrimmed = aeroplant::coupling::build(&cfg).expect("plant");
+    untrimmed.set_controls(&[0.0; 8]);
+    let (h, _) = fly(&mut untrimmed, 2.0);
+    let dh_untrimmed = largest_change(&h, start.altitude_m);
+    println!("elevator at zero: largest altitude change {dh_untrimmed:.3e} m");
+    assert!(dh_untrimmed > 20.0 * dh.max(1e-4));
+}
+
+/// `coupling.free.perturbation_airspeed_m_s` starts the trimmed aircraft faster: it starts at
+/// the trim airspeed plus the perturbation, and the surplus speed is traded for height (the
+/// phugoid's first quarter: the aircraft climbs).
+#[test]
+fn an_airspeed_perturbation_excites_the_phugoid() {
+    let cfg = config_with(&[
+        "coupling.trim.at_start=true",
+        "coupling.free.perturbation_airspeed_m_s=1.0",
+    ]);
+    let mut plant = aeroplant::coupling::build(&cfg).expect("plant");
+    let start = plant.flight_state().expect("free flight");
+    assert!((start.airspeed_m_s - 26.0).abs() < 1e-9);
+    let (h, v) = fly(&mut plant, 2.0);
+    let climb = h.last().unwrap() - start.altitude_m;
+    let slowed = start.airspeed_m_s - v.last().unwrap();
+    println!("perturbed by 1 m/s: climbed {climb:.3} m, slowed by {slowed:.3} m/s in 2 s");
+    assert!(climb > 0.1, "climbed {climb} m");
+    assert!(slowed > 0.0, "slowed {slowed} m/s");
+}
+
+/// The `trim` command's contract with a free body: `alpha_deg`, `elevator_deg`, `thrust_n` and
+/// the per-surface results, beside today's keys, and the residual accelerations.
+#[test]
+fn the_trim_command_prints_thrust_and_residuals() {
+    let mut args = vec!["trim", "config/hale-aircraft.toml", "--json"];
+    for s in &COARSE_FREE {
+        args.push("--set");
+        args.push(s);
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_aeroplant"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(&args)
+        .output()
+        .expect("aeroplant runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: Value = serde_json::from_slice(&out.stdout).expect("JSON");
+    for key in [
+        "alpha_deg",
+        "elevator_deg",
+        "thrust_n",
+        "weight_n",
+        "lift_residual_n",
+    ] {
+        assert!(json[key].is_f64(), "`{key}` missing from {json}");
+    }
+    assert_eq!(json["converged"], Value::Bool(true));
+    assert_eq!(json["surfaces"].as_array().map(Vec::len), Some(2));
+    for key in [
+        "acceleration_residual_m_s2",
+        "angular_acceleration_residual_rad_s2",
+    ] {
+        assert_eq!(json[key].as_array().map(Vec::len), Some(3), "{key}");
+    }
+}
