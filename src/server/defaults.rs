@@ -6,9 +6,11 @@ use crate::config::{Config, ConfigError};
 /// The text of the stiffened HALE aircraft configuration shipped as `config/hale-aircraft.toml`.
 pub const HALE_AIRCRAFT_TOML: &str = include_str!("../../config/hale-aircraft.toml");
 
-/// Overrides that turn the shipped HALE aircraft into the server's built-in default: level flight
-/// at 25 m/s trimmed at start (no prescribed motion: controllers and gusts drive it), on a lattice
-/// and wake sized to keep up in real time on a 2-core machine with margin:
+/// Overrides that turn the shipped HALE aircraft into the server's built-in default: free flight
+/// (`coupling.motion.kind = "free"`: the rigid-body motion is a degree of freedom), trimmed at
+/// start for steady level flight at 25 m/s (body pitch, elevator and thrust from
+/// [`crate::coupling::analysis::trim_free`]; controllers, the engine and gusts then fly it), on a
+/// lattice and wake sized to keep up in real time on a 2-core machine with margin:
 /// - the wing on 4 x 16 panels per half-span and the tail on 2 x 4 (Table 6 has 6 x 20 and 4 x 8,
 ///   whose step does not fit in its own time step on such a machine), so dt = 0.25 m / 25 m/s
 ///   = 10 ms with a step that uses a small part of it;
@@ -28,7 +30,7 @@ pub const HALE_AIRCRAFT_TOML: &str = include_str!("../../config/hale-aircraft.to
 ///   said in the report's `environment.refused`, when the process may not lock without limit).
 pub const DEFAULT_OVERRIDES: &[&str] = &[
     "flight.airspeed_m_s=25.0",
-    "coupling.motion.kind=\"none\"",
+    "coupling.motion.kind=\"free\"",
     "coupling.trim.at_start=true",
     "aero.surfaces.0.chordwise_panels=4",
     "aero.surfaces.0.spanwise_panels=16",
