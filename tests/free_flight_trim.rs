@@ -5,7 +5,7 @@
 
 use aeroplant::config;
 use aeroplant::coupling::analysis;
-use aeroplant::coupling::plant::CoupledPlant;
+use aeroplant::coupling::plant::{CoupledPlant, FlightFault};
 use aeroplant::plant_io::{Plant, PlantOutputs, StepContext};
 use serde_json::Value;
 use std::path::Path;
@@ -164,4 +164,126 @@ fn the_trim_command_prints_thrust_and_residuals() {
     ] {
         assert_eq!(json[key].as_array().map(Vec::len), Some(3), "{key}");
     }
+}
+
+/// Steps `plant` with `inputs` until a step fails (at most `seconds`); returns the outputs of
+/// the last good step, the outputs after the failed step and the error.
+fn fly_until_fault(
+    plant: &mut CoupledPlant,
+    inputs: &aeroplant::plant_io::PlantInputs,
+    seconds: f64,
+) -> (
+    Box<PlantOutputs>,
+    Box<PlantOutputs>,
+    aeroplant::plant_io::StepError,
+) {
+    let mut out = Box::<PlantOutputs>::default();
+    plant.current_outputs(&mut out);
+    let steps = (seconds / plant.dt_s()).round() as usize;
+    for _ in 0..steps {
+        let good = out.clone();
+        if let Err(e) = plant.step(inputs, &mut out, StepContext::default()) {
+            return (good, out, e);
+        }
+    }
+    panic!("no fault in {seconds} s");
+}
+
+/// What every fault must leave: the outputs of the failed step are those of the last good one
+/// (so a server keeps serving that state), all finite, and the plant refuses to go on.
+fn assert_stopped_cleanly(
+    plant: &mut CoupledPlant,
+    good: &PlantOutputs,
+    after: &PlantOutputs,
+    inputs: &aeroplant::plant_io::PlantInputs,
+) {
+    assert_eq!(good, after, "a failed step must not touch the outputs");
+    assert!(after.body.position_m.iter().all(|x| x.is_finite()));
+    assert!(after.surfaces[..after.surface_count]
+        .iter()
+        .all(|s| s.lift_n.is_finite() && s.tip_displacement_m.iter().all(|x| x.is_finite())));
+    let mut again = PlantOutputs::default();
+    assert!(plant
+        .step(inputs, &mut again, StepContext::default())
+        .is_err());
+}
+
+/// Pulling the elevator fully up from trim pitches the aircraft beyond
+/// `coupling.free.alpha_max_deg` (set just above the trim α): the step fails with the envelope
+/// fault, naming the α and the limits.
+#[test]
+fn leaving_the_alpha_envelope_stops_the_flight() {
+    let cfg = config_with(&[
+        "coupling.trim.at_start=true",
+        "coupling.free.alpha_max_deg=9.0",
+    ]);
+    let mut plant = aeroplant::coupling::build(&cfg).expect("plant");
+    let mut inputs = plant.held_inputs();
+    let elevator = plant
+        .description()
+        .controls
+        .iter()
+        .position(|c| c.name == "elevator")
+        .expect("elevator");
+    inputs.control_deflection_rad[elevator] = -20f64.to_radians();
+    let (good, after, _) = fly_until_fault(&mut plant, &inputs, 5.0);
+    match plant.fault() {
+        Some(FlightFault::AlphaOutsideEnvelope {
+            alpha_deg, max_deg, ..
+        }) => {
+            println!("{}", plant.fault().unwrap());
+            assert!(alpha_deg > 9.0 && (max_deg - 9.0).abs() < 1e-9);
+        }
+        other => panic!("expected the alpha envelope fault, got {other:?}"),
+    }
+    assert_stopped_cleanly(&mut plant, &good, &after, &inputs);
+}
+
+/// Started 5 cm above the ground with the elevator at zero, the aircraft pitches down and
+/// crashes: the step that takes it below altitude 0 fails with the crash fault.
+#[test]
+fn flying_into_the_ground_is_a_crash() {
+    let cfg = config_with(&[
+        "coupling.trim.at_start=true",
+        "coupling.free.initial_altitude_m=0.05",
+    ]);
+    let mut plant = aeroplant::coupling::build(&cfg).expect("plant");
+    plant.set_controls(&[0.0; 8]);
+    let inputs = plant.held_inputs();
+    let (good, after, _) = fly_until_fault(&mut plant, &inputs, 5.0);
+    match plant.fault() {
+        Some(FlightFault::Crashed { altitude_m }) => {
+            println!("{}", plant.fault().unwrap());
+            assert!(altitude_m < 0.0);
+        }
+        other => panic!("expected a crash, got {other:?}"),
+    }
+    assert!(good.body.position_m[2] >= 0.0);
+    assert_stopped_cleanly(&mut plant, &good, &after, &inputs);
+}
+
+/// A non-finite command (a NaN gust amplitude reaching the plant; the server's input checks
+/// would reject it first) is caught at a stage boundary: a typed fault, no panic, no NaN in the
+/// outputs.
+#[test]
+fn a_non_finite_command_is_a_fault_not_a_nan() {
+    let cfg = config_with(&["coupling.trim.at_start=true"]);
+    let mut plant = aeroplant::coupling::build(&cfg).expect("plant");
+    let mut inputs = plant.held_inputs();
+    let mut out = Box::<PlantOutputs>::default();
+    for _ in 0..3 {
+        plant
+            .step(&inputs, &mut out, StepContext::default())
+            .expect("step");
+    }
+    inputs.gust = aeroplant::plant_io::GustCommand {
+        kind: aeroplant::plant_io::GustKind::Constant,
+        amplitude_m_s: f64::NAN,
+        length_m: 10.0,
+        front_x_m: 0.0,
+    };
+    let (good, after, e) = fly_until_fault(&mut plant, &inputs, 1.0);
+    println!("{e}: {:?}", plant.fault());
+    assert!(matches!(plant.fault(), Some(FlightFault::NonFinite { .. })));
+    assert_stopped_cleanly(&mut plant, &good, &after, &inputs);
 }

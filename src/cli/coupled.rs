@@ -139,7 +139,10 @@ pub fn run_trim(args: &TrimArgs) -> anyhow::Result<()> {
             (r.thrust_n, r.body_accelerations_g, report.as_object_mut())
         {
             map.insert("thrust_n".into(), json!(t));
-            map.insert("acceleration_residual_m_s2".into(), json!([a[0], a[1], a[2]]));
+            map.insert(
+                "acceleration_residual_m_s2".into(),
+                json!([a[0], a[1], a[2]]),
+            );
             map.insert(
                 "angular_acceleration_residual_rad_s2".into(),
                 json!([a[3], a[4], a[5]]),

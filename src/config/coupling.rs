@@ -534,8 +534,20 @@ fn validate_free(raw: Option<&RawFree>, p: &str, v: &mut Violations) -> FreeFlig
     );
     let alpha_min_deg = f.alpha_min_deg.unwrap_or(d.alpha_min_rad.to_degrees());
     let alpha_max_deg = f.alpha_max_deg.unwrap_or(d.alpha_max_rad.to_degrees());
-    let min_ok = v.in_range(&format!("{p}.alpha_min_deg"), alpha_min_deg, -90.0, 90.0, "degrees");
-    let max_ok = v.in_range(&format!("{p}.alpha_max_deg"), alpha_max_deg, -90.0, 90.0, "degrees");
+    let min_ok = v.in_range(
+        &format!("{p}.alpha_min_deg"),
+        alpha_min_deg,
+        -90.0,
+        90.0,
+        "degrees",
+    );
+    let max_ok = v.in_range(
+        &format!("{p}.alpha_max_deg"),
+        alpha_max_deg,
+        -90.0,
+        90.0,
+        "degrees",
+    );
     if min_ok && max_ok && alpha_min_deg >= alpha_max_deg {
         v.push(
             format!("{p}.alpha_max_deg"),

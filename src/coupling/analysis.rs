@@ -243,21 +243,22 @@ pub fn trim_free(plant: &mut CoupledPlant) -> Result<TrimResult, PlantError> {
     let chord_m = plant.uvlm().reference_chord_m(0);
     let mut controls = [0.0; crate::plant_io::MAX_CONTROLS];
     // Scaled residuals (horizontal, vertical, pitch) and the six accelerations at x = (α, δ, T).
-    let mut evaluate = |plant: &mut CoupledPlant,
-                        x: &nalgebra::Vector3<f64>|
-     -> Result<(nalgebra::Vector3<f64>, [f64; 6], StaticOutcome), PlantError> {
-        plant.set_alpha0(x[0]);
-        controls[elevator] = x[1];
-        plant.set_controls(&controls);
-        plant.set_throttle_unchecked(x[2] / max_thrust_n);
-        let outcome = plant.solve_static()?;
-        plant.start_free_body(speed)?;
-        let a = plant
-            .body_accelerations_g()
-            .ok_or_else(|| trim_err("the body is not free".into()))?;
-        let r = nalgebra::Vector3::new(a[0] / g, a[2] / g, a[4] * chord_m / g);
-        Ok((r, a, outcome))
-    };
+    let mut evaluate =
+        |plant: &mut CoupledPlant,
+         x: &nalgebra::Vector3<f64>|
+         -> Result<(nalgebra::Vector3<f64>, [f64; 6], StaticOutcome), PlantError> {
+            plant.set_alpha0(x[0]);
+            controls[elevator] = x[1];
+            plant.set_controls(&controls);
+            plant.set_throttle_unchecked(x[2] / max_thrust_n);
+            let outcome = plant.solve_static()?;
+            plant.start_free_body(speed)?;
+            let a = plant
+                .body_accelerations_g()
+                .ok_or_else(|| trim_err("the body is not free".into()))?;
+            let r = nalgebra::Vector3::new(a[0] / g, a[2] / g, a[4] * chord_m / g);
+            Ok((r, a, outcome))
+        };
     let max_iterations = 30;
     let steps = nalgebra::Vector3::new(
         0.1f64.to_radians(),

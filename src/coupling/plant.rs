@@ -92,6 +92,74 @@ pub enum PlantError {
     Trim { message: String },
 }
 
+/// Why a free flight stopped: the aircraft left the envelope the configuration allows, crashed,
+/// or the step failed numerically. Raised by the step, which then returns an error, leaves the
+/// outputs at the last good step and refuses every later step (the plant's state is past the
+/// point it can continue from); [`CoupledPlant::fault`] gives it with its data.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum FlightFault {
+    /// The angle of attack of the flight path left `[coupling.free] alpha_min_deg ..
+    /// alpha_max_deg`.
+    #[error("angle of attack {alpha_deg:.3} deg outside the envelope [{min_deg}, {max_deg}] deg")]
+    AlphaOutsideEnvelope {
+        alpha_deg: f64,
+        min_deg: f64,
+        max_deg: f64,
+    },
+    /// The origin of the body frame went below altitude 0.
+    #[error("crashed: altitude {altitude_m:.3} m below 0")]
+    Crashed { altitude_m: f64 },
+    /// The structural and rigid-body Newton iterations did not converge.
+    #[error(
+        "the free body's Newton solve diverged ({iterations} iterations, residual {residual:.3e})"
+    )]
+    Diverged { iterations: u32, residual: f64 },
+    /// A non-finite value at a stage boundary.
+    #[error("non-finite value after stage {stage:?}")]
+    NonFinite { stage: Stage },
+}
+
+impl FlightFault {
+    /// The step error the plant returns for this fault. [`StepError`] has no envelope variant:
+    /// the envelope and the crash come back as a non-finite structure stage (the stage that
+    /// marches the body), and [`CoupledPlant::fault`] says which.
+    pub fn step_error(&self) -> StepError {
+        match *self {
+            FlightFault::Diverged {
+                iterations,
+                residual,
+            } => StepError::StructureDiverged {
+                iterations,
+                residual,
+            },
+            FlightFault::NonFinite { stage } => StepError::NonFinite { stage },
+            FlightFault::AlphaOutsideEnvelope { .. } | FlightFault::Crashed { .. } => {
+                StepError::NonFinite {
+                    stage: Stage::Structure,
+                }
+            }
+        }
+    }
+}
+
+impl From<StepError> for FlightFault {
+    fn from(e: StepError) -> Self {
+        match e {
+            StepError::StructureDiverged {
+                iterations,
+                residual,
+            } => FlightFault::Diverged {
+                iterations,
+                residual,
+            },
+            StepError::NonFinite { stage } => FlightFault::NonFinite { stage },
+            StepError::AeroSingular => FlightFault::NonFinite {
+                stage: Stage::AeroSolve,
+            },
+        }
+    }
+}
+
 /// A lifting surface that moves with the beam.
 #[derive(Debug, Clone)]
 struct AttachedSurface {
@@ -157,6 +225,8 @@ struct FreePart {
     /// The node that carries the body frame (the first clamped node), where the loads of the
     /// surfaces rigid in a act.
     body_node: usize,
+    /// The fault that stopped the flight, if one did.
+    fault: Option<FlightFault>,
 }
 
 impl FreePart {
@@ -785,7 +855,13 @@ impl CoupledPlant {
         )?;
         free.body = body;
         free.start_body = body;
+        free.fault = None;
         Ok(())
+    }
+
+    /// The fault that stopped the free flight ([`FlightFault`]), if one did.
+    pub fn fault(&self) -> Option<FlightFault> {
+        self.free_part().and_then(|f| f.fault)
     }
 
     /// The free body's six accelerations now, in G: the inertial acceleration of the origin of
@@ -1031,6 +1107,57 @@ impl CoupledPlant {
         out: &mut PlantOutputs,
         ctx: StepContext<'_>,
     ) -> Result<(), StepError> {
+        if let Some(fault) = self.fault() {
+            return Err(fault.step_error());
+        }
+        match self.step_free_inner(inputs, out, ctx) {
+            Ok(()) => Ok(()),
+            Err(fault) => {
+                if let Some(free) = self.structure.as_mut().and_then(|s| s.free.as_mut()) {
+                    free.fault = Some(fault);
+                }
+                Err(fault.step_error())
+            }
+        }
+    }
+
+    /// The envelope check of a free body's new state `kin`: finite, α of the flight path within
+    /// `[coupling.free] alpha_min_deg .. alpha_max_deg`, altitude not below 0.
+    fn check_envelope(&self, kin: &BodyKinematics) -> Result<(), FlightFault> {
+        let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+        if !(finite(&kin.position_g)
+            && finite(&kin.velocity_a)
+            && finite(&kin.angular_velocity_a)
+            && kin.c_g_from_a.iter().all(|x| x.is_finite()))
+        {
+            return Err(FlightFault::NonFinite {
+                stage: Stage::Structure,
+            });
+        }
+        let f = &self.coupling.free;
+        if !(f.alpha_min_rad..=f.alpha_max_rad).contains(&kin.alpha_rad) {
+            return Err(FlightFault::AlphaOutsideEnvelope {
+                alpha_deg: kin.alpha_rad.to_degrees(),
+                min_deg: f.alpha_min_rad.to_degrees(),
+                max_deg: f.alpha_max_rad.to_degrees(),
+            });
+        }
+        if kin.position_g.z < 0.0 {
+            return Err(FlightFault::Crashed {
+                altitude_m: kin.position_g.z,
+            });
+        }
+        Ok(())
+    }
+
+    /// [`CoupledPlant::step_free`]'s step, its failures as faults. Every check comes before
+    /// `end_step`, so a failed step leaves `out` as the last good step left it.
+    fn step_free_inner(
+        &mut self,
+        inputs: &PlantInputs,
+        out: &mut PlantOutputs,
+        ctx: StepContext<'_>,
+    ) -> Result<(), FlightFault> {
         let StepContext { mut par, clock } = ctx;
         let next = self.step_index + 1;
         let t_s = next as f64 * self.dt_s;
@@ -1053,6 +1180,7 @@ impl CoupledPlant {
                 .map_err(structure_error)?;
             free_kinematics(&free.body, &free.integrator.gravity_g())
         };
+        self.check_envelope(&kin)?;
         let t1 = clock.now_ns();
 
         let mut flow = free_flow_state(&kin, t_s, inputs.gust);
@@ -1093,6 +1221,15 @@ impl CoupledPlant {
             self.gather_loads();
             if change < self.coupling.tolerance {
                 break;
+            }
+        }
+        self.check_envelope(&kin)?;
+        if let Some(st) = &self.structure {
+            let finite = |v: &[Vector3<f64>]| v.iter().all(|x| x.iter().all(|c| c.is_finite()));
+            if !(finite(&st.loads_new.force_a) && finite(&st.loads_new.moment_a)) {
+                return Err(FlightFault::NonFinite {
+                    stage: Stage::Loads,
+                });
             }
         }
         self.end_step(next, &kin, out, [structure_ns, wake_ns, aero_ns]);
@@ -1320,6 +1457,7 @@ impl StructurePart {
                 start_body: RigidBodyState::at_rest(),
                 engines,
                 step_loads: NodalLoads::zeros(n),
+                fault: None,
             })
         } else {
             None
