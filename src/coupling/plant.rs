@@ -913,8 +913,12 @@ impl CoupledPlant {
     /// trim checks the thrust it ends with.
     pub(super) fn set_throttle_unchecked(&mut self, fraction: f64) {
         if let Some(f) = self.structure.as_mut().and_then(|s| s.free.as_mut()) {
-            for e in &mut f.engines {
+            for (k, e) in f.engines.iter_mut().enumerate() {
                 e.thrust_n = fraction * e.max_thrust_n;
+                // The thrust the plant holds, where a server starts its inputs from.
+                if let Some(desc) = self.description.engines.get_mut(k) {
+                    desc.held_thrust_n = e.thrust_n;
+                }
             }
         }
     }
