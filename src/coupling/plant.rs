@@ -93,6 +93,74 @@ pub enum PlantError {
     Trim { message: String },
 }
 
+/// Why a free flight stopped: the aircraft left the envelope the configuration allows, crashed,
+/// or the step failed numerically. Raised by the step, which then returns an error, leaves the
+/// outputs at the last good step and refuses every later step (the plant's state is past the
+/// point it can continue from); [`CoupledPlant::fault`] gives it with its data.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum FlightFault {
+    /// The angle of attack of the flight path left `[coupling.free] alpha_min_deg ..
+    /// alpha_max_deg`.
+    #[error("angle of attack {alpha_deg:.3} deg outside the envelope [{min_deg}, {max_deg}] deg")]
+    AlphaOutsideEnvelope {
+        alpha_deg: f64,
+        min_deg: f64,
+        max_deg: f64,
+    },
+    /// The origin of the body frame went below altitude 0.
+    #[error("crashed: altitude {altitude_m:.3} m below 0")]
+    Crashed { altitude_m: f64 },
+    /// The structural and rigid-body Newton iterations did not converge.
+    #[error(
+        "the free body's Newton solve diverged ({iterations} iterations, residual {residual:.3e})"
+    )]
+    Diverged { iterations: u32, residual: f64 },
+    /// A non-finite value at a stage boundary.
+    #[error("non-finite value after stage {stage:?}")]
+    NonFinite { stage: Stage },
+}
+
+impl FlightFault {
+    /// The step error the plant returns for this fault. [`StepError`] has no envelope variant:
+    /// the envelope and the crash come back as a non-finite structure stage (the stage that
+    /// marches the body), and [`CoupledPlant::fault`] says which.
+    pub fn step_error(&self) -> StepError {
+        match *self {
+            FlightFault::Diverged {
+                iterations,
+                residual,
+            } => StepError::StructureDiverged {
+                iterations,
+                residual,
+            },
+            FlightFault::NonFinite { stage } => StepError::NonFinite { stage },
+            FlightFault::AlphaOutsideEnvelope { .. } | FlightFault::Crashed { .. } => {
+                StepError::NonFinite {
+                    stage: Stage::Structure,
+                }
+            }
+        }
+    }
+}
+
+impl From<StepError> for FlightFault {
+    fn from(e: StepError) -> Self {
+        match e {
+            StepError::StructureDiverged {
+                iterations,
+                residual,
+            } => FlightFault::Diverged {
+                iterations,
+                residual,
+            },
+            StepError::NonFinite { stage } => FlightFault::NonFinite { stage },
+            StepError::AeroSingular => FlightFault::NonFinite {
+                stage: Stage::AeroSolve,
+            },
+        }
+    }
+}
+
 /// A lifting surface that moves with the beam.
 #[derive(Debug, Clone)]
 struct AttachedSurface {
@@ -158,6 +226,8 @@ struct FreePart {
     /// The node that carries the body frame (the first clamped node), where the loads of the
     /// surfaces rigid in a act.
     body_node: usize,
+    /// The fault that stopped the flight, if one did.
+    fault: Option<FlightFault>,
 }
 
 impl FreePart {
@@ -475,6 +545,15 @@ impl CoupledPlant {
         self.uvlm.set_control_deflections(&self.controls_rad[..nc]);
     }
 
+    /// Inputs that hold the plant where it is: the deflections last set
+    /// ([`CoupledPlant::set_controls`], e.g. by trim) and no gust, motion or thrust command (the
+    /// engines keep their thrust). A run stepped with them from a trim stays trimmed.
+    pub fn held_inputs(&self) -> PlantInputs {
+        let mut inputs = PlantInputs::default();
+        inputs.control_deflection_rad = self.controls_rad;
+        inputs
+    }
+
     /// Gives every free beam node the extra velocity `velocity_a` (a flutter perturbation) and
     /// makes the accelerations consistent with it.
     pub fn perturb_structure(&mut self, velocity_a: Vector3<f64>) -> Result<(), PlantError> {
@@ -665,14 +744,21 @@ impl CoupledPlant {
             } else {
                 &mut st.statics_incremental
             };
-            let report = match solver.solve(&st.beam, &mut st.state, &st.loads, &body) {
+            // A free body's engines push the beam too (the aerodynamic loads plus the thrust).
+            let loads = match st.free.as_mut() {
+                Some(free) => {
+                    free.gather_step_loads(&st.loads, &st.state);
+                    &free.step_loads
+                }
+                None => &st.loads,
+            };
+            let report = match solver.solve(&st.beam, &mut st.state, loads, &body) {
                 Ok(r) => r,
                 // Too far from equilibrium for one step (or for load stepping from a deformed
                 // start): restart from the undeformed shape with load stepping.
                 Err(_) => {
                     st.state.clone_from(&st.undeformed);
-                    st.statics
-                        .solve(&st.beam, &mut st.state, &st.loads, &body)?
+                    st.statics.solve(&st.beam, &mut st.state, loads, &body)?
                 }
             };
             structural_iterations += report.iterations;
@@ -751,42 +837,75 @@ impl CoupledPlant {
                 at_rest
             }
         };
-        if let Some(st) = self.structure.as_mut() {
-            if let Some(free) = st.free.as_mut() {
-                // Free flight starts where the prescribed cases sit: pitched to α0 and flying
-                // towards −x of G at the airspeed (changed by the perturbation), in still air.
-                let speed = self.flight.airspeed_m_s + self.coupling.free.perturbation_airspeed_m_s;
-                let c_g_from_a = super::motion::rotation_y(self.alpha0_rad);
-                let mut body = RigidBodyState::with_attitude(
-                    &c_g_from_a,
-                    Vector3::new(0.0, 0.0, self.coupling.free.initial_altitude_m),
-                );
-                body.velocity_a = c_g_from_a.transpose() * Vector3::new(-speed, 0.0, 0.0);
-                free.gather_step_loads(&st.loads, &st.state);
-                free.integrator.initialise_accelerations(
-                    &st.beam,
-                    &mut st.state,
-                    &mut body,
-                    &free.step_loads,
-                )?;
-                free.body = body;
-                free.start_body = body;
-            } else {
-                let kin = body_kinematics(
-                    self.alpha0_rad,
-                    &command_at(&self.coupling.motion, 0.0),
-                    self.flight.airspeed_m_s,
-                    self.flight.gravity_m_s2,
-                );
-                st.newmark.initialise_accelerations(
-                    &st.beam,
-                    &mut st.state,
-                    &st.loads,
-                    &beam_motion(&kin),
-                )?;
-            }
+        if self.is_free() {
+            // Free flight starts where the prescribed cases sit: pitched to α0 and flying
+            // towards −x of G at the airspeed (changed by the perturbation), in still air.
+            let speed = self.flight.airspeed_m_s + self.coupling.free.perturbation_airspeed_m_s;
+            self.start_free_body(speed)?;
+        } else if let Some(st) = self.structure.as_mut() {
+            let kin = body_kinematics(
+                self.alpha0_rad,
+                &command_at(&self.coupling.motion, 0.0),
+                self.flight.airspeed_m_s,
+                self.flight.gravity_m_s2,
+            );
+            st.newmark.initialise_accelerations(
+                &st.beam,
+                &mut st.state,
+                &st.loads,
+                &beam_motion(&kin),
+            )?;
         }
         Ok(outcome)
+    }
+
+    /// Puts the free body at the start of a flight at `speed_m_s`: pitched to α0 (the attitude
+    /// `C^{Ga}` a rotation about +y by α0), at `coupling.free.initial_altitude_m`, flying towards
+    /// −x of G with no rotation, and the accelerations of the body and the beam consistent with
+    /// the current shape and loads (the equations of motion solved for them). In a steady,
+    /// trimmed state those six body accelerations are zero ([`CoupledPlant::body_accelerations`]).
+    /// Does nothing without a free body.
+    pub fn start_free_body(&mut self, speed_m_s: f64) -> Result<(), PlantError> {
+        let alpha = self.alpha0_rad;
+        let altitude_m = self.coupling.free.initial_altitude_m;
+        let Some(st) = self.structure.as_mut() else {
+            return Ok(());
+        };
+        let Some(free) = st.free.as_mut() else {
+            return Ok(());
+        };
+        let c_g_from_a = super::motion::rotation_y(alpha);
+        let mut body =
+            RigidBodyState::with_attitude(&c_g_from_a, Vector3::new(0.0, 0.0, altitude_m));
+        body.velocity_a = c_g_from_a.transpose() * Vector3::new(-speed_m_s, 0.0, 0.0);
+        free.gather_step_loads(&st.loads, &st.state);
+        free.integrator.initialise_accelerations(
+            &st.beam,
+            &mut st.state,
+            &mut body,
+            &free.step_loads,
+        )?;
+        free.body = body;
+        free.start_body = body;
+        free.fault = None;
+        Ok(())
+    }
+
+    /// The fault that stopped the free flight ([`FlightFault`]), if one did.
+    pub fn fault(&self) -> Option<FlightFault> {
+        self.free_part().and_then(|f| f.fault)
+    }
+
+    /// The free body's six accelerations now, in G: the inertial acceleration of the origin of
+    /// a, m/s², then the angular acceleration, rad/s² (both `C^{Ga}` times their a components;
+    /// at zero body rates the rates of the components are the accelerations). `None` without a
+    /// free body.
+    pub fn body_accelerations_g(&self) -> Option<[f64; 6]> {
+        let b = self.rigid_body()?;
+        let c = b.c_g_from_a();
+        let a = c * (b.velocity_rate_a + b.angular_velocity_a.cross(&b.velocity_a));
+        let w = c * b.angular_velocity_rate_a;
+        Some([a.x, a.y, a.z, w.x, w.y, w.z])
     }
 
     /// Whether the body is free (`coupling.motion.kind = "free"`).
@@ -813,6 +932,33 @@ impl CoupledPlant {
         self.free_part()
             .and_then(|f| f.engines.get(k))
             .map(|e| e.thrust_n)
+    }
+
+    /// Sum of the engines' `max_thrust_n`, N (0 without a free body).
+    pub fn max_total_thrust_n(&self) -> f64 {
+        self.free_part()
+            .map_or(0.0, |f| f.engines.iter().map(|e| e.max_thrust_n).sum())
+    }
+
+    /// Sum of the engines' commanded thrust, N.
+    pub fn total_thrust_n(&self) -> f64 {
+        self.free_part()
+            .map_or(0.0, |f| f.engines.iter().map(|e| e.thrust_n).sum())
+    }
+
+    /// Sets every engine to the same `fraction` of its `max_thrust_n`, without the limit check
+    /// of [`CoupledPlant::set_thrust`]: trim's Newton iterates may pass beyond the limits, and
+    /// trim checks the thrust it ends with.
+    pub(super) fn set_throttle_unchecked(&mut self, fraction: f64) {
+        if let Some(f) = self.structure.as_mut().and_then(|s| s.free.as_mut()) {
+            for (k, e) in f.engines.iter_mut().enumerate() {
+                e.thrust_n = fraction * e.max_thrust_n;
+                // The thrust the plant holds, where a server starts its inputs from.
+                if let Some(desc) = self.description.engines.get_mut(k) {
+                    desc.held_thrust_n = e.thrust_n;
+                }
+            }
+        }
     }
 
     /// Commands engine `k` to `thrust_n` N; rejected (nothing changes) outside
@@ -1008,6 +1154,57 @@ impl CoupledPlant {
         out: &mut PlantOutputs,
         ctx: StepContext<'_>,
     ) -> Result<(), StepError> {
+        if let Some(fault) = self.fault() {
+            return Err(fault.step_error());
+        }
+        match self.step_free_inner(inputs, out, ctx) {
+            Ok(()) => Ok(()),
+            Err(fault) => {
+                if let Some(free) = self.structure.as_mut().and_then(|s| s.free.as_mut()) {
+                    free.fault = Some(fault);
+                }
+                Err(fault.step_error())
+            }
+        }
+    }
+
+    /// The envelope check of a free body's new state `kin`: finite, α of the flight path within
+    /// `[coupling.free] alpha_min_deg .. alpha_max_deg`, altitude not below 0.
+    fn check_envelope(&self, kin: &BodyKinematics) -> Result<(), FlightFault> {
+        let finite = |v: &Vector3<f64>| v.iter().all(|x| x.is_finite());
+        if !(finite(&kin.position_g)
+            && finite(&kin.velocity_a)
+            && finite(&kin.angular_velocity_a)
+            && kin.c_g_from_a.iter().all(|x| x.is_finite()))
+        {
+            return Err(FlightFault::NonFinite {
+                stage: Stage::Structure,
+            });
+        }
+        let f = &self.coupling.free;
+        if !(f.alpha_min_rad..=f.alpha_max_rad).contains(&kin.alpha_rad) {
+            return Err(FlightFault::AlphaOutsideEnvelope {
+                alpha_deg: kin.alpha_rad.to_degrees(),
+                min_deg: f.alpha_min_rad.to_degrees(),
+                max_deg: f.alpha_max_rad.to_degrees(),
+            });
+        }
+        if kin.position_g.z < 0.0 {
+            return Err(FlightFault::Crashed {
+                altitude_m: kin.position_g.z,
+            });
+        }
+        Ok(())
+    }
+
+    /// [`CoupledPlant::step_free`]'s step, its failures as faults. Every check comes before
+    /// `end_step`, so a failed step leaves `out` as the last good step left it.
+    fn step_free_inner(
+        &mut self,
+        inputs: &PlantInputs,
+        out: &mut PlantOutputs,
+        ctx: StepContext<'_>,
+    ) -> Result<(), FlightFault> {
         let StepContext { mut par, clock } = ctx;
         let next = self.step_index + 1;
         let t_s = next as f64 * self.dt_s;
@@ -1035,6 +1232,7 @@ impl CoupledPlant {
                 .map_err(structure_error)?;
             free_kinematics(&free.body, &free.integrator.gravity_g())
         };
+        self.check_envelope(&kin)?;
         let t1 = clock.now_ns();
 
         let mut flow = free_flow_state(&kin, t_s, inputs.gust);
@@ -1075,6 +1273,15 @@ impl CoupledPlant {
             self.gather_loads();
             if change < self.coupling.tolerance {
                 break;
+            }
+        }
+        self.check_envelope(&kin)?;
+        if let Some(st) = &self.structure {
+            let finite = |v: &[Vector3<f64>]| v.iter().all(|x| x.iter().all(|c| c.is_finite()));
+            if !(finite(&st.loads_new.force_a) && finite(&st.loads_new.moment_a)) {
+                return Err(FlightFault::NonFinite {
+                    stage: Stage::Loads,
+                });
             }
         }
         self.end_step(next, &kin, out, [structure_ns, wake_ns, aero_ns]);
@@ -1302,6 +1509,7 @@ impl StructurePart {
                 start_body: RigidBodyState::at_rest(),
                 engines,
                 step_loads: NodalLoads::zeros(n),
+                fault: None,
             })
         } else {
             None
