@@ -131,8 +131,8 @@ pub struct PlantOutputs {
     /// The flight variables of a free body (`coupling.motion.kind = "free"`); `None` for a
     /// clamped or prescribed one.
     pub flight: Option<FlightState>,
-    /// Set when a free aircraft has left its flight envelope in this step (it keeps flying:
-    /// the server flags the state and applies its policy).
+    /// Set by the server when the plant's step failed with [`StepError::Envelope`]: the last
+    /// good state goes out once more with the envelope code, and the run stops.
     pub envelope: Option<EnvelopeFault>,
     /// Engines reported in `thrust_n`.
     pub engine_count: usize,
@@ -147,19 +147,16 @@ pub struct PlantOutputs {
 pub enum EnvelopeFault {
     /// The angle of attack is outside `[coupling.free] alpha_min_deg … alpha_max_deg`.
     Alpha,
-    /// The model stalled.
-    Stall,
-    /// The body's origin went below altitude 0.
+    /// The body's origin went below altitude 0 (a crash).
     Ground,
 }
 
 impl EnvelopeFault {
-    /// The state's `envelope_fault` code (1, 2, 3; 0 is inside the envelope).
+    /// The state's `envelope_fault` code (1, 2; 0 is inside the envelope).
     pub fn code(self) -> u32 {
         match self {
             EnvelopeFault::Alpha => 1,
-            EnvelopeFault::Stall => 2,
-            EnvelopeFault::Ground => 3,
+            EnvelopeFault::Ground => 2,
         }
     }
 }
@@ -275,6 +272,10 @@ pub enum StepError {
     /// The aerodynamic influence matrix could not be factorised.
     #[error("singular aerodynamic influence matrix")]
     AeroSingular,
+    /// A free aircraft left its flight envelope (the state carries the code; the plant says
+    /// more, e.g. `CoupledPlant::fault`).
+    #[error("the aircraft left its flight envelope ({fault:?})")]
+    Envelope { fault: EnvelopeFault },
 }
 
 /// What the runtime lends a plant for one step: the threads it may run on and the clock that

@@ -2,15 +2,15 @@
 //! lockstep on a mock clock and an in-memory link, with the coarse free HALE aircraft. The
 //! states carry the flight variables the plant computes and the `free_flight` flag; the
 //! inputs' thrust channel commands the engine, an out-of-range thrust is rejected and counted
-//! and the engine keeps its thrust.
+//! and the engine keeps its thrust; a crash is flagged in the last state and ends the run.
 
 mod ipc_support;
 
 use aeroplant::config;
 use aeroplant::executive::{self, MemoryLink, RunSettings};
-use aeroplant::ipc::messages::{channels, flags};
+use aeroplant::ipc::messages::{channels, envelope, flags};
 use aeroplant::ipc::{InputMsg, StateMsg, LAYOUT_VERSION};
-use aeroplant::plant_io::Plant;
+use aeroplant::plant_io::{EnvelopeFault, Plant, StepError};
 use aeroplant::timing::MockClock;
 use ipc_support::server_config;
 use std::path::Path;
@@ -119,5 +119,63 @@ fn flight_variables_and_thrust_go_through_the_messages() {
         flagged,
         vec![9],
         "the state after the rejected input is flagged"
+    );
+}
+
+/// A crash ends the served run: the last good state goes out flagged `envelope` with the
+/// ground code (and `diverged`, `shutting_down`), the run reports the plant's envelope error,
+/// and no published state carries a non-finite value.
+#[test]
+fn a_crash_is_flagged_in_the_last_state_and_ends_the_run() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-aircraft.toml");
+    let mut o: Vec<String> = COARSE_FREE.iter().map(|s| s.to_string()).collect();
+    o.push("coupling.free.initial_altitude_m=0.05".into());
+    let cfg = config::load_with_overrides(&path, &o).expect("config");
+    let mut plant = aeroplant::coupling::build(&cfg).expect("plant");
+    let desc = plant.description().clone();
+    let mut link = MemoryLink::default();
+    let clock = MockClock::new(0);
+    let s = RunSettings::new(
+        &server_config("mode = \"fast\"\nduration_s = 5.0\ntimer_floor_s = 0.0"),
+        &desc,
+        25.0,
+    )
+    .expect("settings");
+    let stop = AtomicBool::new(false);
+    let report = executive::run(&mut plant, &clock, &mut link, &s, &stop, None, None).unwrap();
+    match report.error {
+        Some(executive::ExecutiveError::Plant {
+            error: StepError::Envelope { fault },
+            ..
+        }) => assert_eq!(fault, EnvelopeFault::Ground),
+        other => panic!("expected the crash, got {other:?}"),
+    }
+    let states = &link.published;
+    let last = states.last().expect("states");
+    let want = flags::ENVELOPE | flags::DIVERGED | flags::SHUTTING_DOWN;
+    assert_eq!(
+        last.header.flags & want,
+        want,
+        "flags {:#x}",
+        last.header.flags
+    );
+    assert_eq!(last.header.envelope_fault, envelope::GROUND);
+    assert!(last.header.step < (5.0 / desc.dt_s) as u64, "stopped early");
+    for st in states {
+        let values = [st.altitude_m, st.airspeed_m_s, st.pitch_deg, st.cl[0]];
+        assert!(
+            values.iter().all(|x| x.is_finite()),
+            "step {}",
+            st.header.step
+        );
+    }
+    let before: Vec<&StateMsg> = states
+        .iter()
+        .filter(|st| st.header.flags & flags::ENVELOPE == 0)
+        .collect();
+    assert!(before.iter().all(|st| st.header.envelope_fault == 0));
+    println!(
+        "crashed after step {}, last altitude {:.4} m",
+        last.header.step, last.altitude_m
     );
 }

@@ -51,9 +51,9 @@ use crate::config::flight::Flight;
 use crate::config::structure::StructureConfig;
 use crate::config::Config;
 use crate::plant_io::{
-    BodyState, ControlDescription, EngineDescription, Plant, PlantDescription, PlantInputs,
-    PlantOutputs, Stage, StepContext, StepError, MAX_BEAM_NODES, MAX_CONTROLS, MAX_ENGINES,
-    MAX_SURFACES,
+    BodyState, ControlDescription, EngineDescription, EnvelopeFault, Plant, PlantDescription,
+    PlantInputs, PlantOutputs, Stage, StepContext, StepError, MAX_BEAM_NODES, MAX_CONTROLS,
+    MAX_ENGINES, MAX_SURFACES,
 };
 use crate::structure::free_body::{euler_angles_rad, free_structure_config};
 use crate::structure::{
@@ -121,9 +121,9 @@ pub enum FlightFault {
 }
 
 impl FlightFault {
-    /// The step error the plant returns for this fault. [`StepError`] has no envelope variant:
-    /// the envelope and the crash come back as a non-finite structure stage (the stage that
-    /// marches the body), and [`CoupledPlant::fault`] says which.
+    /// The step error the plant returns for this fault: the envelope and the crash as
+    /// [`StepError::Envelope`] (the served state's envelope code), the numerical failures as
+    /// themselves; [`CoupledPlant::fault`] keeps the values.
     pub fn step_error(&self) -> StepError {
         match *self {
             FlightFault::Diverged {
@@ -134,11 +134,12 @@ impl FlightFault {
                 residual,
             },
             FlightFault::NonFinite { stage } => StepError::NonFinite { stage },
-            FlightFault::AlphaOutsideEnvelope { .. } | FlightFault::Crashed { .. } => {
-                StepError::NonFinite {
-                    stage: Stage::Structure,
-                }
-            }
+            FlightFault::AlphaOutsideEnvelope { .. } => StepError::Envelope {
+                fault: EnvelopeFault::Alpha,
+            },
+            FlightFault::Crashed { .. } => StepError::Envelope {
+                fault: EnvelopeFault::Ground,
+            },
         }
     }
 }
@@ -156,6 +157,10 @@ impl From<StepError> for FlightFault {
             StepError::NonFinite { stage } => FlightFault::NonFinite { stage },
             StepError::AeroSingular => FlightFault::NonFinite {
                 stage: Stage::AeroSolve,
+            },
+            // Envelope errors start as flight faults; one met here carries no values.
+            StepError::Envelope { .. } => FlightFault::NonFinite {
+                stage: Stage::Structure,
             },
         }
     }
@@ -549,9 +554,10 @@ impl CoupledPlant {
     /// ([`CoupledPlant::set_controls`], e.g. by trim) and no gust, motion or thrust command (the
     /// engines keep their thrust). A run stepped with them from a trim stays trimmed.
     pub fn held_inputs(&self) -> PlantInputs {
-        let mut inputs = PlantInputs::default();
-        inputs.control_deflection_rad = self.controls_rad;
-        inputs
+        PlantInputs {
+            control_deflection_rad: self.controls_rad,
+            ..PlantInputs::default()
+        }
     }
 
     /// Gives every free beam node the extra velocity `velocity_a` (a flutter perturbation) and

@@ -871,6 +871,10 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
         let mut f = 0;
         if let Err(e) = stepped {
             f |= flags::DIVERGED | flags::SHUTTING_DOWN;
+            // The outputs stay at the last good step; the state says why the flight ended.
+            if let StepError::Envelope { fault } = e {
+                self.outputs.envelope = Some(fault);
+            }
             self.error = Some(ExecutiveError::Plant { step: n, error: e });
         }
         let overrun = s.mode == ServeMode::Realtime && t_plant_end > self.scheduled + s.period_ns;
@@ -1106,6 +1110,10 @@ impl<P: Plant + ?Sized, C: Clock, L: Link> Loop<'_, P, C, L> {
                 }
                 ExecutiveError::ControllerSilent { .. } => "controller silent",
                 ExecutiveError::TooManyOverruns { .. } => "too many overruns",
+                ExecutiveError::Plant {
+                    error: StepError::Envelope { .. },
+                    ..
+                } => "flight envelope",
                 ExecutiveError::Plant { .. } => "plant step failed",
                 _ => "error",
             };

@@ -77,12 +77,10 @@ pub mod flags {
 pub mod envelope {
     /// The angle of attack is outside `[coupling.free] alpha_min_deg … alpha_max_deg`.
     pub const ALPHA: u32 = 1;
-    /// The model stalled (lift no longer rises with the angle of attack).
-    pub const STALL: u32 = 2;
     /// The body's origin went below altitude 0 (a crash).
-    pub const GROUND: u32 = 3;
+    pub const GROUND: u32 = 2;
     /// Names of the codes, index = code − 1.
-    pub const NAMES: [&str; 3] = ["alpha", "stall", "ground"];
+    pub const NAMES: [&str; 2] = ["alpha", "ground"];
 }
 
 /// Input channel bits (`InputMsg::channels`): bit `i < MAX_CONTROLS` = control surface `i`,
@@ -365,16 +363,12 @@ mod tests {
     #[test]
     fn envelope_codes_match_names() {
         use crate::plant_io::EnvelopeFault as F;
-        for (f, name) in [
-            (F::Alpha, "alpha"),
-            (F::Stall, "stall"),
-            (F::Ground, "ground"),
-        ] {
+        for (f, name) in [(F::Alpha, "alpha"), (F::Ground, "ground")] {
             assert_eq!(envelope::NAMES[f.code() as usize - 1], name);
         }
         assert_eq!(
-            [envelope::ALPHA, envelope::STALL, envelope::GROUND],
-            [F::Alpha.code(), F::Stall.code(), F::Ground.code()]
+            [envelope::ALPHA, envelope::GROUND],
+            [F::Alpha.code(), F::Ground.code()]
         );
     }
 
