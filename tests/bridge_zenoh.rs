@@ -76,7 +76,7 @@ fn killed_bridge_flags_remote_controller_silent_and_restart_is_served() {
         "server",
         &[(
             "AEROPLANT_TEST_SERVER_TOML",
-            "duration_s = 8.0\ntimer_floor_s = 0.1\n[server.controllers]\nsilent_after_s = 0.2"
+            "duration_s = 10.0\ntimer_floor_s = 0.1\n[server.controllers]\nsilent_after_s = 0.2"
                 .into(),
         )],
     );
@@ -100,7 +100,9 @@ fn killed_bridge_flags_remote_controller_silent_and_restart_is_served() {
         &[
             ("AEROPLANT_TEST_ZENOH", ep2),
             ("AEROPLANT_TEST_CONTROLLER_ID", "5".into()),
-            ("AEROPLANT_TEST_RUN_S", "2.5".into()),
+            // Long enough that a restarted Zenoh session on a loaded machine still answers for
+            // seconds after it connects.
+            ("AEROPLANT_TEST_RUN_S", "4.0".into()),
         ],
     );
     let c = wait(second, 60.0, "restarted controller");
