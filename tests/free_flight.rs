@@ -2,32 +2,20 @@
 //! `coupling.motion.kind = "free"` on a coarsened lattice. The cases, their sources and tolerances
 //! are in `docs/verification.md`, "Free flight".
 
+#[path = "common/free_aircraft.rs"]
+mod free_aircraft;
+
 use aeroplant::config;
 use aeroplant::coupling::plant::CoupledPlant;
 use aeroplant::plant_io::{Plant, PlantInputs, PlantOutputs, StepContext};
+use free_aircraft::{config_with, COARSE_FREE};
 use nalgebra::Vector3;
 use serde_json::Value;
 use std::path::Path;
 use std::process::Command;
 
-/// The coarse free aircraft's overrides (a few seconds a run in a test build).
-const COARSE_FREE: [&str; 8] = [
-    "aero.surfaces.0.chordwise_panels=4",
-    "aero.surfaces.0.spanwise_panels=8",
-    "aero.surfaces.1.chordwise_panels=2",
-    "aero.surfaces.1.spanwise_panels=4",
-    "aero.wake_rows=30",
-    "structure.members.0.elements=8",
-    "structure.members.1.elements=8",
-    "coupling.motion.kind=\"free\"",
-];
-
 fn free_plant(extra: &[&str]) -> CoupledPlant {
-    let mut o: Vec<String> = COARSE_FREE.iter().map(|s| s.to_string()).collect();
-    o.extend(extra.iter().map(|s| s.to_string()));
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-aircraft.toml");
-    let cfg = config::load_with_overrides(&path, &o).expect("config");
-    aeroplant::coupling::build(&cfg).expect("plant")
+    aeroplant::coupling::build(&config_with(extra)).expect("plant")
 }
 
 fn step(plant: &mut CoupledPlant, out: &mut PlantOutputs) {

@@ -4,38 +4,25 @@
 //! inputs' thrust channel commands the engine, an out-of-range thrust is rejected and counted
 //! and the engine keeps its thrust; a crash is flagged in the last state and ends the run.
 
+#[path = "common/free_aircraft.rs"]
+mod free_aircraft;
 mod ipc_support;
 
-use aeroplant::config;
 use aeroplant::executive::{self, MemoryLink, RunSettings};
 use aeroplant::ipc::messages::{channels, envelope, flags};
 use aeroplant::ipc::{InputMsg, StateMsg, LAYOUT_VERSION};
 use aeroplant::plant_io::{EnvelopeFault, Plant, StepError};
 use aeroplant::timing::MockClock;
+use free_aircraft::config_with;
 use ipc_support::server_config;
-use std::path::Path;
 use std::sync::atomic::AtomicBool;
-
-/// The coarse free aircraft of tests/free_flight.rs.
-const COARSE_FREE: [&str; 8] = [
-    "aero.surfaces.0.chordwise_panels=4",
-    "aero.surfaces.0.spanwise_panels=8",
-    "aero.surfaces.1.chordwise_panels=2",
-    "aero.surfaces.1.spanwise_panels=4",
-    "aero.wake_rows=30",
-    "structure.members.0.elements=8",
-    "structure.members.1.elements=8",
-    "coupling.motion.kind=\"free\"",
-];
 
 /// Thrust the controller commands from step 5 on, N (the engine's limit is 40 N).
 const COMMANDED_N: f64 = 30.0;
 
 #[test]
 fn flight_variables_and_thrust_go_through_the_messages() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-aircraft.toml");
-    let o: Vec<String> = COARSE_FREE.iter().map(|s| s.to_string()).collect();
-    let cfg = config::load_with_overrides(&path, &o).expect("config");
+    let cfg = config_with(&[]);
     let mut plant = aeroplant::coupling::build(&cfg).expect("plant");
     let desc = plant.description().clone();
     assert_eq!(desc.engines.len(), 1, "the aircraft's engine");
@@ -127,10 +114,7 @@ fn flight_variables_and_thrust_go_through_the_messages() {
 /// and no published state carries a non-finite value.
 #[test]
 fn a_crash_is_flagged_in_the_last_state_and_ends_the_run() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-aircraft.toml");
-    let mut o: Vec<String> = COARSE_FREE.iter().map(|s| s.to_string()).collect();
-    o.push("coupling.free.initial_altitude_m=0.05".into());
-    let cfg = config::load_with_overrides(&path, &o).expect("config");
+    let cfg = config_with(&["coupling.free.initial_altitude_m=0.05"]);
     let mut plant = aeroplant::coupling::build(&cfg).expect("plant");
     let desc = plant.description().clone();
     let mut link = MemoryLink::default();

@@ -3,32 +3,15 @@
 //! HALE aircraft on a coarsened lattice (seconds a run in a test build); the cases and their
 //! tolerances are in `docs/verification.md`, "Free flight".
 
-use aeroplant::config;
+#[path = "common/free_aircraft.rs"]
+mod free_aircraft;
+
 use aeroplant::coupling::analysis;
 use aeroplant::coupling::plant::{CoupledPlant, FlightFault};
 use aeroplant::plant_io::{Plant, PlantOutputs, StepContext};
+use free_aircraft::{config_with, COARSE_FREE};
 use serde_json::Value;
-use std::path::Path;
 use std::process::Command;
-
-/// The coarse free aircraft's overrides.
-const COARSE_FREE: [&str; 8] = [
-    "aero.surfaces.0.chordwise_panels=4",
-    "aero.surfaces.0.spanwise_panels=8",
-    "aero.surfaces.1.chordwise_panels=2",
-    "aero.surfaces.1.spanwise_panels=4",
-    "aero.wake_rows=30",
-    "structure.members.0.elements=8",
-    "structure.members.1.elements=8",
-    "coupling.motion.kind=\"free\"",
-];
-
-fn config_with(extra: &[&str]) -> config::Config {
-    let mut o: Vec<String> = COARSE_FREE.iter().map(|s| s.to_string()).collect();
-    o.extend(extra.iter().map(|s| s.to_string()));
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/hale-aircraft.toml");
-    config::load_with_overrides(&path, &o).expect("config")
-}
 
 /// Flies `seconds` with the held (trimmed) inputs; returns the (altitude, airspeed) histories.
 fn fly(plant: &mut CoupledPlant, seconds: f64) -> (Vec<f64>, Vec<f64>) {
