@@ -502,7 +502,7 @@ impl Uvlm {
                 ),
             ),
             threads: cfg.threads,
-            influence: wake_influence::configured(cfg).then(|| {
+            influence: cfg.wake_reuse_active().then(|| {
                 wake_influence::WakeInfluence::new(
                     &shapes,
                     wake_rows_total,

@@ -52,16 +52,6 @@ use faer::reborrow::ReborrowMut;
 use faer::{MatMut, MatRef};
 use nalgebra::Vector3;
 
-/// Whether a configuration uses the cache: `aero.wake_reuse` on a frozen wake, with no
-/// far-field cut-off and without the treecode (which then evaluates the wake on the wing).
-pub fn configured(cfg: &crate::config::aero::AeroConfig) -> bool {
-    let tree = cfg.treecode && cfg.core_model == crate::config::aero::CoreModel::Offset;
-    cfg.wake_reuse
-        && cfg.wake_convection == crate::config::aero::WakeConvection::Frozen
-        && cfg.cutoff_distance_m.is_none()
-        && !tree
-}
-
 /// Steps left to the direct sum after a step that had to renew more than half of the blocks.
 const BYPASS_STEPS: u32 = 16;
 /// Fewest blocks for which that rule applies (a wake still filling renews one row a step).
@@ -70,8 +60,9 @@ const BYPASS_MIN_BLOCKS: usize = 8;
 /// Most ring rows whose blocks are recomputed from one segment set.
 const RUN_ROWS: usize = 8;
 
-/// Steps per block of the far rows' matrix–matrix product.
-pub const FAR_BLOCK_STEPS: usize = 8;
+/// Steps per block of the far rows' matrix–matrix product (the configuration's, whose memory
+/// estimate counts the blocks).
+pub use crate::config::aero::WAKE_REUSE_FAR_BLOCK_STEPS as FAR_BLOCK_STEPS;
 
 /// Cached unit influences of the wake rings on the collocation points ([module docs](self)).
 #[derive(Debug, Clone)]

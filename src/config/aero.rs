@@ -288,7 +288,22 @@ const BYTES_PER_SEGMENT: f64 = 1024.0;
 /// Bytes per wake point: the wake grid, the velocity workspaces and two treecodes' targets.
 const BYTES_PER_POINT: f64 = 512.0;
 
+/// Steps per block of the frozen wake cache's far-row matrix–matrix product
+/// (`crate::aero::wake_influence`): here, because the memory estimate counts two such blocks.
+pub const WAKE_REUSE_FAR_BLOCK_STEPS: usize = 8;
+
 impl AeroConfig {
+    /// Whether the frozen wake's cached influence (`crate::aero::wake_influence`) is used:
+    /// `aero.wake_reuse` on a frozen wake, with no far-field cut-off and without the treecode
+    /// (which then evaluates the wake on the wing).
+    pub fn wake_reuse_active(&self) -> bool {
+        let tree = self.treecode && self.core_model == CoreModel::Offset;
+        self.wake_reuse
+            && self.wake_convection == WakeConvection::Frozen
+            && self.cutoff_distance_m.is_none()
+            && !tree
+    }
+
     /// The memory [`crate::aero::Uvlm::new`] and its solver allocate for this configuration,
     /// estimated from the panel counts and wake rows: the dense k × k matrices (7 k² f64) and a
     /// generous per-item bound on everything linear in the rings, segments and wake points.
@@ -300,7 +315,7 @@ impl AeroConfig {
                 .map(|s| (s.chordwise_panels, s.spanwise_panels, s.mirror)),
             rows,
         );
-        if crate::aero::wake_influence::configured(self) {
+        if self.wake_reuse_active() {
             // The frozen wake's cached influence: three components per collocation point and
             // wake ring, plus the far rows' two blocks of steps ahead.
             let width: f64 = self
@@ -310,7 +325,7 @@ impl AeroConfig {
                 .sum();
             let k = e.rings as f64;
             e.linear_bytes += 3.0 * k * rows as f64 * width * F64_BYTES
-                + 2.0 * 3.0 * k * crate::aero::wake_influence::FAR_BLOCK_STEPS as f64 * F64_BYTES;
+                + 2.0 * 3.0 * k * WAKE_REUSE_FAR_BLOCK_STEPS as f64 * F64_BYTES;
             if self.wake_reuse_tolerance > 0.0 {
                 // Each block's collocation points.
                 e.linear_bytes += 3.0 * k * rows as f64 * self.surfaces.len() as f64 * F64_BYTES;
