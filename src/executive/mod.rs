@@ -456,6 +456,7 @@ impl<'a, P: Plant + ?Sized, C: Clock, L: Link> Loop<'a, P, C, L> {
         state.header.surface_count = outputs.surface_count as u32;
         state.header.control_count = desc.controls.len().min(MAX_CONTROLS) as u32;
         state.header.node_count = outputs.node_count as u32;
+        let limits = Limits::from_description(&desc);
         let mut lp = Loop {
             plant,
             clock,
@@ -466,9 +467,9 @@ impl<'a, P: Plant + ?Sized, C: Clock, L: Link> Loop<'a, P, C, L> {
             rec,
             interval_hists,
             table: ControllerTable::default(),
-            limits: Limits::from_description(&desc),
+            limits,
             inputs: PlantInputs {
-                control_deflection_rad: Limits::from_description(&desc).held_rad,
+                control_deflection_rad: limits.held_rad,
                 ..PlantInputs::default()
             },
             outputs,

@@ -50,6 +50,26 @@ pub fn external_load_a(
     out
 }
 
+/// Adds the element matrix `ke` (two nodes of six) into a global matrix through `add(i, j, v)`,
+/// at the equations `eq` of its nodes; a clamped node (`None`) contributes nothing.
+pub fn scatter_element_matrix(
+    eq: &[Option<usize>; 2],
+    ke: &ElementMatrix,
+    mut add: impl FnMut(usize, usize, f64),
+) {
+    for (i, ei) in eq.iter().enumerate() {
+        let Some(ei) = ei else { continue };
+        for (j, ej) in eq.iter().enumerate() {
+            let Some(ej) = ej else { continue };
+            for r in 0..6 {
+                for c in 0..6 {
+                    add(ei + r, ej + c, ke[(6 * i + r, 6 * j + c)]);
+                }
+            }
+        }
+    }
+}
+
 /// Assembles the residual (and, when `tangent` is given, the tangent) at positions `pos` and
 /// rotations `rot`. `nodal(node, r, c)` returns the nodal residual (inertia minus external load);
 /// its tangent is taken by forward differences over the node's six increments.
@@ -78,17 +98,7 @@ pub fn assemble<F>(
         match tangent.as_deref_mut() {
             Some(t) => {
                 forces_and_tangent(e, &pos[a], &pos[b], &rot[a], &rot[b], &mut fe, &mut ke);
-                for (i, ei) in eq.iter().enumerate() {
-                    let Some(ei) = ei else { continue };
-                    for (j, ej) in eq.iter().enumerate() {
-                        let Some(ej) = ej else { continue };
-                        for r in 0..6 {
-                            for c in 0..6 {
-                                t.add(ei + r, ej + c, ke[(6 * i + r, 6 * j + c)]);
-                            }
-                        }
-                    }
-                }
+                scatter_element_matrix(&eq, &ke, |i, j, v| t.add(i, j, v));
             }
             None => {
                 fe = super::element::internal_forces(e, &pos[a], &pos[b], &rot[a], &rot[b]);

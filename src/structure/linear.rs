@@ -39,7 +39,7 @@
 //! [`LinearBeam::project`] keeps `N` mass-normalised modes `Φ` ([`super::modes::compute`]):
 //! `q = Φ η`, `ΦᵀMΦ η̈ + ΦᵀCΦ η̇ + ΦᵀKΦ η = Φᵀ f`.
 
-use super::assembly::{external_load_a, LoadCase};
+use super::assembly::{external_load_a, scatter_element_matrix, LoadCase};
 use super::element::{forces_and_tangent, ElementMatrix, ElementVector};
 use super::inertia::{inertial_load_a, NodeMotion};
 use super::newmark::Coefficients;
@@ -106,17 +106,7 @@ impl LinearBeam {
                 &mut fe,
                 &mut ke,
             );
-            for (i, ei) in eq.iter().enumerate() {
-                let Some(ei) = ei else { continue };
-                for (j, ej) in eq.iter().enumerate() {
-                    let Some(ej) = ej else { continue };
-                    for r in 0..6 {
-                        for c in 0..6 {
-                            stiffness[(ei + r, ej + c)] += ke[(6 * i + r, 6 * j + c)];
-                        }
-                    }
-                }
-            }
+            scatter_element_matrix(&eq, &ke, |i, j, v| stiffness[(i, j)] += v);
         }
         let case = LoadCase {
             factor: 1.0,
